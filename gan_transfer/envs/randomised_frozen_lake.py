@@ -1,0 +1,125 @@
+"""``RandomisedFrozenLake-v0``: gymnasium's FrozenLake over a distribution of random maps."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium.envs.toy_text.frozen_lake import FrozenLakeEnv
+
+from gan_transfer.envs.maps import Map, generate_map, map_id, validate_map
+from gan_transfer.envs.model import REWARDS
+
+RESAMPLE_MODES = ("never", "reset")
+
+
+class RandomisedFrozenLakeEnv(FrozenLakeEnv):
+    """
+    ## Description
+    FrozenLake on a map drawn from the thesis's task distribution: each tile other than S (top
+    left) and G (bottom right) is frozen with probability ``p``, otherwise a hole, redrawn until a
+    4-connected path joins S and G. The map can be fixed (``desc`` or ``map_seed``) or redrawn at
+    every reset (``resample="reset"``), which makes the env a distribution over tasks.
+
+    ## Action Space
+    ``Discrete(4)``: 0 LEFT, 1 DOWN, 2 RIGHT, 3 UP.
+
+    ## Observation Space
+    ``Discrete(size * size)``: the agent's cell, ``row * size + col``.
+
+    ## Starting State
+    The S tile (cell 0 for generated maps).
+
+    ## Rewards
+    ``reward="inverse_steps"`` (default, the thesis's stated design): ``2(size-1)/t`` on reaching G
+    at step t of the episode (``6/t`` on 4x4), 0 otherwise. ``reward="sparse"``: 1 on reaching G,
+    0 otherwise (gymnasium's reward, the one the thesis author's data were made with).
+
+    ## Episode End
+    Termination on entering H or G. Truncation by the ``TimeLimit`` wrapper: 100 steps as
+    registered; pass ``max_episode_steps=200`` to ``gym.make`` for 8x8 maps, as gymnasium does.
+
+    ## Arguments
+    - ``desc``: an explicit map (rows); overrides ``size``, ``p`` and ``map_seed``.
+    - ``size`` (4), ``p`` (0.8), ``map_seed`` (None: fresh entropy), ``schedule`` ("thesis":
+      p *= 1.05 after each failed draw; "fixed").
+    - ``is_slippery`` (True): the intended move and each perpendicular one with probability 1/3.
+    - ``reward``: "inverse_steps" or "sparse".
+    - ``resample``: "never" or "reset" (a new map from the env's own ``np_random`` at every reset).
+    - ``reset(options={"desc": rows})`` switches to another map of the same size.
+
+    ``info`` carries ``"map_id"`` (the rows joined) and ``"is_success"`` (whether G was reached).
+
+    ## Version History
+    - v0: initial version.
+    """
+
+    metadata = {"render_modes": ["human", "ansi", "rgb_array"], "render_fps": 4}
+
+    def __init__(
+        self,
+        render_mode: str | None = None,
+        desc: Sequence[str] | None = None,
+        size: int = 4,
+        p: float = 0.8,
+        map_seed: int | None = None,
+        is_slippery: bool = True,
+        reward: str = "inverse_steps",
+        resample: str = "never",
+        schedule: str = "thesis",
+    ) -> None:
+        if reward not in REWARDS:
+            raise ValueError(f"unknown reward {reward!r}; expected one of {REWARDS}")
+        if resample not in RESAMPLE_MODES:
+            raise ValueError(f"unknown resample {resample!r}; expected one of {RESAMPLE_MODES}")
+        if desc is None:
+            rows = generate_map(size, p, np.random.default_rng(map_seed), schedule)
+        else:
+            rows = validate_map(desc)
+        self.size = len(rows)
+        self.p = float(p)
+        self.schedule = schedule
+        self.reward_type = reward
+        self.resample = resample
+        self.is_slippery = bool(is_slippery)
+        self._render_mode_arg = render_mode
+        self._elapsed = 0
+        self._load_map(rows)
+
+    def _load_map(self, rows: Map) -> None:
+        """Install a map, rebuilding the transition table with gymnasium's own construction."""
+        FrozenLakeEnv.__init__(self, render_mode=self._render_mode_arg, desc=list(rows), is_slippery=self.is_slippery)
+        self.map: Map = rows
+        self.map_id = map_id(rows)
+        max_reward = 1.0 if self.reward_type == "sparse" else 2.0 * (self.size - 1)
+        self.reward_range = (0.0, max_reward)
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[int, dict]:
+        gym.Env.reset(self, seed=seed)
+        if options and options.get("desc") is not None:
+            rows = validate_map(options["desc"])
+            if len(rows) != self.size:
+                raise ValueError(f"reset desc is {len(rows)}x{len(rows)}, but this env is {self.size}x{self.size}")
+            self._load_map(rows)
+        elif self.resample == "reset":
+            self._load_map(generate_map(self.size, self.p, self.np_random, self.schedule))
+        obs, info = FrozenLakeEnv.reset(self)
+        self._elapsed = 0
+        info["map_id"] = self.map_id
+        return obs, info
+
+    def step(self, action: int) -> tuple[int, float, bool, bool, dict]:
+        obs, _, terminated, truncated, info = FrozenLakeEnv.step(self, action)
+        self._elapsed += 1
+        success = bool(terminated and self.desc.flat[obs] == b"G")
+        if not success:
+            reward = 0.0
+        elif self.reward_type == "sparse":
+            reward = 1.0
+        else:
+            reward = 2.0 * (self.size - 1) / self._elapsed
+        info["map_id"] = self.map_id
+        info["is_success"] = success
+        return obs, reward, terminated, truncated, info

@@ -1,0 +1,84 @@
+"""The update rules, defined once and shared by the SB3 agents and the batched engines.
+
+Each rule is plain arithmetic on numpy scalars or arrays, so the same function serves a single
+transition (the agents), a vector of transitions (the lockstep benchmark engine) and, compiled by
+numba, the dataset engine's inner loop. The thesis's variants (chapter 6):
+
+- vanilla TD: ``Q[s,a] += lr * (r + gamma * max Q[s'] * bootstrap - Q[s,a])``;
+- failure penalty *(author's code)*: ``Q[s,a] -= 0.01`` on the last step of an episode that did
+  not reach G;
+- a prior term after the TD step, ``Q -= beta * g`` restricted to the whole table, the visited
+  pair ``(s, a)`` or the visited row ``s``, where ``g`` is the discriminator's ``dL/dQ`` or, for the
+  L2 baseline, ``Q - target`` (the gradient of ``0.5 * ||Q - target||^2``).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+PRIOR_UPDATES = ("whole", "pair", "row")
+#: The thesis author's extra penalty on the last step of an episode without reward.
+THESIS_FAILURE_PENALTY = 0.01
+
+
+def td_target(reward, next_max, gamma, bootstrap):
+    """One-step target; ``bootstrap`` is 1 where the next state is not terminal (truncation included)."""
+    return reward + gamma * next_max * bootstrap
+
+
+def td_update(q_sa, target, learning_rate):
+    """The new value of ``Q[s,a]`` after one TD step toward ``target``."""
+    return q_sa + learning_rate * (target - q_sa)
+
+
+def l2_gradient(q, target):
+    """Gradient of ``0.5 * ||q - target||^2``: the L2 baseline's pull toward a fixed table."""
+    return q - target
+
+
+def bound_step(step: np.ndarray, max_step: float | None) -> np.ndarray:
+    """Clip each entry of a prior step to ``[-max_step, max_step]`` (``None``: unbounded, the thesis)."""
+    if max_step is None or not np.isfinite(max_step):
+        return step
+    return np.clip(step, -max_step, max_step)
+
+
+def check_prior_update(mode: str) -> str:
+    """Validate a prior-update mode name."""
+    if mode not in PRIOR_UPDATES:
+        raise ValueError(f"unknown prior update {mode!r}; expected one of {PRIOR_UPDATES}")
+    return mode
+
+
+def apply_prior_step(
+    q: np.ndarray,
+    grad: np.ndarray,
+    states: np.ndarray,
+    actions: np.ndarray,
+    beta: float | np.ndarray,
+    mode: str,
+    max_step: float | None = None,
+) -> None:
+    """``Q -= beta * grad`` in place, restricted by ``mode``, on a batch of tables.
+
+    :param q: ``[n, n_states, 4]`` tables, changed in place.
+    :param grad: ``[n, n_states, 4]`` the prior's gradient at ``q`` (Q scale).
+    :param states: ``[n]`` the state each table's agent just updated.
+    :param actions: ``[n]`` the action each table's agent just updated.
+    :param beta: step size (scalar, or ``[n]`` to switch the step off per table, e.g. in warm-up).
+    :param mode: ``"whole"`` table, visited ``"pair"`` (s, a), or visited ``"row"`` s.
+    :param max_step: bound on each entry of ``beta * grad`` (``None``: unbounded).
+    """
+    beta_arr = np.asarray(beta, dtype=q.dtype)
+    rows = np.arange(q.shape[0])
+    if mode == "pair":
+        b = beta_arr if beta_arr.ndim == 0 else beta_arr
+        q[rows, states, actions] -= bound_step(b * grad[rows, states, actions], max_step)
+    elif mode == "row":
+        b = beta_arr if beta_arr.ndim == 0 else beta_arr[:, None]
+        q[rows, states, :] -= bound_step(b * grad[rows, states, :], max_step)
+    elif mode == "whole":
+        b = beta_arr if beta_arr.ndim == 0 else beta_arr[:, None, None]
+        q -= bound_step(b * grad, max_step)
+    else:
+        check_prior_update(mode)

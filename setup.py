@@ -1,0 +1,45 @@
+"""Installation of the gan-transfer distribution."""
+
+import re
+from pathlib import Path
+
+from setuptools import find_packages, setup
+
+HERE = Path(__file__).parent
+VERSION = re.search(r'__version__ = "([^"]+)"', (HERE / "gan_transfer" / "version.py").read_text()).group(1)
+
+setup(
+    name="gan-transfer",
+    version=VERSION,
+    description="Transfer learning in reinforcement learning with generative adversarial networks (FrozenLake)",
+    long_description=(HERE / "README.md").read_text(),
+    long_description_content_type="text/markdown",
+    license="MIT",
+    packages=find_packages(include=["gan_transfer", "gan_transfer.*"]),
+    package_data={"gan_transfer": ["prior/pretrained/*.json", "prior/pretrained/*.safetensors"]},
+    include_package_data=True,
+    python_requires=">=3.10",
+    install_requires=[
+        "gymnasium[toy-text]>=1.0",
+        "stable-baselines3>=2.3",
+        "torch>=2.3",
+        "numpy>=1.24",
+        "numba>=0.59",
+        "tensorboard>=2.12",
+        "safetensors>=0.4",
+        "matplotlib>=3.7",
+        "tqdm>=4.64",
+        "rich>=13",
+    ],
+    extras_require={
+        "tests": ["pytest>=7.4", "ruff>=0.5"],
+        "distributed": ["ray>=2.9"],
+        "mixture": ["scikit-learn>=1.3"],
+    },
+    entry_points={"console_scripts": ["gan-transfer=gan_transfer.cli:main"]},
+    classifiers=[
+        "Programming Language :: Python :: 3",
+        "License :: OSI Approved :: MIT License",
+        "Topic :: Scientific/Engineering :: Artificial Intelligence",
+    ],
+)
