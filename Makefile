@@ -16,7 +16,7 @@ setup: $(BIN)/activate
 	$(BIN)/pip install -e ".[tests,distributed]"
 
 demo: setup
-	$(BIN)/gan-transfer demo
+	$(BIN)/gan-transfer info
 
 test: setup
 	$(BIN)/ruff check .

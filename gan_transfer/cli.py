@@ -12,6 +12,7 @@ SubcommandSetup = Callable[[argparse._SubParsersAction], None]
 
 def _cmd_info(args: argparse.Namespace) -> int:
     import gymnasium as gym
+
     import gan_transfer
 
     print(f"gan_transfer {gan_transfer.__version__}")

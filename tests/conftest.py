@@ -1,0 +1,7 @@
+"""Shared test set-up: headless rendering for pygame."""
+
+import os
+
+os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
+os.environ.setdefault("SDL_AUDIODRIVER", "dummy")
+os.environ.setdefault("XDG_RUNTIME_DIR", "/tmp")
