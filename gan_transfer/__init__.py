@@ -16,4 +16,16 @@ if ENV_ID not in gym.registry:
         max_episode_steps=100,
     )
 
-__all__ = ["ENV_ID", "__version__"]
+#: Exported lazily (module ``__getattr__``), so ``import gan_transfer`` stays light: it only registers the env.
+_LAZY_AGENTS = ("QLearning", "GANQLearning")
+
+
+def __getattr__(name: str):
+    if name in _LAZY_AGENTS:
+        from gan_transfer import agents
+
+        return getattr(agents, name)
+    raise AttributeError(f"module 'gan_transfer' has no attribute {name!r}")
+
+
+__all__ = ["ENV_ID", "GANQLearning", "QLearning", "__version__"]

@@ -1,0 +1,277 @@
+"""``GANQLearning``: Q-learning with a Policy GAN prior (thesis chapter 6), as an SB3 algorithm.
+
+Two uses of the prior, alone or together:
+
+- the discriminator term: after each TD step (and after a warm-up), ``Q -= beta * dL/dQ`` with
+  ``L = (1 - D(Q))^2`` (``"squared"``, the author's code) or ``1 - D(Q)`` (``"linear"``, the text),
+  restricted to the visited pair, the visited row or the whole table, each entry of the step
+  bounded by ``prior_max_step``;
+- global search: sample tables from the generator, score their greedy policies, start from the best
+  (with the discriminator term on as well, this is the thesis's hybrid).
+
+The gradient of the discriminator runs in numpy (the prior's ``numpy_discriminator``), so torch
+stays out of the step loop. The prior travels inside the agent's zip as tensors plus JSON metadata;
+``load`` rebuilds it without the original checkpoint.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+from stable_baselines3.common.type_aliases import GymEnv
+
+from gan_transfer.agents.q_learning import QLearning, resolve_prior
+from gan_transfer.envs.model import evaluate_greedy
+from gan_transfer.updates import apply_prior_step, check_prior_update
+
+PRIOR_LOSSES = ("squared", "linear")
+INITS = ("zeros", "global_search")
+SEARCH_SCORINGS = ("rollouts", "exact")
+#: The thesis's step sizes: 0.5 for the pair and row updates, 0.3 for the whole table.
+DEFAULT_PRIOR_BETA = {"pair": 0.5, "row": 0.5, "whole": 0.3}
+#: The thesis's warm-ups in episodes: 1,000 (pair), 5,000 (row); it gives none for the whole table,
+#: which gets the pair's.
+DEFAULT_PRIOR_WARMUP = {"pair": 1000, "row": 5000, "whole": 1000}
+_PRIOR_PREFIX = "prior."
+
+
+class GANQLearning(QLearning):
+    """
+    Q-learning guided by a Policy GAN prior: the discriminator's gradient, global search, or both.
+
+    Every method of thesis chapter 6 is a setting of this class (or of :class:`QLearning`):
+    discriminator whole/pair/row (``prior_update``), global search (``init="global_search"``,
+    ``prior_update=None``), hybrid (``init="global_search"`` with ``prior_update="pair"``).
+
+    :param env: the environment (Discrete spaces; the prior's map size).
+    :param prior: a checkpoint path, ``"default"`` (the shipped 4x4 prior) or a ``PolicyGAN``.
+    :param policy: ``"QTablePolicy"``.
+    :param prior_update: ``"pair"``, ``"row"``, ``"whole"``, or ``None`` (no discriminator term).
+    :param prior_beta: step size of the discriminator term; ``None``: the thesis's 0.5 for pair and
+        row, 0.3 for the whole table.
+    :param prior_loss: ``"squared"``: ``(1 - D)^2`` (the author's code); ``"linear"``: ``1 - D``.
+    :param prior_warmup_episodes: episodes of plain Q-learning before the term starts; ``None``: the
+        thesis's 1,000 (pair) or 5,000 (row), and 1,000 for the whole table.
+    :param prior_max_step: bound on each entry of ``beta * dL/dQ`` per step. The thesis's raw step is
+        unbounded and reaches hundreds where D saturates, far outside the range of real Q-values;
+        ``None`` restores that behaviour (for reproductions).
+    :param init: ``"zeros"`` or ``"global_search"`` (best of ``n_samples`` generated tables).
+    :param n_samples: generated tables scored by global search.
+    :param search_episodes: greedy episodes per sample when ``search_scoring="rollouts"``. The default
+        (20) separates tables that solve the map from tables that do not (the standard error of a
+        success rate near 0.5 is 0.11) while 50 samples cost about 1,000 episodes; those timesteps
+        count in ``num_timesteps`` and are logged as ``search/timesteps``.
+    :param search_scoring: ``"rollouts"`` (greedy episodes on the training env) or ``"exact"`` (the
+        exact greedy value on the env's current map; FrozenLake envs only, costs no timesteps; logged
+        as ``search/scoring = exact``).
+    :param kwargs: the :class:`QLearning` arguments (learning rate, schedules, L2 baseline, seed, ...);
+        ``l2_target="prior"`` pulls toward this prior's mean table.
+    """
+
+    def __init__(
+        self,
+        env: GymEnv | str | None,
+        prior: Any = "default",
+        policy: str | type = "QTablePolicy",
+        prior_update: str | None = "pair",
+        prior_beta: float | None = None,
+        prior_loss: str = "squared",
+        prior_warmup_episodes: int | None = None,
+        prior_max_step: float | None = 0.1,
+        init: str = "zeros",
+        n_samples: int = 50,
+        search_episodes: int = 20,
+        search_scoring: str = "rollouts",
+        _init_setup_model: bool = True,
+        **kwargs: Any,
+    ) -> None:
+        if prior_update is not None:
+            check_prior_update(prior_update)
+        if prior_loss not in PRIOR_LOSSES:
+            raise ValueError(f"unknown prior_loss {prior_loss!r}; expected one of {PRIOR_LOSSES}")
+        if init not in INITS:
+            raise ValueError(f"unknown init {init!r}; expected one of {INITS}")
+        if search_scoring not in SEARCH_SCORINGS:
+            raise ValueError(f"unknown search_scoring {search_scoring!r}; expected one of {SEARCH_SCORINGS}")
+        if prior_beta is not None and not (prior_beta >= 0.0):
+            raise ValueError(f"prior_beta is {prior_beta}; expected a value >= 0")
+        if prior_warmup_episodes is not None and int(prior_warmup_episodes) < 0:
+            raise ValueError(f"prior_warmup_episodes is {prior_warmup_episodes}; expected a value >= 0")
+        if prior_max_step is not None and not (prior_max_step > 0.0):
+            raise ValueError(f"prior_max_step is {prior_max_step}; expected a positive bound or None")
+        if int(n_samples) < 1 or int(search_episodes) < 1:
+            raise ValueError(f"n_samples ({n_samples}) and search_episodes ({search_episodes}) must be >= 1")
+        mode = prior_update or "pair"
+        self.prior_update = prior_update
+        self.prior_beta = float(DEFAULT_PRIOR_BETA[mode] if prior_beta is None else prior_beta)
+        self.prior_loss = prior_loss
+        self.prior_warmup_episodes = int(DEFAULT_PRIOR_WARMUP[mode] if prior_warmup_episodes is None
+                                         else prior_warmup_episodes)
+        self.prior_max_step = None if prior_max_step is None else float(prior_max_step)
+        self.init = init
+        self.n_samples = int(n_samples)
+        self.search_episodes = int(search_episodes)
+        self.search_scoring = search_scoring
+        self._search_done = False
+        #: timesteps spent by global search's rollouts (they also count in ``num_timesteps``)
+        self.search_timesteps = 0
+        self.search_result: dict[str, Any] = {}
+        self._in_learn = False
+        self._search_outside_learn = 0
+        self._prior_metadata: dict = {}
+        self.prior: Any = None
+        self._disc: Any = None
+        # SB3's load path (_init_setup_model=False) must not load a prior: it comes from the zip.
+        self._prior_arg = prior if _init_setup_model else None
+        super().__init__(env, policy=policy, _init_setup_model=_init_setup_model, **kwargs)
+        self._prior_arg = None
+
+    def _init_tensors(self, q_init: str | np.ndarray, l2_target: Any) -> None:
+        prior = resolve_prior(self._prior_arg)
+        self._check_prior_size(prior)
+        self._set_prior(prior)
+        self._prior_metadata = dict(prior.metadata())
+        for name, tensor in prior.to_tensors().items():
+            self._add_tensor(_PRIOR_PREFIX + name, tensor)
+        # ``l2_target="prior"``: pull toward this agent's own prior's mean table
+        super()._init_tensors(q_init, prior if isinstance(l2_target, str) and l2_target == "prior" else l2_target)
+
+    def _set_prior(self, prior: Any) -> None:
+        self.prior = prior
+        self._disc = prior.numpy_discriminator()
+
+    # ----------------------------------------------------------------- storage
+
+    def _excluded_save_params(self) -> list[str]:
+        return [*super()._excluded_save_params(), "prior", "_disc", "_prior_arg"]
+
+    def _on_tensors_loaded(self) -> None:
+        super()._on_tensors_loaded()
+        # the stored tensors are the prior: rebuild it from them (after load, or new parameters)
+        from gan_transfer.prior import PolicyGAN
+
+        tensors = {k: v.clone() for k, v in self.extra_tensors.as_dict(_PRIOR_PREFIX).items()}
+        self._set_prior(PolicyGAN.from_tensors(tensors, self._prior_metadata))
+
+    def hyperparameters(self) -> dict[str, float | int | str | bool]:
+        hp = super().hyperparameters()
+        hp.update(
+            prior_update=self.prior_update or "none",
+            prior_beta=self.prior_beta if self.prior_update else 0.0,
+            prior_loss=self.prior_loss,
+            prior_warmup_episodes=self.prior_warmup_episodes,
+            prior_max_step=-1.0 if self.prior_max_step is None else self.prior_max_step,
+            init=self.init,
+            n_samples=self.n_samples if self.init == "global_search" else 0,
+            search_episodes=self.search_episodes if self.init == "global_search" else 0,
+            search_scoring=self.search_scoring if self.init == "global_search" else "none",
+        )
+        return hp
+
+    # ----------------------------------------------------------------- the discriminator term
+
+    def _step_term(self) -> Callable[[int, int], None] | None:
+        l2 = super()._step_term()
+        if self.prior_update is None or self.prior_beta == 0.0:
+            return l2
+        q = self.q_table
+        q3 = q[None]
+        disc, loss = self._disc, self.prior_loss
+        beta, mode, max_step = self.prior_beta, self.prior_update, self.prior_max_step
+        warmup = self.prior_warmup_episodes
+
+        def prior_step(s: int, a: int) -> None:
+            if l2 is not None:
+                l2(s, a)
+            if self._episodes_seen >= warmup:
+                grad = disc.grad(q, loss)
+                apply_prior_step(q3, grad[None], np.array([s]), np.array([a]), beta, mode, max_step)
+
+        return prior_step
+
+    # ----------------------------------------------------------------- global search
+
+    def _before_training(self, total_timesteps: int) -> None:
+        if self.init == "global_search" and not self._search_done:
+            self._in_learn = True
+            try:
+                self.global_search()
+            finally:
+                self._in_learn = False
+        elif self._search_outside_learn:
+            # a search run by hand before this learn: its timesteps count here (learn reset the counter)
+            self.num_timesteps += self._search_outside_learn
+            self._log_search()
+        self._search_outside_learn = 0
+
+    def global_search(self, seed: int | None = None) -> np.ndarray:
+        """Sample ``n_samples`` tables from the prior, score their greedy policies, install the best.
+
+        Rollout scoring plays ``search_episodes`` greedy episodes per sample on the training env and
+        adds their timesteps to ``num_timesteps`` (and to ``search_timesteps``); exact scoring uses
+        the exact model of the env's current map and costs no timesteps. ``learn`` runs it once when
+        ``init="global_search"``; called by hand, its timesteps are counted at the next ``learn``.
+
+        :param seed: seed of the samples (default: derived from the agent's generator).
+        :return: the scores of the samples, ``[n_samples]``.
+        """
+        if self.prior is None:
+            raise ValueError("global search needs a prior with a generator")
+        if self.env is None:
+            raise ValueError("global search needs an env")
+        sample_seed = int(self._rng.integers(2**63)) if seed is None else int(seed)
+        tables = np.asarray(self.prior.sample(self.n_samples, seed=sample_seed), dtype=np.float64)
+        if self.search_scoring == "exact":
+            from gan_transfer.envs.task import frozen_lake_task
+
+            task = frozen_lake_task(self.env)
+            scores = evaluate_greedy([task.map], tables, reward=task.reward, max_steps=task.max_steps,
+                                     cross=True, is_slippery=task.is_slippery)[0]
+            steps = 0
+        else:
+            scores, steps = self._rollout_scores(tables)
+        best = int(np.argmax(scores))
+        self.policy.set_q_table(tables[best])
+        self.search_timesteps += steps
+        self._search_done = True
+        self.search_result = {"best_score": float(scores[best]), "mean_score": float(np.mean(scores)),
+                              "best_index": best, "timesteps": steps, "scoring": self.search_scoring}
+        if self._in_learn:
+            self.num_timesteps += steps
+            self._log_search()
+        else:
+            self._search_outside_learn += steps
+        return scores
+
+    def _log_search(self) -> None:
+        result = self.search_result
+        self.logger.record("search/scoring", result["scoring"], exclude="tensorboard")
+        self.logger.record("search/exact", float(result["scoring"] == "exact"))
+        self.logger.record("search/timesteps", self.search_timesteps)
+        self.logger.record("search/best_score", result["best_score"])
+        self.logger.record("search/mean_score", result["mean_score"])
+
+    def _rollout_scores(self, tables: np.ndarray) -> tuple[np.ndarray, int]:
+        """Mean return of ``search_episodes`` greedy episodes per table on the training VecEnv."""
+        env = self.env
+        n_envs = env.num_envs
+        scores = np.zeros(len(tables))
+        steps = 0
+        for k, table in enumerate(tables):
+            obs = env.reset()
+            episode_return = np.zeros(n_envs)
+            finished: list[float] = []
+            while len(finished) < self.search_episodes:
+                actions = np.argmax(table[obs], axis=1)
+                obs, rewards, dones, _ = env.step(actions)
+                steps += n_envs
+                episode_return += rewards
+                for i in np.flatnonzero(dones):
+                    finished.append(float(episode_return[i]))
+                    episode_return[i] = 0.0
+            scores[k] = np.mean(finished[: self.search_episodes])
+        # training starts from fresh episodes
+        self._last_obs = env.reset()
+        return scores, steps

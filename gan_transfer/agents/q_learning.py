@@ -1,0 +1,475 @@
+"""``QLearning``: tabular Q-learning as a Stable-Baselines3 algorithm, with the thesis's L2 baseline.
+
+The step loop works on numpy only (the table is the numpy view of the policy's buffer) and calls
+the update rules of :mod:`gan_transfer.updates`, so it runs at the speed of SB3's own env and
+callback machinery. The L2 baseline (thesis chapter 6) pulls the table toward a fixed target, by
+default the mean training table stored in a prior, after each TD step.
+"""
+
+from __future__ import annotations
+
+import pathlib
+import sys
+import time
+from collections.abc import Callable
+from typing import Any, ClassVar, TypeVar
+
+import numpy as np
+import torch as th
+from stable_baselines3.common.base_class import BaseAlgorithm
+from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.logger import HParam, TensorBoardOutputFormat
+from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
+from stable_baselines3.common.utils import LinearSchedule, safe_mean
+from torch import nn
+
+from gan_transfer.agents.policies import QTablePolicy, check_discrete_spaces
+from gan_transfer.updates import apply_prior_step, check_prior_update, l2_gradient, td_target, td_update
+
+SelfQLearning = TypeVar("SelfQLearning", bound="QLearning")
+
+#: The thesis author's settings *(author's code)*; not the default (they solve the classic map poorly).
+THESIS_SETTINGS: dict[str, Any] = {
+    "learning_rate": 0.8,
+    "gamma": 0.95,
+    "exploration_initial_eps": 0.1,
+    "exploration_final_eps": 0.1,
+    "exploration_fraction": 1.0,
+    "failure_penalty": 0.01,
+}
+
+
+class TensorStore(nn.Module):
+    """Named CPU tensors that travel in the SB3 zip as a state dict (never pickled).
+
+    Buffer names are ``t0, t1, ...`` because state-dict keys of the stored objects may contain dots;
+    the real names are kept, in order, in ``names`` (saved by the algorithm as plain data).
+
+    :param names: tensor names.
+    :param shapes: their shapes.
+    :param dtypes: their dtypes (``str(torch.dtype)`` without the ``torch.`` prefix).
+    """
+
+    def __init__(self, names: list[str], shapes: list[list[int]], dtypes: list[str]) -> None:
+        super().__init__()
+        self.names = list(names)
+        for i, (shape, dtype) in enumerate(zip(shapes, dtypes)):
+            self.register_buffer(f"t{i}", th.zeros(tuple(shape), dtype=getattr(th, dtype)))
+
+    def _apply(self, fn: Any, recurse: bool = True) -> TensorStore:
+        # stays on the CPU, as the Q-table does (``load(device="auto")`` must not move it)
+        return self
+
+    def tensor(self, name: str) -> th.Tensor:
+        """The stored tensor called ``name``."""
+        return getattr(self, f"t{self.names.index(name)}")
+
+    def as_dict(self, prefix: str = "") -> dict[str, th.Tensor]:
+        """Tensors whose name starts with ``prefix``, keyed by the name without it."""
+        return {n[len(prefix) :]: self.tensor(n) for n in self.names if n.startswith(prefix)}
+
+
+def _check_table(table: Any, shape: tuple[int, int], what: str) -> np.ndarray:
+    values = np.array(table, dtype=np.float64)
+    if values.shape != shape:
+        raise ValueError(f"{what} has shape {values.shape}, expected {shape}")
+    if not np.all(np.isfinite(values)):
+        raise ValueError(f"{what} contains NaN or infinite values")
+    return values
+
+
+def resolve_prior(prior: Any) -> Any:
+    """A :class:`~gan_transfer.prior.PolicyGAN` from a path, ``"default"`` or a ``PolicyGAN``."""
+    from gan_transfer.prior import PolicyGAN, load_prior
+
+    if isinstance(prior, PolicyGAN):
+        return prior
+    if isinstance(prior, (str, pathlib.Path)):
+        return load_prior(prior)
+    raise ValueError(f"prior must be a path, 'default' or a PolicyGAN; got {type(prior).__name__}")
+
+
+class QLearning(BaseAlgorithm):
+    """
+    Tabular Q-learning (one shared table for every env of a VecEnv).
+
+    The defaults work for a user who changes nothing: a DQN-like schedule (learning rate 0.1,
+    discount 0.99, epsilon from 1 to 0.05 over the first half of training) solves the classic
+    FrozenLake map within 100k timesteps. ``QLearning(env, **QLearning.thesis_preset())`` gives the
+    thesis author's settings instead.
+
+    :param env: the environment (a Discrete-observation, Discrete-action env, a VecEnv, or an id).
+    :param policy: ``"QTablePolicy"`` (a keyword, so that SB3's ``load`` can pass it).
+    :param learning_rate: TD step size, a float or a schedule of the progress remaining (1 to 0).
+    :param gamma: discount factor.
+    :param exploration_initial_eps: epsilon at the start of training.
+    :param exploration_final_eps: epsilon after ``exploration_fraction`` of training.
+    :param exploration_fraction: fraction of ``total_timesteps`` over which epsilon decays linearly.
+    :param q_init: ``"zeros"`` or a table ``[n_states, n_actions]`` to start from.
+    :param failure_penalty: extra ``Q[s,a] -= failure_penalty`` on the last step of an episode that
+        ended (terminated or truncated) without a positive reward *(author's code: 0.01)*; 0 is off.
+    :param l2_target: the L2 baseline's target: ``None`` (off), a table, a prior path, ``"default"``
+        or a ``PolicyGAN`` (its ``mean_table``, the mean training table).
+    :param l2_beta: the L2 step size (the thesis's 0.5).
+    :param l2_mode: ``"whole"`` table, the visited ``"pair"`` (s, a), or the visited ``"row"`` s.
+    :param stats_window_size: episodes averaged in ``rollout/ep_rew_mean`` and ``rollout/success_rate``.
+    :param tensorboard_log: TensorBoard log folder (``None``: no TensorBoard).
+    :param verbose: 0 silent, 1 training logs on stdout.
+    :param seed: seed of the agent's generators (exploration) and of the env.
+    :param device: accepted for SB3 compatibility; the table always stays on the CPU.
+    :param _init_setup_model: build the table now (``False`` only for SB3's ``load``).
+    """
+
+    policy_aliases: ClassVar[dict[str, type[QTablePolicy]]] = {"QTablePolicy": QTablePolicy}
+    policy: QTablePolicy
+
+    def __init__(
+        self,
+        env: GymEnv | str | None,
+        policy: str | type[QTablePolicy] = "QTablePolicy",
+        learning_rate: float | Schedule = 0.1,
+        gamma: float = 0.99,
+        exploration_initial_eps: float = 1.0,
+        exploration_final_eps: float = 0.05,
+        exploration_fraction: float = 0.5,
+        q_init: str | np.ndarray = "zeros",
+        failure_penalty: float = 0.0,
+        l2_target: Any = None,
+        l2_beta: float = 0.5,
+        l2_mode: str = "pair",
+        stats_window_size: int = 100,
+        tensorboard_log: str | None = None,
+        verbose: int = 0,
+        seed: int | None = None,
+        device: th.device | str = "auto",
+        _init_setup_model: bool = True,
+    ) -> None:
+        if not callable(learning_rate) and not (float(learning_rate) > 0.0):
+            raise ValueError(f"learning_rate is {learning_rate}; expected a positive float or a schedule")
+        if not (0.0 <= gamma <= 1.0):
+            raise ValueError(f"gamma is {gamma}; expected a value in [0, 1]")
+        for name, eps in (("exploration_initial_eps", exploration_initial_eps), ("exploration_final_eps",
+                                                                                  exploration_final_eps)):
+            if not (0.0 <= eps <= 1.0):
+                raise ValueError(f"{name} is {eps}; expected a value in [0, 1]")
+        if not (0.0 < exploration_fraction <= 1.0):
+            raise ValueError(f"exploration_fraction is {exploration_fraction}; expected a value in (0, 1]")
+        if not (failure_penalty >= 0.0):
+            raise ValueError(f"failure_penalty is {failure_penalty}; expected a value >= 0")
+        if not (l2_beta >= 0.0):
+            raise ValueError(f"l2_beta is {l2_beta}; expected a value >= 0")
+        check_prior_update(l2_mode)
+        if _init_setup_model and env is None:
+            raise ValueError(f"{type(self).__name__} needs an env (env=None is only for SB3's load)")
+        if isinstance(q_init, str) and q_init != "zeros":
+            raise ValueError(f"q_init is {q_init!r}; expected 'zeros' or a table")
+        super().__init__(
+            policy=policy,
+            env=env,
+            learning_rate=learning_rate,
+            stats_window_size=stats_window_size,
+            tensorboard_log=tensorboard_log,
+            verbose=verbose,
+            device=device,
+            support_multi_env=True,
+            seed=seed,
+        )
+        # SB3 only asserts the action space; a tabular agent needs both spaces Discrete.
+        if env is not None:
+            check_discrete_spaces(self.observation_space, self.action_space)
+        self.gamma = float(gamma)
+        self.exploration_initial_eps = float(exploration_initial_eps)
+        self.exploration_final_eps = float(exploration_final_eps)
+        self.exploration_fraction = float(exploration_fraction)
+        self.exploration_rate = self.exploration_initial_eps
+        self.failure_penalty = float(failure_penalty)
+        self.l2_beta = float(l2_beta)
+        self.l2_mode = l2_mode
+        self.l2_enabled = False
+        #: the names, shapes and dtypes of the tensors kept in ``extra_tensors`` (saved as plain data)
+        self._extra_tensor_names: list[str] = []
+        self._extra_tensor_shapes: list[list[int]] = []
+        self._extra_tensor_dtypes: list[str] = []
+        self._pending_tensors: dict[str, th.Tensor] = {}
+        self._q_init_table: np.ndarray | None = None
+        self.q_init = "zeros" if isinstance(q_init, str) else "table"
+        #: episodes seen over the agent's whole life (warm-ups count these; never reset by ``learn``)
+        self._episodes_seen = 0
+        self._rng_state: dict | None = None
+        if _init_setup_model:
+            self._init_tensors(q_init, l2_target)
+            self._setup_model()
+
+    @staticmethod
+    def thesis_preset() -> dict[str, Any]:
+        """The thesis author's Q-learning settings, as keyword arguments.
+
+        Learning rate 0.8, discount 0.95, constant epsilon 0.1, failure penalty 0.01. Use as
+        ``QLearning(env, **QLearning.thesis_preset())``.
+
+        :return: a fresh dict of keyword arguments.
+        """
+        return dict(THESIS_SETTINGS)
+
+    # ----------------------------------------------------------------- set-up and storage
+
+    def _init_tensors(self, q_init: str | np.ndarray, l2_target: Any) -> None:
+        """Validate the initial table and the L2 target and queue the tensors to store (not on ``load``)."""
+        shape = (int(self.observation_space.n), int(self.action_space.n))
+        if not isinstance(q_init, str):
+            self._q_init_table = _check_table(q_init, shape, "q_init")
+        if l2_target is not None:
+            target = self._resolve_l2_target(l2_target, shape)
+            self._add_tensor("l2_target", th.from_numpy(target))
+            self.l2_enabled = True
+
+    def _resolve_l2_target(self, l2_target: Any, shape: tuple[int, int]) -> np.ndarray:
+        if isinstance(l2_target, np.ndarray) or isinstance(l2_target, (list, tuple)):
+            return _check_table(l2_target, shape, "l2_target")
+        prior = resolve_prior(l2_target)
+        self._check_prior_size(prior)
+        return _check_table(prior.mean_table, shape, "the prior's mean table")
+
+    def _check_prior_size(self, prior: Any) -> None:
+        prior.check_fits(int(self.observation_space.n))
+
+    def _add_tensor(self, name: str, tensor: th.Tensor) -> None:
+        tensor = tensor.detach().cpu().contiguous()
+        self._extra_tensor_names.append(name)
+        self._extra_tensor_shapes.append(list(tensor.shape))
+        self._extra_tensor_dtypes.append(str(tensor.dtype).replace("torch.", ""))
+        self._pending_tensors[name] = tensor
+
+    def _setup_model(self) -> None:
+        self._setup_lr_schedule()
+        self.exploration_schedule = LinearSchedule(
+            self.exploration_initial_eps, self.exploration_final_eps, self.exploration_fraction
+        )
+        agent_seq, policy_seq = np.random.SeedSequence(self.seed).spawn(2)
+        self.set_random_seed(self.seed)
+        self.policy = self.policy_class(self.observation_space, self.action_space, self.lr_schedule,
+                                        seed=policy_seq)  # type: ignore[call-arg]
+        self.policy.exploration_rate = self.exploration_rate
+        self.q_table = self.policy.q_table
+        if self._q_init_table is not None:
+            self.policy.set_q_table(self._q_init_table)
+            self._q_init_table = None
+        self._rng = np.random.default_rng(agent_seq)
+        if self._rng_state is not None:
+            self._rng.bit_generator.state = self._rng_state
+        self.extra_tensors = TensorStore(self._extra_tensor_names, self._extra_tensor_shapes,
+                                         self._extra_tensor_dtypes)
+        for name, tensor in self._pending_tensors.items():
+            self.extra_tensors.tensor(name).copy_(tensor)
+        self._pending_tensors = {}
+        self._l2_target = self.extra_tensors.tensor("l2_target").numpy() if self.l2_enabled else None
+
+    def _on_tensors_loaded(self) -> None:
+        """Hook run after ``set_parameters`` filled the stored tensors (``load`` included)."""
+
+    def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
+        names = ["policy"]
+        if self._extra_tensor_names:
+            names.append("extra_tensors")
+        return names, []
+
+    def _excluded_save_params(self) -> list[str]:
+        return [
+            *super()._excluded_save_params(),
+            "q_table",
+            "extra_tensors",
+            "exploration_schedule",
+            "lr_schedule",
+            "_rng",
+            "_pending_tensors",
+            "_q_init_table",
+            "_l2_target",
+        ]
+
+    def set_parameters(
+        self, load_path_or_dict: Any, exact_match: bool = True, device: th.device | str = "auto"
+    ) -> None:
+        """Load the table (and stored tensors) from a zip or a ``get_parameters()`` dict (SB3 semantics).
+
+        The table is copied in place, so the numpy view the agent updates stays valid.
+        """
+        super().set_parameters(load_path_or_dict, exact_match=exact_match, device=device)
+        self._on_tensors_loaded()
+
+    def save(self, path: Any, exclude: Any = None, include: Any = None) -> None:
+        """Save the agent in SB3's zip format; stored tensors (a prior, the L2 target) go in as state dicts.
+
+        :param path: file path or file-like object.
+        :param exclude: extra attribute names not to save.
+        :param include: attribute names to save although excluded by default.
+        """
+        self._rng_state = self._rng.bit_generator.state
+        self.exploration_rate = self.policy.exploration_rate
+        super().save(path, exclude=exclude, include=include)
+
+    def hyperparameters(self) -> dict[str, float | int | str | bool]:
+        """The agent's hyperparameters, flat and TensorBoard-friendly (also logged as hparams)."""
+        lr: float | str = self.learning_rate if not callable(self.learning_rate) else repr(self.learning_rate)
+        return {
+            "algo": type(self).__name__,
+            "learning_rate": lr,
+            "gamma": self.gamma,
+            "exploration_initial_eps": self.exploration_initial_eps,
+            "exploration_final_eps": self.exploration_final_eps,
+            "exploration_fraction": self.exploration_fraction,
+            "failure_penalty": self.failure_penalty,
+            "q_init": self.q_init,
+            "l2": self.l2_enabled,
+            "l2_beta": self.l2_beta if self.l2_enabled else 0.0,
+            "l2_mode": self.l2_mode if self.l2_enabled else "none",
+            "n_envs": int(self.n_envs),
+            "seed": -1 if self.seed is None else int(self.seed),
+        }
+
+    # ----------------------------------------------------------------- training
+
+    def _step_term(self) -> Callable[[int, int], None] | None:
+        """The extra update applied after each TD step (``None``: vanilla Q-learning)."""
+        if not self.l2_enabled or self.l2_beta == 0.0:
+            return None
+        q3 = self.q_table[None]
+        target3 = self._l2_target[None]
+        beta, mode = self.l2_beta, self.l2_mode
+
+        def l2_step(s: int, a: int) -> None:
+            apply_prior_step(q3, l2_gradient(q3, target3), np.array([s]), np.array([a]), beta, mode)
+
+        return l2_step
+
+    def _before_training(self, total_timesteps: int) -> None:
+        """Hook run once per ``learn`` before the step loop (the GAN agent's global search)."""
+
+    def _log_hparams(self) -> None:
+        if any(isinstance(f, TensorBoardOutputFormat) for f in self.logger.output_formats):
+            metrics = {"rollout/ep_rew_mean": 0.0, "rollout/success_rate": 0.0}
+            self.logger.record("hparams", HParam(self.hyperparameters(), metrics),
+                               exclude=("stdout", "log", "json", "csv"))
+
+    def learn(
+        self: SelfQLearning,
+        total_timesteps: int,
+        callback: MaybeCallback = None,
+        log_interval: int | None = 100,
+        tb_log_name: str = "QLearning",
+        reset_num_timesteps: bool = True,
+        progress_bar: bool = False,
+    ) -> SelfQLearning:
+        """
+        Train for ``total_timesteps`` env steps (summed over the envs of a VecEnv), SB3 semantics.
+
+        :param total_timesteps: env steps to train for (a lower bound, as in SB3).
+        :param callback: an SB3 callback, a list of them, or a function ``(locals, globals) -> bool``.
+        :param log_interval: episodes between two log dumps (``None``: only at the end).
+        :param tb_log_name: the run's name under ``tensorboard_log``.
+        :param reset_num_timesteps: start the timestep counter (and the schedules) from 0.
+        :param progress_bar: show a tqdm/rich progress bar.
+        :return: the trained agent.
+        """
+        if self.env is None:
+            raise ValueError("this agent has no env; pass one to load(...) or call set_env(env) first")
+        if int(total_timesteps) < 1:
+            raise ValueError(f"total_timesteps is {total_timesteps}; expected at least 1")
+        total_timesteps, callback = self._setup_learn(
+            int(total_timesteps), callback, reset_num_timesteps, tb_log_name, progress_bar
+        )
+        callback.on_training_start(locals(), globals())
+        self._log_hparams()
+        self._before_training(total_timesteps)
+        if self.num_timesteps < total_timesteps:
+            self._collect(callback, total_timesteps, log_interval)
+        self.dump_logs()
+        callback.on_training_end()
+        return self
+
+    def _collect(self, callback: BaseCallback, total_timesteps: int, log_interval: int | None) -> None:
+        """The step loop: act, step the env, TD update (+ the extra term), SB3's callback protocol.
+
+        Kept small on purpose: ``callback.update_locals(locals())`` copies every local at every step.
+        """
+        env, q, policy, rng = self.env, self.q_table, self.policy, self._rng
+        n_envs, n_actions = env.num_envs, q.shape[1]
+        gamma, penalty, term = self.gamma, self.failure_penalty, self._step_term()
+        lr_schedule, eps_schedule = self.lr_schedule, self.exploration_schedule
+        obs = self._last_obs
+        while self.num_timesteps < total_timesteps:
+            progress = 1.0 - self.num_timesteps / total_timesteps
+            self._current_progress_remaining = progress
+            policy.exploration_rate = eps = eps_schedule(progress)
+            actions = np.argmax(q[obs], axis=1)  # first index among ties
+            explore = rng.random(n_envs) < eps
+            if explore.any():
+                actions[explore] = rng.integers(n_actions, size=int(explore.sum()))
+            new_obs, rewards, dones, infos = env.step(actions)
+            self.num_timesteps += n_envs
+            lr = lr_schedule(progress)
+            for i in range(n_envs):
+                s, a, r = obs[i], actions[i], float(rewards[i])
+                if dones[i]:
+                    # truncation (time limit) bootstraps from the real last state; termination does not
+                    truncated = infos[i].get("TimeLimit.truncated", False)
+                    target = td_target(r, q[infos[i]["terminal_observation"]].max(), gamma, float(truncated))
+                else:
+                    target = td_target(r, q[new_obs[i]].max(), gamma, 1.0)
+                q[s, a] = td_update(q[s, a], target, lr)
+                if dones[i] and penalty and r <= 0.0:
+                    q[s, a] -= penalty
+                if term is not None:
+                    term(s, a)
+            self._update_info_buffer(infos, dones)
+            obs = new_obs
+            callback.update_locals(locals())
+            keep_going = callback.on_step()
+            if dones.any():
+                self._count_episodes(int(dones.sum()), log_interval)
+            if not keep_going:
+                break
+        self._last_obs = obs
+        self.exploration_rate = policy.exploration_rate
+
+    def _count_episodes(self, n_done: int, log_interval: int | None) -> None:
+        for _ in range(n_done):
+            self._episode_num += 1
+            self._episodes_seen += 1
+            if log_interval is not None and self._episode_num % log_interval == 0:
+                self.dump_logs()
+
+    def dump_logs(self) -> None:
+        """Write the training logs (SB3's names: ``rollout/ep_rew_mean``, ``rollout/success_rate``, ...)."""
+        time_elapsed = max((time.time_ns() - self.start_time) / 1e9, sys.float_info.epsilon)
+        fps = int((self.num_timesteps - self._num_timesteps_at_start) / time_elapsed)
+        self.logger.record("time/episodes", self._episode_num, exclude="tensorboard")
+        if self.ep_info_buffer:
+            self.logger.record("rollout/ep_rew_mean", safe_mean([ep["r"] for ep in self.ep_info_buffer]))
+            self.logger.record("rollout/ep_len_mean", safe_mean([ep["l"] for ep in self.ep_info_buffer]))
+        if self.ep_success_buffer:
+            self.logger.record("rollout/success_rate", safe_mean(self.ep_success_buffer))
+        self.logger.record("rollout/exploration_rate", self.policy.exploration_rate)
+        self.logger.record("train/learning_rate", self.lr_schedule(self._current_progress_remaining))
+        self.logger.record("time/fps", fps)
+        self.logger.record("time/time_elapsed", int(time_elapsed), exclude="tensorboard")
+        self.logger.record("time/total_timesteps", self.num_timesteps, exclude="tensorboard")
+        self.logger.dump(step=self.num_timesteps)
+
+    def predict(
+        self,
+        observation: np.ndarray | int,
+        state: tuple[np.ndarray, ...] | None = None,
+        episode_start: np.ndarray | None = None,
+        deterministic: bool = False,
+    ) -> tuple[np.ndarray, tuple[np.ndarray, ...] | None]:
+        """
+        Actions from the table (SB3 semantics; see :meth:`QTablePolicy.predict`).
+
+        :param observation: a state index or a batch ``[n]``.
+        :param state: unused.
+        :param episode_start: unused.
+        :param deterministic: greedy if ``True``; else epsilon-greedy with the current exploration rate.
+        :return: actions and ``state``.
+        """
+        return self.policy.predict(observation, state, episode_start, deterministic)
+
