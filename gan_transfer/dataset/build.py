@@ -1,0 +1,618 @@
+"""Build, save and load a policy dataset: one solved Q-table per map, with exact values and a split.
+
+A build trains every map (all valid maps of a size, or ``n_maps`` sampled distinct ones) in chunks.
+Each finished chunk is written atomically to a work folder inside the output folder, so a rerun
+after a crash or Ctrl-C skips it; the data file ``dataset.npz`` and its description
+``dataset.json`` appear only when every chunk is done. The data file is byte-for-byte the same
+whatever the executor, the worker count or the chunk size (fixed zip timestamps), so its SHA-256
+identifies the data. Loading never unpickles.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import io
+import json
+import os
+import shutil
+import tempfile
+import time
+import zipfile
+from collections.abc import Callable, Iterator, Sequence
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from dataclasses import dataclass, field
+from multiprocessing import get_context
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from gan_transfer.dataset.engine import check_q_learning_config, resolve_penalty, train_q_learning
+from gan_transfer.envs.maps import MAX_ENUMERATION_SIZE, Map, all_valid_maps, as_map, generate_map, split_maps
+from gan_transfer.envs.model import REWARDS, build_model, evaluate_greedy, optimal_q_tables, optimal_value
+from gan_transfer.version import __version__
+
+#: Version of the file layout below; :func:`load_dataset` refuses others.
+FORMAT_VERSION = 1
+SOLVERS = ("q-learning", "value-iteration")
+EXECUTORS = ("process", "ray")
+DATA_FILE = "dataset.npz"
+META_FILE = "dataset.json"
+DEFAULT_CHUNK_SIZE = 128
+_FIXED_ZIP_TIME = (1980, 1, 1, 0, 0, 0)
+_CHUNK_FIELDS = (
+    "map_ids",
+    "q_tables",
+    "train_scores",
+    "timesteps",
+    "greedy_value_sparse",
+    "greedy_value_inverse_steps",
+    "optimal_value_sparse",
+    "optimal_value_inverse_steps",
+)
+
+
+def default_max_steps(size: int) -> int:
+    """gymnasium's step limits: 200 for 8x8 and larger maps, 100 below (the registered env's limit)."""
+    return 200 if size >= 8 else 100
+
+
+@dataclass(frozen=True)
+class Dataset:
+    """A loaded policy dataset; rows are maps, in the order of ``map_ids``.
+
+    :param map_ids: the maps' ids (rows joined).
+    :param maps: the maps as tuples of row strings.
+    :param q_tables: ``[n, n_states, 4]`` float64, the solved table of each map.
+    :param train_scores: ``[n]`` mean reward over the kept run's training episodes (NaN for value iteration,
+        which has no training episodes).
+    :param greedy_value: ``{"sparse": [n], "inverse_steps": [n]}`` exact expected return of each table's greedy
+        policy within the step limit (under ``"sparse"``: its success probability).
+    :param optimal_value: the same keys, the exact best return within the step limit of each map.
+    :param timesteps: ``[n]`` environment steps the kept run took (0 for value iteration).
+    :param train_idx: row indices of the train split (the prior's input), ascending.
+    :param test_idx: row indices of the test split (unseen tasks), ascending.
+    :param config: the resolved configuration that determined the data.
+    :param meta: everything ``dataset.json`` holds (config, versions, timings, data hash).
+    :param path: the folder it was loaded from.
+    """
+
+    map_ids: list[str]
+    maps: list[Map]
+    q_tables: np.ndarray
+    train_scores: np.ndarray
+    greedy_value: dict[str, np.ndarray]
+    optimal_value: dict[str, np.ndarray]
+    timesteps: np.ndarray
+    train_idx: np.ndarray
+    test_idx: np.ndarray
+    config: dict[str, Any]
+    meta: dict[str, Any] = field(default_factory=dict)
+    path: Path | None = None
+
+    @property
+    def n_maps(self) -> int:
+        return len(self.map_ids)
+
+    @property
+    def size(self) -> int:
+        return len(self.maps[0])
+
+    @property
+    def train_maps(self) -> list[Map]:
+        return [self.maps[i] for i in self.train_idx]
+
+    @property
+    def test_maps(self) -> list[Map]:
+        return [self.maps[i] for i in self.test_idx]
+
+    def index(self, map_id: str) -> int:
+        """Row of a map id (raises ValueError if the map is not in the dataset)."""
+        try:
+            return self._row_of[map_id]
+        except KeyError:
+            raise ValueError(f"map {map_id!r} is not in this dataset") from None
+
+    @property
+    def _row_of(self) -> dict[str, int]:
+        return {m: i for i, m in enumerate(self.map_ids)}
+
+
+# ----------------------------------------------------------------------------- configuration
+
+
+def _positive_int(name: str, value: Any, allow_none: bool = False) -> int | None:
+    if value is None and allow_none:
+        return None
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+        raise ValueError(f"{name} is {value!r}; expected a positive integer")
+    return int(value)
+
+
+def resolve_config(
+    size: int = 4,
+    episodes: int | None = 10_000,
+    timesteps: int | None = None,
+    restarts: int = 6,
+    reward: str = "sparse",
+    solver: str = "q-learning",
+    learning_rate: float = 0.8,
+    gamma: float = 0.95,
+    epsilon: float = 0.1,
+    max_steps: int | None = None,
+    failure_penalty: bool | float = True,
+    seed: int = 0,
+    split_seed: int = 0,
+    test_fraction: float = 0.2,
+    n_maps: int | None = None,
+    p: float = 0.8,
+    schedule: str = "thesis",
+    map_seed: int | None = None,
+) -> dict[str, Any]:
+    """Check every setting and return the configuration that determines a dataset, as plain JSON types.
+
+    Execution settings (executor, workers, chunk size) are not part of it: they do not change the data.
+    Raises a ValueError naming the first bad setting.
+    """
+    if isinstance(size, bool) or not isinstance(size, (int, np.integer)) or size < 2:
+        raise ValueError(f"size is {size!r}; the smallest map size is 2")
+    size = int(size)
+    if solver not in SOLVERS:
+        raise ValueError(f"unknown solver {solver!r}; expected one of {SOLVERS}")
+    if reward not in REWARDS:
+        raise ValueError(f"unknown reward {reward!r}; expected one of {REWARDS}")
+    max_steps = default_max_steps(size) if max_steps is None else _positive_int("max_steps", max_steps)
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)):
+        raise ValueError(f"seed is {seed!r}; expected an integer")
+    if isinstance(split_seed, bool) or not isinstance(split_seed, (int, np.integer)):
+        raise ValueError(f"split_seed is {split_seed!r}; expected an integer")
+    if not (0.0 <= float(test_fraction) < 1.0):
+        raise ValueError(f"test_fraction is {test_fraction}; expected a value in [0, 1)")
+    n_maps = _positive_int("n_maps", n_maps, allow_none=True)
+    if n_maps is None and size > MAX_ENUMERATION_SIZE:
+        raise ValueError(
+            f"size {size} maps cannot all be enumerated (the limit is {MAX_ENUMERATION_SIZE}); "
+            "pass n_maps to sample that many distinct maps"
+        )
+    maps_cfg: dict[str, Any] = {"source": "all_valid"}
+    if n_maps is not None:
+        if not (0.0 < float(p) <= 1.0):
+            raise ValueError(f"p is {p}; the probability of a frozen tile must be in (0, 1]")
+        if schedule not in ("thesis", "fixed"):
+            raise ValueError(f"unknown schedule {schedule!r}; expected 'thesis' or 'fixed'")
+        if size <= 4 and n_maps > (n_valid := len(all_valid_maps(size))):
+            raise ValueError(f"n_maps is {n_maps}, but there are only {n_valid} valid {size}x{size} maps")
+        maps_cfg = {
+            "source": "sampled",
+            "n_maps": n_maps,
+            "p": float(p),
+            "schedule": schedule,
+            "map_seed": int(seed if map_seed is None else map_seed),
+        }
+    config: dict[str, Any] = {
+        "size": size,
+        "solver": solver,
+        "reward": reward,
+        "gamma": float(gamma),
+        "max_steps": int(max_steps),
+        "is_slippery": True,
+        "seed": int(seed),
+        "split_seed": int(split_seed),
+        "test_fraction": float(test_fraction),
+        "maps": maps_cfg,
+    }
+    if solver == "q-learning":
+        check_q_learning_config(episodes, timesteps, learning_rate, gamma, epsilon, max_steps, reward, restarts)
+        config.update(
+            episodes=None if timesteps is not None else int(episodes),
+            timesteps=None if timesteps is None else int(timesteps),
+            restarts=int(restarts),
+            learning_rate=float(learning_rate),
+            epsilon=float(epsilon),
+            failure_penalty=resolve_penalty(failure_penalty),
+        )
+    else:
+        if reward != "sparse":
+            raise ValueError(
+                f"value iteration needs the stationary 'sparse' reward, got {reward!r} "
+                "(the inverse-steps reward depends on the step count, which a Q-table cannot see)"
+            )
+        if not (0.0 <= float(gamma) < 1.0):
+            raise ValueError(f"gamma is {gamma}; value iteration needs a discount in [0, 1)")
+        # no training: these settings do not apply, and saying so beats recording unused values
+        unused = ("episodes", "timesteps", "restarts", "learning_rate", "epsilon", "failure_penalty")
+        config.update(dict.fromkeys(unused))
+    return config
+
+
+def _check_out_dir(out_dir: Path) -> None:
+    """Create the output folder and prove that a file can be written in it."""
+    if out_dir.exists() and not out_dir.is_dir():
+        raise ValueError(f"output path {str(out_dir)!r} exists and is not a folder")
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+        with tempfile.NamedTemporaryFile(dir=out_dir, prefix=".probe-"):
+            pass
+    except OSError as err:
+        raise ValueError(f"output folder {str(out_dir)!r} is not writable: {err}") from None
+
+
+def select_maps(config: dict[str, Any]) -> list[Map]:
+    """The maps a configuration names: every valid map, or ``n_maps`` distinct draws of ``generate_map``."""
+    maps_cfg = config["maps"]
+    if maps_cfg["source"] == "all_valid":
+        return all_valid_maps(config["size"])
+    rng = np.random.default_rng(maps_cfg["map_seed"])
+    wanted = maps_cfg["n_maps"]
+    chosen: dict[str, Map] = {}
+    attempts = 0
+    max_attempts = 100 * wanted + 10_000
+    while len(chosen) < wanted:
+        if attempts >= max_attempts:
+            raise ValueError(
+                f"found only {len(chosen)} distinct maps in {attempts} draws; ask for fewer maps or a lower p"
+            )
+        rows = generate_map(config["size"], maps_cfg["p"], rng, maps_cfg["schedule"])
+        chosen.setdefault("".join(rows), rows)
+        attempts += 1
+    return list(chosen.values())
+
+
+# ----------------------------------------------------------------------------- the work of one chunk
+
+
+def compute_chunk(map_ids: Sequence[str], config: dict[str, Any], n_threads: int = 1) -> dict[str, np.ndarray]:
+    """Solve a chunk of maps and evaluate the tables exactly: the unit of work every executor runs.
+
+    :param map_ids: the chunk's maps.
+    :param config: a configuration from :func:`resolve_config`.
+    :param n_threads: numba threads to use.
+    :return: arrays keyed as the chunk files (``map_ids``, ``q_tables``, ``train_scores``, ...).
+    """
+    model = build_model(list(map_ids))
+    if config["solver"] == "q-learning":
+        result = train_q_learning(
+            model,
+            episodes=config["episodes"],
+            timesteps=config["timesteps"],
+            learning_rate=config["learning_rate"],
+            gamma=config["gamma"],
+            epsilon=config["epsilon"],
+            max_steps=config["max_steps"],
+            reward=config["reward"],
+            failure_penalty=config["failure_penalty"],
+            restarts=config["restarts"],
+            seed=config["seed"],
+            n_threads=n_threads,
+        )
+        q_tables, train_scores, timesteps = result.q_tables, result.train_scores, result.timesteps.astype(np.int64)
+    else:
+        q_tables = optimal_q_tables(model, gamma=config["gamma"])
+        train_scores = np.full(model.n_maps, np.nan)
+        timesteps = np.zeros(model.n_maps, dtype=np.int64)
+    out = {
+        "map_ids": np.array(model.map_ids),
+        "q_tables": np.ascontiguousarray(q_tables, dtype=np.float64),
+        "train_scores": np.asarray(train_scores, dtype=np.float64),
+        "timesteps": timesteps,
+    }
+    for reward in REWARDS:
+        out[f"greedy_value_{reward}"] = evaluate_greedy(model, q_tables, reward=reward, max_steps=config["max_steps"])
+        out[f"optimal_value_{reward}"] = optimal_value(model, reward=reward, max_steps=config["max_steps"])
+    return out
+
+
+def _worker_init() -> None:
+    """Pool workers run one numba thread and one BLAS thread each: the pool, not the libraries, spreads
+    the work (spinning BLAS threads of several workers on the same cores slow every one of them)."""
+    import numba
+
+    numba.set_num_threads(1)
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:
+        return
+    threadpool_limits(1)
+
+
+# ----------------------------------------------------------------------------- files
+
+
+def _fsync_replace(tmp: Path, final: Path) -> None:
+    with open(tmp, "rb") as f:
+        os.fsync(f.fileno())
+    os.replace(tmp, final)
+
+
+def write_npz(path: Path, arrays: dict[str, np.ndarray]) -> None:
+    """Write arrays as an ``.npz`` atomically (temp file + rename), with fixed zip timestamps so that
+    the same arrays always give the same bytes. Object arrays are refused."""
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
+    with zipfile.ZipFile(tmp, "w", compression=zipfile.ZIP_DEFLATED) as zf:
+        for name, value in arrays.items():
+            info = zipfile.ZipInfo(f"{name}.npy", date_time=_FIXED_ZIP_TIME)
+            info.compress_type = zipfile.ZIP_DEFLATED
+            buffer = io.BytesIO()
+            np.lib.format.write_array(buffer, np.asanyarray(value), allow_pickle=False)
+            zf.writestr(info, buffer.getvalue())
+    _fsync_replace(tmp, path)
+
+
+def _write_json(path: Path, payload: dict[str, Any]) -> None:
+    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
+    tmp.write_text(json.dumps(payload, indent=2, sort_keys=True) + "\n")
+    _fsync_replace(tmp, path)
+
+
+def _read_npz(path: Path) -> dict[str, np.ndarray]:
+    with np.load(path, allow_pickle=False) as data:
+        return {name: data[name] for name in data.files}
+
+
+def _sha256(path: Path) -> str:
+    digest = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+def _config_key(config: dict[str, Any], map_ids: Sequence[str], chunk_size: int) -> str:
+    """Names the work folder: chunks from another configuration, map list or chunking are never reused."""
+    text = json.dumps({"config": config, "maps": list(map_ids), "chunk_size": chunk_size}, sort_keys=True)
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def _load_chunk(path: Path, expected_ids: Sequence[str]) -> dict[str, np.ndarray] | None:
+    """A finished chunk, or None if it is missing or is not the chunk expected."""
+    if not path.exists():
+        return None
+    try:
+        chunk = _read_npz(path)
+    except (OSError, ValueError, zipfile.BadZipFile):
+        return None
+    if set(chunk) != set(_CHUNK_FIELDS) or chunk["map_ids"].tolist() != list(expected_ids):
+        return None
+    return chunk
+
+
+# ----------------------------------------------------------------------------- executors
+
+ChunkJob = tuple[int, list[str]]
+
+
+def _run_inline(jobs: list[ChunkJob], config: dict[str, Any]) -> Iterator[tuple[int, dict[str, np.ndarray]]]:
+    for index, ids in jobs:
+        yield index, compute_chunk(ids, config, n_threads=1)
+
+
+def _run_process_pool(
+    jobs: list[ChunkJob], config: dict[str, Any], workers: int
+) -> Iterator[tuple[int, dict[str, np.ndarray]]]:
+    # spawn, not fork: the parent may already run numba, torch or Ray threads, which fork does not copy safely
+    pool = ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn"), initializer=_worker_init)
+    try:
+        pending = {pool.submit(compute_chunk, ids, config, 1): index for index, ids in jobs}
+        while pending:
+            finished, _ = wait(pending, return_when=FIRST_COMPLETED)
+            for future in finished:
+                index = pending.pop(future)
+                yield index, future.result()
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)
+
+
+def _run_ray(
+    jobs: list[ChunkJob], config: dict[str, Any], workers: int | None, address: str | None
+) -> Iterator[tuple[int, dict[str, np.ndarray]]]:
+    try:
+        import ray
+    except ImportError:
+        raise ImportError("the Ray executor needs Ray: pip install 'gan-transfer[distributed]'") from None
+    started_here = not ray.is_initialized()
+    if started_here:
+        # a cluster address connects to it; none starts a local Ray with `workers` CPUs
+        ray.init(address=address, num_cpus=workers if address is None else None, include_dashboard=False)
+    try:
+        remote = ray.remote(num_cpus=1)(compute_chunk)
+        pending = {remote.remote(ids, config, 1): index for index, ids in jobs}
+        while pending:
+            finished, _ = ray.wait(list(pending), num_returns=1)
+            for ref in finished:
+                index = pending.pop(ref)
+                yield index, ray.get(ref)
+    finally:
+        if started_here:
+            ray.shutdown()
+
+
+# ----------------------------------------------------------------------------- build and load
+
+
+def build_dataset(
+    out_dir: str | os.PathLike,
+    size: int = 4,
+    episodes: int | None = 10_000,
+    restarts: int = 6,
+    reward: str = "sparse",
+    solver: str = "q-learning",
+    gamma: float = 0.95,
+    seed: int = 0,
+    split_seed: int = 0,
+    test_fraction: float = 0.2,
+    n_maps: int | None = None,
+    workers: int | None = None,
+    executor: str = "process",
+    address: str | None = None,
+    chunk_size: int = DEFAULT_CHUNK_SIZE,
+    progress: bool = True,
+    timesteps: int | None = None,
+    learning_rate: float = 0.8,
+    epsilon: float = 0.1,
+    max_steps: int | None = None,
+    failure_penalty: bool | float = True,
+    p: float = 0.8,
+    schedule: str = "thesis",
+    map_seed: int | None = None,
+    overwrite: bool = False,
+) -> Dataset:
+    """Solve every map of a size and save the dataset to ``out_dir/dataset.npz`` + ``dataset.json``.
+
+    Defaults are the thesis author's (see :func:`gan_transfer.dataset.train_q_learning`). Rerunning
+    with the same configuration resumes from the finished chunks, or returns the finished dataset.
+
+    :param out_dir: the output folder (created).
+    :param size: map side; sizes up to 5 enumerate every valid map, larger ones need ``n_maps``.
+    :param episodes: training episodes per run (ignored when ``timesteps`` is given).
+    :param restarts: independent Q-learning runs per map; the best by training score is kept.
+    :param reward: ``"sparse"`` or ``"inverse_steps"`` (value iteration: ``"sparse"`` only).
+    :param solver: ``"q-learning"`` (the thesis's data) or ``"value-iteration"`` (exact discounted Q*).
+    :param gamma: discount of either solver.
+    :param seed: seed of every run's stream (and of the sampled maps unless ``map_seed`` is given).
+    :param split_seed: seed of the train/test split (``gan_transfer.envs.split_maps``).
+    :param test_fraction: share of maps in the test split.
+    :param n_maps: sample this many distinct maps with ``generate_map`` instead of enumerating.
+    :param workers: parallel workers (``None``: every CPU; 1: in this process).
+    :param executor: ``"process"`` (a local process pool) or ``"ray"``.
+    :param address: Ray cluster address (``None``: reuse an initialised Ray, else start a local one).
+    :param chunk_size: maps per unit of work and per resumable chunk file.
+    :param progress: show a progress bar.
+    :param timesteps: a budget of environment steps per run instead of episodes.
+    :param learning_rate: Q-learning step size.
+    :param epsilon: Q-learning exploration probability.
+    :param max_steps: episode step limit (``None``: 100, or 200 from 8x8 up, as gymnasium).
+    :param failure_penalty: the author's extra -0.01 on failed episodes' last step (True), off, or a number.
+    :param p: frozen-tile probability of sampled maps.
+    :param schedule: ``generate_map`` schedule of sampled maps.
+    :param map_seed: seed of the sampled maps (``None``: ``seed``).
+    :param overwrite: replace a finished dataset of another configuration in ``out_dir``.
+    :return: the dataset, as :func:`load_dataset` would return it.
+    """
+    started = time.perf_counter()
+    config = resolve_config(
+        size=size, episodes=episodes, timesteps=timesteps, restarts=restarts, reward=reward, solver=solver,
+        learning_rate=learning_rate, gamma=gamma, epsilon=epsilon, max_steps=max_steps,
+        failure_penalty=failure_penalty, seed=seed, split_seed=split_seed, test_fraction=test_fraction,
+        n_maps=n_maps, p=p, schedule=schedule, map_seed=map_seed,
+    )  # fmt: skip
+    if executor not in EXECUTORS:
+        raise ValueError(f"unknown executor {executor!r}; expected one of {EXECUTORS}")
+    workers = _positive_int("workers", workers, allow_none=True)
+    chunk_size = int(_positive_int("chunk_size", chunk_size))
+    if address is not None and executor != "ray":
+        raise ValueError("address is a Ray cluster address; pass executor='ray' with it")
+    out = Path(out_dir)
+    _check_out_dir(out)
+    meta_path, data_path = out / META_FILE, out / DATA_FILE
+    if meta_path.exists() and data_path.exists() and not overwrite:
+        existing = json.loads(meta_path.read_text())
+        if existing.get("config") == config:
+            return load_dataset(out)
+        raise FileExistsError(
+            f"{str(out)!r} holds a dataset of another configuration; choose another folder or pass overwrite=True"
+        )
+
+    maps = select_maps(config)
+    map_ids = ["".join(m) for m in maps]
+    workers_used = workers or os.cpu_count() or 1
+    work = out / f".work-{_config_key(config, map_ids, chunk_size)}"
+    work.mkdir(exist_ok=True)
+    chunks = [map_ids[lo : lo + chunk_size] for lo in range(0, len(map_ids), chunk_size)]
+    chunk_path: Callable[[int], Path] = lambda i: work / f"chunk_{i:06d}.npz"  # noqa: E731
+    resumed = [i for i, ids in enumerate(chunks) if _load_chunk(chunk_path(i), ids) is not None]
+    jobs = [(i, ids) for i, ids in enumerate(chunks) if i not in set(resumed)]
+
+    compute_started = time.perf_counter()
+    if executor == "ray":
+        results = _run_ray(jobs, config, workers, address)
+    elif workers_used == 1 or len(jobs) <= 1:
+        results = _run_inline(jobs, config)
+    else:
+        results = _run_process_pool(jobs, config, min(workers_used, len(jobs)))
+    from tqdm.auto import tqdm
+
+    done_maps = sum(len(chunks[i]) for i in resumed)
+    with tqdm(total=len(map_ids), initial=done_maps, unit="map", disable=not progress, desc="dataset") as bar:
+        for index, chunk in results:
+            write_npz(chunk_path(index), chunk)
+            bar.update(len(chunks[index]))
+    compute_s = time.perf_counter() - compute_started
+
+    parts = [_load_chunk(chunk_path(i), ids) for i, ids in enumerate(chunks)]
+    if any(part is None for part in parts):
+        raise RuntimeError(f"a chunk in {str(work)!r} is missing or damaged after the run; rerun to redo it")
+    arrays = {name: np.concatenate([part[name] for part in parts]) for name in _CHUNK_FIELDS}
+    train_maps, test_maps = split_maps(maps, config["test_fraction"], config["split_seed"])
+    row = {m: i for i, m in enumerate(map_ids)}
+    arrays["train_idx"] = np.sort(np.array([row["".join(m)] for m in train_maps], dtype=np.int64))
+    arrays["test_idx"] = np.sort(np.array([row["".join(m)] for m in test_maps], dtype=np.int64))
+    arrays["format_version"] = np.array(FORMAT_VERSION, dtype=np.int64)
+    arrays["config_json"] = np.array(json.dumps(config, sort_keys=True))
+    write_npz(data_path, arrays)
+    meta = {
+        "format_version": FORMAT_VERSION,
+        "package_version": __version__,
+        "config": config,
+        "n_maps": len(map_ids),
+        "n_train": int(len(arrays["train_idx"])),
+        "n_test": int(len(arrays["test_idx"])),
+        "data_file": DATA_FILE,
+        "data_sha256": _sha256(data_path),
+        "execution": {
+            "executor": executor,
+            "workers": workers_used if executor == "process" else workers,
+            "address": address,
+            "chunk_size": chunk_size,
+            "chunks": len(chunks),
+            "chunks_resumed": len(resumed),
+        },
+        "timings": {"compute_s": round(compute_s, 3), "total_s": round(time.perf_counter() - started, 3)},
+        "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+    }
+    _write_json(meta_path, meta)  # written last: its presence marks a finished dataset
+    shutil.rmtree(work, ignore_errors=True)
+    return load_dataset(out)
+
+
+def load_dataset(path: str | os.PathLike) -> Dataset:
+    """Load a dataset from its folder (or its ``dataset.npz`` / ``dataset.json``) without unpickling.
+
+    :param path: the folder :func:`build_dataset` wrote, or one of its two files.
+    :return: the :class:`Dataset`.
+    """
+    path = Path(path)
+    folder = path.parent if path.suffix in (".npz", ".json") else path
+    data_path = path if path.suffix == ".npz" else folder / DATA_FILE
+    meta_path = folder / META_FILE
+    if not data_path.exists():
+        raise FileNotFoundError(f"no dataset at {str(path)!r}: {str(data_path)!r} does not exist")
+    arrays = _read_npz(data_path)
+    missing = set(_CHUNK_FIELDS) | {"train_idx", "test_idx", "format_version", "config_json"}
+    missing -= set(arrays)
+    if missing:
+        raise ValueError(f"{str(data_path)!r} is not a gan_transfer dataset: missing {sorted(missing)}")
+    version = int(arrays["format_version"])
+    if version != FORMAT_VERSION:
+        raise ValueError(f"{str(data_path)!r} has format version {version}; this package reads {FORMAT_VERSION}")
+    config = json.loads(str(arrays["config_json"]))
+    meta = json.loads(meta_path.read_text()) if meta_path.exists() else {"config": config}
+    map_ids = [str(m) for m in arrays["map_ids"].tolist()]
+    n = len(map_ids)
+    for name in _CHUNK_FIELDS[1:]:
+        if len(arrays[name]) != n:
+            raise ValueError(f"{str(data_path)!r} is damaged: {name} has {len(arrays[name])} rows for {n} maps")
+    return Dataset(
+        map_ids=map_ids,
+        maps=[as_map(m) for m in map_ids],
+        q_tables=arrays["q_tables"],
+        train_scores=arrays["train_scores"],
+        greedy_value={r: arrays[f"greedy_value_{r}"] for r in REWARDS},
+        optimal_value={r: arrays[f"optimal_value_{r}"] for r in REWARDS},
+        timesteps=arrays["timesteps"],
+        train_idx=arrays["train_idx"],
+        test_idx=arrays["test_idx"],
+        config=config,
+        meta=meta,
+        path=folder,
+    )
