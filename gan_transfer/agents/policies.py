@@ -55,9 +55,19 @@ class QTablePolicy(BasePolicy):
         #: The table itself; the agents write to it in place.
         self.q_table = np.zeros((n_states, n_actions), dtype=np.float64)
         self.register_buffer("q_table_tensor", th.from_numpy(self.q_table))
-        #: Used by ``predict(deterministic=False)``; the agents keep it equal to their schedule.
-        self.exploration_rate = 0.0
+        # A one-item list, so that the agents' step loop can update the rate without going through
+        # ``nn.Module.__setattr__`` (microseconds per step).
+        self.exploration_box = [0.0]
         self.rng = np.random.default_rng(seed)
+
+    @property
+    def exploration_rate(self) -> float:
+        """Epsilon of ``predict(deterministic=False)``; the agents keep it equal to their schedule."""
+        return self.exploration_box[0]
+
+    @exploration_rate.setter
+    def exploration_rate(self, value: float) -> None:
+        self.exploration_box[0] = float(value)
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
         data = super()._get_constructor_parameters()

@@ -391,15 +391,14 @@ class QLearning(BaseAlgorithm):
 
         Kept small on purpose: ``callback.update_locals(locals())`` copies every local at every step.
         """
-        env, q, policy, rng = self.env, self.q_table, self.policy, self._rng
-        n_envs, n_actions = env.num_envs, q.shape[1]
+        env, q, rng = self.env, self.q_table, self._rng
+        n_envs, n_actions, eps_box = env.num_envs, q.shape[1], self.policy.exploration_box
         gamma, penalty, term = self.gamma, self.failure_penalty, self._step_term()
         lr_schedule, eps_schedule = self.lr_schedule, self.exploration_schedule
         obs = self._last_obs
         while self.num_timesteps < total_timesteps:
-            progress = 1.0 - self.num_timesteps / total_timesteps
-            self._current_progress_remaining = progress
-            policy.exploration_rate = eps = eps_schedule(progress)
+            self._current_progress_remaining = progress = 1.0 - self.num_timesteps / total_timesteps
+            eps_box[0] = eps = eps_schedule(progress)
             actions = np.argmax(q[obs], axis=1)  # first index among ties
             explore = rng.random(n_envs) < eps
             if explore.any():
@@ -408,28 +407,32 @@ class QLearning(BaseAlgorithm):
             self.num_timesteps += n_envs
             lr = lr_schedule(progress)
             for i in range(n_envs):
-                s, a, r = obs[i], actions[i], float(rewards[i])
+                s, a = obs[i], actions[i]
                 if dones[i]:
                     # truncation (time limit) bootstraps from the real last state; termination does not
-                    truncated = infos[i].get("TimeLimit.truncated", False)
-                    target = td_target(r, q[infos[i]["terminal_observation"]].max(), gamma, float(truncated))
+                    nxt, boot = infos[i]["terminal_observation"], float(infos[i].get("TimeLimit.truncated", False))
                 else:
-                    target = td_target(r, q[new_obs[i]].max(), gamma, 1.0)
-                q[s, a] = td_update(q[s, a], target, lr)
-                if dones[i] and penalty and r <= 0.0:
+                    nxt, boot = new_obs[i], 1.0
+                q[s, a] = td_update(q[s, a], td_target(rewards[i], q[nxt].max(), gamma, boot), lr)
+                if penalty and dones[i] and rewards[i] <= 0.0:
                     q[s, a] -= penalty
                 if term is not None:
                     term(s, a)
-            self._update_info_buffer(infos, dones)
             obs = new_obs
             callback.update_locals(locals())
-            keep_going = callback.on_step()
-            if dones.any():
-                self._count_episodes(int(dones.sum()), log_interval)
-            if not keep_going:
+            if not callback.on_step():
+                if dones.any():
+                    self._end_episodes(infos, dones, log_interval)
                 break
+            if dones.any():
+                self._end_episodes(infos, dones, log_interval)
         self._last_obs = obs
-        self.exploration_rate = policy.exploration_rate
+        self.exploration_rate = eps_box[0]
+
+    def _end_episodes(self, infos: list[dict], dones: np.ndarray, log_interval: int | None) -> None:
+        # Monitor's episode record and the success flag only appear at an episode's end
+        self._update_info_buffer(infos, dones)
+        self._count_episodes(int(dones.sum()), log_interval)
 
     def _count_episodes(self, n_done: int, log_interval: int | None) -> None:
         for _ in range(n_done):
