@@ -80,14 +80,17 @@ def test_table_is_the_buffer_storage_and_stays_on_cpu():
 # ----------------------------------------------------------------------------- update rules
 
 
-def test_truncation_bootstraps_and_termination_does_not():
+@pytest.mark.parametrize("n_envs", [1, 3])
+def test_truncation_bootstraps_and_termination_does_not(n_envs):
     gamma = 0.9
     q0 = np.zeros((4, 4))
     q0[0, 2] = 1.0  # greedy: RIGHT from S
     q0[1] = [0.5, 0.2, 0.1, 0.0]
     # "SF/FG", RIGHT moves to the F at 1, then the 1-step limit truncates: target = 0 + gamma * max Q[1]
-    env = gym.make("RandomisedFrozenLake-v0", desc=["SF", "FG"], is_slippery=False, max_episode_steps=1)
-    model = QLearning(env, learning_rate=1.0, gamma=gamma, q_init=q0, seed=0, **NO_EXPLORATION).learn(1)
+    venv = make_vec_env("RandomisedFrozenLake-v0", n_envs=n_envs, seed=0,
+                        env_kwargs=dict(desc=["SF", "FG"], is_slippery=False, max_episode_steps=1))
+    model = QLearning(venv, learning_rate=1.0, gamma=gamma, q_init=q0, seed=0, **NO_EXPLORATION).learn(n_envs)
+    assert model.num_timesteps == n_envs and model._episode_num == n_envs
     assert model.q_table[0, 2] == pytest.approx(gamma * 0.5)
     # "SH/FG": RIGHT falls in the hole: terminated, no bootstrap (even from a nonzero row)
     env = gym.make("RandomisedFrozenLake-v0", desc=["SH", "FG"], is_slippery=False, max_episode_steps=5)
@@ -142,6 +145,16 @@ def test_discriminator_pair_step_matches_the_prior_gradient(tiny_prior):
     assert np.max(np.abs(bounded.q_table - reference.q_table)) < 1e-6
     warm = GANQLearning(env, prior=tiny_prior, prior_warmup_episodes=10**6, **common).learn(300)
     np.testing.assert_array_equal(warm.q_table, QLearning(env, **common).learn(300).q_table)
+
+
+@pytest.mark.parametrize("mode", ["whole", "pair", "row"])
+def test_every_prior_update_runs_on_a_vecenv_with_resampled_maps(tiny_prior, mode):
+    venv = make_vec_env(make_env, n_envs=2, seed=0, env_kwargs=dict(map_seed=None, resample="reset"))
+    common = dict(seed=0, prior_warmup_episodes=0)
+    model = GANQLearning(venv, prior=tiny_prior, prior_update=mode, **common).learn(600)
+    vanilla = GANQLearning(venv, prior=tiny_prior, prior_update=None, **common).learn(600)
+    assert np.all(np.isfinite(model.q_table)) and not np.array_equal(model.q_table, vanilla.q_table)
+    assert model.prior_beta == (0.3 if mode == "whole" else 0.5)
 
 
 def test_global_search_counts_rollouts_and_exact_scoring_costs_nothing(tiny_prior):
