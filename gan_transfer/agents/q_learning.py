@@ -148,8 +148,8 @@ class QLearning(BaseAlgorithm):
             raise ValueError(f"learning_rate is {learning_rate}; expected a positive float or a schedule")
         if not (0.0 <= gamma <= 1.0):
             raise ValueError(f"gamma is {gamma}; expected a value in [0, 1]")
-        for name, eps in (("exploration_initial_eps", exploration_initial_eps), ("exploration_final_eps",
-                                                                                  exploration_final_eps)):
+        epsilons = {"exploration_initial_eps": exploration_initial_eps, "exploration_final_eps": exploration_final_eps}
+        for name, eps in epsilons.items():
             if not (0.0 <= eps <= 1.0):
                 raise ValueError(f"{name} is {eps}; expected a value in [0, 1]")
         if not (0.0 < exploration_fraction <= 1.0):
