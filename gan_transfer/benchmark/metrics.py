@@ -176,7 +176,11 @@ def resampled_means(x: np.ndarray, wm: np.ndarray, ws: np.ndarray) -> np.ndarray
 
 def _interval(point: float, reps: np.ndarray, level: float) -> Interval:
     alpha = (1.0 - level) / 2.0
-    lo, hi = np.nanquantile(reps, [alpha, 1.0 - alpha])
+    finite = reps[~np.isnan(reps)]
+    if finite.size == 0:  # e.g. a ratio to a baseline that is zero in every replicate
+        return Interval(float(point), float("nan"), float("nan"))
+    with np.errstate(invalid="ignore"):
+        lo, hi = np.quantile(finite, [alpha, 1.0 - alpha])
     return Interval(float(point), float(lo), float(hi))
 
 
@@ -225,8 +229,9 @@ def bootstrap_difference(x: np.ndarray, x_baseline: np.ndarray, **kwargs) -> Int
 
 
 def bootstrap_ratio(x: np.ndarray, x_baseline: np.ndarray, **kwargs) -> Interval:
-    """Ratio of means ``mean(x) / mean(x_baseline)`` (paired) with its interval."""
-    return bootstrap_statistic([x, x_baseline], lambda a, b: a / b, **kwargs)
+    """Ratio of means ``mean(x) / mean(x_baseline)`` (paired) with its interval (NaN/inf where the baseline is 0)."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return bootstrap_statistic([x, x_baseline], lambda a, b: a / b, **kwargs)
 
 
 def bootstrap_threshold_time(

@@ -1,0 +1,124 @@
+"""The benchmark runner: every file, reproducible CSVs, resumability, refusals, and agreement with SB3."""
+
+import csv
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from gan_transfer.benchmark.run import (
+    METHOD_SPECS,
+    JobConfig,
+    Preset,
+    _best_first,
+    cross_check,
+    greedy_rollout_scores,
+    held_out_maps,
+    run_benchmark,
+    run_method,
+)
+from gan_transfer.envs import all_valid_maps, map_id, split_maps
+from gan_transfer.envs.model import build_model, evaluate_greedy
+
+TINY = Preset("tiny", n_maps=3, seeds=2, timesteps=1000, eval_every=500, methods=tuple(METHOD_SPECS),
+              search_ns=(1, 10, 40), search_episodes=3, search_exact_max=40, hybrid_n=5, hybrid_exact_n=20, n_boot=50)
+
+
+@pytest.fixture(scope="module")
+def prior():
+    from gan_transfer.prior import PolicyGAN
+
+    train, test = split_maps(all_valid_maps(4), 0.2, 0)
+    p = PolicyGAN(size=4, seed=0)  # untrained weights: the runner's plumbing, not the GAN, is under test
+    p.train_map_ids = [map_id(m) for m in train]
+    p.test_map_ids = [map_id(m) for m in test]
+    p.mean_table = np.full((16, 4), 0.1)
+    return p
+
+
+@pytest.mark.slow
+def test_tiny_benchmark_writes_every_file_and_is_reproducible(prior, tmp_path):
+    a = run_benchmark(TINY, out=tmp_path / "a", prior=prior, progress=False)
+    for f in ("report.md", "curves.csv", "summary.csv", "search.csv", "config.json", "curves_success.png",
+              "curves_fraction_of_optimum.png", "curves_shaped_return.png", "curves_online_reward.png",
+              "search_by_n.png"):
+        assert (a.out / f).is_file() and (a.out / f).stat().st_size > 0, f
+    assert len(list((a.out / "runs").glob("*.npz"))) == len(METHOD_SPECS) * 2
+    text = a.report.read_text()
+    for heading in ("Which methods beat vanilla", "Thesis claims", "Table 7.1", "Table 7.2", "Table 7.3",
+                    "Table 7.4", "nothing was tuned"):
+        assert heading in text
+    b = run_benchmark(TINY, out=tmp_path / "b", prior=prior, progress=False)
+    assert a.csv.read_bytes() == b.csv.read_bytes()
+
+    def without_seconds(path):
+        return [row[:3] + row[4:] for row in csv.reader(path.read_text().splitlines())]
+
+    assert without_seconds(a.out / "summary.csv") == without_seconds(b.out / "summary.csv")
+    # a rerun skips every (method, seed) already saved
+    c = run_benchmark(TINY, out=tmp_path / "a", prior=prior, progress=False, report=False)
+    assert c.computed == []
+    # one more seed: only that seed is computed
+    d = run_benchmark(replace(TINY, methods=("vanilla",), seeds=3), out=tmp_path / "a", prior=prior,
+                      progress=False, report=False)
+    assert d.computed == [("vanilla", 2)]
+    with pytest.raises(ValueError, match="another configuration"):
+        run_benchmark(replace(TINY, methods=("vanilla",), timesteps=1000), out=tmp_path / "a", prior=prior,
+                      progress=False)
+
+
+def test_refuses_prior_trained_on_test_maps(prior, tmp_path):
+    leaky = type(prior).untrained_like(prior)
+    leaky.train_map_ids = list(prior.train_map_ids) + list(prior.test_map_ids[:1])
+    with pytest.raises(ValueError, match="training set"):
+        run_benchmark(TINY, out=tmp_path, prior=leaky, progress=False)
+    with pytest.raises(ValueError, match="unknown preset"):
+        run_benchmark("huge", out=tmp_path, prior=prior)
+    with pytest.raises(ValueError, match="vanilla"):
+        run_benchmark(replace(TINY, methods=("l2_pair",)), out=tmp_path, prior=prior)
+    maps = held_out_maps(prior, 5)
+    assert len(maps) == 5 and not {map_id(m) for m in maps} & set(prior.train_map_ids)
+
+
+def test_gradient_methods_and_hybrid_run(prior):
+    maps = held_out_maps(prior, 2)
+    cfg = JobConfig(1000, 500, (1, 8), 2, 8, 8, 8)
+    spec = replace(METHOD_SPECS["disc_pair"], warmup=0)
+    res = run_method(spec, maps, [0, 1], cfg, prior)
+    plain = run_method(METHOD_SPECS["vanilla"], maps, [0, 1], cfg, prior)
+    assert res[0]["success"].shape == (2, 3) and float(res[0]["prior_step_max"]) > 0
+    assert not np.array_equal(res[0]["success"], plain[0]["success"]) or float(res[0]["prior_step_max"]) > 0
+    hyb = run_method(METHOD_SPECS["hybrid"], maps, [0], cfg, prior)
+    # rollouts are counted: the hybrid's first evaluation is before any table was chosen
+    assert np.all(hyb[0]["search_steps"] > 0)
+    exact = run_method(replace(METHOD_SPECS["hybrid_exact"], warmup=10**6), maps, [0], cfg, prior)
+    tables = prior.sample(8, seed=0)
+    best = evaluate_greedy(maps, tables, cross=True).max(axis=1)
+    np.testing.assert_allclose(exact[0]["success"][:, 0], best)
+
+
+def test_search_running_best_and_rollouts():
+    np.testing.assert_array_equal(_best_first(np.array([0.1, 0.5, 0.5, 0.7, 0.2])), [0, 1, 1, 3, 3])
+    maps = [("SFFF", "FFFF", "FFFF", "FFFG")]
+    model = build_model(maps)
+    good = np.argmax(np.tile([0.0, 1.0, 1.0, 0.0], (16, 1)), axis=-1)  # DOWN everywhere: reaches G often
+    left = np.zeros(16, dtype=np.int64)  # LEFT everywhere from S: never leaves the top-left area
+    scores, steps = greedy_rollout_scores(model, 0, np.stack([good, left]), seed=0, episodes=200)
+    exact = evaluate_greedy(maps, np.stack([np.eye(4)[np.r_[[good]]][0], np.eye(4)[np.r_[[left]]][0]]), cross=True)[0]
+    assert abs(scores[0] - exact[0]) < 0.1 and scores[1] == exact[1] == 0.0
+    assert steps[1] == 200 * 100  # every episode of the wall-hugging policy runs to the limit
+
+
+@pytest.mark.slow
+def test_lockstep_agrees_with_sb3_agents():
+    maps = [("SFFF", "FHFH", "FFFH", "HFFG"), ("SFFF", "FFHF", "FFFF", "HFFG")]
+    seeds = list(range(4))
+    res = cross_check(maps, seeds, timesteps=6000, eval_every=2000, settings="tuned")
+    sb3, lock = res["sb3"], res["lockstep"]
+    assert sb3.shape == lock.shape == (2, 4, 4)
+    for m in range(2):
+        a, b = sb3[m, :, -1], lock[m, :, -1]
+        # final exact success per seed: the two means agree within their combined spread
+        spread = np.sqrt(a.var(ddof=1) / len(a) + b.var(ddof=1) / len(b)) + 0.02
+        assert abs(a.mean() - b.mean()) < 3 * spread, (a, b)
+    assert abs(sb3[:, :, 1:].mean() - lock[:, :, 1:].mean()) < 0.1
