@@ -111,7 +111,124 @@ def _setup_dataset(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=_cmd_dataset)
 
 
-SUBCOMMANDS: list[SubcommandSetup] = [_setup_info, _setup_dataset]
+def _dataset_command(config: dict, path: str) -> str:
+    """The ``gan-transfer dataset`` command line that reproduces a dataset's resolved config."""
+    c = config
+    parts = ["gan-transfer dataset", f"--size {c['size']}", f"--solver {c['solver']}"]
+    if c.get("solver") == "q-learning":
+        parts.append(f"--episodes {c['episodes']}" if c.get("timesteps") is None else f"--timesteps {c['timesteps']}")
+        parts += [f"--restarts {c['restarts']}", f"--learning-rate {c['learning_rate']}", f"--epsilon {c['epsilon']}"]
+        parts += [] if c["failure_penalty"] else ["--no-failure-penalty"]
+    parts += [f"--reward {c['reward']}", f"--gamma {c['gamma']}", f"--max-steps {c['max_steps']}"]
+    parts += [f"--seed {c['seed']}", f"--split-seed {c['split_seed']}", f"--test-fraction {c['test_fraction']}"]
+    maps = c.get("maps", {})
+    if maps.get("source") == "sampled":
+        parts += [f"--n-maps {maps['n_maps']}", f"--p {maps['p']}", f"--schedule {maps['schedule']}"]
+        parts += [f"--map-seed {maps['map_seed']}"]
+    return " ".join(parts + [f"--out {path}"])
+
+
+def _cmd_train_prior(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    import torch
+
+    from gan_transfer.dataset import load_dataset
+    from gan_transfer.prior import PolicyGAN
+    from gan_transfer.prior.checkpoint import checkpoint_paths
+
+    if args.threads is not None:
+        if args.threads < 1:
+            raise ValueError(f"--threads is {args.threads}; expected at least 1")
+        torch.set_num_threads(args.threads)
+    out = Path(args.out)
+    ds = load_dataset(args.dataset)
+    stem = out / f"policy_gan_{ds.size}x{ds.size}"
+    if not args.overwrite and any(p.exists() for p in checkpoint_paths(stem)):
+        raise FileExistsError(f"{stem}.safetensors/.json exist; pass --overwrite to replace them")
+    q_range = "auto" if args.q_range == "auto" else (-1.0, 1.0)
+    prior = PolicyGAN(
+        size=ds.size,
+        generator_hidden=args.generator_hidden,
+        discriminator_hidden=args.discriminator_hidden,
+        z_dim=args.z_dim,
+        q_range=q_range,
+        device=args.device,
+    )
+    command = (
+        f"gan-transfer train-prior --dataset {args.dataset} --epochs {args.epochs} --batch-size {args.batch_size} "
+        f"--seed {args.seed} --q-range {args.q_range} --generator-hidden {' '.join(map(str, args.generator_hidden))} "
+        f"--discriminator-hidden {' '.join(map(str, args.discriminator_hidden))} --z-dim {args.z_dim} --out {args.out}"
+    )
+    prior.fit(
+        ds,
+        epochs=args.epochs,
+        batch_size=args.batch_size,
+        seed=args.seed,
+        log_dir=None if args.no_tensorboard else out / "tensorboard",
+        progress_bar=not args.quiet,
+        command=command,
+    )
+    prior.dataset_info["command"] = _dataset_command(ds.config, args.dataset)
+    tensor_path, meta_path = prior.save(stem)
+    final = prior.training_info["final"]
+    print(f"prior {tensor_path} + {meta_path.name}: {args.epochs} epochs in {prior.training_info['seconds']} s")
+    print("  final " + ", ".join(f"{k} {v:.4f}" for k, v in final.items() if v is not None))
+    return 0
+
+
+def _setup_train_prior(sub: argparse._SubParsersAction) -> None:
+    from gan_transfer.prior.networks import DISCRIMINATOR_HIDDEN, GENERATOR_HIDDEN, Z_DIM
+    from gan_transfer.prior.policy_gan import DEFAULT_BATCH_SIZE
+
+    p = sub.add_parser("train-prior", help="train the Policy GAN prior on a dataset's train split")
+    p.add_argument("--dataset", required=True, help="dataset folder (gan-transfer dataset --out)")
+    p.add_argument("--out", required=True, help="output folder (policy_gan_<n>x<n>.safetensors/.json, tensorboard/)")
+    p.add_argument("--epochs", type=int, default=1000)
+    p.add_argument("--batch-size", type=int, default=DEFAULT_BATCH_SIZE)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--q-range", choices=("identity", "auto"), default="identity",
+                   help="Q values fed as they are (thesis), or scaled from the train tables' range")
+    p.add_argument("--generator-hidden", type=int, nargs="+", default=list(GENERATOR_HIDDEN))
+    p.add_argument("--discriminator-hidden", type=int, nargs="+", default=list(DISCRIMINATOR_HIDDEN))
+    p.add_argument("--z-dim", type=int, default=Z_DIM)
+    p.add_argument("--threads", type=int, default=None, help="torch CPU threads (default: torch's)")
+    p.add_argument("--device", default="cpu", help="torch device")
+    p.add_argument("--no-tensorboard", action="store_true", help="no TensorBoard scalars")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing checkpoint in --out")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_cmd_train_prior)
+
+
+def _cmd_verify_prior(args: argparse.Namespace) -> int:
+    import json
+
+    from gan_transfer.dataset import load_dataset
+    from gan_transfer.prior import load_prior
+    from gan_transfer.prior.verify import format_report, verify_dataset
+
+    ds = load_dataset(args.dataset)
+    prior = load_prior(args.prior, expected_n_states=ds.size * ds.size)
+    result = verify_dataset(prior, ds, n_samples=args.samples, seed=args.seed)
+    print(f"prior {args.prior} on dataset {args.dataset} (solver {ds.config.get('solver')})")
+    print(format_report(result))
+    if args.json:
+        with open(args.json, "w") as fh:
+            json.dump(result.as_dict(), fh, indent=2)
+    return 0
+
+
+def _setup_verify_prior(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("verify-prior", help="the thesis's checks of a prior beside ours, exactly evaluated")
+    p.add_argument("--prior", default="default", help="checkpoint (stem, file or folder), or 'default'")
+    p.add_argument("--dataset", required=True, help="dataset folder whose test split the checks use")
+    p.add_argument("--samples", type=int, default=1000, help="generated and random tables each")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--json", default=None, help="also write the figures to this JSON file")
+    p.set_defaults(func=_cmd_verify_prior)
+
+
+SUBCOMMANDS: list[SubcommandSetup] = [_setup_info, _setup_dataset, _setup_train_prior, _setup_verify_prior]
 
 
 def build_parser() -> argparse.ArgumentParser:

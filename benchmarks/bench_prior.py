@@ -1,0 +1,114 @@
+"""Speed of the Policy GAN prior: training epochs and the batched discriminator gradient.
+
+Targets (issue 4): 1,000 epochs on the ~3,060 train tables in at most 5 minutes on the 2-core CPU;
+``grad`` on 765 tables in at most 6 ms (median of 10 calls). Each figure is printed beside the same
+work done one table at a time, measured in the same run:
+
+- training: ``fit`` at the default batch size and at the prototype's batch 64, and with batch 2 (the
+  smallest that BatchNorm can train on: "one table at a time" for a GAN with BatchNorm), each timed
+  over a few epochs and extrapolated to 1,000;
+- gradient: one batched ``grad`` call on 765 tables against 765 single-table ``grad`` calls (torch)
+  and 765 single-table calls of the numpy path the agents use.
+
+Run: ``python benchmarks/bench_prior.py [--dataset runs/dataset/4x4] [--threads 2] [--full]``.
+Without a dataset the tables are uniform random (the time of an epoch does not depend on the values).
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from gan_transfer.prior import PolicyGAN, load_prior
+from gan_transfer.prior.checkpoint import checkpoint_paths
+from gan_transfer.prior.policy_gan import DEFAULT_BATCH_SIZE, default_prior_path
+
+
+def _tables(dataset: str | None) -> tuple[np.ndarray, np.ndarray, str]:
+    if dataset and Path(dataset).exists():
+        from gan_transfer.dataset import load_dataset
+
+        ds = load_dataset(dataset)
+        return ds.q_tables[ds.train_idx], ds.q_tables[ds.test_idx], f"dataset {dataset}"
+    rng = np.random.default_rng(0)
+    return rng.random((3063, 16, 4)), rng.random((765, 16, 4)), "uniform random tables (no dataset found)"
+
+
+def _median_time(fn, repeats: int) -> float:
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times)
+
+
+def bench_training(train: np.ndarray, epochs: int, repeats: int) -> None:
+    print(f"training: {len(train)} train tables, thesis architecture, seconds per 1,000 epochs (extrapolated)")
+    rows = []
+    for batch, n_tables, n_epochs in ((DEFAULT_BATCH_SIZE, len(train), epochs), (64, len(train), epochs), (2, 256, 1)):
+        subset = train[:n_tables]
+
+        def run(batch: int = batch, subset: np.ndarray = subset, n_epochs: int = n_epochs) -> None:
+            PolicyGAN().fit(subset, epochs=n_epochs, batch_size=batch, seed=0)
+
+        run()  # warm-up: first Adam construction imports torch._dynamo
+        per_epoch = _median_time(run, repeats) / n_epochs * (len(train) / n_tables)
+        rows.append((batch, per_epoch))
+    base = rows[-1][1]
+    for batch, per_epoch in rows:
+        label = "one table at a time (batch 2)" if batch == 2 else f"batch {batch}"
+        print(
+            f"  {label:<32} {per_epoch * 1000:9.1f} ms/epoch  {per_epoch * 1000 / 60:7.2f} min/1000 epochs"
+            f"  {base / per_epoch:6.1f}x vs batch 2"
+        )
+
+
+def bench_grad(prior: PolicyGAN, tables: np.ndarray, repeats: int) -> None:
+    n = len(tables)
+    print(f"gradient dL/dQ, loss (1-D)^2, on {n} tables, median of {repeats} calls")
+    t_tensor = torch.as_tensor(tables, dtype=torch.float32)
+    nd = prior.numpy_discriminator()
+    prior.grad(tables)
+    batched = _median_time(lambda: prior.grad(tables), repeats)
+    batched_tensor = _median_time(lambda: prior.grad_torch(t_tensor), repeats)
+    single_torch = _median_time(lambda: [prior.grad(q) for q in tables], max(3, repeats // 3))
+    single_numpy = _median_time(lambda: [nd.grad(q) for q in tables], max(3, repeats // 3))
+    for label, t in (
+        ("batched grad (numpy in/out)", batched),
+        ("batched grad_torch (tensor in/out)", batched_tensor),
+        (f"{n} single-table torch grad calls", single_torch),
+        (f"{n} single-table numpy grad calls", single_numpy),
+    ):
+        print(f"  {label:<38} {t * 1000:9.2f} ms  {single_torch / t:7.1f}x vs single torch  ({t / n * 1e6:.1f} us/table)")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--dataset", default="runs/dataset/4x4")
+    parser.add_argument("--threads", type=int, default=2)
+    parser.add_argument("--epochs", type=int, default=3, help="epochs timed per training measurement")
+    parser.add_argument("--repeats", type=int, default=3, help="training repeats (median)")
+    parser.add_argument("--full", action="store_true", help="also time one full 1,000-epoch fit")
+    args = parser.parse_args()
+    torch.set_num_threads(args.threads)
+    train, test, source = _tables(args.dataset)
+    print(f"torch {torch.__version__}, {torch.get_num_threads()} threads; tables from {source}")
+    has_default = checkpoint_paths(default_prior_path())[0].is_file()
+    prior = load_prior("default") if has_default else PolicyGAN()
+    print(f"gradient timed on {'the shipped default prior' if has_default else 'a freshly initialised prior'}")
+    bench_grad(prior, test[:765], repeats=10)
+    bench_training(train, args.epochs, args.repeats)
+    if args.full:
+        t0 = time.perf_counter()
+        PolicyGAN().fit(train, epochs=1000, batch_size=DEFAULT_BATCH_SIZE, seed=0)
+        print(f"full fit: 1,000 epochs, batch {DEFAULT_BATCH_SIZE}: {time.perf_counter() - t0:.1f} s")
+
+
+if __name__ == "__main__":
+    main()

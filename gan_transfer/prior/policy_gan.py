@@ -1,0 +1,746 @@
+"""The Policy GAN prior: a GAN over Q-tables whose discriminator scores how much a table looks learnt.
+
+``PolicyGAN`` trains on the dataset's train split (thesis chapter 5), samples tables, scores them and
+gives the gradient of the transfer loss ``L = (1 - D(Q))^2`` (the author's code) or ``1 - D(Q)`` (the
+text) with respect to ``Q``. The affine map between Q values and the networks' ``[-1, 1]`` scale is
+chosen once (by default the identity: real Q-values lie in about ``[-0.05, 1]``, which the tanh output
+covers without saturating, and the thesis fed raw tables too), stored in the checkpoint and applied
+inside every method: callers pass and get Q-scale arrays only.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import importlib.resources
+import os
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from torch import nn
+
+from gan_transfer.prior.checkpoint import (
+    checkpoint_paths,
+    decode_ids,
+    encode_ids,
+    ids_sha256,
+    load_checkpoint,
+    save_checkpoint,
+)
+from gan_transfer.prior.networks import (
+    BN_MOMENTUM,
+    DISCRIMINATOR_HIDDEN,
+    GENERATOR_HIDDEN,
+    LEAKY_SLOPE,
+    N_ACTIONS,
+    Z_DIM,
+    Discriminator,
+    Generator,
+)
+from gan_transfer.version import __version__
+
+FORMAT = "gan_transfer.policy_gan"
+FORMAT_VERSION = 1
+LOSSES = ("squared", "linear")
+DEFAULT_NAME = "policy_gan_4x4"
+#: Batch size of :meth:`PolicyGAN.fit`: on 2 CPU cores an epoch of ~3,060 tables costs about the same
+#: FLOPs at any batch size, but per-step overhead dominates below ~256 (batch 64 is ~4x slower per
+#: epoch); above 256 the time no longer falls while the number of Adam steps keeps shrinking.
+DEFAULT_BATCH_SIZE = 256
+#: Sampling and scoring are chunked so memory stays bounded for any ``n``.
+_CHUNK = 16_384
+
+
+def _check_loss(loss: str) -> str:
+    if loss not in LOSSES:
+        raise ValueError(f"unknown prior loss {loss!r}; expected one of {LOSSES}")
+    return loss
+
+
+def _positive_int(name: str, value: Any, minimum: int = 1) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
+        raise ValueError(f"{name} is {value!r}; expected an integer >= {minimum}")
+    return int(value)
+
+
+def _jsonable(value: Any) -> Any:
+    """Plain JSON types for a config dict (numpy scalars and arrays, tuples, paths)."""
+    if isinstance(value, dict):
+        return {str(k): _jsonable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_jsonable(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return _jsonable(value.tolist()) if value.size <= 64 else f"<array {value.shape}>"
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, float) and not np.isfinite(value):
+        return str(value)
+    if value is None or isinstance(value, (bool, int, float, str)):
+        return value
+    return str(value)
+
+
+def data_sha256(q_tables: np.ndarray, map_ids: Sequence[str] | None) -> str:
+    """sha256 of a dataset's tables (float64, C order) followed by its map ids joined by newlines."""
+    h = hashlib.sha256(np.ascontiguousarray(q_tables, dtype=np.float64).tobytes())
+    if map_ids is not None:
+        h.update("\n".join(map_ids).encode())
+    return h.hexdigest()
+
+
+class NumpyDiscriminator:
+    """The discriminator for one table at a time in plain numpy (forward and hand-written backprop).
+
+    A torch call costs tens of microseconds of dispatch per layer; an agent that asks for the prior's
+    gradient on every environment step needs the single-table path in numpy instead. Weights are
+    copied (float64) from the torch module, so later training does not change this object.
+
+    :param weights: ``[(W, b), ...]`` of the linear layers, ``W`` of shape ``[out, in]``.
+    :param leaky_slope: negative slope of the hidden LeakyReLUs.
+    :param q_low: the Q value mapped to -1.
+    :param q_high: the Q value mapped to +1.
+    :param n_states: states of a table.
+    """
+
+    def __init__(
+        self,
+        weights: Sequence[tuple[np.ndarray, np.ndarray]],
+        leaky_slope: float,
+        q_low: float,
+        q_high: float,
+        n_states: int,
+    ) -> None:
+        self._weights = [np.ascontiguousarray(w, dtype=np.float64) for w, _ in weights]
+        self._weights_t = [np.ascontiguousarray(w.T) for w in self._weights]
+        self._biases = [np.asarray(b, dtype=np.float64).reshape(-1) for _, b in weights]
+        self._slope = float(leaky_slope)
+        self._mid = 0.5 * (q_high + q_low)
+        self._half = 0.5 * (q_high - q_low)
+        self.n_states = int(n_states)
+        self._shape = (self.n_states, N_ACTIONS)
+
+    def _check(self, q: np.ndarray) -> np.ndarray:
+        q = np.asarray(q, dtype=np.float64)
+        if q.shape != self._shape:
+            raise ValueError(f"NumpyDiscriminator takes one table of shape {self._shape}, got {q.shape}")
+        return q
+
+    def _forward(self, q: np.ndarray) -> tuple[float, list[np.ndarray]]:
+        h = ((q - self._mid) / self._half).reshape(-1)
+        masks = []
+        last = len(self._weights) - 1
+        for i, (wt, b) in enumerate(zip(self._weights_t, self._biases)):
+            h = h @ wt + b
+            if i < last:
+                mask = np.where(h > 0.0, 1.0, self._slope)
+                masks.append(mask)
+                h = h * mask
+        return float(h[0]), masks
+
+    def logit(self, q: np.ndarray) -> float:
+        """The discriminator's logit for one ``[n_states, 4]`` table in Q scale."""
+        return self._forward(self._check(q))[0]
+
+    def score(self, q: np.ndarray) -> float:
+        """``D(Q)`` in ``[0, 1]`` for one table in Q scale."""
+        z = self.logit(q)
+        return float(1.0 / (1.0 + np.exp(-z))) if z >= 0 else float(np.exp(z) / (1.0 + np.exp(z)))
+
+    def grad(self, q: np.ndarray, loss: str = "squared") -> np.ndarray:
+        """``dL/dQ`` (Q scale) for ``L = (1 - D)^2`` (``"squared"``) or ``1 - D`` (``"linear"``).
+
+        :param q: one ``[n_states, 4]`` table in Q scale.
+        :param loss: the transfer loss.
+        :return: ``[n_states, 4]`` float64.
+        """
+        _check_loss(loss)
+        z, masks = self._forward(self._check(q))
+        d = 1.0 / (1.0 + np.exp(-z)) if z >= 0 else np.exp(z) / (1.0 + np.exp(z))
+        # dL/dlogit through the sigmoid: dD/dz = D (1 - D)
+        dz = -2.0 * d * (1.0 - d) ** 2 if loss == "squared" else -d * (1.0 - d)
+        delta = dz * self._weights[-1][0]
+        for i in range(len(self._weights) - 2, -1, -1):
+            delta = (delta * masks[i]) @ self._weights[i]
+        return delta.reshape(self._shape) / self._half
+
+
+class PolicyGAN:
+    """A GAN over Q-tables of one map size: generator, discriminator, Q scaling and the mean table.
+
+    :param size: side of the maps (the tables have ``size * size`` states).
+    :param generator_hidden: hidden layer sizes of the generator (thesis: 256, 512, 1024).
+    :param discriminator_hidden: hidden layer sizes of the discriminator (thesis: 512, 256).
+    :param z_dim: size of the generator's noise (thesis: 100).
+    :param bn_momentum: the generator's BatchNorm momentum, PyTorch convention (thesis: Keras 0.8 = 0.2).
+    :param leaky_slope: LeakyReLU negative slope (thesis: 0.2).
+    :param q_range: ``(low, high)``: the Q values mapped to the networks' -1 and +1 (default the
+        identity), or ``"auto"``: the train tables' range widened by 5 % on each side, fixed at ``fit``.
+    :param seed: seed of the initial weights (``fit`` re-initialises from its own seed).
+    :param device: torch device of the networks.
+    """
+
+    def __init__(
+        self,
+        size: int = 4,
+        generator_hidden: Sequence[int] = GENERATOR_HIDDEN,
+        discriminator_hidden: Sequence[int] = DISCRIMINATOR_HIDDEN,
+        z_dim: int = Z_DIM,
+        bn_momentum: float = BN_MOMENTUM,
+        leaky_slope: float = LEAKY_SLOPE,
+        q_range: tuple[float, float] | str = (-1.0, 1.0),
+        seed: int = 0,
+        device: str | torch.device = "cpu",
+    ) -> None:
+        self.size = _positive_int("size", size, minimum=2)
+        self.n_states = self.size * self.size
+        self.generator_hidden = tuple(int(h) for h in generator_hidden)
+        self.discriminator_hidden = tuple(int(h) for h in discriminator_hidden)
+        self.z_dim = _positive_int("z_dim", z_dim)
+        self.bn_momentum = float(bn_momentum)
+        self.leaky_slope = float(leaky_slope)
+        if isinstance(q_range, str):
+            if q_range != "auto":
+                raise ValueError(f"q_range is {q_range!r}; expected (low, high) or 'auto'")
+            self.q_low = self.q_high = None
+        else:
+            self._set_q_range(*q_range)
+        self.device = torch.device(device)
+        self._build(int(seed))
+        self.mean_table = np.zeros((self.n_states, N_ACTIONS))
+        self.train_map_ids: list[str] = []
+        self.test_map_ids: list[str] = []
+        self.dataset_info: dict[str, Any] = {}
+        self.training_info: dict[str, Any] = {}
+        self.untrained = True
+        self.history: dict[str, list[float]] = {}
+
+    # ----------------------------------------------------------------------------------- set-up
+    def _set_q_range(self, low: float, high: float) -> None:
+        low, high = float(low), float(high)
+        if not (np.isfinite(low) and np.isfinite(high) and high > low):
+            raise ValueError(f"q_range is ({low}, {high}); expected finite low < high")
+        self.q_low, self.q_high = low, high
+
+    def _build(self, seed: int) -> None:
+        gen = torch.Generator().manual_seed(seed)
+        self.generator = Generator(
+            self.n_states, self.generator_hidden, self.z_dim, self.bn_momentum, self.leaky_slope, generator=gen
+        ).to(self.device)
+        self.discriminator = Discriminator(
+            self.n_states, self.discriminator_hidden, self.leaky_slope, generator=gen
+        ).to(self.device)
+        self.generator.eval()
+        self.discriminator.eval()
+
+    def _require_scale(self) -> tuple[float, float]:
+        if self.q_low is None or self.q_high is None:
+            raise ValueError("this PolicyGAN has q_range='auto' and has not been fitted yet; call fit first")
+        return 0.5 * (self.q_high + self.q_low), 0.5 * (self.q_high - self.q_low)
+
+    @property
+    def q_scale(self) -> dict[str, Any]:
+        """The stored Q scaling: ``x = 2 (q - low) / (high - low) - 1`` maps Q values to the networks' scale."""
+        return {"low": self.q_low, "high": self.q_high, "mapping": "x = 2 * (q - low) / (high - low) - 1"}
+
+    def to(self, device: str | torch.device) -> PolicyGAN:
+        """Move both networks to ``device``; returns ``self``."""
+        self.device = torch.device(device)
+        self.generator.to(self.device)
+        self.discriminator.to(self.device)
+        return self
+
+    def check_fits(self, n_states: int) -> None:
+        """Raise a ValueError unless the prior's tables have ``n_states`` states."""
+        if int(n_states) != self.n_states:
+            raise ValueError(
+                f"the prior is for {self.size}x{self.size} maps ({self.n_states} states), "
+                f"but the environment has {n_states} states"
+            )
+
+    def _check_tables(self, q: np.ndarray, name: str = "Q-tables") -> np.ndarray:
+        q = np.asarray(q, dtype=np.float64)
+        if q.ndim < 2 or q.shape[-2:] != (self.n_states, N_ACTIONS):
+            raise ValueError(f"{name} have shape {q.shape}; expected (..., {self.n_states}, {N_ACTIONS})")
+        if not np.all(np.isfinite(q)):
+            raise ValueError(f"{name} contain NaN or infinite values")
+        return q
+
+    # -------------------------------------------------------------------------------- training
+    def fit(
+        self,
+        data: Any,
+        epochs: int = 1000,
+        batch_size: int = DEFAULT_BATCH_SIZE,
+        seed: int = 0,
+        test_tables: np.ndarray | None = None,
+        train_map_ids: Sequence[str] | None = None,
+        test_map_ids: Sequence[str] | None = None,
+        log_dir: str | os.PathLike | None = None,
+        progress_bar: bool = False,
+        learning_rate: float = 2e-4,
+        betas: tuple[float, float] = (0.5, 0.999),
+        command: str | None = None,
+    ) -> PolicyGAN:
+        """Train both networks from fresh weights (thesis: Adam 2e-4, betas (0.5, 0.999), ~1,000 epochs).
+
+        Each step: a batch of real tables and as many generated ones update the discriminator (binary
+        cross-entropy, real 1, fake 0), then the same generated batch, scored by the updated
+        discriminator, updates the generator (non-saturating loss). The last batch of an epoch is kept
+        unless it holds a single table (BatchNorm needs two).
+
+        :param data: a ``Dataset`` (``load_dataset``; its train split is used, its test split scores
+            ``prior/d_test``) or an array ``[n, n_states, 4]`` of train tables.
+        :param epochs: passes over the train tables.
+        :param batch_size: real tables per step (the same number of generated ones).
+        :param seed: seed of the initial weights, the shuffling and the noise.
+        :param test_tables: held-out tables for ``prior/d_test`` when ``data`` is an array.
+        :param train_map_ids: ids of the train tables' maps when ``data`` is an array (recorded for
+            :func:`check_disjoint`).
+        :param test_map_ids: ids of the held-out maps when ``data`` is an array.
+        :param log_dir: TensorBoard folder for ``prior/d_loss``, ``g_loss``, ``d_real``, ``d_fake``,
+            ``d_test`` per epoch (``None``: no logging).
+        :param progress_bar: show a tqdm bar over epochs.
+        :param learning_rate: Adam step size of both networks.
+        :param betas: Adam betas of both networks.
+        :param command: the command line that ran this, recorded in the checkpoint.
+        :return: ``self``.
+        """
+        epochs = _positive_int("epochs", epochs)
+        batch_size = _positive_int("batch_size", batch_size, minimum=2)
+        seed = int(seed)
+        train, test, dataset_info = self._resolve_data(data, test_tables, train_map_ids, test_map_ids)
+        if self.q_low is None:
+            lo, hi = float(train.min()), float(train.max())
+            pad = 0.05 * max(hi - lo, 1e-6)
+            self._set_q_range(lo - pad, hi + pad)
+        if train.min() < self.q_low or train.max() > self.q_high:
+            raise ValueError(
+                f"train tables span [{train.min():.4g}, {train.max():.4g}], outside q_range "
+                f"[{self.q_low}, {self.q_high}] that the generator's tanh can reach; pass q_range='auto'"
+            )
+        writer = None
+        if log_dir is not None:
+            from torch.utils.tensorboard import SummaryWriter
+
+            writer = SummaryWriter(log_dir=str(log_dir))
+        self._build(seed)
+        self.mean_table = train.mean(axis=0)
+        self.dataset_info = dataset_info
+        self.untrained = False
+        mid, half = self._require_scale()
+        dev = self.device
+        real_all = torch.as_tensor((train - mid) / half, dtype=torch.float32).reshape(len(train), -1).to(dev)
+        test_net = None
+        if test is not None and len(test):
+            test_net = torch.as_tensor((test - mid) / half, dtype=torch.float32).reshape(len(test), -1).to(dev)
+        gen = torch.Generator().manual_seed(seed + 1)  # init used seed; the data stream gets its own
+        G, D = self.generator, self.discriminator
+        opt_g = torch.optim.Adam(G.parameters(), lr=learning_rate, betas=tuple(betas))
+        opt_d = torch.optim.Adam(D.parameters(), lr=learning_rate, betas=tuple(betas))
+        bce = nn.functional.binary_cross_entropy_with_logits
+        n = len(real_all)
+        starts = [s for s in range(0, n, batch_size) if min(batch_size, n - s) >= 2]
+        labels = {}
+        history: dict[str, list[float]] = {k: [] for k in ("d_loss", "g_loss", "d_real", "d_fake", "d_test")}
+        bar = None
+        if progress_bar:
+            from tqdm.auto import tqdm
+
+            bar = tqdm(total=epochs, desc="train-prior", unit="epoch")
+        t0 = time.perf_counter()
+        G.train()
+        D.train()
+        try:
+            for epoch in range(epochs):
+                perm = torch.randperm(n, generator=gen).to(dev)
+                sums = np.zeros(4)
+                for s in starts:
+                    real = real_all[perm[s : s + batch_size]]
+                    b = len(real)
+                    if b not in labels:
+                        labels[b] = (
+                            torch.cat([torch.ones(b, device=dev), torch.zeros(b, device=dev)]),
+                            torch.ones(b, device=dev),
+                        )
+                    y_d, y_g = labels[b]
+                    fake = G(torch.randn(b, self.z_dim, generator=gen).to(dev))
+                    logits = D(torch.cat([real, fake.detach()]))
+                    d_loss = bce(logits, y_d)
+                    opt_d.zero_grad(set_to_none=True)
+                    d_loss.backward()
+                    opt_d.step()
+                    # the generator step needs gradients through D, not of D's weights
+                    D.requires_grad_(False)
+                    g_loss = bce(D(fake), y_g)
+                    opt_g.zero_grad(set_to_none=True)
+                    g_loss.backward()
+                    opt_g.step()
+                    D.requires_grad_(True)
+                    with torch.no_grad():
+                        p = torch.sigmoid(logits)
+                        sums += [d_loss.item(), g_loss.item(), p[:b].mean().item(), p[b:].mean().item()]
+                means = sums / len(starts)
+                d_test = float("nan")
+                if test_net is not None:
+                    with torch.no_grad():
+                        d_test = torch.sigmoid(D(test_net)).mean().item()
+                for key, value in zip(history, (*means, d_test)):
+                    history[key].append(float(value))
+                if writer is not None:
+                    for key in history:
+                        if not np.isnan(history[key][-1]):
+                            writer.add_scalar(f"prior/{key}", history[key][-1], epoch)
+                if bar is not None:
+                    bar.set_postfix(d_real=f"{means[2]:.3f}", d_fake=f"{means[3]:.3f}", d_test=f"{d_test:.3f}")
+                    bar.update(1)
+        finally:
+            G.eval()
+            D.eval()
+            if bar is not None:
+                bar.close()
+            if writer is not None:
+                writer.close()
+        self.history = history
+        self.training_info = {
+            "epochs": epochs,
+            "batch_size": batch_size,
+            "seed": seed,
+            "learning_rate": float(learning_rate),
+            "betas": [float(b) for b in betas],
+            "optimizer": "Adam",
+            "steps_per_epoch": len(starts),
+            "torch_threads": torch.get_num_threads(),
+            "device": str(dev),
+            "seconds": round(time.perf_counter() - t0, 2),
+            "final": {k: (v[-1] if v and not np.isnan(v[-1]) else None) for k, v in history.items()},
+            "command": command,
+        }
+        return self
+
+    def _resolve_data(
+        self,
+        data: Any,
+        test_tables: np.ndarray | None,
+        train_map_ids: Sequence[str] | None,
+        test_map_ids: Sequence[str] | None,
+    ) -> tuple[np.ndarray, np.ndarray | None, dict[str, Any]]:
+        if hasattr(data, "q_tables") and hasattr(data, "train_idx"):
+            if test_tables is not None or train_map_ids is not None or test_map_ids is not None:
+                raise ValueError("with a Dataset, the split comes from the dataset: drop test_tables and map ids")
+            tables = self._check_tables(data.q_tables, "dataset Q-tables")
+            ids = [str(i) for i in data.map_ids]
+            train_idx, test_idx = np.asarray(data.train_idx), np.asarray(data.test_idx)
+            train, test = tables[train_idx], tables[test_idx]
+            self.train_map_ids = sorted(ids[i] for i in train_idx)
+            self.test_map_ids = sorted(ids[i] for i in test_idx)
+            config = dict(getattr(data, "config", {}) or {})
+            info = {
+                "solver": config.get("solver"),
+                "reward": config.get("reward"),
+                "gamma": config.get("gamma"),
+                "seed": config.get("seed"),
+                "split_seed": config.get("split_seed"),
+                "data_sha256": data_sha256(tables, ids),
+                "data_sha256_of": "float64 q_tables bytes, then the map ids joined by newlines",
+                "n_maps": len(ids),
+                "config": _jsonable(config),
+            }
+            meta = dict(getattr(data, "meta", {}) or {})
+            info["file_sha256"] = meta.get("data_sha256")
+            info["created"] = meta.get("created")
+            info["path"] = None if getattr(data, "path", None) is None else str(data.path)
+        else:
+            train = self._check_tables(data, "train Q-tables")
+            if train.ndim != 3:
+                raise ValueError(f"train Q-tables have shape {train.shape}; expected (n, {self.n_states}, 4)")
+            test = None if test_tables is None else self._check_tables(test_tables, "test Q-tables")
+            if test is not None and test.ndim != 3:
+                raise ValueError(f"test Q-tables have shape {test.shape}; expected (n, {self.n_states}, 4)")
+            if train_map_ids is not None and len(train_map_ids) != len(train):
+                raise ValueError(f"{len(train_map_ids)} train map ids for {len(train)} train tables")
+            if test_map_ids is not None and test is not None and len(test_map_ids) != len(test):
+                raise ValueError(f"{len(test_map_ids)} test map ids for {len(test)} test tables")
+            self.train_map_ids = sorted(str(i) for i in train_map_ids) if train_map_ids is not None else []
+            self.test_map_ids = sorted(str(i) for i in test_map_ids) if test_map_ids is not None else []
+            info = {"data_sha256": data_sha256(train, None), "data_sha256_of": "float64 train tables bytes"}
+        if len(train) < 2:
+            raise ValueError(f"need at least 2 train tables, got {len(train)}")
+        overlap = set(self.train_map_ids) & set(self.test_map_ids)
+        if overlap:
+            raise ValueError(f"{len(overlap)} maps are in both the train and the test split, e.g. {sorted(overlap)[0]}")
+        info["n_train"] = len(train)
+        info["n_test"] = 0 if test is None else len(test)
+        info["train_ids_sha256"] = ids_sha256(self.train_map_ids) if self.train_map_ids else None
+        info["test_ids_sha256"] = ids_sha256(self.test_map_ids) if self.test_map_ids else None
+        return train, test, info
+
+    # ------------------------------------------------------------------------------ inference
+    def sample(self, n: int, seed: int = 0) -> np.ndarray:
+        """Generate ``n`` tables (generator in eval mode: BatchNorm uses its running statistics).
+
+        :param n: number of tables.
+        :param seed: seed of the noise (drawn on the CPU, so a seed gives the same noise on any device).
+        :return: ``[n, n_states, 4]`` float64 in Q scale.
+        """
+        n = _positive_int("n", n)
+        mid, half = self._require_scale()
+        gen = torch.Generator().manual_seed(int(seed))
+        out = np.empty((n, self.n_states, N_ACTIONS))
+        self.generator.eval()
+        with torch.no_grad():
+            for lo in range(0, n, _CHUNK):
+                m = min(_CHUNK, n - lo)
+                z = torch.randn(m, self.z_dim, generator=gen).to(self.device)
+                x = self.generator(z).double().cpu().numpy()
+                out[lo : lo + m] = (x * half + mid).reshape(m, self.n_states, N_ACTIONS)
+        return out
+
+    def logit_torch(self, q: torch.Tensor) -> torch.Tensor:
+        """Discriminator logits of tables ``[..., n_states, 4]`` (a tensor in Q scale on the prior's device)."""
+        mid, half = self._require_scale()
+        lead = q.shape[:-2]
+        x = ((q.to(torch.float32) - mid) / half).reshape(-1, self.n_states * N_ACTIONS)
+        return self.discriminator(x).reshape(lead)
+
+    def score(self, q: np.ndarray) -> np.ndarray:
+        """``D(Q)`` in ``[0, 1]``.
+
+        :param q: ``[n_states, 4]`` or ``[..., n_states, 4]`` in Q scale.
+        :return: float64 of shape ``q.shape[:-2]``.
+        """
+        q = self._check_tables(q)
+        flat = q.reshape(-1, self.n_states, N_ACTIONS)
+        out = np.empty(len(flat))
+        with torch.no_grad():
+            for lo in range(0, len(flat), _CHUNK):
+                t = torch.as_tensor(flat[lo : lo + _CHUNK], dtype=torch.float32, device=self.device)
+                out[lo : lo + len(t)] = torch.sigmoid(self.logit_torch(t)).double().cpu().numpy()
+        return out.reshape(q.shape[:-2])
+
+    def grad_torch(self, q: torch.Tensor, loss: str = "squared") -> torch.Tensor:
+        """``dL/dQ`` by autograd for a tensor of tables in Q scale (no validation: the fast path).
+
+        :param q: ``[..., n_states, 4]`` tensor on the prior's device.
+        :param loss: ``"squared"``: ``L = (1 - D)^2`` (the author's code); ``"linear"``: ``L = 1 - D``.
+        :return: float32 tensor of ``q``'s shape, in Q scale (the chain rule through the scaling included).
+        """
+        _check_loss(loss)
+        q = q.detach().to(torch.float32).requires_grad_(True)
+        d = torch.sigmoid(self.logit_torch(q))
+        loss_value = (1.0 - d).square() if loss == "squared" else 1.0 - d
+        (g,) = torch.autograd.grad(loss_value.sum(), q)
+        return g
+
+    def grad(self, q: np.ndarray, loss: str = "squared") -> np.ndarray:
+        """``dL/dQ`` in Q scale, batched (one autograd call).
+
+        :param q: ``[n_states, 4]`` or ``[..., n_states, 4]`` in Q scale.
+        :param loss: ``"squared"`` (``(1 - D)^2``) or ``"linear"`` (``1 - D``).
+        :return: float64 array of ``q``'s shape.
+        """
+        _check_loss(loss)
+        q = self._check_tables(q)
+        t = torch.as_tensor(q, dtype=torch.float32, device=self.device)
+        return self.grad_torch(t, loss).double().cpu().numpy()
+
+    def numpy_discriminator(self) -> NumpyDiscriminator:
+        """A numpy copy of the discriminator for single-table ``score``/``grad`` in a per-step loop."""
+        self._require_scale()
+        weights = [
+            (lin.weight.detach().cpu().double().numpy(), lin.bias.detach().cpu().double().numpy())
+            for lin in self.discriminator.linear_layers()
+        ]
+        return NumpyDiscriminator(weights, self.leaky_slope, self.q_low, self.q_high, self.n_states)
+
+    # ---------------------------------------------------------------------------- persistence
+    def metadata(self) -> dict[str, Any]:
+        """Everything but the tensors, as a JSON-able dict (what the checkpoint's JSON holds)."""
+        self._require_scale()
+        return {
+            "format": FORMAT,
+            "format_version": FORMAT_VERSION,
+            "package_version": __version__,
+            "size": self.size,
+            "n_states": self.n_states,
+            "n_actions": N_ACTIONS,
+            "architecture": {
+                "generator_hidden": list(self.generator_hidden),
+                "discriminator_hidden": list(self.discriminator_hidden),
+                "z_dim": self.z_dim,
+                "bn_momentum": self.bn_momentum,
+                "bn_momentum_convention": "pytorch (weight of the new batch; Keras momentum = 1 - this)",
+                "leaky_slope": self.leaky_slope,
+            },
+            "q_scale": self.q_scale,
+            "untrained": self.untrained,
+            "dataset": _jsonable(self.dataset_info),
+            "training": _jsonable(self.training_info),
+        }
+
+    def to_tensors(self) -> dict[str, torch.Tensor]:
+        """All tensors (weights, BatchNorm statistics, mean table, map ids), on the CPU."""
+        tensors = {f"generator.{k}": v.detach().cpu() for k, v in self.generator.state_dict().items()}
+        tensors.update({f"discriminator.{k}": v.detach().cpu() for k, v in self.discriminator.state_dict().items()})
+        tensors["mean_table"] = torch.from_numpy(np.ascontiguousarray(self.mean_table, dtype=np.float64))
+        tensors["train_map_ids"] = encode_ids(self.train_map_ids)
+        tensors["test_map_ids"] = encode_ids(self.test_map_ids)
+        return tensors
+
+    @classmethod
+    def from_tensors(
+        cls, tensors: dict[str, torch.Tensor], metadata: dict[str, Any], device: str | torch.device = "cpu"
+    ) -> PolicyGAN:
+        """Rebuild a prior from :meth:`to_tensors` and :meth:`metadata`, checking every name and shape.
+
+        :raises ValueError: naming the first field, tensor or shape that does not fit.
+        """
+        if not isinstance(metadata, dict) or metadata.get("format") != FORMAT:
+            raise ValueError(f"not a Policy GAN checkpoint: metadata 'format' is not {FORMAT!r}")
+        if metadata.get("format_version") != FORMAT_VERSION:
+            raise ValueError(
+                f"Policy GAN checkpoint format version {metadata.get('format_version')!r}; "
+                f"this package reads version {FORMAT_VERSION}"
+            )
+        try:
+            arch = metadata["architecture"]
+            size = int(metadata["size"])
+            scale = metadata["q_scale"]
+            prior = cls(
+                size=size,
+                generator_hidden=arch["generator_hidden"],
+                discriminator_hidden=arch["discriminator_hidden"],
+                z_dim=arch["z_dim"],
+                bn_momentum=arch["bn_momentum"],
+                leaky_slope=arch["leaky_slope"],
+                q_range=(scale["low"], scale["high"]),
+                device=device,
+            )
+        except (KeyError, TypeError) as err:
+            raise ValueError(f"Policy GAN metadata is missing or has a malformed field: {err!r}") from None
+        if int(metadata.get("n_states", -1)) != prior.n_states:
+            raise ValueError(f"metadata says n_states {metadata.get('n_states')} but size {size} has {prior.n_states}")
+        expected = prior.to_tensors()
+        for name, ref in expected.items():
+            if name in ("train_map_ids", "test_map_ids"):
+                continue
+            if name not in tensors:
+                raise ValueError(f"checkpoint lacks tensor {name!r} (architecture {arch})")
+            t = tensors[name]
+            if tuple(t.shape) != tuple(ref.shape) or t.dtype != ref.dtype:
+                raise ValueError(
+                    f"tensor {name!r} has shape {tuple(t.shape)} {t.dtype}; the architecture in the metadata "
+                    f"needs {tuple(ref.shape)} {ref.dtype}"
+                )
+            if t.is_floating_point() and not torch.all(torch.isfinite(t)):
+                raise ValueError(f"tensor {name!r} contains NaN or infinite values")
+        unknown = set(tensors) - set(expected)
+        if unknown:
+            raise ValueError(f"checkpoint has unexpected tensors {sorted(unknown)[:5]}")
+        for net, prefix in ((prior.generator, "generator."), (prior.discriminator, "discriminator.")):
+            net.load_state_dict({k[len(prefix) :]: v for k, v in tensors.items() if k.startswith(prefix)}, strict=True)
+        prior.mean_table = tensors["mean_table"].numpy().astype(np.float64, copy=True)
+        for key in ("train_map_ids", "test_map_ids"):
+            ids = decode_ids(tensors[key]) if key in tensors else []
+            if ids and len(ids[0]) != prior.n_states:
+                raise ValueError(f"{key} hold ids of length {len(ids[0])}; maps of size {size} have {prior.n_states}")
+            setattr(prior, key, ids)
+        prior.dataset_info = dict(metadata.get("dataset") or {})
+        prior.training_info = dict(metadata.get("training") or {})
+        prior.untrained = bool(metadata.get("untrained", False))
+        return prior
+
+    def save(self, path: str | os.PathLike) -> tuple[Path, Path]:
+        """Write ``<stem>.safetensors`` and ``<stem>.json``.
+
+        :param path: the stem or either file name; an existing folder gets ``policy_gan_<n>x<n>`` inside.
+        :return: the two paths written.
+        """
+        path = Path(path)
+        if path.is_dir():
+            path = path / f"policy_gan_{self.size}x{self.size}"
+        return save_checkpoint(self.to_tensors(), self.metadata(), path)
+
+    @classmethod
+    def untrained_like(cls, prior: PolicyGAN, seed: int = 0) -> PolicyGAN:
+        """The same architecture, Q scale, mean table and split as ``prior``, with fresh random weights.
+
+        The benchmark's control: transfer through an untrained discriminator.
+        """
+        other = cls(
+            size=prior.size,
+            generator_hidden=prior.generator_hidden,
+            discriminator_hidden=prior.discriminator_hidden,
+            z_dim=prior.z_dim,
+            bn_momentum=prior.bn_momentum,
+            leaky_slope=prior.leaky_slope,
+            q_range=(prior.q_low, prior.q_high) if prior.q_low is not None else "auto",
+            seed=seed,
+            device=prior.device,
+        )
+        other.mean_table = prior.mean_table.copy()
+        other.train_map_ids = list(prior.train_map_ids)
+        other.test_map_ids = list(prior.test_map_ids)
+        other.dataset_info = dict(prior.dataset_info)
+        other.training_info = {"untrained_seed": int(seed), "like": dict(prior.training_info)}
+        return other
+
+    def __repr__(self) -> str:
+        state = "untrained" if self.untrained else f"trained {self.training_info.get('epochs')} epochs"
+        return f"PolicyGAN(size={self.size}, {state}, q_scale=[{self.q_low}, {self.q_high}])"
+
+
+def default_prior_path() -> Path:
+    """Stem of the shipped 4x4 prior inside the installed package."""
+    return Path(str(importlib.resources.files("gan_transfer.prior").joinpath("pretrained", DEFAULT_NAME)))
+
+
+def load_prior(
+    path: str | os.PathLike = "default",
+    expected_n_states: int | None = None,
+    device: str | torch.device = "cpu",
+) -> PolicyGAN:
+    """Load a prior from its safetensors + JSON pair, validating everything and unpickling nothing.
+
+    :param path: ``"default"`` (the shipped 4x4 prior), a checkpoint stem, either of its files, or a
+        folder holding exactly one checkpoint.
+    :param expected_n_states: refuse a prior for another number of states (e.g. the env's).
+    :param device: torch device of the networks.
+    :return: the prior.
+    :raises ValueError: a pickle or other non-checkpoint file, a truncated or edited file, sizes that
+        do not fit; :class:`FileNotFoundError` when a file is missing.
+    """
+    if isinstance(path, str) and path == "default":
+        stem = default_prior_path()
+        if not checkpoint_paths(stem)[0].is_file():
+            raise FileNotFoundError(f"the shipped default prior is missing from the installation ({stem})")
+    else:
+        stem = Path(path)
+        if stem.is_dir():
+            found = sorted(p for p in stem.glob("*.json") if checkpoint_paths(p)[0].is_file())
+            if len(found) != 1:
+                raise ValueError(f"folder {stem} holds {len(found)} prior checkpoints; name one of them")
+            stem = found[0]
+    tensors, metadata = load_checkpoint(stem)
+    prior = PolicyGAN.from_tensors(tensors, metadata, device=device)
+    if expected_n_states is not None:
+        prior.check_fits(expected_n_states)
+    return prior
+
+
+def check_disjoint(prior: PolicyGAN, test_map_ids: Sequence[str]) -> None:
+    """Raise a ValueError if any of ``test_map_ids`` was among the prior's training maps.
+
+    :param prior: a prior whose checkpoint recorded its training map ids.
+    :param test_map_ids: the maps a benchmark evaluates on.
+    """
+    if not prior.train_map_ids:
+        raise ValueError("the prior records no training map ids, so its disjointness from the test maps is unknown")
+    overlap = sorted(set(prior.train_map_ids) & {str(i) for i in test_map_ids})
+    if overlap:
+        raise ValueError(
+            f"{len(overlap)} of the {len(test_map_ids)} test maps were in the prior's training set "
+            f"(e.g. {overlap[0]}); use a prior trained on a split that holds them out"
+        )
