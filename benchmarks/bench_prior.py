@@ -85,7 +85,8 @@ def bench_grad(prior: PolicyGAN, tables: np.ndarray, repeats: int) -> None:
         (f"{n} single-table torch grad calls", single_torch),
         (f"{n} single-table numpy grad calls", single_numpy),
     ):
-        print(f"  {label:<38} {t * 1000:9.2f} ms  {single_torch / t:7.1f}x vs single torch  ({t / n * 1e6:.1f} us/table)")
+        ratio = single_torch / t
+        print(f"  {label:<38} {t * 1000:9.2f} ms  {ratio:7.1f}x vs single torch  ({t / n * 1e6:.1f} us/table)")
 
 
 def main() -> None:
