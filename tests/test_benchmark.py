@@ -63,7 +63,7 @@ def test_tiny_benchmark_writes_every_file_and_is_reproducible(prior, tmp_path):
                       progress=False, report=False)
     assert d.computed == [("vanilla", 2)]
     with pytest.raises(ValueError, match="another configuration"):
-        run_benchmark(replace(TINY, methods=("vanilla",), timesteps=1000), out=tmp_path / "a", prior=prior,
+        run_benchmark(replace(TINY, methods=("vanilla",), timesteps=500), out=tmp_path / "a", prior=prior,
                       progress=False)
 
 
