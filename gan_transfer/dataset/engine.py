@@ -152,8 +152,6 @@ def _run(
         done_episodes += 1
     score = total_reward / done_episodes if done_episodes > 0 else 0.0
     return score, steps, done_episodes
-    score = total_reward / done_episodes if done_episodes > 0 else 0.0
-    return score, steps, done_episodes
 
 
 @numba.njit(parallel=True, cache=True)
