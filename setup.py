@@ -25,6 +25,7 @@ setup(
         "torch>=2.3",
         "numpy>=1.24",
         "numba>=0.59",
+        "scipy>=1.10",
         "tensorboard>=2.12",
         "safetensors>=0.4",
         "matplotlib>=3.7",
