@@ -228,7 +228,72 @@ def _setup_verify_prior(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=_cmd_verify_prior)
 
 
-SUBCOMMANDS: list[SubcommandSetup] = [_setup_info, _setup_dataset, _setup_train_prior, _setup_verify_prior]
+def _print_benchmark(result) -> None:
+    from gan_transfer.benchmark.report import text_table
+
+    names = [n for n in result.tables if not n.startswith("_")]
+    print(text_table(result.tables, names))
+    print(f"\nreport   {result.report}")
+    print(f"curves   {result.csv} (raw), {result.summary} (metrics with 95 % intervals)")
+    print(f"plots    {', '.join(str(p) for p in result.plots)}")
+    print(f"time     {result.seconds:.0f} s ({len(result.computed)} method x seed results computed, the rest reused)")
+
+
+def _cmd_benchmark(args: argparse.Namespace) -> int:
+    from gan_transfer.benchmark.run import run_benchmark
+
+    methods = args.methods.split(",") if args.methods else None
+    result = run_benchmark(args.preset, out=args.out, prior=args.prior, executor=args.executor, methods=methods,
+                           seeds=args.seeds, n_maps=args.n_maps, timesteps=args.timesteps,
+                           progress=not args.quiet, torch_threads=args.torch_threads)
+    _print_benchmark(result)
+    return 0
+
+
+def _setup_benchmark(sub: argparse._SubParsersAction) -> None:
+    from gan_transfer.benchmark.run import EXECUTORS, METHOD_SPECS, PRESETS
+
+    p = sub.add_parser("benchmark", help="every transfer method on held-out maps: metrics, report, plots")
+    p.add_argument("--preset", choices=tuple(PRESETS), default="quick",
+                   help="quick (minutes), standard (under an hour on 2 cores), thesis (765 maps, 500k steps)")
+    p.add_argument("--executor", choices=EXECUTORS, default="local",
+                   help="local: this process; ray: one Ray task per method (set RAY_ADDRESS for a cluster)")
+    p.add_argument("--out", default=None, help="results folder (default runs/benchmark/<preset>); reruns resume")
+    p.add_argument("--prior", default="default", help="prior checkpoint (stem, file or folder), or 'default'")
+    p.add_argument("--methods", default=None, help=f"comma-separated subset of: {', '.join(METHOD_SPECS)}")
+    p.add_argument("--seeds", type=int, default=None, help="override the preset's number of seeds")
+    p.add_argument("--n-maps", type=int, default=None, help="override the preset's number of test maps")
+    p.add_argument("--timesteps", type=int, default=None, help="override the preset's budget per run")
+    p.add_argument("--torch-threads", type=int, default=1, help="torch threads for the discriminator gradient")
+    p.add_argument("--quiet", action="store_true", help="no progress bars")
+    p.set_defaults(func=_cmd_benchmark)
+
+
+def _cmd_demo(args: argparse.Namespace) -> int:
+    from gan_transfer.benchmark.run import held_out_maps, resolve_prior, run_benchmark, tensorboard_example
+
+    out = args.out
+    print(f"gan-transfer demo: the quick benchmark with the shipped prior, results in {out}")
+    result = run_benchmark("quick", out=out, prior="default", progress=not args.quiet)
+    prior = resolve_prior("default")
+    rows = held_out_maps(prior, 1)[0]
+    tb = tensorboard_example(prior, rows, f"{out}/tensorboard", timesteps=args.tb_timesteps)
+    _print_benchmark(result)
+    print(f"tensorboard  {tb} (GANQLearning, pair update, on held-out map {''.join(rows)}): "
+          f"tensorboard --logdir {out}/tensorboard")
+    return 0
+
+
+def _setup_demo(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("demo", help="the quick benchmark with the shipped prior, plus a TensorBoard example run")
+    p.add_argument("--out", default="runs/demo", help="results folder")
+    p.add_argument("--tb-timesteps", type=int, default=20_000, help="timesteps of the TensorBoard example run")
+    p.add_argument("--quiet", action="store_true", help="no progress bars")
+    p.set_defaults(func=_cmd_demo)
+
+
+SUBCOMMANDS: list[SubcommandSetup] = [_setup_info, _setup_dataset, _setup_train_prior, _setup_verify_prior,
+                                      _setup_benchmark, _setup_demo]
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -122,3 +122,15 @@ def test_lockstep_agrees_with_sb3_agents():
         spread = np.sqrt(a.var(ddof=1) / len(a) + b.var(ddof=1) / len(b)) + 0.02
         assert abs(a.mean() - b.mean()) < 3 * spread, (a, b)
     assert abs(sb3[:, :, 1:].mean() - lock[:, :, 1:].mean()) < 0.1
+
+
+def test_cli_benchmark(prior, tmp_path, capsys):
+    from gan_transfer.cli import main
+
+    prior.save(tmp_path / "prior")
+    code = main(["benchmark", "--prior", str(tmp_path / "prior"), "--methods", "vanilla,vanilla_tuned", "--n-maps",
+                 "2", "--seeds", "2", "--timesteps", "1000", "--out", str(tmp_path / "out"), "--quiet"])
+    assert code == 0
+    text = capsys.readouterr().out
+    assert "vanilla_tuned" in text and "report.md" in text
+    assert main(["benchmark", "--prior", str(tmp_path / "prior"), "--methods", "nope", "--out", str(tmp_path)]) == 2

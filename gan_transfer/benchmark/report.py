@@ -443,3 +443,14 @@ def _claims(rows: dict, data: dict, search_rows: list[dict], preset: Any, opt: d
                           else "") + ".")
     return out
 
+
+
+def text_table(rows: dict, names: Sequence[str]) -> str:
+    """A plain-text summary of the main metrics, for the terminal."""
+    head = f"{'method':<24} {'AuC':>16} {'AuC/vanilla':>18} {'final success':>22} {'final/optimum':>18}"
+    lines = [head, "-" * len(head)]
+    for n in names:
+        r = rows[n]
+        cells = (_fmt(r["auc"], ".1f"), _fmt(r["auc_ratio"], ".2f"), _fmt(r["final"]), _fmt(r["final_fraction"], ".2f"))
+        lines.append(f"{n:<24} {cells[0]:>16} {cells[1]:>18} {cells[2]:>22} {cells[3]:>18}")
+    return "\n".join(lines)
