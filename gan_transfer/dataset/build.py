@@ -108,14 +108,12 @@ class Dataset:
 
     def index(self, map_id: str) -> int:
         """Row of a map id (raises ValueError if the map is not in the dataset)."""
+        if "_rows" not in self.__dict__:
+            object.__setattr__(self, "_rows", {m: i for i, m in enumerate(self.map_ids)})
         try:
-            return self._row_of[map_id]
+            return self.__dict__["_rows"][map_id]
         except KeyError:
             raise ValueError(f"map {map_id!r} is not in this dataset") from None
-
-    @property
-    def _row_of(self) -> dict[str, int]:
-        return {m: i for i, m in enumerate(self.map_ids)}
 
 
 # ----------------------------------------------------------------------------- configuration
@@ -461,6 +459,8 @@ def build_dataset(
 
     Defaults are the thesis author's (see :func:`gan_transfer.dataset.train_q_learning`). Rerunning
     with the same configuration resumes from the finished chunks, or returns the finished dataset.
+    The process pool starts its workers with ``spawn``: a script that calls this with several workers
+    needs the usual ``if __name__ == "__main__":`` guard.
 
     :param out_dir: the output folder (created).
     :param size: map side; sizes up to 5 enumerate every valid map, larger ones need ``n_maps``.

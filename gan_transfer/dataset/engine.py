@@ -21,6 +21,8 @@ import numpy as np
 from gan_transfer.envs.model import REWARDS, MapModel, build_model, step_rewards
 from gan_transfer.updates import THESIS_FAILURE_PENALTY, td_target, td_update
 
+# numba's cache is invalidated by changes to this file only: after editing gan_transfer/updates.py,
+# touch this file (or clear __pycache__) so the cached kernels are recompiled with the new rule.
 _td_target = numba.njit(cache=True)(td_target)
 _td_update = numba.njit(cache=True)(td_update)
 
