@@ -327,3 +327,53 @@ def test_shipped_default_passes_the_checks() -> None:
     share_generated = solve_counts(cross_values(test_ids, prior.sample(300, seed=0)), optimum) / 300
     share_random = solve_counts(cross_values(test_ids, random), optimum) / 300
     assert share_generated - share_random >= 0.15
+
+
+def test_solve_counts() -> None:
+    from gan_transfer.prior.verify import solve_counts
+
+    values = np.array([[0.0, 0.5, 0.9], [0.0, 0.09, 0.1]])  # 2 maps x 3 tables
+    assert solve_counts(values, np.array([1.0, 0.1])) == 2  # table 2 (both maps) and table 1 (map 1)
+    assert solve_counts(values, np.array([1.0, 0.0])) == 3  # a reference of 0: every table 'reaches' it
+
+
+@pytest.mark.slow
+def test_cli_train_and_verify(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    """train-prior and verify-prior end to end on a small 3x3 dataset (tiny networks)."""
+    from gan_transfer.cli import main
+    from gan_transfer.dataset import build_dataset
+
+    build_dataset(tmp_path / "ds", size=3, episodes=200, restarts=1, workers=1, progress=False)
+    out = tmp_path / "prior"
+    args = ["--dataset", str(tmp_path / "ds"), "--epochs", "3", "--batch-size", "16", "--out", str(out), "--quiet"]
+    tiny = ["--generator-hidden", "16", "--discriminator-hidden", "16", "--z-dim", "4", "--threads", "1"]
+    assert main(["train-prior", *args, *tiny]) == 0
+    assert main(["train-prior", *args, *tiny]) == 2  # refuses to overwrite
+    prior = load_prior(out / "policy_gan_3x3")
+    assert prior.size == 3 and len(prior.train_map_ids) + len(prior.test_map_ids) == 51
+    assert prior.dataset_info["command"].startswith("gan-transfer dataset --size 3")
+    assert prior.training_info["command"].startswith("gan-transfer train-prior")
+    assert (out / "tensorboard").is_dir()
+    report = tmp_path / "verify.json"
+    capsys.readouterr()
+    assert (
+        main(
+            [
+                "verify-prior",
+                "--prior",
+                str(out),
+                "--dataset",
+                str(tmp_path / "ds"),
+                "--samples",
+                "20",
+                "--json",
+                str(report),
+            ]
+        )
+        == 0
+    )
+    text = capsys.readouterr().out
+    assert "mean D on test-map Q-learning tables" in text and "0.790" in text
+    figures = json.loads(report.read_text())
+    assert figures["n_test_maps"] == 10 and figures["n_samples"] == 20
+    assert 0 <= figures["solve_optimum_random"] <= 20

@@ -30,6 +30,8 @@ THESIS = {
 }
 #: Share of the reference score a table must reach on a map to "solve" it.
 SOLVE_FRACTION = 0.8
+#: The half-trained runs use seed ``offset + seed``, a stream no dataset built with a small seed shares.
+HALF_TRAINED_SEED_OFFSET = 10_000
 #: Tables per ``evaluate_greedy`` cross call: bounds memory to ~``n_maps x chunk`` values.
 _EVAL_CHUNK = 250
 
@@ -109,7 +111,8 @@ def verify_prior(
     :param half_trained_tables: tables after ``half_trained_episodes`` episodes; trained here with
         the dataset engine (one restart) if ``None``.
     :param n_samples: generated and random tables each.
-    :param seed: seed of the samples, the random tables and the half-trained runs.
+    :param seed: seed of the samples, the random tables (``seed + 1``) and the half-trained runs
+        (``HALF_TRAINED_SEED_OFFSET + seed``).
     :param half_trained_episodes: the thesis's 5,000.
     :param q_learning_config: keyword arguments of ``train_q_learning`` for the half-trained tables
         (the dataset's learning rate, discount, reward ...).
@@ -131,7 +134,8 @@ def verify_prior(
         from gan_transfer.dataset.engine import train_q_learning
 
         config = dict(q_learning_config or {})
-        config.update(episodes=int(half_trained_episodes), restarts=1, seed=int(seed))
+        # an offset seed: seed 0 would replay the first 5,000 episodes of the dataset's own run 0
+        config.update(episodes=int(half_trained_episodes), restarts=1, seed=HALF_TRAINED_SEED_OFFSET + int(seed))
         half_trained_tables = train_q_learning(test_maps, **config).q_tables
     generated = prior.sample(n_samples, seed=seed)
     random = uniform_tables(n_samples, prior.n_states, seed=seed + 1)
@@ -172,7 +176,7 @@ def verify_dataset(prior: PolicyGAN, dataset: Any, n_samples: int = 1000, seed: 
     greedy = getattr(dataset, "greedy_value", {}) or {}
     opt = getattr(dataset, "optimal_value", {}) or {}
     keys = ("learning_rate", "gamma", "epsilon", "max_steps", "reward", "failure_penalty")
-    q_config = {k: config[k] for k in keys if k in config}
+    q_config = {k: config[k] for k in keys if config.get(k) is not None}  # value iteration has no such keys
     return verify_prior(
         prior,
         [ids[i] for i in test_idx],
