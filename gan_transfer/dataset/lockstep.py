@@ -147,6 +147,20 @@ class LockstepResult:
     extra: dict = field(default_factory=dict)
 
 
+def _prior_step(q: np.ndarray, grad: np.ndarray, states: np.ndarray, actions: np.ndarray, prior: PriorTerm) -> float:
+    """Apply the prior step in place (``updates.apply_prior_step``); return the largest change it made."""
+    rows = np.arange(len(q))
+    if prior.mode == "pair":
+        touched = lambda: q[rows, states, actions]  # noqa: E731
+    elif prior.mode == "row":
+        touched = lambda: q[rows, states]  # noqa: E731
+    else:
+        touched = lambda: q.copy()  # noqa: E731
+    before = touched()
+    apply_prior_step(q, grad, states, actions, prior.beta, prior.mode, prior.max_step)
+    return float(np.max(np.abs(touched() - before)))
+
+
 def _check_config(timesteps, eval_every, learning_rate, gamma, epsilon, max_steps, reward, window) -> None:
     for name, v in (("timesteps", timesteps), ("eval_every", eval_every), ("max_steps", max_steps), ("window", window)):
         if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
@@ -271,16 +285,18 @@ def run_lockstep(
             q[rows, state, action] -= failure_penalty * (ended & ~at_goal)
         if prior is not None:
             active = np.flatnonzero(episodes >= prior.warmup_episodes)
-            if active.size:
+            if active.size == n_runs:  # every run past its warm-up: work in place, no gathers
+                if t % prior.refresh_every == 0:
+                    grad[:] = prior.grad_fn(q)
+                    prior_calls += 1
+                step_max = max(step_max, _prior_step(q, grad, state, action, prior))
+            elif active.size:
                 if t % prior.refresh_every == 0:
                     grad[active] = prior.grad_fn(q[active])
                     prior_calls += 1
                 sub = q[active]
-                g = grad[active]
-                before = sub.copy()
-                apply_prior_step(sub, g, state[active], action[active], prior.beta, prior.mode, prior.max_step)
+                step_max = max(step_max, _prior_step(sub, grad[active], state[active], action[active], prior))
                 q[active] = sub
-                step_max = max(step_max, float(np.max(np.abs(before - sub))))
         ep_ret += r
         done = np.flatnonzero(ended)
         if done.size:
