@@ -6,6 +6,7 @@ import json
 from pathlib import Path
 
 import gymnasium as gym
+import numba
 import numpy as np
 import pytest
 
@@ -31,14 +32,14 @@ def test_seed_is_stable_hash() -> None:
 def test_results_independent_of_threads_and_batching() -> None:
     kwargs = dict(episodes=300, restarts=3, seed=5)
     one = train_q_learning(MAPS_3X3, n_threads=1, **kwargs)
-    two = train_q_learning(MAPS_3X3, n_threads=2, **kwargs)
+    two = train_q_learning(MAPS_3X3, n_threads=min(2, numba.config.NUMBA_NUM_THREADS), **kwargs)
     np.testing.assert_array_equal(one.q_tables, two.q_tables)
     np.testing.assert_array_equal(one.all_scores, two.all_scores)
     np.testing.assert_array_equal(one.timesteps, two.timesteps)
     # a map's result does not depend on the other maps of the batch or on its position
     alone = train_q_learning(MAPS_3X3[7:9][::-1], n_threads=1, **kwargs)
     np.testing.assert_array_equal(alone.q_tables, one.q_tables[[8, 7]])
-    other_seed = train_q_learning(MAPS_3X3, n_threads=2, episodes=300, restarts=3, seed=6)
+    other_seed = train_q_learning(MAPS_3X3, episodes=300, restarts=3, seed=6)
     assert not np.array_equal(other_seed.q_tables, one.q_tables)
 
 
