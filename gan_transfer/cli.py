@@ -257,7 +257,7 @@ def _setup_benchmark(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--preset", choices=tuple(PRESETS), default="quick",
                    help="quick (minutes), standard (under an hour on 2 cores), thesis (765 maps, 500k steps)")
     p.add_argument("--executor", choices=EXECUTORS, default="local",
-                   help="local: this process; ray: one Ray task per method (set RAY_ADDRESS for a cluster)")
+                   help="local: this process; ray: one Ray task per method x seed (set RAY_ADDRESS for a cluster)")
     p.add_argument("--out", default=None, help="results folder (default runs/benchmark/<preset>); reruns resume")
     p.add_argument("--prior", default="default", help="prior checkpoint (stem, file or folder), or 'default'")
     p.add_argument("--methods", default=None, help=f"comma-separated subset of: {', '.join(METHOD_SPECS)}")

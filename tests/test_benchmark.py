@@ -134,3 +134,17 @@ def test_cli_benchmark(prior, tmp_path, capsys):
     text = capsys.readouterr().out
     assert "vanilla_tuned" in text and "report.md" in text
     assert main(["benchmark", "--prior", str(tmp_path / "prior"), "--methods", "nope", "--out", str(tmp_path)]) == 2
+
+
+@pytest.mark.slow
+def test_ray_executor_gives_the_same_curves(prior, tmp_path):
+    ray = pytest.importorskip("ray")
+    small = replace(TINY, methods=("vanilla", "search_gan"), n_maps=2)
+    local = run_benchmark(small, out=tmp_path / "local", prior=prior, progress=False)
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    try:
+        remote = run_benchmark(small, out=tmp_path / "ray", prior=prior, executor="ray", progress=False)
+    finally:
+        ray.shutdown()
+    assert sorted(remote.computed) == sorted(local.computed)
+    assert local.csv.read_bytes() == remote.csv.read_bytes()

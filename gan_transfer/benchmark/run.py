@@ -153,16 +153,19 @@ class Preset:
 ALL_METHODS = tuple(METHOD_SPECS)
 PRESETS: dict[str, Preset] = {
     "quick": Preset(
-        "quick", n_maps=12, seeds=5, timesteps=10_000, eval_every=1000,
+        "quick", n_maps=12, seeds=5, timesteps=20_000, eval_every=1000,
         methods=("vanilla", "vanilla_tuned", "l2_pair", "disc_pair", "disc_pair_untrained", "search_gan",
                  "search_uniform", "hybrid_exact", "hybrid_exact_uniform"),
         search_ns=(1, 10, 100, 1000), search_exact_max=1000, hybrid_n=10, hybrid_exact_n=1000, n_boot=500,
     ),
+    # sized for under an hour on 2 shared cores: the discriminator's gradient costs ~15-20 us per table-step
     "standard": Preset(
-        "standard", n_maps=40, seeds=5, timesteps=100_000, eval_every=5000, methods=ALL_METHODS,
+        "standard", n_maps=20, seeds=5, timesteps=100_000, eval_every=5000,
+        methods=tuple(m for m in METHOD_SPECS if m != "hybrid_uniform"),
         search_ns=(1, 10, 1000, 5000, 10_000), search_exact_max=10_000, hybrid_n=100, hybrid_exact_n=10_000,
     ),
-    "thesis": Preset("thesis", n_maps=None, seeds=5, timesteps=500_000, eval_every=5000, methods=ALL_METHODS),
+    "thesis": Preset("thesis", n_maps=None, seeds=5, timesteps=500_000, eval_every=5000, methods=ALL_METHODS,
+                     search_exact_max=10_000),
 }
 
 
@@ -537,7 +540,7 @@ def run_benchmark(
     :param preset: ``"quick"``, ``"standard"``, ``"thesis"`` or a :class:`Preset`.
     :param out: results folder (default ``runs/benchmark/<preset>``); existing results are reused.
     :param prior: ``"default"`` (shipped prior), a checkpoint path, or a PolicyGAN.
-    :param executor: ``"local"`` (this process) or ``"ray"`` (one Ray task per method; ``ray.init``
+    :param executor: ``"local"`` (this process) or ``"ray"`` (one Ray task per method x seed; ``ray.init``
         is called with no address unless Ray is already initialised, so set ``RAY_ADDRESS`` for a cluster).
     :param methods: override the preset's method list.
     :param seeds: override the number of seeds.
@@ -620,8 +623,9 @@ def run_benchmark(
             ray.init()
         remote = ray.remote(_ray_run_method)
         prior_ref = ray.put(prior)
-        futures = {remote.remote(spec, maps, missing, cfg, prior_ref, False, torch_threads): (spec, chash)
-                   for spec, missing, chash in todo}
+        # one task per (method, seed): a cluster spreads them; results do not depend on the split
+        futures = {remote.remote(spec, maps, [s], cfg, prior_ref, False, torch_threads): (spec, chash)
+                   for spec, missing, chash in todo for s in missing}
         pending = list(futures)
         while pending:
             ready, pending = ray.wait(pending, num_returns=1)
