@@ -79,11 +79,12 @@ def _splitmix64(state: np.uint64) -> tuple[np.uint64, np.uint64]:
 @numba.njit(cache=True)
 def _greedy_action(q: np.ndarray, s: int) -> int:
     """``np.argmax(q[s])`` for 4 actions: the first index among ties."""
-    best = 0
-    for a in range(1, 4):
-        if q[s, a] > q[s, best]:
-            best = a
-    return best
+    # selects rather than branches: the comparisons are unpredictable
+    b01 = 1 if q[s, 1] > q[s, 0] else 0
+    v01 = max(q[s, 0], q[s, 1])
+    b23 = 3 if q[s, 3] > q[s, 2] else 2
+    v23 = max(q[s, 2], q[s, 3])
+    return b23 if v23 > v01 else b01
 
 
 @numba.njit(cache=True)
@@ -129,10 +130,7 @@ def _run(
             s_next = outcomes[s, a, np.int64(((bits & _LOW32) * _THREE) >> _U32)]
             steps += 1
             reward = goal_reward[t] if goal[s_next] else 0.0
-            best_next = q[s_next, 0]
-            for b in range(1, 4):
-                if q[s_next, b] > best_next:
-                    best_next = q[s_next, b]
+            best_next = max(max(q[s_next, 0], q[s_next, 1]), max(q[s_next, 2], q[s_next, 3]))
             # terminal next states do not bootstrap; a time limit does (the state is not terminal)
             bootstrap = 0.0 if terminal[s_next] else 1.0
             q[s, a] = _td_update(q[s, a], _td_target(reward, best_next, gamma, bootstrap), learning_rate)
