@@ -1,7 +1,7 @@
 """Batched tabular Q-learning over many maps at once: the dataset's hot loop, compiled by numba.
 
-Every (map, restart) run is independent and gets its own random stream, seeded from
-``blake2b(f"{seed}:{restart}:{map_id}")``, so a run's result depends only on its map, the seed and
+Every (map, restart) run is independent and gets its own random stream (SplitMix64, seeded with the
+64-bit ``blake2b(f"{seed}:{restart}:{map_id}")``), so a run's result depends only on its map, the seed and
 the hyperparameters, never on how many threads or processes share the work or how maps are chunked.
 The dynamics are the env's (``gan_transfer.envs.model.build_model``): each step draws one of the
 three equally likely outcomes of the action (gymnasium's slippery rule; a non-slippery model has
