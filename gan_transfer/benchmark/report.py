@@ -39,7 +39,7 @@ def _fmt(iv: mt.Interval | None, spec: str = ".3f") -> str:
 
 
 def _steps(x: float, censored: bool = False) -> str:
-    return (">" if censored else "") + f"{x / 1000:.0f}k"
+    return (">" if censored else "") + (f"{x / 1000:.1f}k" if x < 10_000 else f"{x / 1000:.0f}k")
 
 
 def per_run_metrics(data: dict, opt: dict[str, np.ndarray]) -> dict[str, dict[str, np.ndarray]]:

@@ -462,6 +462,7 @@ def run_method(
         results[s] = {
             "success": success[rows], "shaped": shaped[rows], "online": online[rows],
             "episodes": res.episodes[rows], "search_steps": offsets[rows],
+            "nonfinite": np.isin(np.arange(rows.start, rows.stop), res.extra["nonfinite_runs"]),
             "prior_step_max": np.array(res.prior_step_max), "seconds": np.array(seconds),
         }
     return results

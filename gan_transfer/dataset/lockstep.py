@@ -134,6 +134,8 @@ class LockstepResult:
     :param q_tables: ``[R, n_states, 4]`` final tables.
     :param prior_calls: how many times the prior's gradient was computed.
     :param prior_step_max: largest absolute change of any entry by one prior step (after bounding).
+    :param extra: ``nonfinite_runs``: runs whose table held NaN or infinite values at an evaluation
+        (their greedy policy is then taken with NaN ranked lowest).
     """
 
     timesteps: np.ndarray
@@ -255,10 +257,15 @@ def run_lockstep(
     n_evals = timesteps // eval_every + 1
     grid = np.arange(n_evals, dtype=np.int64) * eval_every
     success, shaped, online = (np.zeros((n_runs, n_evals)) for _ in range(3))
+    nonfinite: set[int] = set()
 
     def evaluate(k: int) -> None:
-        success[:, k] = evaluate_greedy(run_model, q, reward="sparse", max_steps=max_steps)
-        shaped[:, k] = evaluate_greedy(run_model, q, reward="inverse_steps", max_steps=max_steps)
+        q_eval = q
+        if not np.all(np.isfinite(q)):  # an unbounded prior step can diverge: keep the run, rank NaN lowest
+            q_eval = np.nan_to_num(q, nan=-1e300, posinf=1e300, neginf=-1e300)
+            nonfinite.update(np.flatnonzero(~np.isfinite(q).all(axis=(1, 2))).tolist())
+        success[:, k] = evaluate_greedy(run_model, q_eval, reward="sparse", max_steps=max_steps)
+        shaped[:, k] = evaluate_greedy(run_model, q_eval, reward="inverse_steps", max_steps=max_steps)
         filled = np.minimum(episodes, window)
         online[:, k] = np.where(filled > 0, recent.sum(axis=1) / np.maximum(filled, 1), 0.0)
 
@@ -322,4 +329,5 @@ def run_lockstep(
         q_tables=q,
         prior_calls=prior_calls,
         prior_step_max=step_max,
+        extra={"nonfinite_runs": sorted(nonfinite)},
     )
