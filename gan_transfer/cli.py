@@ -159,7 +159,7 @@ def _cmd_train_prior(args: argparse.Namespace) -> int:
         f"gan-transfer train-prior --dataset {args.dataset} --epochs {args.epochs} --batch-size {args.batch_size} "
         f"--seed {args.seed} --q-range {args.q_range} --generator-hidden {' '.join(map(str, args.generator_hidden))} "
         f"--discriminator-hidden {' '.join(map(str, args.discriminator_hidden))} --z-dim {args.z_dim} --out {args.out}"
-    )
+    ) + (f" --threads {args.threads}" if args.threads is not None else "")
     prior.fit(
         ds,
         epochs=args.epochs,

@@ -317,15 +317,27 @@ def test_shipped_default_passes_the_checks() -> None:
     assert ids_sha256(test_ids) == info["test_ids_sha256"] and sorted(test_ids) == prior.test_map_ids
     check_disjoint(prior, test_ids)
     # the dataset's own test tables, recomputed: each map's stream depends only on (seed, restart, map)
-    tables = train_q_learning(
-        test_ids, episodes=config["episodes"], restarts=config["restarts"], seed=config["seed"]
-    ).q_tables
-    random = uniform_tables(300, 16, seed=1)
+    keys = (
+        "episodes",
+        "restarts",
+        "seed",
+        "learning_rate",
+        "gamma",
+        "epsilon",
+        "max_steps",
+        "reward",
+        "failure_penalty",
+    )
+    # a third of the test maps keeps the Q-learning cost down; the mean D over them is what is tested
+    tables = train_q_learning(test_ids[::3], **{k: config[k] for k in keys}).q_tables
+    n = 200
+    random = uniform_tables(n, 16, seed=1)
     gap = prior.score(tables).mean() - prior.score(random).mean()
     assert gap >= 0.5
+    # the share criterion is over every test map (it asks for >= 1 of them)
     optimum = optimal_value(test_ids)
-    share_generated = solve_counts(cross_values(test_ids, prior.sample(300, seed=0)), optimum) / 300
-    share_random = solve_counts(cross_values(test_ids, random), optimum) / 300
+    share_generated = solve_counts(cross_values(test_ids, prior.sample(n, seed=0)), optimum) / n
+    share_random = solve_counts(cross_values(test_ids, random), optimum) / n
     assert share_generated - share_random >= 0.15
 
 

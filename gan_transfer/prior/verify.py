@@ -73,6 +73,8 @@ class VerifyResult:
     solve_q_learning_generated: int
     solve_q_learning_random: int
     q_learning_zero_maps: int
+    solve_q_learning_nonzero_generated: int
+    solve_q_learning_nonzero_random: int
     solve_optimum_generated: int
     solve_optimum_random: int
     best_generated: float
@@ -141,6 +143,7 @@ def verify_prior(
     random = uniform_tables(n_samples, prior.n_states, seed=seed + 1)
     gen_values = cross_values(test_maps, generated, reward)
     rnd_values = cross_values(test_maps, random, reward)
+    nonzero = q_learning_values > 0
     return VerifyResult(
         n_test_maps=len(test_maps),
         n_samples=int(n_samples),
@@ -151,7 +154,9 @@ def verify_prior(
         d_generated=float(prior.score(generated).mean()),
         solve_q_learning_generated=solve_counts(gen_values, q_learning_values),
         solve_q_learning_random=solve_counts(rnd_values, q_learning_values),
-        q_learning_zero_maps=int((q_learning_values <= 0).sum()),
+        q_learning_zero_maps=int((~nonzero).sum()),
+        solve_q_learning_nonzero_generated=solve_counts(gen_values[nonzero], q_learning_values[nonzero]),
+        solve_q_learning_nonzero_random=solve_counts(rnd_values[nonzero], q_learning_values[nonzero]),
         solve_optimum_generated=solve_counts(gen_values, optimum),
         solve_optimum_random=solve_counts(rnd_values, optimum),
         best_generated=float(gen_values.max(axis=1).mean()),
@@ -221,6 +226,8 @@ def format_report(result: VerifyResult) -> str:
         f"  (degenerate: {r.q_learning_zero_maps} of {r.n_test_maps} test maps have a Q-learning table with greedy "
         "success 0, which every table 'reaches')",
         "meaningful versions (no thesis figure):",
+        row("generated reaching 80% of Q-learning, maps scoring > 0", "", str(r.solve_q_learning_nonzero_generated)),
+        row("random reaching 80% of Q-learning, maps scoring > 0", "", str(r.solve_q_learning_nonzero_random)),
         row("mean D on train tables", "", f"{r.d_train:.3f}"),
         row("mean D on generated tables", "", f"{r.d_generated:.3f}"),
         row(
