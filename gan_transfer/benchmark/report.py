@@ -366,6 +366,10 @@ def _markdown(rows: dict, names: list[str], data: dict, search_rows: list[dict],
     if step_max:
         a("## Largest single prior step\n")
         a(", ".join(f"`{n}` {v:.3g}" for n, v in step_max.items() if v > 0) + "\n")
+    diverged = {n: int(np.sum(data[n]["nonfinite"])) for n in names if "nonfinite" in data[n]}
+    if any(diverged.values()):
+        a("Runs whose table held NaN or infinite values (the unbounded step diverged): "
+          + ", ".join(f"`{n}` {v}" for n, v in diverged.items() if v) + ".\n")
     a("## Plots\n")
     for f, cap in (("curves_success.png", "exact success"), ("curves_fraction_of_optimum.png", "fraction of optimum"),
                    ("curves_shaped_return.png", "shaped return"), ("curves_online_reward.png", "online reward"),

@@ -512,13 +512,13 @@ def held_out_maps(prior: Any, n_maps: int | None, seed: int = 0) -> list[tuple[s
 
 
 def _prior_id(prior: Any) -> str:
-    meta = prior.training_info or {}
-    blob = json.dumps({"train": len(prior.train_map_ids), "training": meta}, sort_keys=True, default=str)
+    """A content hash of the prior: its tensors (weights, BatchNorm statistics, mean table, split) and
+    Q scale, so that bit-identical priors loaded from different paths share their results."""
+    h = hashlib.sha256(json.dumps({"q_scale": prior.q_scale, "size": prior.size}, sort_keys=True).encode())
     tensors = prior.to_tensors()
-    h = hashlib.sha256(blob.encode())
     for k in sorted(tensors):
-        if k.startswith("discriminator.") or k.startswith("generator."):
-            h.update(tensors[k].numpy().tobytes())
+        h.update(k.encode())
+        h.update(tensors[k].numpy().tobytes())
     return h.hexdigest()[:16]
 
 
