@@ -239,9 +239,37 @@ def _print_benchmark(result) -> None:
     print(f"time     {result.seconds:.0f} s ({len(result.computed)} method x seed results computed, the rest reused)")
 
 
+def _cmd_cross_check(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from gan_transfer.benchmark.metrics import seed_band
+    from gan_transfer.benchmark.run import cross_check, held_out_maps, resolve_prior
+
+    prior = resolve_prior(args.prior)
+    maps = held_out_maps(prior, args.cross_check)
+    steps = args.timesteps or 20_000
+    every = max(1, steps // 10)
+    if steps % every:
+        raise ValueError(f"--timesteps {steps} must be a multiple of 10 for the cross-check")
+    print(f"cross-check: {len(maps)} held-out maps x 3 seeds x {steps:,} steps, SB3 agents vs lockstep engine "
+          "(mean exact greedy success over maps, 95 % interval over seeds)")
+    for settings in ("thesis", "tuned"):
+        res = cross_check(maps, [0, 1, 2], steps, every, settings=settings)
+        print(f"\n{settings} settings\n{'timestep':>9} {'SB3 QLearning':>24} {'lockstep':>24}")
+        bands = [seed_band(res[k]) for k in ("sb3", "lockstep")]
+        for k, t in enumerate(res["grid"]):
+            cells = [f"{m[k]:.3f} [{lo[k]:.3f}, {hi[k]:.3f}]" for m, lo, hi in bands]
+            print(f"{int(t):>9} {cells[0]:>24} {cells[1]:>24}")
+        diff = np.abs(res["sb3"].mean(axis=(0, 1)) - res["lockstep"].mean(axis=(0, 1))).max()
+        print(f"largest difference of the mean curves: {diff:.3f}")
+    return 0
+
+
 def _cmd_benchmark(args: argparse.Namespace) -> int:
     from gan_transfer.benchmark.run import run_benchmark
 
+    if args.cross_check:
+        return _cmd_cross_check(args)
     methods = args.methods.split(",") if args.methods else None
     result = run_benchmark(args.preset, out=args.out, prior=args.prior, executor=args.executor, methods=methods,
                            seeds=args.seeds, n_maps=args.n_maps, timesteps=args.timesteps,
@@ -265,6 +293,8 @@ def _setup_benchmark(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--n-maps", type=int, default=None, help="override the preset's number of test maps")
     p.add_argument("--timesteps", type=int, default=None, help="override the preset's budget per run")
     p.add_argument("--torch-threads", type=int, default=1, help="torch threads for the discriminator gradient")
+    p.add_argument("--cross-check", type=int, default=0, metavar="N",
+                   help="instead: learn N held-out maps with the SB3 agents and the lockstep engine, print both curves")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     p.set_defaults(func=_cmd_benchmark)
 

@@ -148,3 +148,12 @@ def test_ray_executor_gives_the_same_curves(prior, tmp_path):
         ray.shutdown()
     assert sorted(remote.computed) == sorted(local.computed)
     assert local.csv.read_bytes() == remote.csv.read_bytes()
+
+
+def test_cli_cross_check(prior, tmp_path, capsys):
+    from gan_transfer.cli import main
+
+    prior.save(tmp_path / "prior")
+    assert main(["benchmark", "--prior", str(tmp_path / "prior"), "--cross-check", "1", "--timesteps", "1000"]) == 0
+    text = capsys.readouterr().out
+    assert "SB3 QLearning" in text and "largest difference" in text

@@ -418,7 +418,9 @@ def _claims(rows: dict, data: dict, search_rows: list[dict], preset: Any, opt: d
             earlier = THESIS_THRESHOLD_TIME[key] < THESIS_THRESHOLD_TIME["vanilla"]
             ours_earlier = tm[0].high < tv[0].low
             ours_later = tm[0].low > tv[0].high
-            if earlier:
+            if tm[1] and tv[1]:
+                verdict = "**not testable here**: neither curve reaches 0.32 within the budget"
+            elif earlier:
                 verdict = "**reproduces**" if ours_earlier else "**does not reproduce**"
             else:
                 verdict = "**reproduces**" if ours_later else "**does not reproduce**"
@@ -426,7 +428,8 @@ def _claims(rows: dict, data: dict, search_rows: list[dict], preset: Any, opt: d
                        f"(thesis {THESIS_THRESHOLD_TIME[key] // 1000}k vs 250k): ours "
                        f"{_steps(tm[0].value, tm[1])} [{_steps(tm[0].low)}, {_steps(tm[0].high)}] vs "
                        f"{_steps(tv[0].value, tv[1])} [{_steps(tv[0].low)}, {_steps(tv[0].high)}]: {verdict}"
-                       + (" (budget shorter than the thesis's crossings)" if preset.timesteps < 250_000 else "") + ".")
+                       + (f" (budget {preset.timesteps // 1000}k, shorter than the thesis's crossings)"
+                          if preset.timesteps < 250_000 else "") + ".")
     gan = [sr for sr in search_rows if sr["method"] == "search_gan"]
     uni = {sr["n"]: sr for sr in search_rows if sr["method"] == "search_uniform"}
     if gan:
