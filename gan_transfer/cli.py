@@ -322,8 +322,73 @@ def _setup_demo(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=_cmd_demo)
 
 
+def _cmd_train_conditional_prior(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    import torch
+
+    from gan_transfer.dataset import load_dataset
+    from gan_transfer.prior.checkpoint import checkpoint_paths
+    from gan_transfer.prior.conditional_gan import ConditionalPolicyGAN
+
+    if args.threads is not None:
+        if args.threads < 1:
+            raise ValueError(f"--threads is {args.threads}; expected at least 1")
+        torch.set_num_threads(args.threads)
+    ds = load_dataset(args.dataset)
+    stem = Path(args.out) / f"{args.name or f'conditional_{ds.size}x{ds.size}'}"
+    if not args.overwrite and any(p.exists() for p in checkpoint_paths(stem)):
+        raise FileExistsError(f"{stem}.safetensors/.json exist; pass --overwrite to replace them")
+    command = (
+        f"gan-transfer train-conditional-prior --dataset {args.dataset} --epochs {args.epochs} "
+        f"--batch-size {args.batch_size} --seed {args.seed} --l1-weight {args.l1_weight} "
+        f"--learning-rate {args.learning_rate} --val-fraction {args.val_fraction} --masks-per-map {args.masks_per_map} "
+        f"--generator-hidden {' '.join(map(str, args.generator_hidden))} "
+        f"--discriminator-hidden {' '.join(map(str, args.discriminator_hidden))} --z-dim {args.z_dim} "
+        f"--threads {args.threads} --out {args.out}" + (f" --name {args.name}" if args.name else "")
+    )
+    prior = ConditionalPolicyGAN(size=ds.size, generator_hidden=args.generator_hidden,
+                                 discriminator_hidden=args.discriminator_hidden, z_dim=args.z_dim,
+                                 l1_weight=args.l1_weight, device=args.device)
+    prior.fit(ds, epochs=args.epochs, batch_size=args.batch_size, seed=args.seed, val_fraction=args.val_fraction,
+              masks_per_map=args.masks_per_map, learning_rate=args.learning_rate, progress_bar=not args.quiet,
+              command=command)
+    prior.dataset_info["command"] = _dataset_command(ds.config, args.dataset)
+    tensor_path, meta_path = prior.save(stem)
+    final = prior.training_info["final"]
+    seconds = prior.training_info["seconds"]
+    print(f"conditional prior {tensor_path} + {meta_path.name}: {args.epochs} epochs in {seconds} s")
+    print("  final " + ", ".join(f"{k} {v:.4f}" for k, v in final.items() if v is not None))
+    return 0
+
+
+def _setup_train_conditional_prior(sub: argparse._SubParsersAction) -> None:
+    from gan_transfer.prior.conditional_gan import DISCRIMINATOR_HIDDEN, GENERATOR_HIDDEN, Z_DIM
+
+    p = sub.add_parser("train-conditional-prior",
+                       help="train the experience-conditioned prior on a dataset's train split (minus validation maps)")
+    p.add_argument("--dataset", required=True, help="dataset folder (gan-transfer dataset --out)")
+    p.add_argument("--out", required=True, help="output folder")
+    p.add_argument("--name", default=None, help="checkpoint stem (default conditional_<n>x<n>)")
+    p.add_argument("--epochs", type=int, default=300)
+    p.add_argument("--batch-size", type=int, default=256)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--l1-weight", type=float, default=100.0, help="weight of the generator's L1 term")
+    p.add_argument("--learning-rate", type=float, default=1e-3, help="Adam step size of both networks")
+    p.add_argument("--val-fraction", type=float, default=0.1, help="train maps held out for validation")
+    p.add_argument("--masks-per-map", type=int, default=16, help="simulated exploration masks per map")
+    p.add_argument("--generator-hidden", type=int, nargs="+", default=list(GENERATOR_HIDDEN))
+    p.add_argument("--discriminator-hidden", type=int, nargs="+", default=list(DISCRIMINATOR_HIDDEN))
+    p.add_argument("--z-dim", type=int, default=Z_DIM)
+    p.add_argument("--threads", type=int, default=None, help="torch CPU threads (default: torch's)")
+    p.add_argument("--device", default="cpu", help="torch device")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing checkpoint")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_cmd_train_conditional_prior)
+
+
 SUBCOMMANDS: list[SubcommandSetup] = [_setup_info, _setup_dataset, _setup_train_prior, _setup_verify_prior,
-                                      _setup_benchmark, _setup_demo]
+                                      _setup_benchmark, _setup_demo, _setup_train_conditional_prior]
 
 
 def build_parser() -> argparse.ArgumentParser:

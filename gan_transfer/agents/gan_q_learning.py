@@ -9,6 +9,17 @@ Two uses of the prior, alone or together:
 - global search: sample tables from the generator, score their greedy policies, start from the best
   (with the discriminator term on as well, this is the thesis's hybrid).
 
+With an experience-conditioned prior (:class:`~gan_transfer.prior.conditional_gan.ConditionalPolicyGAN`),
+the agent tracks what it has learnt of its map from its own transitions (a
+:class:`~gan_transfer.agents.knowledge.KnowledgeTracker`: holes where an episode terminated without
+reward, frozen tiles where it acted, the goal assumed bottom-right) and re-queries the prior every
+``requery_every`` episodes: the best of ``requery_samples`` tables generated under that knowledge,
+scored by the conditional discriminator, becomes the *proposal*. The table starts from the first
+proposal (``proposal_init``), is pulled toward the latest one after each TD step (``proposal_beta``,
+``proposal_mode``), and the discriminator term (``prior_update``) uses the conditional discriminator
+under the knowledge of the latest query. The knowledge assumes one map per agent (``resample="never"``)
+and is not saved: a loaded agent starts knowing nothing again.
+
 The gradient of the discriminator runs in numpy (the prior's ``numpy_discriminator``), so torch
 stays out of the step loop. The prior travels inside the agent's zip as tensors plus JSON metadata;
 ``load`` rebuilds it without the original checkpoint.
@@ -22,9 +33,10 @@ from typing import Any
 import numpy as np
 from stable_baselines3.common.type_aliases import GymEnv
 
-from gan_transfer.agents.q_learning import QLearning, resolve_prior
+from gan_transfer.agents.knowledge import FROZEN, KnowledgeTracker
+from gan_transfer.agents.q_learning import QLearning
 from gan_transfer.envs.model import evaluate_greedy
-from gan_transfer.updates import apply_prior_step, check_prior_update
+from gan_transfer.updates import apply_prior_step, check_prior_update, l2_gradient
 
 PRIOR_LOSSES = ("squared", "linear")
 INITS = ("zeros", "global_search")
@@ -66,6 +78,15 @@ class GANQLearning(QLearning):
     :param search_scoring: ``"rollouts"`` (greedy episodes on the training env) or ``"exact"`` (the
         exact greedy value on the env's current map; FrozenLake envs only, costs no timesteps; logged
         as ``search/scoring = exact``).
+    :param requery_every: conditional priors: episodes between two queries of the prior.
+    :param requery_samples: conditional priors: tables generated per query (the proposal is the best by
+        the conditional discriminator).
+    :param proposal_beta: conditional priors: step of the pull toward the proposal after each TD step,
+        ``Q -= beta * (Q - proposal)`` (0: off).
+    :param proposal_mode: conditional priors: the pull's ``"whole"`` table, visited ``"pair"`` or ``"row"``.
+    :param proposal_init: conditional priors: start the table from the first proposal.
+    :param assume_goal: conditional priors: the tracker knows the goal is the bottom-right tile (as on
+        every generated map); ``False``: learnt when reached.
     :param kwargs: the :class:`QLearning` arguments (learning rate, schedules, L2 baseline, seed, ...);
         ``l2_target="prior"`` pulls toward this prior's mean table.
     """
@@ -84,6 +105,12 @@ class GANQLearning(QLearning):
         n_samples: int = 50,
         search_episodes: int = 20,
         search_scoring: str = "rollouts",
+        requery_every: int = 10,
+        requery_samples: int = 8,
+        proposal_beta: float = 0.1,
+        proposal_mode: str = "whole",
+        proposal_init: bool = True,
+        assume_goal: bool = True,
         _init_setup_model: bool = True,
         **kwargs: Any,
     ) -> None:
@@ -103,6 +130,23 @@ class GANQLearning(QLearning):
             raise ValueError(f"prior_max_step is {prior_max_step}; expected a positive bound or None")
         if int(n_samples) < 1 or int(search_episodes) < 1:
             raise ValueError(f"n_samples ({n_samples}) and search_episodes ({search_episodes}) must be >= 1")
+        if int(requery_every) < 1 or int(requery_samples) < 1:
+            raise ValueError(f"requery_every ({requery_every}) and requery_samples ({requery_samples}) must be >= 1")
+        if not (proposal_beta >= 0.0):
+            raise ValueError(f"proposal_beta is {proposal_beta}; expected a value >= 0")
+        check_prior_update(proposal_mode)
+        self.requery_every = int(requery_every)
+        self.requery_samples = int(requery_samples)
+        self.proposal_beta = float(proposal_beta)
+        self.proposal_mode = proposal_mode
+        self.proposal_init = bool(proposal_init)
+        self.assume_goal = bool(assume_goal)
+        self.conditional = False
+        self.requeries = 0
+        self._tracker: KnowledgeTracker | None = None
+        self._proposal: np.ndarray | None = None
+        self._disc_box: list[Any] = [None]
+        self._next_requery = 0
         mode = prior_update or "pair"
         self.prior_update = prior_update
         self.prior_beta = float(DEFAULT_PRIOR_BETA[mode] if prior_beta is None else prior_beta)
@@ -129,7 +173,9 @@ class GANQLearning(QLearning):
         self._prior_arg = None
 
     def _init_tensors(self, q_init: str | np.ndarray, l2_target: Any) -> None:
-        prior = resolve_prior(self._prior_arg)
+        from gan_transfer.prior.conditional_gan import load_any_prior
+
+        prior = load_any_prior(self._prior_arg)
         self._check_prior_size(prior)
         self._set_prior(prior)
         self._prior_metadata = dict(prior.metadata())
@@ -140,20 +186,65 @@ class GANQLearning(QLearning):
 
     def _set_prior(self, prior: Any) -> None:
         self.prior = prior
-        self._disc = prior.numpy_discriminator()
+        self.conditional = bool(getattr(prior, "conditional", False))
+        if self.conditional:
+            n_states = int(self.observation_space.n)
+            self._tracker = KnowledgeTracker(n_states, 1, assume_goal=self.assume_goal, start=0)
+            self._proposal = np.zeros((n_states, int(self.action_space.n)))
+            self._next_requery = 0
+            self._disc = prior.numpy_discriminator(self._tracker.codes[0])
+        else:
+            self._disc = prior.numpy_discriminator()
+        self._disc_box[0] = self._disc
+
+    @property
+    def knowledge(self) -> np.ndarray | None:
+        """Tile codes learnt so far (frozen 0, hole 1, goal 2, unknown 3); ``None`` without a conditional prior."""
+        return None if self._tracker is None else self._tracker.codes[0].copy()
+
+    @property
+    def proposal(self) -> np.ndarray | None:
+        """The latest proposal of the conditional prior (``None`` before the first query)."""
+        return None if self._proposal is None or self.requeries == 0 else self._proposal.copy()
+
+    def requery(self, seed: int | None = None) -> np.ndarray:
+        """Query the conditional prior under the current knowledge; the best sample becomes the proposal.
+
+        :param seed: seed of the generator's noise (default: from the agent's generator).
+        :return: the proposal ``[n_states, n_actions]``.
+        """
+        if not self.conditional:
+            raise ValueError("requery needs a conditional prior (ConditionalPolicyGAN)")
+        codes = self._tracker.codes[0]
+        noise_seed = int(self._rng.integers(2**63)) if seed is None else int(seed)
+        tables, scores = self.prior.propose(codes, self.requery_samples, seed=noise_seed)
+        self._proposal[:] = tables[0]
+        self._disc = self.prior.numpy_discriminator(codes)
+        self._disc_box[0] = self._disc
+        self.requeries += 1
+        self._next_requery = (self._episodes_seen // self.requery_every + 1) * self.requery_every
+        self.logger.record("prior/proposal_score", float(scores[0]))
+        self.logger.record("prior/known_fraction", float(self._tracker.known_fraction()[0]))
+        self.logger.record("prior/requeries", self.requeries)
+        return self._proposal.copy()
 
     # ----------------------------------------------------------------- storage
 
     def _excluded_save_params(self) -> list[str]:
-        return [*super()._excluded_save_params(), "prior", "_disc", "_prior_arg"]
+        return [*super()._excluded_save_params(), "prior", "_disc", "_prior_arg", "_tracker", "_proposal", "_disc_box"]
 
     def _on_tensors_loaded(self) -> None:
         super()._on_tensors_loaded()
         # the stored tensors are the prior: rebuild it from them (after load, or new parameters)
         from gan_transfer.prior import PolicyGAN
+        from gan_transfer.prior.conditional_gan import FORMAT as CONDITIONAL_FORMAT
+        from gan_transfer.prior.conditional_gan import ConditionalPolicyGAN
 
         tensors = {k: v.clone() for k, v in self.extra_tensors.as_dict(_PRIOR_PREFIX).items()}
-        self._set_prior(PolicyGAN.from_tensors(tensors, self._prior_metadata))
+        cls = ConditionalPolicyGAN if self._prior_metadata.get("format") == CONDITIONAL_FORMAT else PolicyGAN
+        self._disc_box = [None]
+        self.requeries = 0
+        self._set_prior(cls.from_tensors(tensors, self._prior_metadata))
 
     def hyperparameters(self) -> dict[str, float | int | str | bool]:
         hp = super().hyperparameters()
@@ -167,6 +258,11 @@ class GANQLearning(QLearning):
             n_samples=self.n_samples if self.init == "global_search" else 0,
             search_episodes=self.search_episodes if self.init == "global_search" else 0,
             search_scoring=self.search_scoring if self.init == "global_search" else "none",
+            conditional=self.conditional,
+            requery_every=self.requery_every if self.conditional else 0,
+            requery_samples=self.requery_samples if self.conditional else 0,
+            proposal_beta=self.proposal_beta if self.conditional else 0.0,
+            proposal_mode=self.proposal_mode if self.conditional else "none",
         )
         return hp
 
@@ -174,6 +270,8 @@ class GANQLearning(QLearning):
 
     def _step_term(self) -> Callable[[int, int], None] | None:
         l2 = super()._step_term()
+        if self.conditional:
+            return self._conditional_step_term(l2)
         if self.prior_update is None or self.prior_beta == 0.0:
             return l2
         q = self.q_table
@@ -191,9 +289,50 @@ class GANQLearning(QLearning):
 
         return prior_step
 
+    def _conditional_step_term(self, l2: Callable[[int, int], None] | None) -> Callable[[int, int], None]:
+        """After each TD step: learn that ``s`` is frozen, pull toward the proposal, the conditional D term."""
+        q = self.q_table
+        q3, prop3 = q[None], self._proposal[None]
+        codes, box, loss = self._tracker.codes[0], self._disc_box, self.prior_loss
+        pull_beta, pull_mode = self.proposal_beta, self.proposal_mode
+        beta = self.prior_beta if self.prior_update is not None else 0.0
+        mode, max_step, warmup = self.prior_update or "pair", self.prior_max_step, self.prior_warmup_episodes
+
+        def conditional_step(s: int, a: int) -> None:
+            codes[s] = FROZEN  # the agent acted in s: a non-terminal tile
+            if l2 is not None:
+                l2(s, a)
+            ss, aa = np.array([s]), np.array([a])
+            if pull_beta:
+                apply_prior_step(q3, l2_gradient(q3, prop3), ss, aa, pull_beta, pull_mode)
+            if beta and self._episodes_seen >= warmup:
+                apply_prior_step(q3, box[0].grad(q, loss)[None], ss, aa, beta, mode, max_step)
+
+        return conditional_step
+
+    def _end_episodes(self, infos: list[dict], dones: np.ndarray, log_interval: int | None) -> None:
+        if self.conditional:
+            for i in np.flatnonzero(dones):
+                info = infos[i]
+                last = info.get("terminal_observation")
+                if last is None:
+                    continue
+                truncated = bool(info.get("TimeLimit.truncated", False))
+                # the last step's reward: only reaching G pays, so a positive episode return means it did
+                episode = info.get("episode")
+                reward = float(episode["r"]) if episode is not None else float(info.get("is_success", False))
+                self._tracker.end_episode([int(np.asarray(last).reshape(-1)[0])], [reward], [not truncated])
+        super()._end_episodes(infos, dones, log_interval)
+        if self.conditional and self._episodes_seen >= self._next_requery:
+            self.requery()
+
     # ----------------------------------------------------------------- global search
 
     def _before_training(self, total_timesteps: int) -> None:
+        if self.conditional and self.requeries == 0:
+            self.requery()
+            if self.proposal_init and self.init != "global_search":
+                self.policy.set_q_table(self._proposal)
         if self.init == "global_search" and not self._search_done:
             self._in_learn = True
             try:
@@ -222,7 +361,11 @@ class GANQLearning(QLearning):
         if self.env is None:
             raise ValueError("global search needs an env")
         sample_seed = int(self._rng.integers(2**63)) if seed is None else int(seed)
-        tables = np.asarray(self.prior.sample(self.n_samples, seed=sample_seed), dtype=np.float64)
+        if self.conditional:
+            tables = self.prior.sample(self.n_samples, seed=sample_seed, knowledge=self._tracker.codes[0])
+        else:
+            tables = self.prior.sample(self.n_samples, seed=sample_seed)
+        tables = np.asarray(tables, dtype=np.float64)
         if self.search_scoring == "exact":
             from gan_transfer.envs.task import frozen_lake_task
 

@@ -1,0 +1,707 @@
+"""An experience-conditioned Policy GAN: tables generated and scored given what the agent knows of its map.
+
+Both networks read the agent's knowledge of every tile, one-hot ``[n_states, 4]`` in the order frozen,
+hole, goal, unknown (:mod:`gan_transfer.agents.knowledge`). The generator maps ``(z, knowledge)`` to a
+Q-table; the discriminator scores ``(Q, knowledge)`` pairs. Training (a conditional GAN with an L1
+term, as pix2pix): real pairs are a training map's table with a knowledge mask of that map; fakes are
+generated tables with the same mask, plus *mismatched* pairs (another training map's table under a
+mask that this other map contradicts), so that the discriminator's score says whether a table fits
+what is known. The generator's loss adds ``l1_weight * |G(z, c) - Q|`` toward the table of the map
+the mask came from, which keeps the proposals close to the solved table of a map consistent with the
+knowledge.
+
+Knowledge masks are drawn the way an exploring agent reveals tiles: epsilon-greedy episodes (random,
+or greedy on the map's own table with a random epsilon) on the training map with the exact model's
+outcomes, stopped after a log-uniform number of timesteps, tiles revealed by the agent's own
+:class:`~gan_transfer.agents.knowledge.KnowledgeTracker`; and random masks (each tile revealed with a
+random probability). With nothing known (every tile unknown) the prior is an unconditional one.
+
+The checkpoint is the package's safetensors + JSON pair (:mod:`gan_transfer.prior.checkpoint`); its
+JSON says ``"conditional": true`` and its ``format`` is :data:`FORMAT`. :func:`load_any_prior` loads a
+conditional or an unconditional checkpoint by what its JSON says.
+"""
+
+from __future__ import annotations
+
+import importlib.resources
+import os
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from torch import nn
+
+from gan_transfer.envs.model import build_model
+from gan_transfer.prior.checkpoint import (
+    checkpoint_paths,
+    decode_ids,
+    encode_ids,
+    ids_sha256,
+    load_checkpoint,
+    save_checkpoint,
+)
+from gan_transfer.prior.policy_gan import LOSSES, NumpyDiscriminator, data_sha256
+from gan_transfer.version import __version__
+
+FORMAT = "gan_transfer.conditional_policy_gan"
+FORMAT_VERSION = 1
+N_ACTIONS = 4
+N_CODES = 4  # frozen, hole, goal, unknown (gan_transfer.agents.knowledge)
+UNKNOWN = 3
+CONDITIONAL_NAME = "conditional_4x4"
+GENERATOR_HIDDEN = (256, 256)
+DISCRIMINATOR_HIDDEN = (256, 256)
+Z_DIM = 32
+LEAKY_SLOPE = 0.2
+#: Share of training masks drawn at random (each tile revealed with a random probability); the rest
+#: come from simulated exploration.
+RANDOM_MASK_SHARE = 0.3
+#: Share of masks with nothing known at all (not even the assumed goal): the unconditional case.
+EMPTY_MASK_SHARE = 0.05
+_CHUNK = 16_384
+
+
+def _positive_int(name: str, value: Any, minimum: int = 1) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
+        raise ValueError(f"{name} is {value!r}; expected an integer >= {minimum}")
+    return int(value)
+
+
+def _mlp(sizes: Sequence[int], slope: float, generator: torch.Generator) -> nn.Sequential:
+    layers: list[nn.Module] = []
+    for i in range(len(sizes) - 1):
+        lin = nn.Linear(sizes[i], sizes[i + 1])
+        nn.init.xavier_uniform_(lin.weight, generator=generator)
+        nn.init.zeros_(lin.bias)
+        layers.append(lin)
+        if i < len(sizes) - 2:
+            layers.append(nn.LeakyReLU(slope))
+    return nn.Sequential(*layers)
+
+
+def true_codes(maps: Sequence[Sequence[str]]) -> np.ndarray:
+    """Tile codes a fully informed agent would hold: ``[n_maps, n_states]`` (S and F frozen, H hole, G goal)."""
+    letters = np.array([list("".join(m)) for m in maps])
+    return np.where(letters == "H", 1, np.where(letters == "G", 2, 0)).astype(np.int8)
+
+
+def simulate_knowledge(
+    maps: Sequence[Sequence[str]],
+    q_tables: np.ndarray,
+    per_map: int,
+    seed: int,
+    max_timesteps: int = 5000,
+    assume_goal: bool = True,
+    max_steps: int = 100,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Knowledge masks of exploring agents: ``per_map`` simulated agents on every map.
+
+    Each agent acts epsilon-greedily (half of them uniformly at random, half greedy on the map's own
+    table with epsilon uniform in [0.05, 1]) for a log-uniform number of timesteps in
+    ``[0, max_timesteps]``, on the exact model's outcomes, and learns tiles with the
+    :class:`~gan_transfer.agents.knowledge.KnowledgeTracker` (the rules an agent uses).
+
+    :param maps: the maps.
+    :param q_tables: ``[n_maps, n_states, 4]`` their tables (the greedy half's policy).
+    :param per_map: agents per map.
+    :param seed: seed of every draw.
+    :param max_timesteps: the longest exploration.
+    :param assume_goal: the tracker's goal assumption.
+    :param max_steps: episode step limit.
+    :return: ``(codes [n_maps * per_map, n_states] int8, map_index [n_maps * per_map])``.
+    """
+    from gan_transfer.agents.knowledge import KnowledgeTracker
+
+    per_map = _positive_int("per_map", per_map)
+    model = build_model(maps)
+    q = np.asarray(q_tables, dtype=np.float64)
+    if q.shape != (model.n_maps, model.n_states, N_ACTIONS):
+        raise ValueError(f"q_tables have shape {q.shape}; expected {(model.n_maps, model.n_states, N_ACTIONS)}")
+    rng = np.random.default_rng([int(seed), 4242])
+    n = model.n_maps * per_map
+    m_idx = np.repeat(np.arange(model.n_maps), per_map)
+    eps = np.where(rng.random(n) < 0.5, 1.0, rng.uniform(0.05, 1.0, n))
+    budget = np.floor(np.exp(rng.uniform(0.0, np.log(max_timesteps + 1.0), n))).astype(np.int64) - 1
+    tracker = KnowledgeTracker(model.n_states, n, assume_goal=assume_goal, start=None)
+    tracker.codes[np.arange(n), model.start[m_idx]] = 0
+    state = model.start[m_idx].copy()
+    ep_t = np.zeros(n, dtype=np.int64)
+    greedy_pol = np.argmax(q, axis=-1)[m_idx]  # [n, S]
+    for t in range(int(budget.max(initial=0))):
+        act = np.flatnonzero(budget > t)
+        if act.size == 0:
+            break
+        s, m = state[act], m_idx[act]
+        a = np.where(rng.random(act.size) < eps[act], rng.integers(0, N_ACTIONS, act.size), greedy_pol[act, s])
+        nxt = model.outcomes[m, s, a, rng.integers(0, 3, act.size)]
+        term = model.terminal[m, nxt]
+        tracker.observe(s, nxt, model.goal[m, nxt].astype(np.float64), term, runs=act)
+        ep_t[act] += 1
+        ended = term | (ep_t[act] >= max_steps)
+        nxt = np.where(ended, model.start[m], nxt)
+        ep_t[act[ended]] = 0
+        state[act] = nxt
+    return tracker.codes.copy(), m_idx
+
+
+def random_knowledge(truth: np.ndarray, rng: np.random.Generator, assume_goal: bool = True) -> np.ndarray:
+    """Random masks: each tile of each map's true codes revealed with a per-mask probability uniform in [0, 1].
+
+    :param truth: ``[n, n_states]`` true codes.
+    :return: ``[n, n_states]`` codes (unrevealed tiles unknown; the start frozen, the goal known if assumed).
+    """
+    n, s = truth.shape
+    p = rng.random((n, 1))
+    codes = np.where(rng.random((n, s)) < p, truth, UNKNOWN).astype(np.int8)
+    codes[:, 0] = 0
+    if assume_goal:
+        codes[:, s - 1] = 2
+    return codes
+
+
+def _consistent(codes: np.ndarray, truth: np.ndarray) -> np.ndarray:
+    """Whether each map's true codes agree with each mask on every known tile: ``[n]`` bool."""
+    known = codes != UNKNOWN
+    return np.all(~known | (codes == truth), axis=-1)
+
+
+class ConditionalPolicyGAN:
+    """A GAN over Q-tables conditioned on tile knowledge ``[n_states, 4]`` (frozen, hole, goal, unknown).
+
+    :param size: side of the maps.
+    :param generator_hidden: hidden layer sizes of the generator (input ``z_dim + 4 * n_states``).
+    :param discriminator_hidden: hidden layer sizes of the discriminator (input ``8 * n_states``).
+    :param z_dim: size of the generator's noise.
+    :param leaky_slope: LeakyReLU negative slope.
+    :param q_range: ``(low, high)``, the Q values mapped to the networks' -1 and +1 (default the identity).
+    :param l1_weight: weight of the generator's L1 term toward the table of the mask's map.
+    :param seed: seed of the initial weights (``fit`` re-initialises from its own seed).
+    :param device: torch device.
+    """
+
+    conditional = True
+
+    def __init__(
+        self,
+        size: int = 4,
+        generator_hidden: Sequence[int] = GENERATOR_HIDDEN,
+        discriminator_hidden: Sequence[int] = DISCRIMINATOR_HIDDEN,
+        z_dim: int = Z_DIM,
+        leaky_slope: float = LEAKY_SLOPE,
+        q_range: tuple[float, float] = (-1.0, 1.0),
+        l1_weight: float = 100.0,
+        seed: int = 0,
+        device: str | torch.device = "cpu",
+    ) -> None:
+        self.size = _positive_int("size", size, minimum=2)
+        self.n_states = self.size * self.size
+        self.generator_hidden = tuple(_positive_int("generator hidden size", h) for h in generator_hidden)
+        self.discriminator_hidden = tuple(_positive_int("discriminator hidden size", h) for h in discriminator_hidden)
+        if not self.generator_hidden or not self.discriminator_hidden:
+            raise ValueError("hidden layer lists must not be empty")
+        self.z_dim = _positive_int("z_dim", z_dim)
+        self.leaky_slope = float(leaky_slope)
+        low, high = float(q_range[0]), float(q_range[1])
+        if not (np.isfinite(low) and np.isfinite(high) and high > low):
+            raise ValueError(f"q_range is ({low}, {high}); expected finite low < high")
+        self.q_low, self.q_high = low, high
+        if not (float(l1_weight) >= 0.0):
+            raise ValueError(f"l1_weight is {l1_weight}; expected a value >= 0")
+        self.l1_weight = float(l1_weight)
+        self.device = torch.device(device)
+        self._build(int(seed))
+        self.mean_table = np.zeros((self.n_states, N_ACTIONS))
+        self.train_map_ids: list[str] = []
+        self.test_map_ids: list[str] = []
+        self.val_map_ids: list[str] = []
+        self.dataset_info: dict[str, Any] = {}
+        self.training_info: dict[str, Any] = {}
+        self.untrained = True
+        self.history: dict[str, list[float]] = {}
+
+    # ----------------------------------------------------------------------------------- set-up
+    def _build(self, seed: int) -> None:
+        gen = torch.Generator().manual_seed(seed)
+        s4 = self.n_states * N_ACTIONS
+        self.generator = _mlp([self.z_dim + s4, *self.generator_hidden, s4], self.leaky_slope, gen).to(self.device)
+        self.discriminator = _mlp([2 * s4, *self.discriminator_hidden, 1], self.leaky_slope, gen).to(self.device)
+        self.generator.eval()
+        self.discriminator.eval()
+
+    @property
+    def _mid_half(self) -> tuple[float, float]:
+        return 0.5 * (self.q_high + self.q_low), 0.5 * (self.q_high - self.q_low)
+
+    @property
+    def q_scale(self) -> dict[str, Any]:
+        """The stored Q scaling (as :attr:`PolicyGAN.q_scale`)."""
+        return {"low": self.q_low, "high": self.q_high, "mapping": "x = 2 * (q - low) / (high - low) - 1"}
+
+    def check_fits(self, n_states: int) -> None:
+        """Raise a ValueError unless the prior's tables have ``n_states`` states."""
+        if int(n_states) != self.n_states:
+            raise ValueError(
+                f"the prior is for {self.size}x{self.size} maps ({self.n_states} states), "
+                f"but the environment has {n_states} states"
+            )
+
+    def _check_tables(self, q: np.ndarray) -> np.ndarray:
+        q = np.asarray(q, dtype=np.float64)
+        if q.ndim < 2 or q.shape[-2:] != (self.n_states, N_ACTIONS):
+            raise ValueError(f"Q-tables have shape {q.shape}; expected (..., {self.n_states}, {N_ACTIONS})")
+        if not np.all(np.isfinite(q)):
+            raise ValueError("Q-tables contain NaN or infinite values")
+        return q
+
+    def knowledge(self, knowledge: np.ndarray | None, lead: tuple[int, ...]) -> np.ndarray:
+        """Knowledge (codes, one-hot or ``None`` for nothing known) as one-hot broadcast to ``lead + (S, 4)``."""
+        from gan_transfer.agents.knowledge import check_knowledge, unknown_knowledge
+
+        k = check_knowledge(unknown_knowledge(self.n_states) if knowledge is None else knowledge, self.n_states)
+        try:
+            return np.broadcast_to(k, lead + (self.n_states, N_CODES))
+        except ValueError:
+            raise ValueError(f"knowledge of shape {k.shape[:-1]} does not match {lead} tables") from None
+
+    # -------------------------------------------------------------------------------- torch core
+    def generate_torch(self, z: torch.Tensor, knowledge: torch.Tensor) -> torch.Tensor:
+        """Tables in Q scale ``[n, S, 4]`` from noise ``[n, z_dim]`` and one-hot knowledge ``[n, S, 4]``."""
+        mid, half = self._mid_half
+        x = torch.tanh(self.generator(torch.cat([z, knowledge.reshape(len(z), -1)], dim=1)))
+        return (x * half + mid).reshape(-1, self.n_states, N_ACTIONS)
+
+    def logit_torch(self, q: torch.Tensor, knowledge: torch.Tensor) -> torch.Tensor:
+        """Discriminator logits of tables ``[..., S, 4]`` (Q scale) under knowledge ``[..., S, 4]``."""
+        mid, half = self._mid_half
+        lead = q.shape[:-2]
+        x = ((q.to(torch.float32) - mid) / half).reshape(-1, self.n_states * N_ACTIONS)
+        c = knowledge.to(torch.float32).reshape(-1, self.n_states * N_CODES)
+        return self.discriminator(torch.cat([x, c], dim=1)).reshape(lead)
+
+    def grad_torch(self, q: torch.Tensor, knowledge: torch.Tensor, loss: str = "squared") -> torch.Tensor:
+        """``dL/dQ`` (Q scale) by autograd, ``L = (1 - D(Q, c))^2`` or ``1 - D``; no validation (the fast path)."""
+        if loss not in LOSSES:
+            raise ValueError(f"unknown prior loss {loss!r}; expected one of {LOSSES}")
+        q = q.detach().to(torch.float32).requires_grad_(True)
+        d = torch.sigmoid(self.logit_torch(q, knowledge))
+        value = (1.0 - d).square() if loss == "squared" else 1.0 - d
+        (g,) = torch.autograd.grad(value.sum(), q)
+        return g
+
+    # ---------------------------------------------------------------------------- inference
+    def sample(self, n: int, seed: int = 0, knowledge: np.ndarray | None = None) -> np.ndarray:
+        """Generate ``n`` tables given knowledge (one mask for all, or one per table; ``None``: nothing known).
+
+        :param n: number of tables.
+        :param seed: seed of the noise (drawn on the CPU).
+        :param knowledge: codes ``[S]`` / ``[n, S]`` or one-hot ``[S, 4]`` / ``[n, S, 4]``.
+        :return: ``[n, S, 4]`` float64 in Q scale.
+        """
+        n = _positive_int("n", n)
+        k = self.knowledge(knowledge, (n,))
+        gen = torch.Generator().manual_seed(int(seed))
+        out = np.empty((n, self.n_states, N_ACTIONS))
+        with torch.no_grad():
+            for lo in range(0, n, _CHUNK):
+                m = min(_CHUNK, n - lo)
+                z = torch.randn(m, self.z_dim, generator=gen).to(self.device)
+                c = torch.as_tensor(np.ascontiguousarray(k[lo : lo + m]), device=self.device)
+                out[lo : lo + m] = self.generate_torch(z, c).double().cpu().numpy()
+        return out
+
+    def score(self, q: np.ndarray, knowledge: np.ndarray | None = None) -> np.ndarray:
+        """``D(Q, knowledge)`` in ``[0, 1]``: how much a table looks solved for a map that fits the knowledge.
+
+        :param q: ``[S, 4]`` or ``[..., S, 4]`` in Q scale.
+        :param knowledge: broadcastable to the tables (``None``: nothing known).
+        :return: float64 of shape ``q.shape[:-2]``.
+        """
+        q = self._check_tables(q)
+        lead = q.shape[:-2]
+        k = self.knowledge(knowledge, lead).reshape(-1, self.n_states, N_CODES)
+        flat = q.reshape(-1, self.n_states, N_ACTIONS)
+        out = np.empty(len(flat))
+        with torch.no_grad():
+            for lo in range(0, len(flat), _CHUNK):
+                t = torch.as_tensor(flat[lo : lo + _CHUNK], dtype=torch.float32, device=self.device)
+                c = torch.as_tensor(np.ascontiguousarray(k[lo : lo + _CHUNK]), device=self.device)
+                out[lo : lo + len(t)] = torch.sigmoid(self.logit_torch(t, c)).double().cpu().numpy()
+        return out.reshape(lead)
+
+    def grad(self, q: np.ndarray, knowledge: np.ndarray | None = None, loss: str = "squared") -> np.ndarray:
+        """``dL/dQ`` in Q scale for ``L = (1 - D(Q, knowledge))^2`` (``"squared"``) or ``1 - D`` (``"linear"``).
+
+        :return: float64 array of ``q``'s shape.
+        """
+        q = self._check_tables(q)
+        k = self.knowledge(knowledge, q.shape[:-2])
+        t = torch.as_tensor(q, dtype=torch.float32, device=self.device)
+        c = torch.as_tensor(np.ascontiguousarray(k), device=self.device)
+        return self.grad_torch(t, c, loss).double().cpu().numpy()
+
+    def propose(self, knowledge: np.ndarray | None, n_samples: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+        """Best of ``n_samples`` generated tables for each mask, scored by the conditional discriminator.
+
+        :param knowledge: codes ``[R, S]`` (or one-hot ``[R, S, 4]``, or one mask ``[S]``).
+        :param n_samples: tables generated per mask.
+        :param seed: seed of the noise.
+        :return: ``(tables [R, S, 4], scores [R])``.
+        """
+        n_samples = _positive_int("n_samples", n_samples)
+        from gan_transfer.agents.knowledge import check_knowledge
+
+        k = check_knowledge(knowledge if knowledge is not None else np.full(self.n_states, UNKNOWN), self.n_states)
+        k = k.reshape(-1, self.n_states, N_CODES)
+        r = len(k)
+        kk = np.repeat(k, n_samples, axis=0)
+        gen = torch.Generator().manual_seed(int(seed))
+        with torch.no_grad():
+            z = torch.randn(r * n_samples, self.z_dim, generator=gen).to(self.device)
+            c = torch.as_tensor(kk, device=self.device)
+            tables = self.generate_torch(z, c)
+            scores = torch.sigmoid(self.logit_torch(tables, c)).reshape(r, n_samples)
+            best = torch.argmax(scores, dim=1)  # first index among ties
+            rows = torch.arange(r, device=self.device)
+            out = tables.reshape(r, n_samples, self.n_states, N_ACTIONS)[rows, best]
+            return out.double().cpu().numpy(), scores[rows, best].double().cpu().numpy()
+
+    def numpy_discriminator(self, knowledge: np.ndarray | None = None) -> NumpyDiscriminator:
+        """A numpy discriminator for one table under fixed knowledge (the knowledge folded into the first bias).
+
+        :param knowledge: codes ``[S]`` or one-hot ``[S, 4]`` (``None``: nothing known).
+        """
+        k = self.knowledge(knowledge, ()).reshape(-1).astype(np.float64)
+        lins = [m for m in self.discriminator if isinstance(m, nn.Linear)]
+        weights = [(m.weight.detach().cpu().double().numpy(), m.bias.detach().cpu().double().numpy()) for m in lins]
+        s4 = self.n_states * N_ACTIONS
+        w0, b0 = weights[0]
+        weights[0] = (w0[:, :s4], b0 + w0[:, s4:] @ k)
+        return NumpyDiscriminator(weights, self.leaky_slope, self.q_low, self.q_high, self.n_states)
+
+    # -------------------------------------------------------------------------------- training
+    def fit(
+        self,
+        data: Any,
+        epochs: int = 300,
+        batch_size: int = 256,
+        seed: int = 0,
+        val_fraction: float = 0.1,
+        masks_per_map: int = 16,
+        max_explore_timesteps: int = 5000,
+        assume_goal: bool = True,
+        learning_rate: float = 1e-3,
+        betas: tuple[float, float] = (0.5, 0.999),
+        progress_bar: bool = False,
+        command: str | None = None,
+    ) -> ConditionalPolicyGAN:
+        """Train on a dataset's train split, minus a validation split carved from it (never the test maps).
+
+        :param data: a ``Dataset`` (``load_dataset``).
+        :param epochs: passes over the fitted maps (one mask per map per pass).
+        :param batch_size: real pairs per step.
+        :param seed: seed of the weights, the validation split, the masks and the noise.
+        :param val_fraction: share of the train maps held out for validation (recorded in the checkpoint).
+        :param masks_per_map: simulated exploration masks per map (a random mask is drawn instead with
+            probability :data:`RANDOM_MASK_SHARE`).
+        :param max_explore_timesteps: longest simulated exploration.
+        :param assume_goal: masks know the goal (bottom-right) as the agents' tracker does.
+        :param learning_rate: Adam step size of both networks.
+        :param betas: Adam betas.
+        :param progress_bar: tqdm bar over epochs.
+        :param command: the command line that ran this, recorded in the checkpoint.
+        :return: ``self``.
+        """
+        epochs = _positive_int("epochs", epochs)
+        batch_size = _positive_int("batch_size", batch_size, minimum=2)
+        masks_per_map = _positive_int("masks_per_map", masks_per_map)
+        if not 0.0 <= float(val_fraction) < 1.0:
+            raise ValueError(f"val_fraction is {val_fraction}; expected a value in [0, 1)")
+        if not (hasattr(data, "q_tables") and hasattr(data, "train_idx")):
+            raise ValueError("data must be a Dataset (gan_transfer.dataset.load_dataset)")
+        seed = int(seed)
+        tables = self._check_tables(data.q_tables)
+        if tables.shape[1] != self.n_states:
+            raise ValueError(f"the dataset's maps have {tables.shape[1]} states; this prior is for {self.n_states}")
+        ids = [str(i) for i in data.map_ids]
+        train_idx = np.asarray(data.train_idx)
+        rng = np.random.default_rng([seed, 101])
+        perm = rng.permutation(len(train_idx))
+        n_val = int(round(float(val_fraction) * len(train_idx)))
+        val_idx, fit_idx = np.sort(train_idx[perm[:n_val]]), np.sort(train_idx[perm[n_val:]])
+        if len(fit_idx) < 2:
+            raise ValueError(f"need at least 2 maps to fit, got {len(fit_idx)}")
+        train = tables[fit_idx]
+        if train.min() < self.q_low or train.max() > self.q_high:
+            raise ValueError(f"train tables span [{train.min():.4g}, {train.max():.4g}], outside q_range "
+                             f"[{self.q_low}, {self.q_high}]")
+        maps = [data.maps[i] for i in fit_idx]
+        truth = true_codes(maps)
+        t_sim = time.perf_counter()
+        pool, pool_map = simulate_knowledge(maps, train, masks_per_map, seed, max_explore_timesteps, assume_goal)
+        sim_seconds = time.perf_counter() - t_sim
+        pool = pool.reshape(len(fit_idx), masks_per_map, self.n_states)
+        self.train_map_ids = sorted(ids[i] for i in fit_idx)
+        self.val_map_ids = sorted(ids[i] for i in val_idx)
+        self.test_map_ids = sorted(ids[i] for i in np.asarray(data.test_idx))
+        self.mean_table = train.mean(axis=0)
+        config = dict(getattr(data, "config", {}) or {})
+        self.dataset_info = {
+            "solver": config.get("solver"), "reward": config.get("reward"), "gamma": config.get("gamma"),
+            "seed": config.get("seed"), "split_seed": config.get("split_seed"),
+            "data_sha256": data_sha256(tables, ids),
+            "data_sha256_of": "float64 q_tables bytes, then the map ids joined by newlines",
+            "n_maps": len(ids), "n_train": int(len(fit_idx)), "n_val": int(len(val_idx)),
+            "n_test": int(len(data.test_idx)),
+            "train_ids_sha256": ids_sha256(self.train_map_ids), "val_ids_sha256": ids_sha256(self.val_map_ids),
+            "test_ids_sha256": ids_sha256(self.test_map_ids),
+            "path": None if getattr(data, "path", None) is None else str(data.path),
+        }
+        self._build(seed)
+        self.untrained = False
+        dev = self.device
+        mid, half = self._mid_half
+        real_all = torch.as_tensor((train - mid) / half, dtype=torch.float32).reshape(len(train), -1).to(dev)
+        eye = torch.eye(N_CODES)
+        gen = torch.Generator().manual_seed(seed + 1)
+        G, D = self.generator, self.discriminator
+        opt_g = torch.optim.Adam(G.parameters(), lr=learning_rate, betas=tuple(betas))
+        opt_d = torch.optim.Adam(D.parameters(), lr=learning_rate, betas=tuple(betas))
+        bce = nn.functional.binary_cross_entropy_with_logits
+        n = len(train)
+        starts = [s for s in range(0, n, batch_size) if min(batch_size, n - s) >= 2]
+        history: dict[str, list[float]] = {k: [] for k in ("d_loss", "g_loss", "l1", "d_real", "d_fake", "d_mismatch")}
+        bar = None
+        if progress_bar:
+            from tqdm.auto import tqdm
+
+            bar = tqdm(total=epochs, desc="train-conditional-prior", unit="epoch")
+        t0 = time.perf_counter()
+        G.train()
+        D.train()
+        try:
+            for _ in range(epochs):
+                order = rng.permutation(n)
+                sums = np.zeros(6)
+                for s in starts:
+                    idx = order[s : s + batch_size]
+                    b = len(idx)
+                    codes = pool[idx, rng.integers(0, masks_per_map, b)]
+                    rand = rng.random(b) < RANDOM_MASK_SHARE
+                    if rand.any():
+                        codes[rand] = random_knowledge(truth[idx[rand]], rng, assume_goal)
+                    empty = rng.random(b) < EMPTY_MASK_SHARE
+                    codes[empty] = UNKNOWN
+                    other = rng.integers(0, n, b)
+                    mismatch = ~_consistent(codes, truth[other])
+                    c = eye[torch.from_numpy(codes.astype(np.int64))].reshape(b, -1).to(dev)
+                    real = real_all[torch.from_numpy(idx)]
+                    fake = G(torch.cat([torch.randn(b, self.z_dim, generator=gen).to(dev), c], dim=1))
+                    fake = torch.tanh(fake)
+                    logit_real = D(torch.cat([real, c], 1)).squeeze(-1)
+                    logit_fake = D(torch.cat([fake.detach(), c], 1)).squeeze(-1)
+                    d_loss = bce(logit_real, torch.ones(b, device=dev)) + bce(logit_fake, torch.zeros(b, device=dev))
+                    mm = torch.from_numpy(np.flatnonzero(mismatch))
+                    logit_mm = None
+                    if len(mm):
+                        logit_mm = D(torch.cat([real_all[torch.from_numpy(other[mismatch])], c[mm]], 1)).squeeze(-1)
+                        d_loss = d_loss + 0.5 * bce(logit_mm, torch.zeros(len(mm), device=dev))
+                    opt_d.zero_grad(set_to_none=True)
+                    d_loss.backward()
+                    opt_d.step()
+                    D.requires_grad_(False)
+                    adv = bce(D(torch.cat([fake, c], 1)).squeeze(-1), torch.ones(b, device=dev))
+                    l1 = (fake - real).abs().mean()
+                    g_loss = adv + self.l1_weight * l1
+                    opt_g.zero_grad(set_to_none=True)
+                    g_loss.backward()
+                    opt_g.step()
+                    D.requires_grad_(True)
+                    with torch.no_grad():
+                        pm = torch.sigmoid(logit_mm).mean().item() if logit_mm is not None else float("nan")
+                        sums += [d_loss.item(), adv.item(), l1.item() * half, torch.sigmoid(logit_real).mean().item(),
+                                 torch.sigmoid(logit_fake).mean().item(), pm]
+                means = sums / len(starts)
+                for key, value in zip(history, means):
+                    history[key].append(float(value))
+                if bar is not None:
+                    bar.set_postfix(d_real=f"{means[3]:.3f}", d_fake=f"{means[4]:.3f}", l1=f"{means[2]:.4f}")
+                    bar.update(1)
+        finally:
+            G.eval()
+            D.eval()
+            if bar is not None:
+                bar.close()
+        self.history = history
+        self.training_info = {
+            "epochs": epochs, "batch_size": batch_size, "seed": seed, "learning_rate": float(learning_rate),
+            "betas": [float(b) for b in betas], "optimizer": "Adam", "l1_weight": self.l1_weight,
+            "val_fraction": float(val_fraction), "masks_per_map": masks_per_map,
+            "max_explore_timesteps": int(max_explore_timesteps), "assume_goal": bool(assume_goal),
+            "random_mask_share": RANDOM_MASK_SHARE, "empty_mask_share": EMPTY_MASK_SHARE,
+            "mask_simulation_seconds": round(sim_seconds, 2), "steps_per_epoch": len(starts),
+            "torch_threads": torch.get_num_threads(), "device": str(dev),
+            "seconds": round(time.perf_counter() - t0, 2),
+            "final": {k: (v[-1] if v and np.isfinite(v[-1]) else None) for k, v in history.items()},
+            "command": command,
+        }
+        return self
+
+    # ---------------------------------------------------------------------------- persistence
+    def metadata(self) -> dict[str, Any]:
+        """Everything but the tensors, as a JSON-able dict (what the checkpoint's JSON holds)."""
+        from gan_transfer.prior.policy_gan import _jsonable
+
+        return {
+            "format": FORMAT,
+            "format_version": FORMAT_VERSION,
+            "conditional": True,
+            "knowledge_codes": ["frozen", "hole", "goal", "unknown"],
+            "package_version": __version__,
+            "size": self.size,
+            "n_states": self.n_states,
+            "n_actions": N_ACTIONS,
+            "architecture": {
+                "generator_hidden": list(self.generator_hidden),
+                "discriminator_hidden": list(self.discriminator_hidden),
+                "z_dim": self.z_dim,
+                "leaky_slope": self.leaky_slope,
+                "generator_input": "concat(z, one-hot knowledge flattened)",
+                "discriminator_input": "concat(Q in network scale flattened, one-hot knowledge flattened)",
+            },
+            "l1_weight": self.l1_weight,
+            "q_scale": self.q_scale,
+            "untrained": self.untrained,
+            "dataset": _jsonable(self.dataset_info),
+            "training": _jsonable(self.training_info),
+        }
+
+    def to_tensors(self) -> dict[str, torch.Tensor]:
+        """All tensors (weights, mean table, map ids of the fit, validation and test splits), on the CPU."""
+        tensors = {f"generator.{k}": v.detach().cpu() for k, v in self.generator.state_dict().items()}
+        tensors.update({f"discriminator.{k}": v.detach().cpu() for k, v in self.discriminator.state_dict().items()})
+        tensors["mean_table"] = torch.from_numpy(np.ascontiguousarray(self.mean_table, dtype=np.float64))
+        tensors["train_map_ids"] = encode_ids(self.train_map_ids)
+        tensors["val_map_ids"] = encode_ids(self.val_map_ids)
+        tensors["test_map_ids"] = encode_ids(self.test_map_ids)
+        return tensors
+
+    @classmethod
+    def from_tensors(
+        cls, tensors: dict[str, torch.Tensor], metadata: dict[str, Any], device: str | torch.device = "cpu"
+    ) -> ConditionalPolicyGAN:
+        """Rebuild a prior from :meth:`to_tensors` and :meth:`metadata`, checking every name and shape."""
+        if not isinstance(metadata, dict) or metadata.get("format") != FORMAT:
+            raise ValueError(f"not a conditional Policy GAN checkpoint: metadata 'format' is not {FORMAT!r}")
+        if metadata.get("format_version") != FORMAT_VERSION:
+            raise ValueError(f"conditional checkpoint format version {metadata.get('format_version')!r}; "
+                             f"this package reads version {FORMAT_VERSION}")
+        try:
+            arch = metadata["architecture"]
+            scale = metadata["q_scale"]
+            prior = cls(size=int(metadata["size"]), generator_hidden=arch["generator_hidden"],
+                        discriminator_hidden=arch["discriminator_hidden"], z_dim=arch["z_dim"],
+                        leaky_slope=arch["leaky_slope"], q_range=(scale["low"], scale["high"]),
+                        l1_weight=metadata.get("l1_weight", 0.0), device=device)
+        except (KeyError, TypeError) as err:
+            raise ValueError(f"conditional prior metadata is missing or has a malformed field: {err!r}") from None
+        expected = prior.to_tensors()
+        id_keys = ("train_map_ids", "val_map_ids", "test_map_ids")
+        for name, ref in expected.items():
+            if name in id_keys:
+                continue
+            if name not in tensors:
+                raise ValueError(f"checkpoint lacks tensor {name!r} (architecture {arch})")
+            t = tensors[name]
+            if tuple(t.shape) != tuple(ref.shape) or t.dtype != ref.dtype:
+                raise ValueError(f"tensor {name!r} has shape {tuple(t.shape)} {t.dtype}; the metadata's architecture "
+                                 f"needs {tuple(ref.shape)} {ref.dtype}")
+            if t.is_floating_point() and not torch.all(torch.isfinite(t)):
+                raise ValueError(f"tensor {name!r} contains NaN or infinite values")
+        unknown = set(tensors) - set(expected)
+        if unknown:
+            raise ValueError(f"checkpoint has unexpected tensors {sorted(unknown)[:5]}")
+        for net, prefix in ((prior.generator, "generator."), (prior.discriminator, "discriminator.")):
+            net.load_state_dict({k[len(prefix) :]: v for k, v in tensors.items() if k.startswith(prefix)}, strict=True)
+        prior.mean_table = tensors["mean_table"].numpy().astype(np.float64, copy=True)
+        for key in id_keys:
+            ids = decode_ids(tensors[key]) if key in tensors and tensors[key].numel() else []
+            if ids and len(ids[0]) != prior.n_states:
+                raise ValueError(f"{key} hold ids of length {len(ids[0])}; expected {prior.n_states}")
+            setattr(prior, key, ids)
+        prior.dataset_info = dict(metadata.get("dataset") or {})
+        prior.training_info = dict(metadata.get("training") or {})
+        prior.untrained = bool(metadata.get("untrained", False))
+        return prior
+
+    def save(self, path: str | os.PathLike) -> tuple[Path, Path]:
+        """Write ``<stem>.safetensors`` and ``<stem>.json`` (a folder gets ``conditional_<n>x<n>`` inside)."""
+        path = Path(path)
+        if path.is_dir():
+            path = path / f"conditional_{self.size}x{self.size}"
+        return save_checkpoint(self.to_tensors(), self.metadata(), path)
+
+    def __repr__(self) -> str:
+        state = "untrained" if self.untrained else f"trained {self.training_info.get('epochs')} epochs"
+        return f"ConditionalPolicyGAN(size={self.size}, {state}, q_scale=[{self.q_low}, {self.q_high}])"
+
+
+def default_conditional_path() -> Path:
+    """Stem of the shipped 4x4 conditional prior inside the installed package."""
+    return Path(str(importlib.resources.files("gan_transfer.prior").joinpath("pretrained", CONDITIONAL_NAME)))
+
+
+def is_conditional(prior: Any) -> bool:
+    """Whether a prior object is conditioned on knowledge."""
+    return bool(getattr(prior, "conditional", False))
+
+
+def load_conditional_prior(
+    path: str | os.PathLike = "conditional", expected_n_states: int | None = None, device: str | torch.device = "cpu"
+) -> ConditionalPolicyGAN:
+    """Load a conditional prior (``"conditional"``: the shipped 4x4 one); nothing is unpickled."""
+    stem = default_conditional_path() if isinstance(path, str) and path == "conditional" else Path(path)
+    if not checkpoint_paths(stem)[0].is_file() and isinstance(path, str) and path == "conditional":
+        raise FileNotFoundError(f"the shipped conditional prior is missing from the installation ({stem})")
+    tensors, metadata = load_checkpoint(stem)
+    prior = ConditionalPolicyGAN.from_tensors(tensors, metadata, device=device)
+    if expected_n_states is not None:
+        prior.check_fits(expected_n_states)
+    return prior
+
+
+def load_any_prior(
+    path: str | os.PathLike | Any = "default", expected_n_states: int | None = None, device: str | torch.device = "cpu"
+) -> Any:
+    """A prior from a checkpoint whose JSON says whether it is conditional, or a prior object as it is.
+
+    :param path: ``"default"`` (the shipped unconditional prior), ``"conditional"`` (the shipped
+        conditional one), a checkpoint stem or file, or a ``PolicyGAN`` / ``ConditionalPolicyGAN``.
+    :return: a ``PolicyGAN`` or a :class:`ConditionalPolicyGAN`.
+    """
+    from gan_transfer.prior.policy_gan import PolicyGAN, load_prior
+
+    if isinstance(path, (PolicyGAN, ConditionalPolicyGAN)):
+        prior = path
+    elif isinstance(path, str) and path == "conditional":
+        prior = load_conditional_prior(path, device=device)
+    elif isinstance(path, (str, Path)) and not (isinstance(path, str) and path == "default"):
+        meta_path = checkpoint_paths(path)[1]
+        conditional = False
+        if meta_path.is_file() and meta_path.stat().st_size < (1 << 20):
+            import json
+
+            try:
+                conditional = json.loads(meta_path.read_text()).get("format") == FORMAT
+            except (ValueError, AttributeError):
+                conditional = False
+        prior = load_conditional_prior(path, device=device) if conditional else load_prior(path, device=device)
+    elif isinstance(path, str):
+        prior = load_prior(path, device=device)
+    else:
+        raise ValueError(f"prior must be a path, 'default', 'conditional' or a prior object; got {type(path).__name__}")
+    if expected_n_states is not None:
+        prior.check_fits(expected_n_states)
+    return prior
