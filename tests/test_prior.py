@@ -385,7 +385,7 @@ def test_cli_train_and_verify(tmp_path: Path, capsys: pytest.CaptureFixture) -> 
         == 0
     )
     text = capsys.readouterr().out
-    assert "mean D on test-map Q-learning tables" in text and "0.790" in text
+    assert "mean D on test-map q-learning tables" in text and "0.790" in text
     figures = json.loads(report.read_text())
     assert figures["n_test_maps"] == 10 and figures["n_samples"] == 20
     assert 0 <= figures["solve_optimum_random"] <= 20

@@ -114,7 +114,6 @@ class NumpyDiscriminator:
         n_states: int,
     ) -> None:
         self._weights = [np.ascontiguousarray(w, dtype=np.float64) for w, _ in weights]
-        self._weights_t = [np.ascontiguousarray(w.T) for w in self._weights]
         self._biases = [np.asarray(b, dtype=np.float64).reshape(-1) for _, b in weights]
         self._slope = float(leaky_slope)
         self._mid = 0.5 * (q_high + q_low)
@@ -132,8 +131,8 @@ class NumpyDiscriminator:
         h = ((q - self._mid) / self._half).reshape(-1)
         masks = []
         last = len(self._weights) - 1
-        for i, (wt, b) in enumerate(zip(self._weights_t, self._biases)):
-            h = h @ wt + b
+        for i, (w, b) in enumerate(zip(self._weights, self._biases)):
+            h = w @ h + b
             if i < last:
                 mask = np.where(h > 0.0, 1.0, self._slope)
                 masks.append(mask)

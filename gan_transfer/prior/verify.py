@@ -182,7 +182,7 @@ def verify_dataset(prior: PolicyGAN, dataset: Any, n_samples: int = 1000, seed: 
     opt = getattr(dataset, "optimal_value", {}) or {}
     keys = ("learning_rate", "gamma", "epsilon", "max_steps", "reward", "failure_penalty")
     q_config = {k: config[k] for k in keys if config.get(k) is not None}  # value iteration has no such keys
-    return verify_prior(
+    result = verify_prior(
         prior,
         [ids[i] for i in test_idx],
         dataset.q_tables[test_idx],
@@ -194,11 +194,14 @@ def verify_dataset(prior: PolicyGAN, dataset: Any, n_samples: int = 1000, seed: 
         q_learning_config=q_config,
         reward=reward,
     )
+    result.extra["tables"] = str(config.get("solver", "q-learning"))
+    return result
 
 
 def format_report(result: VerifyResult) -> str:
     """The figures as a table: the thesis's checks beside ours, then the meaningful versions."""
     r, n, x = result, result.n_samples, result.extra
+    src = x.get("tables", "Q-learning")  # what made the test tables: the dataset's solver
 
     def row(label: str, thesis: str, ours: str) -> str:
         return f"{label:<60} {thesis:>9} {ours:>12}"
@@ -206,7 +209,7 @@ def format_report(result: VerifyResult) -> str:
     lines = [
         f"Policy GAN checks on {r.n_test_maps} test maps; {n} generated and {n} uniform [0,1) tables; exact values",
         row("check", "thesis", "ours"),
-        row("mean D on test-map Q-learning tables", f"{THESIS['d_test']:.3f}", f"{r.d_test:.3f}"),
+        row(f"mean D on test-map {src} tables", f"{THESIS['d_test']:.3f}", f"{r.d_test:.3f}"),
         row(
             f"mean D on half-trained tables ({x['half_trained_episodes']} episodes)",
             f"{THESIS['d_half_trained']:.3f}",
@@ -214,20 +217,20 @@ def format_report(result: VerifyResult) -> str:
         ),
         row("mean D on random tables (ours: uniform [0,1))", f"{THESIS['d_random']:.3f}", f"{r.d_random:.3f}"),
         row(
-            "generated reaching 80% of Q-learning score on >= 1 map",
+            f"generated reaching 80% of {src} score on >= 1 map",
             str(THESIS["solve_q_learning_generated"]),
             str(r.solve_q_learning_generated),
         ),
         row(
-            "random reaching 80% of Q-learning score on >= 1 map",
+            f"random reaching 80% of {src} score on >= 1 map",
             str(THESIS["solve_q_learning_random"]),
             str(r.solve_q_learning_random),
         ),
-        f"  (degenerate: {r.q_learning_zero_maps} of {r.n_test_maps} test maps have a Q-learning table with greedy "
+        f"  (degenerate: {r.q_learning_zero_maps} of {r.n_test_maps} test maps have a {src} table with greedy "
         "success 0, which every table 'reaches')",
         "meaningful versions (no thesis figure):",
-        row("generated reaching 80% of Q-learning, maps scoring > 0", "", str(r.solve_q_learning_nonzero_generated)),
-        row("random reaching 80% of Q-learning, maps scoring > 0", "", str(r.solve_q_learning_nonzero_random)),
+        row(f"generated reaching 80% of {src}, maps scoring > 0", "", str(r.solve_q_learning_nonzero_generated)),
+        row(f"random reaching 80% of {src}, maps scoring > 0", "", str(r.solve_q_learning_nonzero_random)),
         row("mean D on train tables", "", f"{r.d_train:.3f}"),
         row("mean D on generated tables", "", f"{r.d_generated:.3f}"),
         row(
@@ -244,7 +247,7 @@ def format_report(result: VerifyResult) -> str:
         row(f"best of {n} per test map, uniform random (mean success)", "", f"{r.best_random:.4f}"),
         row("mean success of one generated table", "", f"{x['mean_generated']:.4f}"),
         row("mean success of one uniform random table", "", f"{x['mean_random']:.4f}"),
-        row("mean success of the test maps' Q-learning tables", "", f"{r.mean_q_learning:.4f}"),
+        row(f"mean success of the test maps' {src} tables", "", f"{r.mean_q_learning:.4f}"),
         row("mean success of the half-trained tables", "", f"{x['mean_half_trained']:.4f}"),
         row("mean exact optimum of the test maps", "", f"{r.mean_optimum:.4f}"),
     ]
