@@ -11,7 +11,7 @@ import pytest
 import torch
 
 from gan_transfer.prior import NumpyDiscriminator, PolicyGAN, check_disjoint, load_prior
-from gan_transfer.prior.checkpoint import checkpoint_paths, decode_ids, encode_ids, ids_sha256
+from gan_transfer.prior.checkpoint import checkpoint_paths, decode_ids, encode_ids, ids_sha256, save_checkpoint
 from gan_transfer.prior.policy_gan import default_prior_path
 
 S = 16
@@ -291,6 +291,12 @@ def test_truncated_and_mismatched_checkpoints(prior: PolicyGAN, tmp_path: Path) 
         meta_path.write_text(json.dumps(meta))
         with pytest.raises(ValueError, match=message):
             load_prior(tmp_path / "p")
+    tensors = prior.to_tensors()
+    tensors["test_map_ids"] = encode_ids(_ids(30, 5000))
+    save_checkpoint(tensors, prior.metadata(), tmp_path / "ids")
+    with pytest.raises(ValueError, match="do not match the metadata's test_ids_sha256"):
+        load_prior(tmp_path / "ids")
+    (tmp_path / "ids.json").unlink()
     meta_path.unlink()
     with pytest.raises(FileNotFoundError):
         load_prior(tmp_path / "p")

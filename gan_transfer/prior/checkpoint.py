@@ -25,6 +25,8 @@ TENSORS_SUFFIX = ".safetensors"
 METADATA_SUFFIX = ".json"
 #: Larger metadata files are refused before parsing (a real one is a few kB).
 MAX_METADATA_BYTES = 1 << 20
+#: Larger tensor files are refused before reading (the 4x4 prior is under 4 MB).
+MAX_TENSOR_BYTES = 1 << 31
 
 
 def ids_sha256(ids: Iterable[str]) -> str:
@@ -120,6 +122,8 @@ def load_checkpoint(path: str | os.PathLike) -> tuple[dict[str, torch.Tensor], d
         raise ValueError(f"{meta_path} is not a JSON metadata file: {err}") from None
     if not isinstance(metadata, dict):
         raise ValueError(f"{meta_path} must hold a JSON object, got {type(metadata).__name__}")
+    if tensor_path.stat().st_size > MAX_TENSOR_BYTES:
+        raise ValueError(f"{tensor_path} is {tensor_path.stat().st_size} bytes, over the {MAX_TENSOR_BYTES}-byte limit")
     blob = tensor_path.read_bytes()
     expected = metadata.get("tensors_sha256")
     if not isinstance(expected, str):

@@ -647,6 +647,10 @@ class PolicyGAN:
                 raise ValueError(f"{key} hold ids of length {len(ids[0])}; maps of size {size} have {prior.n_states}")
             setattr(prior, key, ids)
         prior.dataset_info = dict(metadata.get("dataset") or {})
+        for key, ids in (("train_ids_sha256", prior.train_map_ids), ("test_ids_sha256", prior.test_map_ids)):
+            recorded = prior.dataset_info.get(key)
+            if recorded is not None and ids and recorded != ids_sha256(ids):
+                raise ValueError(f"the stored map ids do not match the metadata's {key}")
         prior.training_info = dict(metadata.get("training") or {})
         prior.untrained = bool(metadata.get("untrained", False))
         return prior
