@@ -46,9 +46,11 @@ FORMAT = "gan_transfer.policy_gan"
 FORMAT_VERSION = 1
 LOSSES = ("squared", "linear")
 DEFAULT_NAME = "policy_gan_4x4"
-#: Batch size of :meth:`PolicyGAN.fit`: on 2 CPU cores an epoch of ~3,060 tables costs about the same
-#: FLOPs at any batch size, but per-step overhead dominates below ~256 (batch 64 is ~4x slower per
-#: epoch); above 256 the time no longer falls while the number of Adam steps keeps shrinking.
+#: Batch size of :meth:`PolicyGAN.fit`. An epoch of ~3,060 tables costs about the same FLOPs at any
+#: batch size, but on 2 CPU cores per-step overhead dominates below ~256 (batch 64 measured 1.8x slower
+#: per epoch with one torch thread, up to 6x with two); above 256 an epoch gets no faster while the
+#: number of Adam steps keeps shrinking. The shipped prior (batch 256) matches the prototype's batch-64
+#: quality (mean D on test tables 0.88 vs 0.85; 69 % vs 70 % of samples reach 80 % of an optimum).
 DEFAULT_BATCH_SIZE = 256
 #: Sampling and scoring are chunked so memory stays bounded for any ``n``.
 _CHUNK = 16_384
