@@ -371,7 +371,13 @@ def test_cli_train_and_verify(tmp_path: Path, capsys: pytest.CaptureFixture) -> 
     assert prior.size == 3 and len(prior.train_map_ids) + len(prior.test_map_ids) == 51
     assert prior.dataset_info["command"].startswith("gan-transfer dataset --size 3")
     assert prior.training_info["command"].startswith("gan-transfer train-prior")
-    assert (out / "tensorboard").is_dir()
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    events = EventAccumulator(str(out / "tensorboard"))
+    events.Reload()
+    tags = set(events.Tags()["scalars"])
+    assert {f"prior/{k}" for k in ("d_loss", "g_loss", "d_real", "d_fake", "d_test")} <= tags
+    assert len(events.Scalars("prior/d_test")) == 3
     report = tmp_path / "verify.json"
     capsys.readouterr()
     assert (
