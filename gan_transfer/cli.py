@@ -192,7 +192,7 @@ def _setup_train_prior(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--generator-hidden", type=int, nargs="+", default=list(GENERATOR_HIDDEN))
     p.add_argument("--discriminator-hidden", type=int, nargs="+", default=list(DISCRIMINATOR_HIDDEN))
     p.add_argument("--z-dim", type=int, default=Z_DIM)
-    p.add_argument("--threads", type=int, default=None, help="torch CPU threads (default: torch's)")
+    p.add_argument("--threads", type=int, default=1, help="torch CPU threads (1 is robust on a shared machine)")
     p.add_argument("--device", default="cpu", help="torch device")
     p.add_argument("--no-tensorboard", action="store_true", help="no TensorBoard scalars")
     p.add_argument("--overwrite", action="store_true", help="replace an existing checkpoint in --out")
