@@ -387,8 +387,45 @@ def _setup_train_conditional_prior(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=_cmd_train_conditional_prior)
 
 
+def _cmd_benchmark_conditional(args: argparse.Namespace) -> int:
+    import torch
+
+    from gan_transfer.benchmark.conditional import run_conditional_benchmark
+
+    torch.set_num_threads(args.torch_threads)
+    extra = dict(item.split("=", 1) for item in args.extra_prior) if args.extra_prior else None
+    if extra and any(not k for k in extra):
+        raise ValueError("--extra-prior takes NAME=PATH")
+    _, text = run_conditional_benchmark(args.out, prior=args.prior, n_maps=args.n_maps, seeds=args.seeds,
+                                        timesteps=args.timesteps, eval_every=args.eval_every,
+                                        methods=args.methods.split(","), extra_priors=extra, progress=not args.quiet)
+    print(text)
+    print(f"\nresults  {args.out}/runs/*.npz, {args.out}/summary.txt, {args.out}/summary.json")
+    return 0
+
+
+def _setup_benchmark_conditional(sub: argparse._SubParsersAction) -> None:
+    from gan_transfer.benchmark.conditional import CONDITIONAL_SPECS
+
+    p = sub.add_parser("benchmark-conditional",
+                       help="conditional-prior rows and the model-based yardstick beside vanilla, on held-out maps")
+    p.add_argument("--prior", default="conditional", help="conditional checkpoint, or 'conditional' (shipped)")
+    p.add_argument("--out", default="runs/benchmark/conditional", help="results folder")
+    p.add_argument("--n-maps", type=int, default=100)
+    p.add_argument("--seeds", type=int, default=5)
+    p.add_argument("--timesteps", type=int, default=50_000)
+    p.add_argument("--eval-every", type=int, default=1000)
+    p.add_argument("--methods", default=",".join(CONDITIONAL_SPECS), help="comma-separated conditional methods")
+    p.add_argument("--extra-prior", action="append", default=None, metavar="NAME=PATH",
+                   help="also run cond_pull with this prior, as cond_pull_NAME (repeatable)")
+    p.add_argument("--torch-threads", type=int, default=1)
+    p.add_argument("--quiet", action="store_true", help="no progress bars")
+    p.set_defaults(func=_cmd_benchmark_conditional)
+
+
 SUBCOMMANDS: list[SubcommandSetup] = [_setup_info, _setup_dataset, _setup_train_prior, _setup_verify_prior,
-                                      _setup_benchmark, _setup_demo, _setup_train_conditional_prior]
+                                      _setup_benchmark, _setup_demo, _setup_train_conditional_prior,
+                                      _setup_benchmark_conditional]
 
 
 def build_parser() -> argparse.ArgumentParser:

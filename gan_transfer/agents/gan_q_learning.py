@@ -147,6 +147,7 @@ class GANQLearning(QLearning):
         self._proposal: np.ndarray | None = None
         self._disc_box: list[Any] = [None]
         self._next_requery = 0
+        self._proposal_started = False
         mode = prior_update or "pair"
         self.prior_update = prior_update
         self.prior_beta = float(DEFAULT_PRIOR_BETA[mode] if prior_beta is None else prior_beta)
@@ -223,9 +224,10 @@ class GANQLearning(QLearning):
         self._disc_box[0] = self._disc
         self.requeries += 1
         self._next_requery = (self._episodes_seen // self.requery_every + 1) * self.requery_every
-        self.logger.record("prior/proposal_score", float(scores[0]))
-        self.logger.record("prior/known_fraction", float(self._tracker.known_fraction()[0]))
-        self.logger.record("prior/requeries", self.requeries)
+        if getattr(self, "_logger", None) is not None:  # the logger exists once learn has started
+            self.logger.record("prior/proposal_score", float(scores[0]))
+            self.logger.record("prior/known_fraction", float(self._tracker.known_fraction()[0]))
+            self.logger.record("prior/requeries", self.requeries)
         return self._proposal.copy()
 
     # ----------------------------------------------------------------- storage
@@ -329,10 +331,13 @@ class GANQLearning(QLearning):
     # ----------------------------------------------------------------- global search
 
     def _before_training(self, total_timesteps: int) -> None:
-        if self.conditional and self.requeries == 0:
-            self.requery()
-            if self.proposal_init and self.init != "global_search":
-                self.policy.set_q_table(self._proposal)
+        if self.conditional:
+            if self.requeries == 0:  # no proposal yet (a new agent, or one just loaded: knowledge is not saved)
+                self.requery()
+            if not self._proposal_started:  # only a new agent's table starts from the proposal
+                if self.proposal_init and self.init != "global_search":
+                    self.policy.set_q_table(self._proposal)
+                self._proposal_started = True
         if self.init == "global_search" and not self._search_done:
             self._in_learn = True
             try:

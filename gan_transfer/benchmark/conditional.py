@@ -398,3 +398,77 @@ def evaluate_conditional(
     results.update(run_conditional(maps, seeds, timesteps, eval_every, prior, methods, progress))
     grid = np.arange(timesteps // eval_every + 1) * eval_every
     return results, summarize(results, maps, grid, baselines=tuple(vanilla), at=at)
+
+
+def run_conditional_benchmark(
+    out: str,
+    prior: Any = "conditional",
+    n_maps: int | None = 100,
+    seeds: int = 5,
+    timesteps: int = 50_000,
+    eval_every: int = 1000,
+    methods: Sequence[str] = tuple(CONDITIONAL_SPECS),
+    vanilla: Sequence[str] = ("vanilla_tuned", "vanilla"),
+    extra_priors: dict[str, Any] | None = None,
+    at: int = 10_000,
+    progress: bool = False,
+) -> tuple[dict[str, dict[str, Any]], str]:
+    """Run the conditional rows, the yardstick and the vanilla rows on the prior's held-out maps; write the results.
+
+    Files: ``<out>/runs/<method>__seed<k>.npz`` (the arrays of :func:`run_conditional_lockstep`, plus
+    ``map_ids`` and ``grid``, the layout of :mod:`gan_transfer.benchmark.run`), ``<out>/summary.txt``
+    and ``<out>/summary.json``.
+
+    :param out: results folder.
+    :param prior: the conditional prior (``"conditional"``: the shipped one), or its path.
+    :param n_maps: held-out maps (a fixed random subset of the prior's test split, as the benchmark picks them).
+    :param seeds: seeds ``0 .. seeds-1``.
+    :param timesteps: budget per run.
+    :param eval_every: evaluation interval.
+    :param methods: conditional methods (names of :data:`CONDITIONAL_SPECS`).
+    :param vanilla: vanilla rows of the benchmark run alongside.
+    :param extra_priors: ``{suffix: prior}``: ``cond_pull`` again with each of these priors, as ``cond_pull_<suffix>``.
+    :param at: timestep of the success-fraction figure.
+    :return: ``(summary, text table)``.
+    """
+    import json
+    from pathlib import Path
+
+    from gan_transfer.benchmark.run import _atomic_save_npz, held_out_maps
+    from gan_transfer.prior.conditional_gan import load_any_prior
+
+    prior = load_any_prior(prior)
+    maps = held_out_maps(prior, n_maps)
+    seed_list = list(range(int(seeds)))
+    t0 = time.perf_counter()
+    results = vanilla_rows(maps, seed_list, timesteps, eval_every, vanilla, progress)
+    results.update(run_conditional(maps, seed_list, timesteps, eval_every, prior, methods, progress))
+    for suffix, other in (extra_priors or {}).items():
+        spec = CONDITIONAL_SPECS["cond_pull"]
+        other_spec = ConditionalSpec(**{**asdict(spec), "name": f"cond_pull_{suffix}",
+                                        "label": f"{spec.label}, prior {suffix}"})
+        results.update(run_conditional(maps, seed_list, timesteps, eval_every, load_any_prior(other), [other_spec],
+                                       progress))
+    grid = np.arange(timesteps // eval_every + 1) * eval_every
+    summary = summarize(results, maps, grid, baselines=tuple(vanilla), at=at)
+    run_dir = Path(out) / "runs"
+    run_dir.mkdir(parents=True, exist_ok=True)
+    ids = np.array(["".join(m) for m in maps])
+    for name, per in results.items():
+        for s, arrays in per.items():
+            _atomic_save_npz(run_dir / f"{name}__seed{s}.npz", map_ids=ids, grid=grid, **arrays)
+    text = format_summary(summary, at=at)
+    labels = {**{n: n for n in vanilla}, **{n: s.label for n, s in CONDITIONAL_SPECS.items()}}
+    opt = optimal_value(maps, "sparse")
+    header = (f"{len(maps)} held-out maps x {len(seed_list)} seeds, {timesteps} timesteps, exact success every "
+              f"{eval_every}; regret = area between each map's optimum and the success curve (success x 1k steps); "
+              f"mean optimum {opt.mean():.4f}; {time.perf_counter() - t0:.0f} s\n")
+    legend = "\n".join(f"  {n}: {labels.get(n, n)}" for n in results)
+    (Path(out) / "summary.txt").write_text(header + text + "\n\n" + legend + "\n")
+    as_json = {m: {k: {"value": v.value, "low": v.low, "high": v.high} for k, v in row.items()}
+               for m, row in summary.items()}
+    meta = {"n_maps": len(maps), "seeds": seed_list, "timesteps": timesteps, "eval_every": eval_every, "at": at,
+            "prior": prior.training_info.get("command"), "methods": {m: labels.get(m, m) for m in results},
+            "summary": as_json}
+    (Path(out) / "summary.json").write_text(json.dumps(meta, indent=2, default=str) + "\n")
+    return summary, header + text + "\n\n" + legend
