@@ -16,7 +16,7 @@ setup: $(BIN)/activate
 	$(BIN)/pip install -e ".[tests,distributed]"
 
 demo: setup
-	$(BIN)/gan-transfer info
+	$(BIN)/gan-transfer demo
 
 test: setup
 	$(BIN)/ruff check .
