@@ -86,3 +86,26 @@ def test_bad_input(prior: ConditionalPolicyGAN) -> None:
         run_conditional(trained_on, [0], 500, 500, prior, methods=["cond_pull"])
     with pytest.raises(ValueError, match="grid"):
         summarize({"m": {0: {"success": np.zeros((3, 3))}}}, MAPS, np.arange(3) * 500, at=700)
+
+
+@pytest.mark.slow
+def test_sb3_agent_matches_the_lockstep_row() -> None:
+    """GANQLearning with the shipped conditional prior and the lockstep cond_pull row agree on held-out maps."""
+    import gymnasium as gym
+
+    from gan_transfer import GANQLearning
+    from gan_transfer.envs.model import evaluate_greedy
+    from gan_transfer.prior.conditional_gan import load_conditional_prior
+
+    prior = load_conditional_prior("conditional")
+    maps = [as_map(i) for i in prior.test_map_ids[::150][:4]]
+    sb3 = np.zeros((len(maps), 2))
+    for i, rows in enumerate(maps):
+        for s in range(2):
+            env = gym.make("RandomisedFrozenLake-v0", desc=list(rows), reward="sparse")
+            agent = GANQLearning(env, prior=prior, prior_update=None, seed=s).learn(3000)
+            sb3[i, s] = evaluate_greedy([rows], agent.q_table.copy())[0]
+    res = run_conditional_lockstep(CONDITIONAL_SPECS["cond_pull"], maps, [0, 1], 3000, 1000, prior)
+    lock = np.stack([res[s]["success"][:, -1] for s in (0, 1)], axis=1)
+    assert abs(sb3.mean() - lock.mean()) < 0.05
+    assert lock.mean() / optimal_value(maps).mean() > 0.7  # the shipped prior transfers to held-out maps
