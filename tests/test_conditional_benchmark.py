@@ -109,3 +109,28 @@ def test_sb3_agent_matches_the_lockstep_row() -> None:
     lock = np.stack([res[s]["success"][:, -1] for s in (0, 1)], axis=1)
     assert abs(sb3.mean() - lock.mean()) < 0.05
     assert lock.mean() / optimal_value(maps).mean() > 0.7  # the shipped prior transfers to held-out maps
+
+
+def test_cli_end_to_end(prior: ConditionalPolicyGAN, tmp_path, capsys: pytest.CaptureFixture) -> None:
+    import json
+
+    from gan_transfer.cli import main
+
+    prior.save(tmp_path / "cond")
+    out = tmp_path / "bench"
+    rc = main(["benchmark-conditional", "--prior", str(tmp_path / "cond"), "--out", str(out), "--n-maps", "2",
+               "--seeds", "2", "--timesteps", "10000", "--eval-every", "5000", "--methods", "model_based,cond_pull",
+               "--quiet"])
+    assert rc == 0
+    assert "model_based" in capsys.readouterr().out
+    files = sorted(p.name for p in (out / "runs").iterdir())
+    assert files == sorted(f"{m}__seed{s}.npz" for m in ("vanilla", "vanilla_tuned", "model_based", "cond_pull")
+                           for s in (0, 1))
+    meta = json.loads((out / "summary.json").read_text())
+    assert meta["n_maps"] == 2 and "regret_ratio_vanilla_tuned" in meta["summary"]["cond_pull"]
+    assert (out / "curves.png").stat().st_size > 1000 and (out / "summary.txt").is_file()
+    with np.load(out / "runs" / "cond_pull__seed1.npz") as f:
+        assert f["success"].shape == (2, 3) and list(f["grid"]) == [0, 5000, 10000]
+    assert main(["benchmark-conditional", "--prior", str(tmp_path / "cond"), "--out", str(out), "--methods", "nope",
+                 "--quiet"]) == 2
+    assert "unknown conditional method" in capsys.readouterr().err

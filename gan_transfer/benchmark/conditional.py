@@ -290,6 +290,9 @@ def run_conditional(
     """
     import torch
 
+    unknown = [m for m in methods if isinstance(m, str) and m not in CONDITIONAL_SPECS]
+    if unknown:
+        raise ValueError(f"unknown conditional method(s) {unknown}; expected names from {tuple(CONDITIONAL_SPECS)}")
     specs = [CONDITIONAL_SPECS[m] if isinstance(m, str) else m for m in methods]
     if prior is not None and not getattr(prior, "conditional", False):
         from gan_transfer.prior.conditional_gan import load_any_prior
@@ -416,8 +419,8 @@ def run_conditional_benchmark(
     """Run the conditional rows, the yardstick and the vanilla rows on the prior's held-out maps; write the results.
 
     Files: ``<out>/runs/<method>__seed<k>.npz`` (the arrays of :func:`run_conditional_lockstep`, plus
-    ``map_ids`` and ``grid``, the layout of :mod:`gan_transfer.benchmark.run`), ``<out>/summary.txt``
-    and ``<out>/summary.json``.
+    ``map_ids`` and ``grid``, the layout of :mod:`gan_transfer.benchmark.run`), ``<out>/summary.txt``,
+    ``<out>/summary.json`` and ``<out>/curves.png``.
 
     :param out: results folder.
     :param prior: the conditional prior (``"conditional"``: the shipped one), or its path.
@@ -437,6 +440,9 @@ def run_conditional_benchmark(
     from gan_transfer.benchmark.run import _atomic_save_npz, held_out_maps
     from gan_transfer.prior.conditional_gan import load_any_prior
 
+    unknown = [m for m in methods if m not in CONDITIONAL_SPECS]
+    if unknown:
+        raise ValueError(f"unknown conditional method(s) {unknown}; expected names from {tuple(CONDITIONAL_SPECS)}")
     prior = load_any_prior(prior)
     maps = held_out_maps(prior, n_maps)
     seed_list = list(range(int(seeds)))
@@ -471,4 +477,38 @@ def run_conditional_benchmark(
             "prior": prior.training_info.get("command"), "methods": {m: labels.get(m, m) for m in results},
             "summary": as_json}
     (Path(out) / "summary.json").write_text(json.dumps(meta, indent=2, default=str) + "\n")
+    plot_curves(results, maps, grid, str(Path(out) / "curves.png"))
     return summary, header + text + "\n\n" + legend
+
+
+def plot_curves(
+    results: dict[str, dict[int, dict[str, np.ndarray]]], maps: Sequence[Sequence[str]], grid: np.ndarray, path: str,
+) -> str:
+    """PNG of each row's mean exact success as a fraction of the optimum, with a 95 % band over seeds.
+
+    :return: the path written.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from gan_transfer.benchmark.metrics import fraction_of_optimum, seed_band
+
+    opt = optimal_value(maps, "sparse")
+    fig, ax = plt.subplots(figsize=(8, 5))
+    for name, per in results.items():
+        curves = fraction_of_optimum(np.stack([per[s]["success"] for s in sorted(per)], axis=1), opt)
+        mean, low, high = seed_band(curves)
+        style = "--" if name == "model_based" else "-"
+        ax.plot(grid / 1000, mean, style, label=f"{name} (model-based)" if name == "model_based" else name)
+        ax.fill_between(grid / 1000, low, high, alpha=0.2)
+    ax.set_xlabel("timesteps (thousands)")
+    ax.set_ylabel("exact success / map's optimum")
+    ax.set_ylim(0, 1.02)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
