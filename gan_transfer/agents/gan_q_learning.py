@@ -183,7 +183,9 @@ class GANQLearning(QLearning):
         for name, tensor in prior.to_tensors().items():
             self._add_tensor(_PRIOR_PREFIX + name, tensor)
         # ``l2_target="prior"``: pull toward this agent's own prior's mean table
-        super()._init_tensors(q_init, prior if isinstance(l2_target, str) and l2_target == "prior" else l2_target)
+        # (its mean table as an array: QLearning resolves only unconditional priors itself)
+        own = isinstance(l2_target, str) and l2_target == "prior"
+        super()._init_tensors(q_init, np.asarray(prior.mean_table) if own else l2_target)
 
     def _set_prior(self, prior: Any) -> None:
         self.prior = prior
