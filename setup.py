@@ -33,7 +33,7 @@ setup(
         "rich>=13",
     ],
     extras_require={
-        "tests": ["pytest>=7.4", "ruff>=0.5"],
+        "tests": ["pytest>=7.4", "ruff>=0.5", "scikit-learn>=1.3"],
         "distributed": ["ray>=2.9"],
         "mixture": ["scikit-learn>=1.3"],
     },

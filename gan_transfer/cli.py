@@ -193,7 +193,7 @@ def _setup_train_prior(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--discriminator-hidden", type=int, nargs="+", default=list(DISCRIMINATOR_HIDDEN))
     p.add_argument("--z-dim", type=int, default=Z_DIM)
     p.add_argument("--threads", type=int, default=1, help="torch CPU threads (1 is robust on a shared machine)")
-    p.add_argument("--device", default="cpu", help="torch device")
+    p.add_argument("--device", default="cpu", help="torch device: cpu, cuda, cuda:<i> or auto (a GPU when present)")
     p.add_argument("--no-tensorboard", action="store_true", help="no TensorBoard scalars")
     p.add_argument("--overwrite", action="store_true", help="replace an existing checkpoint in --out")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -423,9 +423,53 @@ def _setup_benchmark_conditional(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=_cmd_benchmark_conditional)
 
 
+def _cmd_train_mixture_prior(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from gan_transfer.dataset import load_dataset
+    from gan_transfer.prior.checkpoint import checkpoint_paths
+    from gan_transfer.prior.mixture import MixturePrior
+
+    if args.components < 1:
+        raise ValueError(f"--components is {args.components}; expected at least 1")
+    ds = load_dataset(args.dataset)
+    stem = Path(args.out) / f"mixture_{ds.size}x{ds.size}"
+    if not args.overwrite and any(p.exists() for p in checkpoint_paths(stem)):
+        raise FileExistsError(f"{stem}.safetensors/.json exist; pass --overwrite to replace them")
+    command = (f"gan-transfer train-mixture-prior --dataset {args.dataset} --components {args.components} "
+               f"--seed {args.seed} --reg-covar {args.reg_covar} --max-iter {args.max_iter} --n-init {args.n_init} "
+               f"--out {args.out}")
+    prior = MixturePrior(size=ds.size, n_components=args.components, reg_covar=args.reg_covar)
+    prior.fit(ds, seed=args.seed, max_iter=args.max_iter, n_init=args.n_init, command=command)
+    prior.dataset_info["command"] = _dataset_command(ds.config, args.dataset)
+    tensor_path, meta_path = prior.save(stem)
+    info = prior.training_info
+    print(f"mixture prior {tensor_path} + {meta_path.name}: {args.components} components, {info['n_iter']} EM "
+          f"iterations (converged {info['converged']}) in {info['seconds']} s")
+    print("  final " + ", ".join(f"{k} {v:.4f}" for k, v in info["final"].items() if v is not None))
+    return 0
+
+
+def _setup_train_mixture_prior(sub: argparse._SubParsersAction) -> None:
+    from gan_transfer.prior.mixture import DEFAULT_REG_COVAR
+
+    p = sub.add_parser("train-mixture-prior",
+                       help="fit the Gaussian-mixture prior (the non-adversarial baseline) on a dataset's train split")
+    p.add_argument("--dataset", required=True, help="dataset folder (gan-transfer dataset --out)")
+    p.add_argument("--out", required=True, help="output folder (mixture_<n>x<n>.safetensors/.json)")
+    p.add_argument("--components", type=int, default=8, help="Gaussians in the mixture")
+    p.add_argument("--seed", type=int, default=0, help="seed of the k-means initialisation")
+    p.add_argument("--reg-covar", type=float, default=DEFAULT_REG_COVAR,
+                   help="variance added to every covariance's diagonal (Q scale)")
+    p.add_argument("--max-iter", type=int, default=200, help="EM iterations at most")
+    p.add_argument("--n-init", type=int, default=1, help="EM runs from different starts (best kept)")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing checkpoint in --out")
+    p.set_defaults(func=_cmd_train_mixture_prior)
+
+
 SUBCOMMANDS: list[SubcommandSetup] = [_setup_info, _setup_dataset, _setup_train_prior, _setup_verify_prior,
                                       _setup_benchmark, _setup_demo, _setup_train_conditional_prior,
-                                      _setup_benchmark_conditional]
+                                      _setup_benchmark_conditional, _setup_train_mixture_prior]
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -30,6 +30,7 @@ from gan_transfer.prior.checkpoint import (
     load_checkpoint,
     save_checkpoint,
 )
+from gan_transfer.prior.device import resolve_device
 from gan_transfer.prior.networks import (
     BN_MOMENTUM,
     DISCRIMINATOR_HIDDEN,
@@ -180,7 +181,8 @@ class PolicyGAN:
     :param q_range: ``(low, high)``: the Q values mapped to the networks' -1 and +1 (default the
         identity), or ``"auto"``: the train tables' range widened by 5 % on each side, fixed at ``fit``.
     :param seed: seed of the initial weights (``fit`` re-initialises from its own seed).
-    :param device: torch device of the networks.
+    :param device: torch device of the networks (``"cpu"``, ``"cuda[:i]"``, ``"auto"``; a missing GPU is a
+        ValueError).
     """
 
     def __init__(
@@ -208,7 +210,7 @@ class PolicyGAN:
             self.q_low = self.q_high = None
         else:
             self._set_q_range(*q_range)
-        self.device = torch.device(device)
+        self.device = resolve_device(device)
         self._build(int(seed))
         self.mean_table = np.zeros((self.n_states, N_ACTIONS))
         self.train_map_ids: list[str] = []
@@ -248,7 +250,7 @@ class PolicyGAN:
 
     def to(self, device: str | torch.device) -> PolicyGAN:
         """Move both networks to ``device``; returns ``self``."""
-        self.device = torch.device(device)
+        self.device = resolve_device(device)
         self.generator.to(self.device)
         self.discriminator.to(self.device)
         return self

@@ -1,0 +1,562 @@
+"""A Gaussian-mixture prior over flattened Q-tables: the non-adversarial baseline for every GAN claim.
+
+In the spirit of Tirinzoni et al. (NeurIPS 2018), the distribution of solved Q-tables is modelled by
+a mixture of ``K`` full-covariance Gaussians over the ``n_states * 4`` entries of a table, fitted by
+EM (scikit-learn's ``GaussianMixture``) on a dataset's train split. The mixture plugs in where the
+agents and the benchmark use a :class:`~gan_transfer.prior.PolicyGAN`:
+
+- ``sample(n, seed)``: tables drawn from the mixture (global search, hybrid);
+- ``log_density(q)``: the exact log-density;
+- ``score(q)`` in ``[0, 1]``: ``sigmoid((log p(q) - c) / T)``, a squashed log-density calibrated on
+  the train tables (``c`` their 5th percentile of log-density, ``T`` its standard deviation), so the
+  median train table scores about 0.84, the role ``D(Q)`` plays for the GAN. Callers that treat the
+  score as "how learnt does this table look" (callbacks, the ``(1 - score)^2`` loss) work unchanged;
+  the raw log-density, unbounded and in nats that grow with the table size, would not;
+- ``grad(q, loss)``: ``dL/dQ`` in Q scale for ``L = (1 - score)^2`` (``"squared"``, the GAN's loss in
+  the author's code), ``1 - score`` (``"linear"``) or ``-log p(q)`` (``"nll"``, the plain gradient of
+  the negative log-density: unbounded, of order ``(q - mu) / variance``).
+
+Everything after fitting is numpy (float64): loading, sampling and scoring need no scikit-learn. The
+parameters travel as tensors (weights, means, the upper-triangular Cholesky factors ``U_k`` of the
+precision matrices, ``P_k = U_k U_k^T``, scikit-learn's convention) plus JSON metadata, in a
+safetensors checkpoint or inside an SB3 zip; nothing is pickled.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from gan_transfer.prior.checkpoint import (
+    checkpoint_paths,
+    decode_ids,
+    encode_ids,
+    ids_sha256,
+    load_checkpoint,
+    save_checkpoint,
+)
+from gan_transfer.prior.device import resolve_device
+from gan_transfer.prior.networks import N_ACTIONS
+from gan_transfer.prior.policy_gan import _jsonable, check_disjoint, data_sha256
+from gan_transfer.version import __version__
+
+FORMAT = "gan_transfer.mixture_prior"
+FORMAT_VERSION = 1
+MIXTURE_LOSSES = ("squared", "linear", "nll")
+#: Variance added to every covariance's diagonal, in Q scale (a standard deviation of about 0.03).
+#: Entries that never change across the train tables (terminal states' rows stay 0) would otherwise
+#: get variances near 0 and a gradient of order ``1 / variance`` there.
+DEFAULT_REG_COVAR = 1e-3
+#: Quantile of the train tables' log-density that scores 0.5.
+CALIBRATION_QUANTILE = 0.05
+_LOG_2PI = float(np.log(2.0 * np.pi))
+_CHUNK = 4096
+
+__all__ = ["FORMAT", "MIXTURE_LOSSES", "MixturePrior", "check_disjoint", "is_mixture_checkpoint", "load_mixture_prior"]
+
+
+def _check_loss(loss: str) -> str:
+    if loss not in MIXTURE_LOSSES:
+        raise ValueError(f"unknown mixture prior loss {loss!r}; expected one of {MIXTURE_LOSSES}")
+    return loss
+
+
+def _sigmoid(z: np.ndarray) -> np.ndarray:
+    out = np.empty_like(z)
+    pos = z >= 0
+    out[pos] = 1.0 / (1.0 + np.exp(-z[pos]))
+    ez = np.exp(z[~pos])
+    out[~pos] = ez / (1.0 + ez)
+    return out
+
+
+class MixturePrior:
+    """A Gaussian mixture over ``[n_states, 4]`` Q-tables of one map size.
+
+    :param size: side of the maps (the tables have ``size * size`` states).
+    :param n_components: number of Gaussians ``K``.
+    :param reg_covar: variance added to each covariance's diagonal when fitting (Q scale).
+    :param device: torch device of :meth:`grad_torch` (the numpy methods always run on the CPU).
+    """
+
+    conditional = False
+
+    def __init__(
+        self,
+        size: int = 4,
+        n_components: int = 8,
+        reg_covar: float = DEFAULT_REG_COVAR,
+        device: str | torch.device = "cpu",
+    ) -> None:
+        if isinstance(size, bool) or not isinstance(size, (int, np.integer)) or size < 2:
+            raise ValueError(f"size is {size!r}; expected an integer >= 2")
+        if isinstance(n_components, bool) or not isinstance(n_components, (int, np.integer)) or n_components < 1:
+            raise ValueError(f"n_components is {n_components!r}; expected an integer >= 1")
+        if not (np.isfinite(reg_covar) and reg_covar > 0):
+            raise ValueError(f"reg_covar is {reg_covar!r}; expected a positive number")
+        self.size = int(size)
+        self.n_states = self.size * self.size
+        self.dim = self.n_states * N_ACTIONS
+        self.n_components = int(n_components)
+        self.reg_covar = float(reg_covar)
+        self.device = resolve_device(device)
+        self.weights = np.full(self.n_components, 1.0 / self.n_components)
+        self.means = np.zeros((self.n_components, self.dim))
+        self.precisions_cholesky = np.broadcast_to(np.eye(self.dim), (self.n_components, self.dim, self.dim)).copy()
+        self.calibration = {"offset": 0.0, "temperature": 1.0}
+        self.mean_table = np.zeros((self.n_states, N_ACTIONS))
+        self.train_map_ids: list[str] = []
+        self.test_map_ids: list[str] = []
+        self.dataset_info: dict[str, Any] = {}
+        self.training_info: dict[str, Any] = {}
+        self.untrained = True
+        self._refresh()
+
+    # ----------------------------------------------------------------------------------- set-up
+    def _refresh(self) -> None:
+        """Constants derived from the parameters (log-normalisers, torch copies)."""
+        log_det = np.log(np.diagonal(self.precisions_cholesky, axis1=1, axis2=2)).sum(axis=1)
+        with np.errstate(divide="ignore"):
+            self._log_norm = np.log(self.weights) + log_det - 0.5 * self.dim * _LOG_2PI
+        self._mu_u = np.matmul(self.means[:, None, :], self.precisions_cholesky)[:, 0, :]
+        self._u_t = np.ascontiguousarray(np.swapaxes(self.precisions_cholesky, 1, 2))
+        self._torch: dict[str, torch.Tensor] | None = None
+
+    @property
+    def q_scale(self) -> dict[str, Any]:
+        """The mixture works on raw Q values: no scaling."""
+        return {"low": None, "high": None, "mapping": "identity: the mixture models raw Q values"}
+
+    def to(self, device: str | torch.device) -> MixturePrior:
+        """Move :meth:`grad_torch`'s tensors to ``device``; returns ``self``."""
+        self.device = resolve_device(device)
+        self._torch = None
+        return self
+
+    def check_fits(self, n_states: int) -> None:
+        """Raise a ValueError unless the prior's tables have ``n_states`` states."""
+        if int(n_states) != self.n_states:
+            raise ValueError(
+                f"the mixture prior is for {self.size}x{self.size} maps ({self.n_states} states), "
+                f"but the environment has {n_states} states"
+            )
+
+    def _check_tables(self, q: np.ndarray, name: str = "Q-tables") -> np.ndarray:
+        q = np.asarray(q, dtype=np.float64)
+        if q.ndim < 2 or q.shape[-2:] != (self.n_states, N_ACTIONS):
+            raise ValueError(f"{name} have shape {q.shape}; expected (..., {self.n_states}, {N_ACTIONS})")
+        if not np.all(np.isfinite(q)):
+            raise ValueError(f"{name} contain NaN or infinite values")
+        return q
+
+    # -------------------------------------------------------------------------------- training
+    def fit(
+        self,
+        data: Any,
+        seed: int = 0,
+        max_iter: int = 200,
+        n_init: int = 1,
+        test_tables: np.ndarray | None = None,
+        train_map_ids: Sequence[str] | None = None,
+        test_map_ids: Sequence[str] | None = None,
+        command: str | None = None,
+    ) -> MixturePrior:
+        """Fit the mixture by EM (scikit-learn's ``GaussianMixture``, full covariances, k-means start).
+
+        :param data: a ``Dataset`` (its train split is fitted; its test split is scored for the record)
+            or an array ``[n, n_states, 4]`` of train tables.
+        :param seed: seed of the k-means initialisation.
+        :param max_iter: EM iterations at most.
+        :param n_init: EM runs from different starts; the best by likelihood is kept.
+        :param test_tables: held-out tables scored for the record when ``data`` is an array.
+        :param train_map_ids: ids of the train tables' maps when ``data`` is an array.
+        :param test_map_ids: ids of the held-out maps when ``data`` is an array.
+        :param command: the command line that ran this, recorded in the checkpoint.
+        :return: ``self``.
+        """
+        if isinstance(max_iter, bool) or not isinstance(max_iter, (int, np.integer)) or max_iter < 1:
+            raise ValueError(f"max_iter is {max_iter!r}; expected an integer >= 1")
+        if isinstance(n_init, bool) or not isinstance(n_init, (int, np.integer)) or n_init < 1:
+            raise ValueError(f"n_init is {n_init!r}; expected an integer >= 1")
+        train, test, info = self._resolve_data(data, test_tables, train_map_ids, test_map_ids)
+        if len(train) < self.n_components:
+            raise ValueError(f"{len(train)} train tables cannot fit {self.n_components} components")
+        try:
+            from sklearn.mixture import GaussianMixture
+        except ImportError:  # pragma: no cover - scikit-learn is the 'mixture' extra
+            msg = "fitting a mixture prior needs scikit-learn: pip install 'gan-transfer[mixture]'"
+            raise ImportError(msg) from None
+
+        t0 = time.perf_counter()
+        gmm = GaussianMixture(
+            n_components=self.n_components, covariance_type="full", reg_covar=self.reg_covar, max_iter=int(max_iter),
+            n_init=int(n_init), init_params="kmeans", random_state=int(seed),
+        )  # fmt: skip
+        flat = train.reshape(len(train), -1)
+        gmm.fit(flat)
+        self.weights = np.asarray(gmm.weights_, dtype=np.float64).copy()
+        self.means = np.asarray(gmm.means_, dtype=np.float64).copy()
+        self.precisions_cholesky = np.asarray(gmm.precisions_cholesky_, dtype=np.float64).copy()
+        self._refresh()
+        self.mean_table = train.mean(axis=0)
+        self.dataset_info = info
+        self.untrained = False
+        log_p = self.log_density(train)
+        offset = float(np.quantile(log_p, CALIBRATION_QUANTILE))
+        temperature = float(max(np.std(log_p), 1e-6))
+        self.calibration = {"offset": offset, "temperature": temperature,
+                            "rule": f"score = sigmoid((log p - offset) / temperature); offset = the train tables' "
+                                    f"{CALIBRATION_QUANTILE:g} quantile of log p, temperature = its std"}
+        final: dict[str, float | None] = {
+            "train_log_density": float(log_p.mean()),
+            "train_score": float(self.score(train).mean()),
+            "test_log_density": None,
+            "test_score": None,
+        }
+        if test is not None and len(test):
+            final["test_log_density"] = float(self.log_density(test).mean())
+            final["test_score"] = float(self.score(test).mean())
+        self.training_info = {
+            "algorithm": "EM (sklearn.mixture.GaussianMixture), full covariances, k-means initialisation",
+            "n_components": self.n_components,
+            "reg_covar": self.reg_covar,
+            "seed": int(seed),
+            "max_iter": int(max_iter),
+            "n_init": int(n_init),
+            "converged": bool(gmm.converged_),
+            "n_iter": int(gmm.n_iter_),
+            "bic": float(gmm.bic(flat)),
+            "seconds": round(time.perf_counter() - t0, 2),
+            "final": final,
+            "command": command,
+        }
+        return self
+
+    def _resolve_data(
+        self,
+        data: Any,
+        test_tables: np.ndarray | None,
+        train_map_ids: Sequence[str] | None,
+        test_map_ids: Sequence[str] | None,
+    ) -> tuple[np.ndarray, np.ndarray | None, dict[str, Any]]:
+        if hasattr(data, "q_tables") and hasattr(data, "train_idx"):
+            if test_tables is not None or train_map_ids is not None or test_map_ids is not None:
+                raise ValueError("with a Dataset, the split comes from the dataset: drop test_tables and map ids")
+            tables = self._check_tables(data.q_tables, "dataset Q-tables")
+            ids = [str(i) for i in data.map_ids]
+            train_idx, test_idx = np.asarray(data.train_idx), np.asarray(data.test_idx)
+            train, test = tables[train_idx], tables[test_idx]
+            train_ids = sorted(ids[i] for i in train_idx)
+            test_ids = sorted(ids[i] for i in test_idx)
+            config = dict(getattr(data, "config", {}) or {})
+            meta = dict(getattr(data, "meta", {}) or {})
+            info = {
+                "solver": config.get("solver"), "reward": config.get("reward"), "gamma": config.get("gamma"),
+                "seed": config.get("seed"), "split_seed": config.get("split_seed"),
+                "data_sha256": data_sha256(tables, ids),
+                "data_sha256_of": "float64 q_tables bytes, then the map ids joined by newlines",
+                "n_maps": len(ids), "config": _jsonable(config), "file_sha256": meta.get("data_sha256"),
+                "created": meta.get("created"), "path": None if getattr(data, "path", None) is None else str(data.path),
+            }  # fmt: skip
+        else:
+            train = self._check_tables(data, "train Q-tables")
+            if train.ndim != 3:
+                raise ValueError(f"train Q-tables have shape {train.shape}; expected (n, {self.n_states}, 4)")
+            test = None if test_tables is None else self._check_tables(test_tables, "test Q-tables")
+            if test is not None and test.ndim != 3:
+                raise ValueError(f"test Q-tables have shape {test.shape}; expected (n, {self.n_states}, 4)")
+            if train_map_ids is not None and len(train_map_ids) != len(train):
+                raise ValueError(f"{len(train_map_ids)} train map ids for {len(train)} train tables")
+            if test_map_ids is not None and test is not None and len(test_map_ids) != len(test):
+                raise ValueError(f"{len(test_map_ids)} test map ids for {len(test)} test tables")
+            train_ids = sorted(str(i) for i in train_map_ids) if train_map_ids is not None else []
+            test_ids = sorted(str(i) for i in test_map_ids) if test_map_ids is not None else []
+            info = {"data_sha256": data_sha256(train, None), "data_sha256_of": "float64 train tables bytes"}
+        if len(train) < 2:
+            raise ValueError(f"need at least 2 train tables, got {len(train)}")
+        overlap = set(train_ids) & set(test_ids)
+        if overlap:
+            raise ValueError(f"{len(overlap)} maps are in both the train and the test split, e.g. {sorted(overlap)[0]}")
+        self.train_map_ids, self.test_map_ids = train_ids, test_ids
+        info["n_train"] = len(train)
+        info["n_test"] = 0 if test is None else len(test)
+        info["train_ids_sha256"] = ids_sha256(train_ids) if train_ids else None
+        info["test_ids_sha256"] = ids_sha256(test_ids) if test_ids else None
+        return train, test, info
+
+    # ------------------------------------------------------------------------------ inference
+    def _component_terms(self, flat: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Per-component log joint ``log w_k + log N(x | mu_k, P_k^-1)`` ``[n, K]`` and ``y_k = (x - mu_k) U_k``
+        ``[K, n, d]`` (so ``P_k (x - mu_k) = y_k U_k^T``)."""
+        y = np.matmul(flat[None], self.precisions_cholesky) - self._mu_u[:, None, :]
+        return self._log_norm[None] - 0.5 * np.square(y).sum(axis=-1).T, y
+
+    def _log_density_flat(self, flat: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        joint, y = self._component_terms(flat)
+        top = joint.max(axis=1, keepdims=True)
+        log_p = top[:, 0] + np.log(np.exp(joint - top).sum(axis=1))
+        resp = np.exp(joint - log_p[:, None])
+        return log_p, resp, y
+
+    def log_density(self, q: np.ndarray) -> np.ndarray:
+        """``log p(Q)`` under the mixture (nats; the tables' entries as one vector).
+
+        :param q: ``[n_states, 4]`` or ``[..., n_states, 4]`` in Q scale.
+        :return: float64 of shape ``q.shape[:-2]``.
+        """
+        q = self._check_tables(q)
+        flat = q.reshape(-1, self.dim)
+        out = np.empty(len(flat))
+        for lo in range(0, len(flat), _CHUNK):
+            out[lo : lo + _CHUNK] = self._log_density_flat(flat[lo : lo + _CHUNK])[0]
+        return out.reshape(q.shape[:-2])
+
+    def _squash(self, log_p: np.ndarray) -> np.ndarray:
+        return _sigmoid((log_p - self.calibration["offset"]) / self.calibration["temperature"])
+
+    def score(self, q: np.ndarray) -> np.ndarray | float:
+        """The calibrated score ``sigmoid((log p(Q) - c) / T)`` in ``[0, 1]`` (see the module docstring).
+
+        :param q: ``[n_states, 4]`` or ``[..., n_states, 4]`` in Q scale.
+        :return: float64 of shape ``q.shape[:-2]`` (a float for one table).
+        """
+        out = self._squash(np.atleast_1d(self.log_density(q)))
+        return float(out[0]) if np.ndim(q) == 2 else out.reshape(np.shape(q)[:-2])
+
+    def grad(self, q: np.ndarray, loss: str = "squared") -> np.ndarray:
+        """``dL/dQ`` in Q scale: a descent direction of the loss (``Q -= beta * grad`` lowers it).
+
+        :param q: ``[n_states, 4]`` or ``[..., n_states, 4]`` in Q scale.
+        :param loss: ``"squared"`` (``(1 - score)^2``), ``"linear"`` (``1 - score``) or ``"nll"`` (``-log p``).
+        :return: float64 array of ``q``'s shape.
+        """
+        _check_loss(loss)
+        q = self._check_tables(q)
+        flat = q.reshape(-1, self.dim)
+        out = np.empty_like(flat)
+        for lo in range(0, len(flat), _CHUNK):
+            part = flat[lo : lo + _CHUNK]
+            log_p, resp, y = self._log_density_flat(part)
+            # d(-log p)/dx = sum_k r_k P_k (x - mu_k) = sum_k r_k y_k U_k^T
+            g = np.matmul(resp.T[:, :, None] * y, self._u_t).sum(axis=0)
+            if loss != "nll":
+                s = self._squash(log_p)
+                ds_dlogp = s * (1.0 - s) / self.calibration["temperature"]
+                factor = 2.0 * (1.0 - s) * ds_dlogp if loss == "squared" else ds_dlogp
+                g *= factor[:, None]  # dL/dx = -dL/ds * ds/dlogp * dlogp/dx, and g = -dlogp/dx
+            out[lo : lo + len(part)] = g
+        return out.reshape(q.shape)
+
+    def _torch_params(self) -> dict[str, torch.Tensor]:
+        if self._torch is None:
+            dev = self.device
+            self._torch = {
+                "U": torch.as_tensor(self.precisions_cholesky, dtype=torch.float64, device=dev),
+                "muU": torch.as_tensor(self._mu_u, dtype=torch.float64, device=dev),
+                "log_norm": torch.as_tensor(self._log_norm, dtype=torch.float64, device=dev),
+            }  # fmt: skip
+        return self._torch
+
+    def grad_torch(self, q: torch.Tensor, loss: str = "squared") -> torch.Tensor:
+        """:meth:`grad` for a tensor of tables on the prior's device (float64 arithmetic; the GPU path).
+
+        :param q: ``[..., n_states, 4]`` tensor in Q scale.
+        :param loss: as for :meth:`grad`.
+        :return: float64 tensor of ``q``'s shape.
+        """
+        _check_loss(loss)
+        p = self._torch_params()
+        flat = q.to(device=self.device, dtype=torch.float64).reshape(-1, self.dim)
+        y = torch.einsum("nd,kde->nke", flat, p["U"]) - p["muU"][None]
+        joint = p["log_norm"][None] - 0.5 * (y * y).sum(dim=-1)
+        log_p = torch.logsumexp(joint, dim=1)
+        resp = torch.exp(joint - log_p[:, None])
+        g = torch.einsum("nk,nke,kde->nd", resp, y, p["U"])
+        if loss != "nll":
+            temp = self.calibration["temperature"]
+            s = torch.sigmoid((log_p - self.calibration["offset"]) / temp)
+            ds = s * (1.0 - s) / temp
+            g = g * (2.0 * (1.0 - s) * ds if loss == "squared" else ds)[:, None]
+        return g.reshape(q.shape)
+
+    def numpy_discriminator(self) -> MixturePrior:
+        """The single-table scorer the agents call every step: the mixture itself (already numpy)."""
+        return self
+
+    def sample(self, n: int, seed: int = 0) -> np.ndarray:
+        """Draw ``n`` tables: a component by its weight, then ``mu_k + U_k^-T z`` with ``z`` standard normal.
+
+        :param n: number of tables.
+        :param seed: seed of the numpy generator.
+        :return: ``[n, n_states, 4]`` float64 in Q scale.
+        """
+        from scipy.linalg import solve_triangular
+
+        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
+            raise ValueError(f"n is {n!r}; expected an integer >= 1")
+        rng = np.random.default_rng(int(seed))
+        comp = rng.choice(self.n_components, size=int(n), p=self.weights / self.weights.sum())
+        z = rng.standard_normal((int(n), self.dim))
+        out = np.empty((int(n), self.dim))
+        for k in np.unique(comp):
+            rows = np.flatnonzero(comp == k)
+            # Cov = P^-1 = U^-T U^-1, so U^-T z has it; U^T is lower triangular
+            out[rows] = self.means[k] + solve_triangular(self.precisions_cholesky[k].T, z[rows].T, lower=True).T
+        return out.reshape(int(n), self.n_states, N_ACTIONS)
+
+    # ---------------------------------------------------------------------------- persistence
+    def metadata(self) -> dict[str, Any]:
+        """Everything but the tensors, as a JSON-able dict (what the checkpoint's JSON holds)."""
+        return {
+            "format": FORMAT,
+            "format_version": FORMAT_VERSION,
+            "package_version": __version__,
+            "size": self.size,
+            "n_states": self.n_states,
+            "n_actions": N_ACTIONS,
+            "architecture": {"n_components": self.n_components, "covariance_type": "full",
+                             "reg_covar": self.reg_covar,
+                             "precision_cholesky": "upper triangular U_k with P_k = U_k U_k^T (scikit-learn's)"},
+            "calibration": _jsonable(self.calibration),
+            "q_scale": self.q_scale,
+            "untrained": self.untrained,
+            "dataset": _jsonable(self.dataset_info),
+            "training": _jsonable(self.training_info),
+        }  # fmt: skip
+
+    def to_tensors(self) -> dict[str, torch.Tensor]:
+        """All tensors (mixture parameters, mean table, map ids), float64 on the CPU."""
+        return {
+            "weights": torch.from_numpy(np.ascontiguousarray(self.weights, dtype=np.float64)),
+            "means": torch.from_numpy(np.ascontiguousarray(self.means, dtype=np.float64)),
+            "precisions_cholesky": torch.from_numpy(np.ascontiguousarray(self.precisions_cholesky, dtype=np.float64)),
+            "mean_table": torch.from_numpy(np.ascontiguousarray(self.mean_table, dtype=np.float64)),
+            "train_map_ids": encode_ids(self.train_map_ids),
+            "test_map_ids": encode_ids(self.test_map_ids),
+        }
+
+    @classmethod
+    def from_tensors(
+        cls, tensors: dict[str, torch.Tensor], metadata: dict[str, Any], device: str | torch.device = "cpu"
+    ) -> MixturePrior:
+        """Rebuild a prior from :meth:`to_tensors` and :meth:`metadata`, checking every name, shape and value.
+
+        :raises ValueError: naming the first field, tensor or value that does not fit.
+        """
+        if not isinstance(metadata, dict) or metadata.get("format") != FORMAT:
+            raise ValueError(f"not a mixture prior checkpoint: metadata 'format' is not {FORMAT!r}")
+        if metadata.get("format_version") != FORMAT_VERSION:
+            raise ValueError(
+                f"mixture prior checkpoint format version {metadata.get('format_version')!r}; "
+                f"this package reads version {FORMAT_VERSION}"
+            )
+        try:
+            arch = metadata["architecture"]
+            prior = cls(size=int(metadata["size"]), n_components=int(arch["n_components"]),
+                        reg_covar=float(arch["reg_covar"]), device=device)
+            calibration = {"offset": float(metadata["calibration"]["offset"]),
+                           "temperature": float(metadata["calibration"]["temperature"])}
+        except (KeyError, TypeError) as err:
+            raise ValueError(f"mixture prior metadata is missing or has a malformed field: {err!r}") from None
+        if int(metadata.get("n_states", -1)) != prior.n_states:
+            raise ValueError(f"metadata says n_states {metadata.get('n_states')} but size {prior.size} has "
+                             f"{prior.n_states}")
+        if not (np.isfinite(calibration["offset"]) and calibration["temperature"] > 0):
+            raise ValueError(f"mixture prior calibration {calibration} must have a finite offset and temperature > 0")
+        expected = prior.to_tensors()
+        for name, ref in expected.items():
+            if name in ("train_map_ids", "test_map_ids"):
+                continue
+            if name not in tensors:
+                raise ValueError(f"checkpoint lacks tensor {name!r}")
+            t = tensors[name]
+            if tuple(t.shape) != tuple(ref.shape) or t.dtype != ref.dtype:
+                raise ValueError(f"tensor {name!r} has shape {tuple(t.shape)} {t.dtype}; the metadata needs "
+                                 f"{tuple(ref.shape)} {ref.dtype}")
+            if not torch.all(torch.isfinite(t)):
+                raise ValueError(f"tensor {name!r} contains NaN or infinite values")
+        unknown = set(tensors) - set(expected)
+        if unknown:
+            raise ValueError(f"checkpoint has unexpected tensors {sorted(unknown)[:5]}")
+        weights = tensors["weights"].numpy().copy()
+        if np.any(weights <= 0) or abs(weights.sum() - 1.0) > 1e-6:
+            raise ValueError(f"mixture weights must be positive and sum to 1, got sum {weights.sum():.6g}")
+        chol = tensors["precisions_cholesky"].numpy().copy()
+        if np.any(np.diagonal(chol, axis1=1, axis2=2) <= 0) or np.any(np.tril(chol, -1) != 0):
+            raise ValueError("precisions_cholesky must be upper triangular with a positive diagonal")
+        prior.weights, prior.means, prior.precisions_cholesky = weights, tensors["means"].numpy().copy(), chol
+        prior.calibration = dict(metadata["calibration"])
+        prior.calibration.update(calibration)
+        prior.mean_table = tensors["mean_table"].numpy().copy()
+        for key in ("train_map_ids", "test_map_ids"):
+            ids = decode_ids(tensors[key]) if key in tensors else []
+            if ids and len(ids[0]) != prior.n_states:
+                raise ValueError(f"{key} hold ids of length {len(ids[0])}; maps of size {prior.size} have "
+                                 f"{prior.n_states}")
+            setattr(prior, key, ids)
+        prior.dataset_info = dict(metadata.get("dataset") or {})
+        for key, ids in (("train_ids_sha256", prior.train_map_ids), ("test_ids_sha256", prior.test_map_ids)):
+            recorded = prior.dataset_info.get(key)
+            if recorded is not None and ids and recorded != ids_sha256(ids):
+                raise ValueError(f"the stored map ids do not match the metadata's {key}")
+        prior.training_info = dict(metadata.get("training") or {})
+        prior.untrained = bool(metadata.get("untrained", False))
+        prior._refresh()
+        return prior
+
+    def save(self, path: str | os.PathLike) -> tuple[Path, Path]:
+        """Write ``<stem>.safetensors`` and ``<stem>.json``.
+
+        :param path: the stem or either file name; an existing folder gets ``mixture_<n>x<n>`` inside.
+        :return: the two paths written.
+        """
+        path = Path(path)
+        if path.is_dir():
+            path = path / f"mixture_{self.size}x{self.size}"
+        return save_checkpoint(self.to_tensors(), self.metadata(), path)
+
+    def __repr__(self) -> str:
+        state = "untrained" if self.untrained else f"fitted on {self.dataset_info.get('n_train')} tables"
+        return f"MixturePrior(size={self.size}, n_components={self.n_components}, {state})"
+
+
+def is_mixture_checkpoint(path: str | os.PathLike) -> bool:
+    """Whether the checkpoint named by ``path`` (stem or either file) is a mixture prior's (reads only its JSON)."""
+    import json
+
+    meta_path = checkpoint_paths(path)[1]
+    if not meta_path.is_file() or meta_path.stat().st_size >= (1 << 20):
+        return False
+    try:
+        return json.loads(meta_path.read_text()).get("format") == FORMAT
+    except (ValueError, AttributeError):
+        return False
+
+
+def load_mixture_prior(
+    path: str | os.PathLike, expected_n_states: int | None = None, device: str | torch.device = "cpu"
+) -> MixturePrior:
+    """Load a mixture prior from its safetensors + JSON pair, validating everything and unpickling nothing.
+
+    :param path: a checkpoint stem, either of its files, or a folder holding exactly one mixture checkpoint.
+    :param expected_n_states: refuse a prior for another number of states (e.g. the env's).
+    :param device: torch device of :meth:`MixturePrior.grad_torch`.
+    :return: the prior.
+    """
+    stem = Path(path)
+    if stem.is_dir():
+        found = sorted(p for p in stem.glob("*.json") if checkpoint_paths(p)[0].is_file() and is_mixture_checkpoint(p))
+        if len(found) != 1:
+            raise ValueError(f"folder {stem} holds {len(found)} mixture prior checkpoints; name one of them")
+        stem = found[0]
+    tensors, metadata = load_checkpoint(stem)
+    prior = MixturePrior.from_tensors(tensors, metadata, device=device)
+    if expected_n_states is not None:
+        prior.check_fits(expected_n_states)
+    return prior
