@@ -119,8 +119,12 @@ def _plot(path: Path, data: dict, specs: dict, key: str, ylabel: str, opt: np.nd
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(1, len(groups), figsize=(6.5 * len(groups), 4.5), squeeze=False)
-    for ax, (title, names) in zip(axes[0], groups):
+    cols = 2
+    n_rows = (len(groups) + cols - 1) // cols
+    fig, axes = plt.subplots(n_rows, cols, figsize=(7.0 * cols, 4.6 * n_rows), squeeze=False)
+    for ax in axes.flat[len(groups):]:
+        ax.set_visible(False)
+    for ax, (title, names) in zip(axes.flat, groups):
         for name in names:
             if name not in data or np.isnan(data[name][key]).all():
                 continue
@@ -137,9 +141,9 @@ def _plot(path: Path, data: dict, specs: dict, key: str, ylabel: str, opt: np.nd
         ax.set_xlabel("timesteps (thousands)")
         ax.set_ylabel(ylabel)
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=7, loc="lower right")
+        ax.legend(fontsize=7, loc="best", framealpha=0.6)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=72)
     plt.close(fig)
 
 
@@ -216,14 +220,16 @@ def write_report(result: Any, data: dict, opt: dict[str, np.ndarray], preset: An
                         f"{sr['rollout'].high:.6g}", f"{sr['steps']:.1f}"]
                        + (["", "", ""] if e is None else [f"{e.value:.6g}", f"{e.low:.6g}", f"{e.high:.6g}"]))
 
-    disc = [n for n in ("vanilla", "vanilla_tuned", "l2_whole", "l2_pair", "l2_row", "disc_whole", "disc_pair",
-                        "disc_row", "disc_pair_bounded", "disc_pair_k10") if n in data]
+    base = [n for n in ("vanilla", "vanilla_tuned", "l2_whole", "l2_pair", "l2_row") if n in data]
+    disc = [n for n in ("vanilla", "disc_whole", "disc_pair", "disc_row", "disc_pair_bounded", "disc_pair_k10")
+            if n in data]
     ctrl = [n for n in ("vanilla", "disc_whole_untrained", "disc_pair_untrained", "disc_row_untrained",
                         "disc_pair") if n in data]
-    gen = [n for n in ("vanilla", "vanilla_tuned", "disc_pair", "search_gan", "search_uniform", "hybrid",
-                       "hybrid_uniform", "hybrid_exact", "hybrid_exact_uniform") if n in data]
-    groups = [("discriminator and L2 methods", disc), ("controls: untrained discriminator", ctrl),
-              ("generator methods", gen)]
+    gen = [n for n in ("vanilla", "vanilla_tuned", "search_gan", "search_uniform", "hybrid", "hybrid_uniform",
+                       "hybrid_exact", "hybrid_exact_uniform") if n in data]
+    groups = [("baselines: vanilla, tuned vanilla, L2 toward the mean table", base),
+              ("discriminator gradient (trained prior)", disc), ("controls: untrained discriminator", ctrl),
+              ("generator: global search and hybrid", gen)]
     plots = []
     for key, fname, ylabel, o in (("success", "curves_success.png", "exact greedy success", None),
                                   ("success", "curves_fraction_of_optimum.png", "success / map's optimum",
@@ -434,20 +440,30 @@ def _claims(rows: dict, data: dict, search_rows: list[dict], preset: Any, opt: d
     uni = {sr["n"]: sr for sr in search_rows if sr["method"] == "search_uniform"}
     if gan:
         last, first = gan[-1], gan[0]
-        van = rows["vanilla"]["final"]
-        verdict = "**reproduces**" if last["rollout"].high < van.low else "**does not reproduce**"
-        out.append(f"Best of {last['n']:,} generated tables is below vanilla's asymptote (thesis 0.2932 vs 0.36): "
-                   f"ours {_fmt(last['rollout'])} vs vanilla final {_fmt(van)}: {verdict}.")
-        verdict = "**reproduces**" if last["rollout"].low > first["rollout"].high else "**does not reproduce**"
+        found = data["search_gan"]["search_success"]  # [M, S, len(ns)], paired by map with every other method
+        van_final = per_run_metrics({"v": data["vanilla"]}, opt)["v"]["final"]
+        d = mt.bootstrap_difference(found[:, :, -1], van_final, n_boot=preset.n_boot, rng=0)
+        verdict = "**reproduces**" if d.high < 0 else "**does not reproduce**"
+        out.append(f"Best of {last['n']:,} generated tables (scored by rollouts) is below vanilla's asymptote "
+                   f"(thesis 0.2932 vs 0.36): ours {_fmt(last['rollout'])} vs vanilla final "
+                   f"{_fmt(rows['vanilla']['final'])}, paired difference {_fmt(d)}: {verdict}.")
+        d = mt.bootstrap_difference(found[:, :, -1], found[:, :, 0], n_boot=preset.n_boot, rng=0)
+        verdict = "**reproduces**" if d.low > 0 else "**does not reproduce**"
         out.append(f"Global search improves with N (thesis 0.2123 at 1 to 0.2932 at 100,000): ours "
-                   f"{_fmt(first['rollout'])} at {first['n']:,} to {_fmt(last['rollout'])} at {last['n']:,}: "
-                   f"{verdict}.")
+                   f"{_fmt(first['rollout'])} at {first['n']:,} to {_fmt(last['rollout'])} at {last['n']:,}, "
+                   f"paired difference {_fmt(d)}: {verdict}.")
         if last["n"] in uni:
             u = uni[last["n"]]
-            out.append(f"(Not a thesis figure.) Generated against uniform random tables at N = {last['n']:,}: "
-                       f"{_fmt(last['rollout'])} vs {_fmt(u['rollout'])} by rollouts"
-                       + (f"; exactly {_fmt(last['exact'])} vs {_fmt(u['exact'])}" if last["exact"] and u["exact"]
-                          else "") + ".")
+            rand = data["search_uniform"]["search_success"]
+            d = mt.bootstrap_difference(found[:, :, -1], rand[:, :, -1], n_boot=preset.n_boot, rng=0)
+            text = (f"(Not a thesis figure.) Generated against uniform random tables at N = {last['n']:,}: "
+                    f"{_fmt(last['rollout'])} vs {_fmt(u['rollout'])} by rollouts (paired difference {_fmt(d)})")
+            if last["exact"] and u["exact"]:
+                ex = mt.bootstrap_difference(data["search_gan"]["search_exact_success"][:, :, -1],
+                                             data["search_uniform"]["search_exact_success"][:, :, -1],
+                                             n_boot=preset.n_boot, rng=0)
+                text += f"; scored exactly {_fmt(last['exact'])} vs {_fmt(u['exact'])} (difference {_fmt(ex)})"
+            out.append(text + ".")
     return out
 
 
