@@ -449,10 +449,12 @@ def run_conditional_benchmark(
     t0 = time.perf_counter()
     results = vanilla_rows(maps, seed_list, timesteps, eval_every, vanilla, progress)
     results.update(run_conditional(maps, seed_list, timesteps, eval_every, prior, methods, progress))
+    extra_labels: dict[str, str] = {}
     for suffix, other in (extra_priors or {}).items():
         spec = CONDITIONAL_SPECS["cond_pull"]
         other_spec = ConditionalSpec(**{**asdict(spec), "name": f"cond_pull_{suffix}",
-                                        "label": f"{spec.label}, prior {suffix}"})
+                                        "label": f"{spec.label}, prior {other}"})
+        extra_labels[other_spec.name] = other_spec.label
         results.update(run_conditional(maps, seed_list, timesteps, eval_every, load_any_prior(other), [other_spec],
                                        progress))
     grid = np.arange(timesteps // eval_every + 1) * eval_every
@@ -464,7 +466,10 @@ def run_conditional_benchmark(
         for s, arrays in per.items():
             _atomic_save_npz(run_dir / f"{name}__seed{s}.npz", map_ids=ids, grid=grid, **arrays)
     text = format_summary(summary, at=at)
-    labels = {**{n: n for n in vanilla}, **{n: s.label for n, s in CONDITIONAL_SPECS.items()}}
+    vanilla_labels = {"vanilla": "vanilla Q-learning, thesis settings",
+                      "vanilla_tuned": "vanilla Q-learning, QLearning's default (tuned) settings"}
+    labels = {**{n: vanilla_labels.get(n, n) for n in vanilla}, **{n: s.label for n, s in CONDITIONAL_SPECS.items()},
+              **extra_labels}
     opt = optimal_value(maps, "sparse")
     header = (f"{len(maps)} held-out maps x {len(seed_list)} seeds, {timesteps} timesteps, exact success every "
               f"{eval_every}; regret = area between each map's optimum and the success curve (success x 1k steps); "
