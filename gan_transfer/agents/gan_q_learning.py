@@ -58,7 +58,9 @@ class GANQLearning(QLearning):
     ``prior_update=None``), hybrid (``init="global_search"`` with ``prior_update="pair"``).
 
     :param env: the environment (Discrete spaces; the prior's map size).
-    :param prior: a checkpoint path, ``"default"`` (the shipped 4x4 prior) or a ``PolicyGAN``.
+    :param prior: a checkpoint path (its JSON says whether it is conditional), ``"default"`` (the shipped
+        4x4 prior), ``"conditional"`` (the shipped 4x4 experience-conditioned prior), a ``PolicyGAN`` or a
+        ``ConditionalPolicyGAN``.
     :param policy: ``"QTablePolicy"``.
     :param prior_update: ``"pair"``, ``"row"``, ``"whole"``, or ``None`` (no discriminator term).
     :param prior_beta: step size of the discriminator term; ``None``: the thesis's 0.5 for pair and
