@@ -12,7 +12,7 @@ import pytest
 import torch
 
 import gan_transfer  # noqa: F401
-from gan_transfer.agents.knowledge import FROZEN, GOAL, UNKNOWN
+from gan_transfer.envs.knowledge import FROZEN, GOAL, UNKNOWN
 from gan_transfer.envs.maps import all_valid_maps, as_map, map_id
 from gan_transfer.envs.model import evaluate_greedy, optimal_q_tables, optimal_value
 from gan_transfer.prior import PolicyGAN, check_disjoint

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import gan_transfer  # noqa: F401
-from gan_transfer.agents.knowledge import (
+from gan_transfer.envs.knowledge import (
     FROZEN,
     GOAL,
     HOLE,

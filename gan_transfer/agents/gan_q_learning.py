@@ -33,8 +33,8 @@ from typing import Any
 import numpy as np
 from stable_baselines3.common.type_aliases import GymEnv
 
-from gan_transfer.agents.knowledge import FROZEN, KnowledgeTracker
 from gan_transfer.agents.q_learning import QLearning
+from gan_transfer.envs.knowledge import FROZEN, KnowledgeTracker
 from gan_transfer.envs.model import evaluate_greedy
 from gan_transfer.updates import apply_prior_step, check_prior_update, l2_gradient
 

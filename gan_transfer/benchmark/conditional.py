@@ -30,8 +30,8 @@ from typing import Any
 
 import numpy as np
 
-from gan_transfer.agents.knowledge import HOLE, KnowledgeTracker
 from gan_transfer.dataset.lockstep import LinearSchedule, run_key, stream_uniforms
+from gan_transfer.envs.knowledge import HOLE, KnowledgeTracker
 from gan_transfer.envs.model import build_model, evaluate_greedy, optimal_q_tables, optimal_value, step_rewards
 from gan_transfer.updates import PRIOR_UPDATES, apply_prior_step, l2_gradient, td_target, td_update
 

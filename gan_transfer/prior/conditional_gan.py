@@ -13,7 +13,7 @@ knowledge.
 Knowledge masks are drawn the way an exploring agent reveals tiles: epsilon-greedy episodes (random,
 or greedy on the map's own table with a random epsilon) on the training map with the exact model's
 outcomes, stopped after a log-uniform number of timesteps, tiles revealed by the agent's own
-:class:`~gan_transfer.agents.knowledge.KnowledgeTracker`; and random masks (each tile revealed with a
+:class:`~gan_transfer.envs.knowledge.KnowledgeTracker`; and random masks (each tile revealed with a
 random probability). With nothing known (every tile unknown) the prior is an unconditional one.
 
 The checkpoint is the package's safetensors + JSON pair (:mod:`gan_transfer.prior.checkpoint`); its
@@ -34,6 +34,7 @@ import numpy as np
 import torch
 from torch import nn
 
+from gan_transfer.envs.knowledge import KnowledgeTracker, check_knowledge, unknown_knowledge
 from gan_transfer.envs.model import build_model
 from gan_transfer.prior.checkpoint import (
     checkpoint_paths,
@@ -102,7 +103,7 @@ def simulate_knowledge(
     Each agent acts epsilon-greedily (half of them uniformly at random, half greedy on the map's own
     table with epsilon uniform in [0.05, 1]) for a log-uniform number of timesteps in
     ``[0, max_timesteps]``, on the exact model's outcomes, and learns tiles with the
-    :class:`~gan_transfer.agents.knowledge.KnowledgeTracker` (the rules an agent uses).
+    :class:`~gan_transfer.envs.knowledge.KnowledgeTracker` (the rules an agent uses).
 
     :param maps: the maps.
     :param q_tables: ``[n_maps, n_states, 4]`` their tables (the greedy half's policy).
@@ -113,8 +114,6 @@ def simulate_knowledge(
     :param max_steps: episode step limit.
     :return: ``(codes [n_maps * per_map, n_states] int8, map_index [n_maps * per_map])``.
     """
-    from gan_transfer.agents.knowledge import KnowledgeTracker
-
     per_map = _positive_int("per_map", per_map)
     model = build_model(maps)
     q = np.asarray(q_tables, dtype=np.float64)
@@ -258,8 +257,6 @@ class ConditionalPolicyGAN:
 
     def knowledge(self, knowledge: np.ndarray | None, lead: tuple[int, ...]) -> np.ndarray:
         """Knowledge (codes, one-hot or ``None`` for nothing known) as one-hot broadcast to ``lead + (S, 4)``."""
-        from gan_transfer.agents.knowledge import check_knowledge, unknown_knowledge
-
         k = check_knowledge(unknown_knowledge(self.n_states) if knowledge is None else knowledge, self.n_states)
         try:
             return np.broadcast_to(k, lead + (self.n_states, N_CODES))
@@ -351,8 +348,6 @@ class ConditionalPolicyGAN:
         :return: ``(tables [R, S, 4], scores [R])``.
         """
         n_samples = _positive_int("n_samples", n_samples)
-        from gan_transfer.agents.knowledge import check_knowledge
-
         k = check_knowledge(knowledge if knowledge is not None else np.full(self.n_states, UNKNOWN), self.n_states)
         k = k.reshape(-1, self.n_states, N_CODES)
         r = len(k)
