@@ -273,7 +273,8 @@ def _cmd_benchmark(args: argparse.Namespace) -> int:
     methods = args.methods.split(",") if args.methods else None
     result = run_benchmark(args.preset, out=args.out, prior=args.prior, executor=args.executor, methods=methods,
                            seeds=args.seeds, n_maps=args.n_maps, timesteps=args.timesteps,
-                           progress=not args.quiet, torch_threads=args.torch_threads)
+                           progress=not args.quiet, torch_threads=args.torch_threads,
+                           mixture_prior=args.mixture_prior, device=args.device)
     _print_benchmark(result)
     return 0
 
@@ -283,7 +284,8 @@ def _setup_benchmark(sub: argparse._SubParsersAction) -> None:
 
     p = sub.add_parser("benchmark", help="every transfer method on held-out maps: metrics, report, plots")
     p.add_argument("--preset", choices=tuple(PRESETS), default="quick",
-                   help="quick (minutes), standard (under an hour on 2 cores), thesis (765 maps, 500k steps)")
+                   help="quick (minutes), standard (under an hour on 2 cores), thesis (765 maps, 500k steps), "
+                        "8x8 (needs an 8x8 --prior)")
     p.add_argument("--executor", choices=EXECUTORS, default="local",
                    help="local: this process; ray: one Ray task per method x seed (set RAY_ADDRESS for a cluster)")
     p.add_argument("--out", default=None, help="results folder (default runs/benchmark/<preset>); reruns resume")
@@ -293,6 +295,10 @@ def _setup_benchmark(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--n-maps", type=int, default=None, help="override the preset's number of test maps")
     p.add_argument("--timesteps", type=int, default=None, help="override the preset's budget per run")
     p.add_argument("--torch-threads", type=int, default=1, help="torch threads for the discriminator gradient")
+    p.add_argument("--mixture-prior", default=None,
+                   help="a Gaussian-mixture prior checkpoint (train-mixture-prior): adds its rows to the preset's")
+    p.add_argument("--device", default=None,
+                   help="torch device of the discriminator gradient: cpu, cuda, cuda:<i> or auto (default cpu)")
     p.add_argument("--cross-check", type=int, default=0, metavar="N",
                    help="instead: learn N held-out maps with the SB3 agents and the lockstep engine, print both curves")
     p.add_argument("--quiet", action="store_true", help="no progress bars")

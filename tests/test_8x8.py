@@ -110,3 +110,28 @@ def test_gan_training_and_lockstep_gradient_on_cuda(dataset) -> None:
     gpu = prior_grad_fn(gan)(q)
     cpu = gan.to("cpu").grad(q)
     np.testing.assert_allclose(gpu, cpu, rtol=1e-4, atol=1e-6)
+
+
+@pytest.mark.slow
+def test_benchmark_on_8x8_maps(dataset, tmp_path) -> None:
+    import json
+    from dataclasses import replace
+
+    from gan_transfer.benchmark.run import PRESETS, run_benchmark
+
+    gan = PolicyGAN(**TINY_GAN).fit(dataset, epochs=2, batch_size=8, seed=0)
+    preset = replace(PRESETS["8x8"], n_maps=2, seeds=1, timesteps=1000, eval_every=500, search_ns=(1, 10),
+                     search_exact_max=10, hybrid_exact_n=10, n_boot=50,
+                     methods=("vanilla", "disc_pair_untrained", "search_gan", "search_uniform", "hybrid_exact"))
+    res = run_benchmark(preset, out=tmp_path / "b8", prior=gan, progress=False)
+    config = json.loads((res.out / "config.json").read_text())
+    assert config["job"]["max_steps"] == 200
+    assert "Map size 8x8" in res.report.read_text()
+    with np.load(res.out / "runs" / "search_gan__seed0.npz") as f:
+        maps = [dataset.maps[dataset.map_ids.index(str(i))] for i in f["map_ids"]]
+        chosen = f["chosen"][:, -1]
+        tables = gan.sample(10, seed=0)
+        exact = evaluate_greedy(maps, tables[chosen], "sparse", max_steps=200)
+        np.testing.assert_allclose(f["search_success"][:, -1], exact)
+    with pytest.raises(ValueError, match="8x8"):
+        run_benchmark(preset, out=tmp_path / "b4", prior=PolicyGAN(size=4), progress=False)

@@ -8,6 +8,7 @@ import pytest
 
 from gan_transfer.benchmark.run import (
     METHOD_SPECS,
+    MIXTURE_METHODS,
     JobConfig,
     Preset,
     _best_first,
@@ -20,7 +21,8 @@ from gan_transfer.benchmark.run import (
 from gan_transfer.envs import all_valid_maps, map_id, split_maps
 from gan_transfer.envs.model import build_model, evaluate_greedy
 
-TINY = Preset("tiny", n_maps=3, seeds=2, timesteps=1000, eval_every=500, methods=tuple(METHOD_SPECS),
+TINY = Preset("tiny", n_maps=3, seeds=2, timesteps=1000, eval_every=500,
+              methods=tuple(m for m in METHOD_SPECS if m not in MIXTURE_METHODS),  # those: test_mixture_prior
               search_ns=(1, 10, 40), search_episodes=3, search_exact_max=40, hybrid_n=5, hybrid_exact_n=20, n_boot=50)
 
 
@@ -43,7 +45,7 @@ def test_tiny_benchmark_writes_every_file_and_is_reproducible(prior, tmp_path):
               "curves_fraction_of_optimum.png", "curves_shaped_return.png", "curves_online_reward.png",
               "search_by_n.png"):
         assert (a.out / f).is_file() and (a.out / f).stat().st_size > 0, f
-    assert len(list((a.out / "runs").glob("*.npz"))) == len(METHOD_SPECS) * 2
+    assert len(list((a.out / "runs").glob("*.npz"))) == len(TINY.methods) * 2
     text = a.report.read_text()
     for heading in ("Which methods beat vanilla", "Thesis claims", "Table 7.1", "Table 7.2", "Table 7.3",
                     "Table 7.4", "nothing was tuned"):

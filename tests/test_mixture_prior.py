@@ -216,3 +216,64 @@ def test_mixture_grad_on_cuda_matches_cpu(prior: MixturePrior, data: dict) -> No
     finally:
         prior.to("cpu")
     np.testing.assert_allclose(gpu, cpu, rtol=1e-7, atol=1e-10)
+
+
+@pytest.mark.slow
+def test_benchmark_runs_the_mixture_rows(tmp_path) -> None:
+    from gan_transfer.benchmark.run import MIXTURE_METHODS, PRESETS, Preset, run_benchmark
+    from gan_transfer.envs.maps import split_maps
+
+    train, test = split_maps(all_valid_maps(4), 0.2, 0)
+    gan = PolicyGAN(size=4, seed=0)  # untrained weights: the runner's plumbing is under test
+    gan.train_map_ids = [map_id(m) for m in train]
+    gan.test_map_ids = [map_id(m) for m in test]
+    gan.mean_table = np.full((16, 4), 0.1)
+    mix = MixturePrior(size=4, n_components=2).fit(optimal_q_tables(train[:150]), seed=0,
+                                                   train_map_ids=[map_id(m) for m in train[:150]])
+    methods = ("vanilla", "disc_pair", "mix_pair", "search_gan", "search_mixture", "hybrid_exact",
+               "hybrid_exact_mixture")
+    tiny = Preset("tiny_mix", n_maps=2, seeds=1, timesteps=1000, eval_every=500, methods=methods, search_ns=(1, 10),
+                  search_episodes=2, search_exact_max=10, hybrid_n=3, hybrid_exact_n=10, n_boot=50)
+    with pytest.raises(ValueError, match="mixture prior"):
+        run_benchmark(tiny, out=tmp_path / "none", prior=gan, progress=False)
+    assert not any(m in PRESETS[p].methods for p in ("quick", "standard", "thesis", "8x8") for m in MIXTURE_METHODS)
+    res = run_benchmark(tiny, out=tmp_path / "a", prior=gan, mixture_prior=mix, progress=False)
+    text = res.report.read_text()
+    assert "Gaussian-mixture prior (non-adversarial baseline)" in text and "| disc_pair | mix_pair |" in text
+    for m in methods:
+        assert (res.out / "runs" / f"{m}__seed0.npz").is_file()
+    with np.load(res.out / "runs" / "search_mixture__seed0.npz") as f:
+        assert f["search_exact_success"].shape == (2, 2) and np.all(f["search_exact_success"] >= 0)
+    # the mixture's result files are keyed by the mixture: another mixture is refused, not mixed in
+    other = MixturePrior(size=4, n_components=1).fit(optimal_q_tables(train[:150]), seed=0,
+                                                     train_map_ids=[map_id(m) for m in train[:150]])
+    with pytest.raises(ValueError, match="another configuration"):
+        run_benchmark(tiny, out=tmp_path / "a", prior=gan, mixture_prior=other, progress=False)
+
+
+def test_gan_q_learning_takes_a_mixture_prior_and_keeps_it_in_its_zip(prior: MixturePrior, data: dict,
+                                                                      tmp_path) -> None:
+    import gymnasium as gym
+
+    from gan_transfer.agents import GANQLearning
+    from gan_transfer.callbacks import PriorScoreCallback
+    from gan_transfer.envs.maps import as_map
+
+    rows = as_map(data["test_ids"][0])
+    env = gym.make("RandomisedFrozenLake-v0", desc=list(rows), reward="sparse")
+    prior.save(tmp_path)
+    for given in (prior, str(tmp_path / "mixture_4x4")):
+        agent = GANQLearning(env, prior=given, prior_update="pair", prior_warmup_episodes=0, seed=0)
+        assert isinstance(agent.prior, MixturePrior)
+    callback = PriorScoreCallback(freq=100)
+    agent.learn(600, callback=callback)
+    assert len(callback.scores) == 6 and all(0.0 <= s <= 1.0 for s in callback.scores)
+    agent.save(tmp_path / "agent.zip")
+    loaded = GANQLearning.load(tmp_path / "agent.zip", env=env)
+    assert isinstance(loaded.prior, MixturePrior)
+    q = prior.sample(3, seed=5)
+    np.testing.assert_array_equal(loaded.prior.grad(q), prior.grad(q))
+    np.testing.assert_array_equal(loaded.q_table, agent.q_table)
+    search = GANQLearning(env, prior=prior, init="global_search", n_samples=20, search_scoring="exact", seed=0)
+    search.learn(100)
+    assert search.search_result

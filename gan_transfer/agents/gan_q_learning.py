@@ -247,7 +247,11 @@ class GANQLearning(QLearning):
         from gan_transfer.prior.conditional_gan import ConditionalPolicyGAN
 
         tensors = {k: v.clone() for k, v in self.extra_tensors.as_dict(_PRIOR_PREFIX).items()}
-        cls = ConditionalPolicyGAN if self._prior_metadata.get("format") == CONDITIONAL_FORMAT else PolicyGAN
+        from gan_transfer.prior.mixture import FORMAT as MIXTURE_FORMAT
+        from gan_transfer.prior.mixture import MixturePrior
+
+        fmt = self._prior_metadata.get("format")
+        cls = {CONDITIONAL_FORMAT: ConditionalPolicyGAN, MIXTURE_FORMAT: MixturePrior}.get(fmt, PolicyGAN)
         self._disc_box = [None]
         self.requeries = 0
         self._set_prior(cls.from_tensors(tensors, self._prior_metadata))

@@ -199,7 +199,7 @@ def write_report(result: Any, data: dict, opt: dict[str, np.ndarray], preset: An
             cens = [(r[k][1] if r[k] is not None else "") for k in ("t_exact", "t_online", "t_90")]
             w.writerow([n, METHOD_SPECS[n].label, METHOD_SPECS[n].control, f"{r['seconds']:.1f}"] + vals + cens)
     search_rows = []
-    for n in ("search_gan", "search_uniform"):
+    for n in ("search_gan", "search_uniform", "search_mixture"):
         if n in data:
             d = data[n]
             for j, k in enumerate(preset.search_ns):
@@ -230,6 +230,10 @@ def write_report(result: Any, data: dict, opt: dict[str, np.ndarray], preset: An
     groups = [("baselines: vanilla, tuned vanilla, L2 toward the mean table", base),
               ("discriminator gradient (trained prior)", disc), ("controls: untrained discriminator", ctrl),
               ("generator: global search and hybrid", gen)]
+    mix = [n for n in ("vanilla", "disc_pair", "mix_whole", "mix_pair", "mix_row", "search_gan", "search_mixture",
+                       "hybrid_exact", "hybrid_exact_mixture") if n in data]
+    if any(n.startswith(("mix_", "search_mixture", "hybrid_exact_mixture")) for n in mix):
+        groups.append(("Gaussian-mixture prior (non-adversarial baseline) beside the GAN", mix))
     plots = []
     for key, fname, ylabel, o in (("success", "curves_success.png", "exact greedy success", None),
                                   ("success", "curves_fraction_of_optimum.png", "success / map's optimum",
@@ -261,6 +265,9 @@ def _markdown(rows: dict, names: list[str], data: dict, search_rows: list[dict],
       f"seeds ({preset.n_boot} replicates), paired by map for differences and ratios. Mean optimum over these maps: "
       f"success {opt['sparse'].mean():.3f}, shaped return {opt['inverse_steps'].mean():.3f}. "
       f"Training reward: sparse (0/1, the author's code). Areas are success x 1k timesteps.\n")
+    if getattr(preset, "map_size", None) not in (None, 4):
+        a(f"**Map size {preset.map_size}x{preset.map_size}** (step limit {config.get('job', {}).get('max_steps')}): "
+          "the thesis's figures quoted below are for 4x4 maps and are shown for reference only.\n")
     a("**Tuning:** nothing was tuned. Every method uses the thesis's settings (author's code: learning rate 0.8, "
       "discount 0.95, epsilon 0.1, failure penalty 0.01; discriminator beta 0.3 whole / 0.5 pair and row, "
       "warm-up 1,000 episodes for whole and pair, 5,000 for row, loss (1 - D)^2, unbounded steps; L2 beta 0.5, "
@@ -376,6 +383,7 @@ def _markdown(rows: dict, names: list[str], data: dict, search_rows: list[dict],
     if any(diverged.values()):
         a("Runs whose table held NaN or infinite values (the unbounded step diverged): "
           + ", ".join(f"`{n}` {v}" for n, v in diverged.items() if v) + ".\n")
+    L.extend(_mixture_section(rows, data, search_rows, preset, opt))
     a("## Plots\n")
     for f, cap in (("curves_success.png", "exact success"), ("curves_fraction_of_optimum.png", "fraction of optimum"),
                    ("curves_shaped_return.png", "shaped return"), ("curves_online_reward.png", "online reward"),
@@ -384,6 +392,46 @@ def _markdown(rows: dict, names: list[str], data: dict, search_rows: list[dict],
     a("\n## Configuration\n")
     a("```json\n" + json.dumps(config, indent=1, sort_keys=True, default=str)[:4000] + "\n```")
     return "\n".join(L) + "\n"
+
+
+def _mixture_section(rows: dict, data: dict, search_rows: list[dict], preset: Any, opt: dict) -> list[str]:
+    """The Gaussian-mixture prior against the GAN, paired by map and seed (empty without mixture rows)."""
+    pairs = [(g, m) for g, m in (("disc_whole", "mix_whole"), ("disc_pair", "mix_pair"), ("disc_row", "mix_row"),
+                                 ("hybrid_exact", "hybrid_exact_mixture")) if m in rows]
+    mix_search = [sr for sr in search_rows if sr["method"] == "search_mixture"]
+    if not pairs and not mix_search:
+        return []
+    out = ["## Gaussian-mixture prior (non-adversarial baseline)\n",
+           "The same updates and searches with a Gaussian mixture over Q-tables in place of the GAN (its score "
+           "`sigmoid((log p - c) / T)`, loss `(1 - score)^2`, the discriminator's betas and warm-ups). A GAN claim "
+           "holds only where the GAN row beats the mixture row; paired differences GAN - mixture, 95 % intervals.\n",
+           "| GAN method | mixture method | AuC (GAN) | AuC (mixture) | AuC diff GAN - mixture | final diff |",
+           "|---|---|---|---|---|---|"]
+    for g, m in pairs:
+        if g not in rows:
+            out.append(f"| {g} (not run) | {m} | n/a | {_fmt(rows[m]['auc'], '.1f')} | n/a | n/a |")
+            continue
+        pm = per_run_metrics({"g": data[g], "m": data[m]}, opt)
+        d_auc = mt.bootstrap_difference(pm["g"]["auc"], pm["m"]["auc"], n_boot=preset.n_boot, rng=0)
+        d_fin = mt.bootstrap_difference(pm["g"]["final"], pm["m"]["final"], n_boot=preset.n_boot, rng=0)
+        out.append(f"| {g} | {m} | {_fmt(rows[g]['auc'], '.1f')} | {_fmt(rows[m]['auc'], '.1f')} | "
+                   f"{_fmt(d_auc, '.1f')} ({_verdict(d_auc, 1)}) | {_fmt(d_fin)} ({_verdict(d_fin, 1)}) |")
+    out.append("")
+    if mix_search:
+        by = {(sr["method"], sr["n"]): sr for sr in search_rows}
+        out += ["Global search by number of samples, GAN against mixture (exact success of the table chosen):\n",
+                "| N | generated, rollouts | mixture, rollouts | generated, exact (not counted) | "
+                "mixture, exact (not counted) |", "|---|---|---|---|---|"]
+        for k in preset.search_ns:
+            g, m = by.get(("search_gan", k)), by.get(("search_mixture", k))
+            out.append(f"| {k:,} | {_fmt(g and g['rollout'])} | {_fmt(m and m['rollout'])} | "
+                       f"{_fmt(g and g['exact'])} | {_fmt(m and m['exact'])} |")
+        if "search_gan" in data:
+            d = mt.bootstrap_difference(data["search_gan"]["search_success"][:, :, -1],
+                                        data["search_mixture"]["search_success"][:, :, -1], n_boot=preset.n_boot, rng=0)
+            out.append(f"\nAt N = {preset.search_ns[-1]:,} (rollouts): GAN - mixture {_fmt(d)} ({_verdict(d, 1)}).")
+        out.append("")
+    return out
 
 
 def _claims(rows: dict, data: dict, search_rows: list[dict], preset: Any, opt: dict) -> list[str]:

@@ -105,6 +105,14 @@ def _specs() -> dict[str, MethodSpec]:
     s.append(MethodSpec("search_gan", "global search, generated tables", kind="search", source="generator"))
     s.append(MethodSpec("search_uniform", "global search, uniform random tables", kind="search", source="uniform",
                         control=True))
+    # the Gaussian-mixture prior (non-adversarial baseline, --mixture-prior): its gradient with the
+    # discriminator's step sizes and warm-ups, global search on its samples, and the exact hybrid
+    for mode, (beta, warm) in disc.items():
+        s.append(MethodSpec(f"mix_{mode}", f"mixture prior gradient, {mode}", term="mix", mode=mode, beta=beta,
+                            warmup=warm))
+    s.append(MethodSpec("search_mixture", "global search, mixture samples", kind="search", source="mixture"))
+    s.append(MethodSpec("hybrid_exact_mixture", "hybrid: best mixture sample (exact, not counted), then mixture "
+                        "pair", term="mix", beta=0.5, warmup=1000, source="mixture", scoring="exact"))
     for source, ctrl, tag in (("generator", False, ""), ("uniform", True, "_uniform")):
         what = "generated" if source == "generator" else "uniform random"
         s.append(MethodSpec(f"hybrid{tag}", f"hybrid: best {what} table (rollouts counted), then pair", term="disc",
@@ -116,6 +124,8 @@ def _specs() -> dict[str, MethodSpec]:
 
 
 METHOD_SPECS: dict[str, MethodSpec] = _specs()
+#: Methods that need the mixture prior (``mixture_prior=``): never in a preset's default list.
+MIXTURE_METHODS = tuple(n for n, m in METHOD_SPECS.items() if m.term == "mix" or m.source == "mixture")
 
 
 @dataclass(frozen=True)
@@ -134,6 +144,8 @@ class Preset:
     :param hybrid_n: tables sampled by the hybrid with rollout scoring.
     :param hybrid_exact_n: tables sampled by the hybrid with exact scoring (the thesis used 10,000).
     :param n_boot: bootstrap replicates of every interval.
+    :param map_size: the map side the preset is for (``None``: the prior's); the step limit follows the
+        size (100, and 200 from 8x8 up, as gymnasium's).
     """
 
     name: str
@@ -148,6 +160,7 @@ class Preset:
     hybrid_n: int = 100
     hybrid_exact_n: int = 10_000
     n_boot: int = 2000
+    map_size: int | None = None
 
 
 ALL_METHODS = tuple(METHOD_SPECS)
@@ -161,11 +174,19 @@ PRESETS: dict[str, Preset] = {
     # sized for under an hour on 2 shared cores: the discriminator's gradient costs ~15-20 us per table-step
     "standard": Preset(
         "standard", n_maps=20, seeds=5, timesteps=100_000, eval_every=5000,
-        methods=tuple(m for m in METHOD_SPECS if m != "hybrid_uniform"),
+        methods=tuple(m for m in METHOD_SPECS if m != "hybrid_uniform" and m not in MIXTURE_METHODS),
         search_ns=(1, 10, 1000, 5000, 10_000), search_exact_max=10_000, hybrid_n=100, hybrid_exact_n=10_000,
     ),
-    "thesis": Preset("thesis", n_maps=None, seeds=5, timesteps=500_000, eval_every=5000, methods=ALL_METHODS,
-                     search_exact_max=10_000),
+    "thesis": Preset("thesis", n_maps=None, seeds=5, timesteps=500_000, eval_every=5000,
+                     methods=tuple(m for m in ALL_METHODS if m not in MIXTURE_METHODS), search_exact_max=10_000),
+    # 8x8 maps (needs an 8x8 prior, --prior): the quick preset's methods and controls, the 200-step limit
+    "8x8": Preset(
+        "8x8", n_maps=12, seeds=3, timesteps=50_000, eval_every=2500,
+        methods=("vanilla", "vanilla_tuned", "l2_pair", "disc_pair", "disc_pair_untrained", "search_gan",
+                 "search_uniform", "hybrid_exact", "hybrid_exact_uniform"),
+        search_ns=(1, 10, 100, 1000), search_exact_max=1000, hybrid_n=10, hybrid_exact_n=1000, n_boot=500,
+        map_size=8,
+    ),
 }
 
 
@@ -239,6 +260,8 @@ def _search_tables(prior: Any, source: str, n: int, seed: int, n_states: int) ->
         return prior.sample(n, seed=int(seed))
     if source == "uniform":
         return np.random.default_rng([int(seed), 7919]).random((n, n_states, 4))
+    if source == "mixture":
+        return prior.sample(n, seed=int(seed))
     raise ValueError(f"unknown search source {source!r}")
 
 
@@ -288,7 +311,7 @@ def _best_first(scores: np.ndarray) -> np.ndarray:
 
 def run_search(
     model: MapModel, tables: np.ndarray, seed: int, episodes: int, ns: Sequence[int], exact_max: int,
-    grid: np.ndarray, progress: bool = False, desc: str = "search",
+    grid: np.ndarray, progress: bool = False, desc: str = "search", max_steps: int = 100,
 ) -> dict[str, np.ndarray]:
     """Global search on every map: best of the first N tables, scored by rollouts (counted) and exactly.
 
@@ -315,7 +338,7 @@ def run_search(
         iterator = tqdm(iterator, desc=desc, unit="map", leave=False)
     for m in iterator:
         single = build_model([model.maps[m]])
-        scores, steps = greedy_rollout_scores(model, m, policies, seed, episodes)
+        scores, steps = greedy_rollout_scores(model, m, policies, seed, episodes, max_steps)
         cum = np.cumsum(steps)
         best = _best_first(scores)
         out["cum_steps"][m] = cum
@@ -325,10 +348,10 @@ def run_search(
         # anytime curve: the best table among those whose rollouts are complete by timestep t
         done = np.searchsorted(cum, grid, side="right")
         cand = np.unique(np.concatenate([best[np.maximum(done - 1, 0)], out["chosen"][m]]))
-        vals_s = dict(zip(cand, evaluate_greedy(single, tables[cand], "sparse", cross=True)[0]))
-        vals_r = dict(zip(cand, evaluate_greedy(single, tables[cand], "inverse_steps", cross=True)[0]))
-        zs = evaluate_greedy(single, zero_q, "sparse")[0]
-        zr = evaluate_greedy(single, zero_q, "inverse_steps")[0]
+        vals_s = dict(zip(cand, evaluate_greedy(single, tables[cand], "sparse", max_steps, cross=True)[0]))
+        vals_r = dict(zip(cand, evaluate_greedy(single, tables[cand], "inverse_steps", max_steps, cross=True)[0]))
+        zs = evaluate_greedy(single, zero_q, "sparse", max_steps)[0]
+        zr = evaluate_greedy(single, zero_q, "inverse_steps", max_steps)[0]
         for k, d in enumerate(done):
             out["success"][m, k] = vals_s[best[d - 1]] if d > 0 else zs
             out["shaped"][m, k] = vals_r[best[d - 1]] if d > 0 else zr
@@ -337,7 +360,7 @@ def run_search(
             out["search_shaped"][m, j] = vals_r[out["chosen"][m, j]]
         n_exact = min(max([n for n in ns if n <= exact_max], default=0), n_max)
         if n_exact:
-            exact = evaluate_greedy(single, tables[:n_exact], "sparse", cross=True)[0]
+            exact = evaluate_greedy(single, tables[:n_exact], "sparse", max_steps, cross=True)[0]
             run_best = np.maximum.accumulate(exact)
             for j, n in enumerate(ns):
                 if n <= exact_max:
@@ -405,7 +428,7 @@ def run_method(
         for s in seeds:
             tables = _search_tables(prior, spec.source, n_max, s, model.n_states)
             res = run_search(model, tables, s, cfg.search_episodes, cfg.search_ns, cfg.search_exact_max, grid,
-                             progress, f"{spec.name} seed {s}")
+                             progress, f"{spec.name} seed {s}", max_steps=cfg.max_steps)
             res["online"] = np.full((n_maps, len(grid)), np.nan)
             res.pop("cum_steps")
             results[s] = res
@@ -426,18 +449,21 @@ def run_method(
             tables = _search_tables(prior, spec.source, n, s, model.n_states)
             rows = slice(i * n_maps, (i + 1) * n_maps)
             if spec.scoring == "rollout":
-                res = run_search(model, tables, s, cfg.search_episodes, (n,), 0, grid)
+                res = run_search(model, tables, s, cfg.search_episodes, (n,), 0, grid, max_steps=cfg.max_steps)
                 q_init[rows] = tables[res["chosen"][:, 0]]
                 offsets[rows] = res["search_steps"][:, 0]
                 before_s[rows], before_r[rows] = res["success"], res["shaped"]
             else:
-                exact = evaluate_greedy(model, tables, "sparse", cross=True)  # [M, N]
+                exact = evaluate_greedy(model, tables, "sparse", cfg.max_steps, cross=True)  # [M, N]
                 q_init[rows] = tables[np.argmax(exact, axis=1)]
         before = (before_s, before_r)
     prior_term = None
     if spec.term == "l2":
         target = np.asarray(prior.mean_table, dtype=np.float64)
         prior_term = PriorTerm(lambda q: l2_gradient(q, target), spec.mode, spec.beta, None, spec.warmup,
+                               spec.refresh_every)
+    elif spec.term == "mix":
+        prior_term = PriorTerm(prior_grad_fn(prior, cfg.loss), spec.mode, spec.beta, spec.max_step, spec.warmup,
                                spec.refresh_every)
     elif spec.term == "disc":
         from gan_transfer.prior import PolicyGAN
@@ -482,6 +508,13 @@ def resolve_prior(prior: Any) -> Any:
     if isinstance(prior, PolicyGAN):
         return prior
     return load_prior(prior)
+
+
+def resolve_mixture_prior(prior: Any) -> Any:
+    """A :class:`~gan_transfer.prior.mixture.MixturePrior` from a checkpoint path, or the object itself."""
+    from gan_transfer.prior.mixture import MixturePrior, load_mixture_prior
+
+    return prior if isinstance(prior, MixturePrior) else load_mixture_prior(prior)
 
 
 def held_out_maps(prior: Any, n_maps: int | None, seed: int = 0) -> list[tuple[str, ...]]:
@@ -537,6 +570,8 @@ def run_benchmark(
     progress: bool = True,
     report: bool = True,
     torch_threads: int = 1,
+    mixture_prior: Any = None,
+    device: str | None = None,
 ) -> BenchmarkResult:
     """Run (or resume) a benchmark and write its results folder.
 
@@ -553,6 +588,10 @@ def run_benchmark(
     :param progress: show progress bars.
     :param report: write the CSV, Markdown report and plots (otherwise only the per-run files).
     :param torch_threads: torch threads per job for the discriminator's gradient (see :func:`run_method`).
+    :param mixture_prior: a :class:`~gan_transfer.prior.mixture.MixturePrior` or its checkpoint, trained on the
+        same split; its methods (``MIXTURE_METHODS``) are added to the preset's unless ``methods`` is given.
+    :param device: torch device of the discriminator's gradient (``"cpu"``, ``"cuda[:i]"``, ``"auto"``;
+        default: where the prior was loaded, the CPU).
     :return: a :class:`BenchmarkResult`.
     """
     if isinstance(preset, str):
@@ -563,7 +602,16 @@ def run_benchmark(
                                    ("eval_every", eval_every)) if v is not None}
     if methods is not None:
         overrides["methods"] = tuple(methods)
+    elif mixture_prior is not None:
+        overrides["methods"] = tuple(preset.methods) + tuple(m for m in MIXTURE_METHODS if m not in preset.methods)
     preset = replace(preset, **overrides)
+    if mixture_prior is None and any(m in MIXTURE_METHODS for m in preset.methods):
+        raise ValueError(f"methods {[m for m in preset.methods if m in MIXTURE_METHODS]} need a mixture prior "
+                         "(mixture_prior= / --mixture-prior)")
+    if device is not None:
+        from gan_transfer.prior.device import resolve_device
+
+        device = resolve_device(device)
     unknown = [m for m in preset.methods if m not in METHOD_SPECS]
     if unknown:
         raise ValueError(f"unknown methods {unknown}; expected names from {tuple(METHOD_SPECS)}")
@@ -582,21 +630,37 @@ def run_benchmark(
         raise ValueError(f"search sample sizes must be positive, got {preset.search_ns}")
     t0 = time.perf_counter()
     prior = resolve_prior(prior)
+    if device is not None:
+        prior.to(device)
+    if preset.map_size is not None and prior.size != preset.map_size:
+        raise ValueError(f"preset {preset.name!r} is for {preset.map_size}x{preset.map_size} maps, but the prior is "
+                         f"for {prior.size}x{prior.size}; pass --prior with a {preset.map_size}x{preset.map_size} one")
     maps = held_out_maps(prior, preset.n_maps)
     prior.check_fits(len(maps[0]) ** 2)
     ids = [map_id(m) for m in maps]
+    mixture = None
+    if mixture_prior is not None:
+        from gan_transfer.prior import check_disjoint
+
+        mixture = resolve_mixture_prior(mixture_prior)
+        mixture.check_fits(prior.n_states)
+        check_disjoint(mixture, ids)
     out = Path(out) if out is not None else Path("runs") / "benchmark" / preset.name
     run_dir = out / "runs"
     run_dir.mkdir(parents=True, exist_ok=True)
+    from gan_transfer.dataset.build import default_max_steps
+
     cfg = JobConfig(preset.timesteps, preset.eval_every, tuple(preset.search_ns), preset.search_episodes,
-                    preset.search_exact_max, preset.hybrid_n, preset.hybrid_exact_n)
+                    preset.search_exact_max, preset.hybrid_n, preset.hybrid_exact_n,
+                    max_steps=default_max_steps(prior.size))
     pid = _prior_id(prior)
+    mid = _prior_id(mixture) if mixture is not None else None
     seed_list = list(range(preset.seeds))
 
     todo: list[tuple[MethodSpec, list[int], str]] = []
     for name in preset.methods:
         spec = METHOD_SPECS[name]
-        chash = _config_hash(spec, cfg, ids, pid)
+        chash = _config_hash(spec, cfg, ids, mid if name in MIXTURE_METHODS else pid)
         missing = []
         for s in seed_list:
             path = run_dir / f"{name}__seed{s}.npz"
@@ -626,8 +690,10 @@ def run_benchmark(
             ray.init()
         remote = ray.remote(_ray_run_method)
         prior_ref = ray.put(prior)
+        mix_ref = ray.put(mixture) if mixture is not None else None
         # one task per (method, seed): a cluster spreads them; results do not depend on the split
-        futures = {remote.remote(spec, maps, [s], cfg, prior_ref, False, torch_threads): (spec, chash)
+        futures = {remote.remote(spec, maps, [s], cfg, mix_ref if spec.name in MIXTURE_METHODS else prior_ref, False,
+                                 torch_threads): (spec, chash)
                    for spec, missing, chash in todo for s in missing}
         pending = list(futures)
         while pending:
@@ -636,11 +702,13 @@ def run_benchmark(
             save(spec, chash, ray.get(ready[0]))
     else:
         for spec, missing, chash in todo:
-            save(spec, chash, run_method(spec, maps, missing, cfg, prior, progress=progress,
+            job_prior = mixture if spec.name in MIXTURE_METHODS else prior
+            save(spec, chash, run_method(spec, maps, missing, cfg, job_prior, progress=progress,
                                          torch_threads=torch_threads))
 
     config = {"preset": asdict(preset), "job": asdict(cfg), "prior_id": pid, "n_maps": len(maps),
-              "prior_training": prior.training_info, "executor": executor,
+              "prior_training": prior.training_info, "executor": executor, "device": str(prior.device),
+              "mixture_prior_id": mid, "mixture_training": None if mixture is None else mixture.training_info,
               "tuned": "nothing: every hyperparameter is the thesis's (author's code) or QLearning's default"}
     _atomic_write_text(out / "config.json", json.dumps(config, indent=2, sort_keys=True, default=str) + "\n")
     seconds = time.perf_counter() - t0
@@ -650,7 +718,8 @@ def run_benchmark(
         from gan_transfer.benchmark.report import write_report
 
         data = load_results(out, preset.methods, seed_list, ids)
-        opt = {"sparse": optimal_value(maps, "sparse"), "inverse_steps": optimal_value(maps, "inverse_steps")}
+        opt = {"sparse": optimal_value(maps, "sparse", cfg.max_steps),
+               "inverse_steps": optimal_value(maps, "inverse_steps", cfg.max_steps)}
         write_report(result, data, opt, preset, ids, config)
     return result
 

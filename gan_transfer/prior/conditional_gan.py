@@ -673,13 +673,17 @@ def load_any_prior(
     """A prior from a checkpoint whose JSON says whether it is conditional, or a prior object as it is.
 
     :param path: ``"default"`` (the shipped unconditional prior), ``"conditional"`` (the shipped
-        conditional one), a checkpoint stem or file, or a ``PolicyGAN`` / ``ConditionalPolicyGAN``.
-    :return: a ``PolicyGAN`` or a :class:`ConditionalPolicyGAN`.
+        conditional one), a checkpoint stem or file (a mixture prior's too), or a ``PolicyGAN`` /
+        ``ConditionalPolicyGAN`` / ``MixturePrior``.
+    :return: a ``PolicyGAN``, a :class:`ConditionalPolicyGAN` or a ``MixturePrior``.
     """
+    from gan_transfer.prior.mixture import MixturePrior, is_mixture_checkpoint, load_mixture_prior
     from gan_transfer.prior.policy_gan import PolicyGAN, load_prior
 
-    if isinstance(path, (PolicyGAN, ConditionalPolicyGAN)):
+    if isinstance(path, (PolicyGAN, ConditionalPolicyGAN, MixturePrior)):
         prior = path
+    elif isinstance(path, (str, Path)) and path not in ("default", "conditional") and is_mixture_checkpoint(path):
+        prior = load_mixture_prior(path, device=device)
     elif isinstance(path, str) and path == "conditional":
         prior = load_conditional_prior(path, device=device)
     elif isinstance(path, (str, Path)) and not (isinstance(path, str) and path == "default"):
