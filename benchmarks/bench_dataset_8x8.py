@@ -63,8 +63,10 @@ def main() -> None:
     (s4, m4, t4), (s8, m8, t8) = rows[4], rows[8]
     print(f"8x8 / 4x4: {(s8 / m8) / (s4 / m4):.1f}x the cost per map, {t8 / t4:.1f}x the steps per map, "
           f"{(s8 / (m8 * t8)) / (s4 / (m4 * t4)):.2f}x the cost per step")
-    print(f"target: 8x8 build <= 600 s -> {'met' if s8 <= 600 else 'NOT met'} ({s8:.0f} s, {args.workers} workers, "
-          f"load average now {os.getloadavg()[0]:.2f})")
+    full = s8 if m8 >= 20_000 else s8 * 20_000 / m8
+    how = "measured" if m8 >= 20_000 else f"projected from {m8} maps at {1e3 * s8 / m8:.2f} ms/map"
+    print(f"target: 20k-map 8x8 build <= 600 s -> {'met' if full <= 600 else 'NOT met'} ({full:.0f} s {how}, "
+          f"{args.workers} workers, load average now {os.getloadavg()[0]:.2f})")
 
 
 if __name__ == "__main__":
