@@ -306,6 +306,7 @@ def _setup_benchmark(sub: argparse._SubParsersAction) -> None:
 
 
 def _cmd_demo(args: argparse.Namespace) -> int:
+    from gan_transfer.benchmark.conditional import run_conditional_benchmark
     from gan_transfer.benchmark.run import held_out_maps, resolve_prior, run_benchmark, tensorboard_example
 
     out = args.out
@@ -315,6 +316,13 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     rows = held_out_maps(prior, 1)[0]
     tb = tensorboard_example(prior, rows, f"{out}/tensorboard", timesteps=args.tb_timesteps)
     _print_benchmark(result)
+    # beyond the thesis: the experience-conditioned prior and the model-based yardstick, on held-out maps
+    _, text = run_conditional_benchmark(f"{out}/conditional", prior="conditional", n_maps=12, seeds=5,
+                                        timesteps=20_000, eval_every=1000, methods=("model_based", "cond_pull"),
+                                        progress=not args.quiet)
+    print("\nthe experience-conditioned prior (shipped conditional_4x4), 12 held-out maps x 5 seeds x 20k steps:")
+    print(text)
+    print(f"conditional  {out}/conditional/summary.txt, {out}/conditional/curves.png")
     print(f"tensorboard  {tb} (GANQLearning, pair update, on held-out map {''.join(rows)}): "
           f"tensorboard --logdir {out}/tensorboard")
     return 0
