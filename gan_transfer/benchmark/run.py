@@ -179,7 +179,9 @@ PRESETS: dict[str, Preset] = {
     ),
     "thesis": Preset("thesis", n_maps=None, seeds=5, timesteps=500_000, eval_every=5000,
                      methods=tuple(m for m in ALL_METHODS if m not in MIXTURE_METHODS), search_exact_max=10_000),
-    # 8x8 maps (needs an 8x8 prior, --prior): the quick preset's methods and controls, the 200-step limit
+    # 8x8 maps (needs an 8x8 prior, --prior): the quick preset's methods and controls, the 200-step limit.
+    # About 10 minutes on 2 shared CPU cores (with three mixture rows). 8x8 episodes run ~50 steps, so at
+    # 50k timesteps only about half of the runs pass the thesis's 1,000-episode warm-up of the gradient rows.
     "8x8": Preset(
         "8x8", n_maps=12, seeds=3, timesteps=50_000, eval_every=2500,
         methods=("vanilla", "vanilla_tuned", "l2_pair", "disc_pair", "disc_pair_untrained", "search_gan",
