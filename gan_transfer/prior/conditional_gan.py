@@ -36,6 +36,7 @@ from torch import nn
 
 from gan_transfer.envs.knowledge import KnowledgeTracker, check_knowledge, unknown_knowledge
 from gan_transfer.envs.model import build_model
+from gan_transfer.prior.base import TablePrior
 from gan_transfer.prior.checkpoint import (
     checkpoint_paths,
     decode_ids,
@@ -167,7 +168,7 @@ def _consistent(codes: np.ndarray, truth: np.ndarray) -> np.ndarray:
     return np.all(~known | (codes == truth), axis=-1)
 
 
-class ConditionalPolicyGAN:
+class ConditionalPolicyGAN(TablePrior):
     """A GAN over Q-tables conditioned on tile knowledge ``[n_states, 4]`` (frozen, hole, goal, unknown).
 
     :param size: side of the maps.
@@ -238,22 +239,6 @@ class ConditionalPolicyGAN:
     def q_scale(self) -> dict[str, Any]:
         """The stored Q scaling (as :attr:`PolicyGAN.q_scale`)."""
         return {"low": self.q_low, "high": self.q_high, "mapping": "x = 2 * (q - low) / (high - low) - 1"}
-
-    def check_fits(self, n_states: int) -> None:
-        """Raise a ValueError unless the prior's tables have ``n_states`` states."""
-        if int(n_states) != self.n_states:
-            raise ValueError(
-                f"the prior is for {self.size}x{self.size} maps ({self.n_states} states), "
-                f"but the environment has {n_states} states"
-            )
-
-    def _check_tables(self, q: np.ndarray) -> np.ndarray:
-        q = np.asarray(q, dtype=np.float64)
-        if q.ndim < 2 or q.shape[-2:] != (self.n_states, N_ACTIONS):
-            raise ValueError(f"Q-tables have shape {q.shape}; expected (..., {self.n_states}, {N_ACTIONS})")
-        if not np.all(np.isfinite(q)):
-            raise ValueError("Q-tables contain NaN or infinite values")
-        return q
 
     def knowledge(self, knowledge: np.ndarray | None, lead: tuple[int, ...]) -> np.ndarray:
         """Knowledge (codes, one-hot or ``None`` for nothing known) as one-hot broadcast to ``lead + (S, 4)``."""

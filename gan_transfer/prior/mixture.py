@@ -33,6 +33,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from gan_transfer.prior.base import TablePrior
 from gan_transfer.prior.checkpoint import (
     checkpoint_paths,
     decode_ids,
@@ -76,7 +77,7 @@ def _sigmoid(z: np.ndarray) -> np.ndarray:
     return out
 
 
-class MixturePrior:
+class MixturePrior(TablePrior):
     """A Gaussian mixture over ``[n_states, 4]`` Q-tables of one map size.
 
     :param size: side of the maps (the tables have ``size * size`` states).
@@ -84,6 +85,8 @@ class MixturePrior:
     :param reg_covar: variance added to each covariance's diagonal when fitting (Q scale).
     :param device: torch device of :meth:`grad_torch` (the numpy methods always run on the CPU).
     """
+
+    _label = "mixture prior"
 
     conditional = False
 
@@ -139,21 +142,7 @@ class MixturePrior:
         self._torch = None
         return self
 
-    def check_fits(self, n_states: int) -> None:
-        """Raise a ValueError unless the prior's tables have ``n_states`` states."""
-        if int(n_states) != self.n_states:
-            raise ValueError(
-                f"the mixture prior is for {self.size}x{self.size} maps ({self.n_states} states), "
-                f"but the environment has {n_states} states"
-            )
 
-    def _check_tables(self, q: np.ndarray, name: str = "Q-tables") -> np.ndarray:
-        q = np.asarray(q, dtype=np.float64)
-        if q.ndim < 2 or q.shape[-2:] != (self.n_states, N_ACTIONS):
-            raise ValueError(f"{name} have shape {q.shape}; expected (..., {self.n_states}, {N_ACTIONS})")
-        if not np.all(np.isfinite(q)):
-            raise ValueError(f"{name} contain NaN or infinite values")
-        return q
 
     # -------------------------------------------------------------------------------- training
     def fit(

@@ -22,6 +22,7 @@ import numpy as np
 import torch
 from torch import nn
 
+from gan_transfer.prior.base import TablePrior
 from gan_transfer.prior.checkpoint import (
     checkpoint_paths,
     decode_ids,
@@ -169,7 +170,7 @@ class NumpyDiscriminator:
         return delta.reshape(self._shape) / self._half
 
 
-class PolicyGAN:
+class PolicyGAN(TablePrior):
     """A GAN over Q-tables of one map size: generator, discriminator, Q scaling and the mean table.
 
     :param size: side of the maps (the tables have ``size * size`` states).
@@ -255,21 +256,7 @@ class PolicyGAN:
         self.discriminator.to(self.device)
         return self
 
-    def check_fits(self, n_states: int) -> None:
-        """Raise a ValueError unless the prior's tables have ``n_states`` states."""
-        if int(n_states) != self.n_states:
-            raise ValueError(
-                f"the prior is for {self.size}x{self.size} maps ({self.n_states} states), "
-                f"but the environment has {n_states} states"
-            )
 
-    def _check_tables(self, q: np.ndarray, name: str = "Q-tables") -> np.ndarray:
-        q = np.asarray(q, dtype=np.float64)
-        if q.ndim < 2 or q.shape[-2:] != (self.n_states, N_ACTIONS):
-            raise ValueError(f"{name} have shape {q.shape}; expected (..., {self.n_states}, {N_ACTIONS})")
-        if not np.all(np.isfinite(q)):
-            raise ValueError(f"{name} contain NaN or infinite values")
-        return q
 
     # -------------------------------------------------------------------------------- training
     def fit(
