@@ -244,7 +244,8 @@ class ConditionalPolicyGAN(TablePrior):
         """Knowledge (codes, one-hot or ``None`` for nothing known) as one-hot broadcast to ``lead + (S, 4)``."""
         k = check_knowledge(unknown_knowledge(self.n_states) if knowledge is None else knowledge, self.n_states)
         try:
-            return np.broadcast_to(k, lead + (self.n_states, N_CODES))
+            # a writable copy: torch refuses to wrap the read-only view that broadcast_to returns
+            return np.array(np.broadcast_to(k, lead + (self.n_states, N_CODES)))
         except ValueError:
             raise ValueError(f"knowledge of shape {k.shape[:-1]} does not match {lead} tables") from None
 
