@@ -36,7 +36,7 @@ from torch import nn
 
 from gan_transfer.envs.knowledge import KnowledgeTracker, check_knowledge, unknown_knowledge
 from gan_transfer.envs.model import build_model
-from gan_transfer.prior.base import TablePrior
+from gan_transfer.prior.base import TablePrior, _jsonable, data_sha256
 from gan_transfer.prior.checkpoint import (
     checkpoint_paths,
     decode_ids,
@@ -45,7 +45,7 @@ from gan_transfer.prior.checkpoint import (
     load_checkpoint,
     save_checkpoint,
 )
-from gan_transfer.prior.policy_gan import LOSSES, NumpyDiscriminator, data_sha256
+from gan_transfer.prior.policy_gan import LOSSES, NumpyDiscriminator
 from gan_transfer.version import __version__
 
 FORMAT = "gan_transfer.conditional_policy_gan"
@@ -533,8 +533,6 @@ class ConditionalPolicyGAN(TablePrior):
     # ---------------------------------------------------------------------------- persistence
     def metadata(self) -> dict[str, Any]:
         """Everything but the tensors, as a JSON-able dict (what the checkpoint's JSON holds)."""
-        from gan_transfer.prior.policy_gan import _jsonable
-
         return {
             "format": FORMAT,
             "format_version": FORMAT_VERSION,

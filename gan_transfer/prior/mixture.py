@@ -33,7 +33,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from gan_transfer.prior.base import TablePrior
+from gan_transfer.prior.base import TablePrior, _jsonable
 from gan_transfer.prior.checkpoint import (
     checkpoint_paths,
     decode_ids,
@@ -44,7 +44,7 @@ from gan_transfer.prior.checkpoint import (
 )
 from gan_transfer.prior.device import resolve_device
 from gan_transfer.prior.networks import N_ACTIONS
-from gan_transfer.prior.policy_gan import _jsonable, check_disjoint, data_sha256
+from gan_transfer.prior.policy_gan import check_disjoint
 from gan_transfer.version import __version__
 
 FORMAT = "gan_transfer.mixture_prior"
@@ -226,58 +226,6 @@ class MixturePrior(TablePrior):
             "command": command,
         }
         return self
-
-    def _resolve_data(
-        self,
-        data: Any,
-        test_tables: np.ndarray | None,
-        train_map_ids: Sequence[str] | None,
-        test_map_ids: Sequence[str] | None,
-    ) -> tuple[np.ndarray, np.ndarray | None, dict[str, Any]]:
-        if hasattr(data, "q_tables") and hasattr(data, "train_idx"):
-            if test_tables is not None or train_map_ids is not None or test_map_ids is not None:
-                raise ValueError("with a Dataset, the split comes from the dataset: drop test_tables and map ids")
-            tables = self._check_tables(data.q_tables, "dataset Q-tables")
-            ids = [str(i) for i in data.map_ids]
-            train_idx, test_idx = np.asarray(data.train_idx), np.asarray(data.test_idx)
-            train, test = tables[train_idx], tables[test_idx]
-            train_ids = sorted(ids[i] for i in train_idx)
-            test_ids = sorted(ids[i] for i in test_idx)
-            config = dict(getattr(data, "config", {}) or {})
-            meta = dict(getattr(data, "meta", {}) or {})
-            info = {
-                "solver": config.get("solver"), "reward": config.get("reward"), "gamma": config.get("gamma"),
-                "seed": config.get("seed"), "split_seed": config.get("split_seed"),
-                "data_sha256": data_sha256(tables, ids),
-                "data_sha256_of": "float64 q_tables bytes, then the map ids joined by newlines",
-                "n_maps": len(ids), "config": _jsonable(config), "file_sha256": meta.get("data_sha256"),
-                "created": meta.get("created"), "path": None if getattr(data, "path", None) is None else str(data.path),
-            }  # fmt: skip
-        else:
-            train = self._check_tables(data, "train Q-tables")
-            if train.ndim != 3:
-                raise ValueError(f"train Q-tables have shape {train.shape}; expected (n, {self.n_states}, 4)")
-            test = None if test_tables is None else self._check_tables(test_tables, "test Q-tables")
-            if test is not None and test.ndim != 3:
-                raise ValueError(f"test Q-tables have shape {test.shape}; expected (n, {self.n_states}, 4)")
-            if train_map_ids is not None and len(train_map_ids) != len(train):
-                raise ValueError(f"{len(train_map_ids)} train map ids for {len(train)} train tables")
-            if test_map_ids is not None and test is not None and len(test_map_ids) != len(test):
-                raise ValueError(f"{len(test_map_ids)} test map ids for {len(test)} test tables")
-            train_ids = sorted(str(i) for i in train_map_ids) if train_map_ids is not None else []
-            test_ids = sorted(str(i) for i in test_map_ids) if test_map_ids is not None else []
-            info = {"data_sha256": data_sha256(train, None), "data_sha256_of": "float64 train tables bytes"}
-        if len(train) < 2:
-            raise ValueError(f"need at least 2 train tables, got {len(train)}")
-        overlap = set(train_ids) & set(test_ids)
-        if overlap:
-            raise ValueError(f"{len(overlap)} maps are in both the train and the test split, e.g. {sorted(overlap)[0]}")
-        self.train_map_ids, self.test_map_ids = train_ids, test_ids
-        info["n_train"] = len(train)
-        info["n_test"] = 0 if test is None else len(test)
-        info["train_ids_sha256"] = ids_sha256(train_ids) if train_ids else None
-        info["test_ids_sha256"] = ids_sha256(test_ids) if test_ids else None
-        return train, test, info
 
     # ------------------------------------------------------------------------------ inference
     def _component_terms(self, flat: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

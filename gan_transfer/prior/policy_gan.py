@@ -10,7 +10,6 @@ inside every method: callers pass and get Q-scale arrays only.
 
 from __future__ import annotations
 
-import hashlib
 import importlib.resources
 import os
 import time
@@ -22,7 +21,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from gan_transfer.prior.base import TablePrior
+from gan_transfer.prior.base import TablePrior, _jsonable
 from gan_transfer.prior.checkpoint import (
     checkpoint_paths,
     decode_ids,
@@ -68,31 +67,6 @@ def _positive_int(name: str, value: Any, minimum: int = 1) -> int:
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
         raise ValueError(f"{name} is {value!r}; expected an integer >= {minimum}")
     return int(value)
-
-
-def _jsonable(value: Any) -> Any:
-    """Plain JSON types for a config dict (numpy scalars and arrays, tuples, paths)."""
-    if isinstance(value, dict):
-        return {str(k): _jsonable(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_jsonable(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return _jsonable(value.tolist()) if value.size <= 64 else f"<array {value.shape}>"
-    if isinstance(value, np.generic):
-        return value.item()
-    if isinstance(value, float) and not np.isfinite(value):
-        return str(value)
-    if value is None or isinstance(value, (bool, int, float, str)):
-        return value
-    return str(value)
-
-
-def data_sha256(q_tables: np.ndarray, map_ids: Sequence[str] | None) -> str:
-    """sha256 of a dataset's tables (float64, C order) followed by its map ids joined by newlines."""
-    h = hashlib.sha256(np.ascontiguousarray(q_tables, dtype=np.float64).tobytes())
-    if map_ids is not None:
-        h.update("\n".join(map_ids).encode())
-    return h.hexdigest()
 
 
 class NumpyDiscriminator:
@@ -409,63 +383,6 @@ class PolicyGAN(TablePrior):
             "command": command,
         }
         return self
-
-    def _resolve_data(
-        self,
-        data: Any,
-        test_tables: np.ndarray | None,
-        train_map_ids: Sequence[str] | None,
-        test_map_ids: Sequence[str] | None,
-    ) -> tuple[np.ndarray, np.ndarray | None, dict[str, Any]]:
-        if hasattr(data, "q_tables") and hasattr(data, "train_idx"):
-            if test_tables is not None or train_map_ids is not None or test_map_ids is not None:
-                raise ValueError("with a Dataset, the split comes from the dataset: drop test_tables and map ids")
-            tables = self._check_tables(data.q_tables, "dataset Q-tables")
-            ids = [str(i) for i in data.map_ids]
-            train_idx, test_idx = np.asarray(data.train_idx), np.asarray(data.test_idx)
-            train, test = tables[train_idx], tables[test_idx]
-            self.train_map_ids = sorted(ids[i] for i in train_idx)
-            self.test_map_ids = sorted(ids[i] for i in test_idx)
-            config = dict(getattr(data, "config", {}) or {})
-            info = {
-                "solver": config.get("solver"),
-                "reward": config.get("reward"),
-                "gamma": config.get("gamma"),
-                "seed": config.get("seed"),
-                "split_seed": config.get("split_seed"),
-                "data_sha256": data_sha256(tables, ids),
-                "data_sha256_of": "float64 q_tables bytes, then the map ids joined by newlines",
-                "n_maps": len(ids),
-                "config": _jsonable(config),
-            }
-            meta = dict(getattr(data, "meta", {}) or {})
-            info["file_sha256"] = meta.get("data_sha256")
-            info["created"] = meta.get("created")
-            info["path"] = None if getattr(data, "path", None) is None else str(data.path)
-        else:
-            train = self._check_tables(data, "train Q-tables")
-            if train.ndim != 3:
-                raise ValueError(f"train Q-tables have shape {train.shape}; expected (n, {self.n_states}, 4)")
-            test = None if test_tables is None else self._check_tables(test_tables, "test Q-tables")
-            if test is not None and test.ndim != 3:
-                raise ValueError(f"test Q-tables have shape {test.shape}; expected (n, {self.n_states}, 4)")
-            if train_map_ids is not None and len(train_map_ids) != len(train):
-                raise ValueError(f"{len(train_map_ids)} train map ids for {len(train)} train tables")
-            if test_map_ids is not None and test is not None and len(test_map_ids) != len(test):
-                raise ValueError(f"{len(test_map_ids)} test map ids for {len(test)} test tables")
-            self.train_map_ids = sorted(str(i) for i in train_map_ids) if train_map_ids is not None else []
-            self.test_map_ids = sorted(str(i) for i in test_map_ids) if test_map_ids is not None else []
-            info = {"data_sha256": data_sha256(train, None), "data_sha256_of": "float64 train tables bytes"}
-        if len(train) < 2:
-            raise ValueError(f"need at least 2 train tables, got {len(train)}")
-        overlap = set(self.train_map_ids) & set(self.test_map_ids)
-        if overlap:
-            raise ValueError(f"{len(overlap)} maps are in both the train and the test split, e.g. {sorted(overlap)[0]}")
-        info["n_train"] = len(train)
-        info["n_test"] = 0 if test is None else len(test)
-        info["train_ids_sha256"] = ids_sha256(self.train_map_ids) if self.train_map_ids else None
-        info["test_ids_sha256"] = ids_sha256(self.test_map_ids) if self.test_map_ids else None
-        return train, test, info
 
     # ------------------------------------------------------------------------------ inference
     def sample(self, n: int, seed: int = 0) -> np.ndarray:
