@@ -3,13 +3,15 @@
 from __future__ import annotations
 
 import hashlib
+import os
 from collections.abc import Sequence
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from gan_transfer.envs.model import N_ACTIONS
-from gan_transfer.prior.checkpoint import ids_sha256
+from gan_transfer.prior.checkpoint import ids_sha256, save_checkpoint
 
 
 def _jsonable(value: Any) -> Any:
@@ -46,6 +48,26 @@ class TablePrior:
     size: int
     n_states: int
     _label = "prior"
+    #: file stem that :meth:`save` writes inside a folder: ``<prefix>_<n>x<n>``
+    _stem_prefix = "prior"
+
+    def save(self, path: str | os.PathLike) -> tuple[Path, Path]:
+        """Write ``<stem>.safetensors`` and ``<stem>.json``.
+
+        :param path: the stem or either file name; an existing folder gets ``<prefix>_<n>x<n>`` inside.
+        :return: the two paths written.
+        """
+        path = Path(path)
+        if path.is_dir():
+            path = path / f"{self._stem_prefix}_{self.size}x{self.size}"
+        return save_checkpoint(self.to_tensors(), self.metadata(), path)
+
+    def _check_recorded_ids(self) -> None:
+        """Refuse stored map ids whose hash differs from the one the metadata records."""
+        for key, ids in (("train_ids_sha256", self.train_map_ids), ("test_ids_sha256", self.test_map_ids)):
+            recorded = self.dataset_info.get(key)
+            if recorded is not None and ids and recorded != ids_sha256(ids):
+                raise ValueError(f"the stored map ids do not match the metadata's {key}")
 
     def check_fits(self, n_states: int) -> None:
         """Raise a ValueError unless the prior's tables have ``n_states`` states."""

@@ -138,3 +138,13 @@ def load_checkpoint(path: str | os.PathLike) -> tuple[dict[str, torch.Tensor], d
     except (SafetensorError, ValueError, RuntimeError) as err:
         raise ValueError(f"{tensor_path} is not a valid safetensors file: {err}") from None
     return tensors, metadata
+
+
+def check_format(metadata: object, fmt: str, version: int, what: str) -> None:
+    """Refuse metadata that is not a ``what`` checkpoint of format ``fmt``, version ``version``."""
+    if not isinstance(metadata, dict) or metadata.get("format") != fmt:
+        raise ValueError(f"not a {what} checkpoint: metadata 'format' is not {fmt!r}")
+    if metadata.get("format_version") != version:
+        raise ValueError(
+            f"{what} checkpoint format version {metadata.get('format_version')!r}; this package reads version {version}"
+        )

@@ -38,12 +38,12 @@ from gan_transfer.envs.knowledge import KnowledgeTracker, check_knowledge, unkno
 from gan_transfer.envs.model import build_model
 from gan_transfer.prior.base import TablePrior, _jsonable, data_sha256
 from gan_transfer.prior.checkpoint import (
+    check_format,
     checkpoint_paths,
     decode_ids,
     encode_ids,
     ids_sha256,
     load_checkpoint,
-    save_checkpoint,
 )
 from gan_transfer.prior.policy_gan import LOSSES, NumpyDiscriminator
 from gan_transfer.version import __version__
@@ -181,6 +181,8 @@ class ConditionalPolicyGAN(TablePrior):
     :param seed: seed of the initial weights (``fit`` re-initialises from its own seed).
     :param device: torch device.
     """
+
+    _stem_prefix = "conditional"
 
     conditional = True
 
@@ -572,11 +574,7 @@ class ConditionalPolicyGAN(TablePrior):
         cls, tensors: dict[str, torch.Tensor], metadata: dict[str, Any], device: str | torch.device = "cpu"
     ) -> ConditionalPolicyGAN:
         """Rebuild a prior from :meth:`to_tensors` and :meth:`metadata`, checking every name and shape."""
-        if not isinstance(metadata, dict) or metadata.get("format") != FORMAT:
-            raise ValueError(f"not a conditional Policy GAN checkpoint: metadata 'format' is not {FORMAT!r}")
-        if metadata.get("format_version") != FORMAT_VERSION:
-            raise ValueError(f"conditional checkpoint format version {metadata.get('format_version')!r}; "
-                             f"this package reads version {FORMAT_VERSION}")
+        check_format(metadata, FORMAT, FORMAT_VERSION, "conditional Policy GAN")
         try:
             arch = metadata["architecture"]
             scale = metadata["q_scale"]
@@ -614,13 +612,6 @@ class ConditionalPolicyGAN(TablePrior):
         prior.training_info = dict(metadata.get("training") or {})
         prior.untrained = bool(metadata.get("untrained", False))
         return prior
-
-    def save(self, path: str | os.PathLike) -> tuple[Path, Path]:
-        """Write ``<stem>.safetensors`` and ``<stem>.json`` (a folder gets ``conditional_<n>x<n>`` inside)."""
-        path = Path(path)
-        if path.is_dir():
-            path = path / f"conditional_{self.size}x{self.size}"
-        return save_checkpoint(self.to_tensors(), self.metadata(), path)
 
     def __repr__(self) -> str:
         state = "untrained" if self.untrained else f"trained {self.training_info.get('epochs')} epochs"

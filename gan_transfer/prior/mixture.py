@@ -35,12 +35,11 @@ import torch
 
 from gan_transfer.prior.base import TablePrior, _jsonable
 from gan_transfer.prior.checkpoint import (
+    check_format,
     checkpoint_paths,
     decode_ids,
     encode_ids,
-    ids_sha256,
     load_checkpoint,
-    save_checkpoint,
 )
 from gan_transfer.prior.device import resolve_device
 from gan_transfer.prior.networks import N_ACTIONS
@@ -86,6 +85,7 @@ class MixturePrior(TablePrior):
     :param device: torch device of :meth:`grad_torch` (the numpy methods always run on the CPU).
     """
 
+    _stem_prefix = "mixture"
     _label = "mixture prior"
 
     conditional = False
@@ -386,13 +386,7 @@ class MixturePrior(TablePrior):
 
         :raises ValueError: naming the first field, tensor or value that does not fit.
         """
-        if not isinstance(metadata, dict) or metadata.get("format") != FORMAT:
-            raise ValueError(f"not a mixture prior checkpoint: metadata 'format' is not {FORMAT!r}")
-        if metadata.get("format_version") != FORMAT_VERSION:
-            raise ValueError(
-                f"mixture prior checkpoint format version {metadata.get('format_version')!r}; "
-                f"this package reads version {FORMAT_VERSION}"
-            )
+        check_format(metadata, FORMAT, FORMAT_VERSION, "mixture prior")
         try:
             arch = metadata["architecture"]
             prior = cls(size=int(metadata["size"]), n_components=int(arch["n_components"]),
@@ -438,25 +432,11 @@ class MixturePrior(TablePrior):
                                  f"{prior.n_states}")
             setattr(prior, key, ids)
         prior.dataset_info = dict(metadata.get("dataset") or {})
-        for key, ids in (("train_ids_sha256", prior.train_map_ids), ("test_ids_sha256", prior.test_map_ids)):
-            recorded = prior.dataset_info.get(key)
-            if recorded is not None and ids and recorded != ids_sha256(ids):
-                raise ValueError(f"the stored map ids do not match the metadata's {key}")
+        prior._check_recorded_ids()
         prior.training_info = dict(metadata.get("training") or {})
         prior.untrained = bool(metadata.get("untrained", False))
         prior._refresh()
         return prior
-
-    def save(self, path: str | os.PathLike) -> tuple[Path, Path]:
-        """Write ``<stem>.safetensors`` and ``<stem>.json``.
-
-        :param path: the stem or either file name; an existing folder gets ``mixture_<n>x<n>`` inside.
-        :return: the two paths written.
-        """
-        path = Path(path)
-        if path.is_dir():
-            path = path / f"mixture_{self.size}x{self.size}"
-        return save_checkpoint(self.to_tensors(), self.metadata(), path)
 
     def __repr__(self) -> str:
         state = "untrained" if self.untrained else f"fitted on {self.dataset_info.get('n_train')} tables"

@@ -23,12 +23,11 @@ from torch import nn
 
 from gan_transfer.prior.base import TablePrior, _jsonable
 from gan_transfer.prior.checkpoint import (
+    check_format,
     checkpoint_paths,
     decode_ids,
     encode_ids,
-    ids_sha256,
     load_checkpoint,
-    save_checkpoint,
 )
 from gan_transfer.prior.device import resolve_device
 from gan_transfer.prior.networks import (
@@ -159,6 +158,8 @@ class PolicyGAN(TablePrior):
     :param device: torch device of the networks (``"cpu"``, ``"cuda[:i]"``, ``"auto"``; a missing GPU is a
         ValueError).
     """
+
+    _stem_prefix = "policy_gan"
 
     def __init__(
         self,
@@ -504,13 +505,7 @@ class PolicyGAN(TablePrior):
 
         :raises ValueError: naming the first field, tensor or shape that does not fit.
         """
-        if not isinstance(metadata, dict) or metadata.get("format") != FORMAT:
-            raise ValueError(f"not a Policy GAN checkpoint: metadata 'format' is not {FORMAT!r}")
-        if metadata.get("format_version") != FORMAT_VERSION:
-            raise ValueError(
-                f"Policy GAN checkpoint format version {metadata.get('format_version')!r}; "
-                f"this package reads version {FORMAT_VERSION}"
-            )
+        check_format(metadata, FORMAT, FORMAT_VERSION, "Policy GAN")
         try:
             arch = metadata["architecture"]
             size = int(metadata["size"])
@@ -555,24 +550,10 @@ class PolicyGAN(TablePrior):
                 raise ValueError(f"{key} hold ids of length {len(ids[0])}; maps of size {size} have {prior.n_states}")
             setattr(prior, key, ids)
         prior.dataset_info = dict(metadata.get("dataset") or {})
-        for key, ids in (("train_ids_sha256", prior.train_map_ids), ("test_ids_sha256", prior.test_map_ids)):
-            recorded = prior.dataset_info.get(key)
-            if recorded is not None and ids and recorded != ids_sha256(ids):
-                raise ValueError(f"the stored map ids do not match the metadata's {key}")
+        prior._check_recorded_ids()
         prior.training_info = dict(metadata.get("training") or {})
         prior.untrained = bool(metadata.get("untrained", False))
         return prior
-
-    def save(self, path: str | os.PathLike) -> tuple[Path, Path]:
-        """Write ``<stem>.safetensors`` and ``<stem>.json``.
-
-        :param path: the stem or either file name; an existing folder gets ``policy_gan_<n>x<n>`` inside.
-        :return: the two paths written.
-        """
-        path = Path(path)
-        if path.is_dir():
-            path = path / f"policy_gan_{self.size}x{self.size}"
-        return save_checkpoint(self.to_tensors(), self.metadata(), path)
 
     @classmethod
     def untrained_like(cls, prior: PolicyGAN, seed: int = 0) -> PolicyGAN:
