@@ -33,9 +33,10 @@ class RandomisedFrozenLakeEnv(FrozenLakeEnv):
     The S tile (cell 0 for generated maps).
 
     ## Rewards
-    ``reward="inverse_steps"`` (default, the thesis's stated design): ``2(size-1)/t`` on reaching G
-    at step t of the episode (``6/t`` on 4x4), 0 otherwise. ``reward="sparse"``: 1 on reaching G,
-    0 otherwise (gymnasium's reward, the one the thesis author's data were made with).
+    ``reward="sparse"`` (default): 1 on reaching G, 0 otherwise. This is gymnasium's FrozenLake
+    reward, the one the thesis author's data were made with and the one the agents' defaults are
+    tuned for. ``reward="inverse_steps"`` (the thesis's stated design): ``2(size-1)/t`` on reaching
+    G at step t of the episode (``6/t`` on 4x4), 0 otherwise.
 
     ## Episode End
     Termination on entering H or G. Truncation by the ``TimeLimit`` wrapper: 100 steps as
@@ -46,14 +47,14 @@ class RandomisedFrozenLakeEnv(FrozenLakeEnv):
     - ``size`` (4), ``p`` (0.8), ``map_seed`` (None: fresh entropy), ``schedule`` ("thesis":
       p *= 1.05 after each failed draw; "fixed").
     - ``is_slippery`` (True): the intended move and each perpendicular one with probability 1/3.
-    - ``reward``: "inverse_steps" or "sparse".
+    - ``reward``: "sparse" (default) or "inverse_steps".
     - ``resample``: "never" or "reset" (a new map from the env's own ``np_random`` at every reset).
     - ``reset(options={"desc": rows})`` switches to another map of the same size.
 
     ``info`` carries ``"map_id"`` (the rows joined) and ``"is_success"`` (whether G was reached).
 
     ## Version History
-    - v0: initial version.
+    - v0: initial version (before the first release the default reward became ``"sparse"``).
     """
 
     metadata = {"render_modes": ["human", "ansi", "rgb_array"], "render_fps": 4}
@@ -66,7 +67,7 @@ class RandomisedFrozenLakeEnv(FrozenLakeEnv):
         p: float = 0.8,
         map_seed: int | None = None,
         is_slippery: bool = True,
-        reward: str = "inverse_steps",
+        reward: str = "sparse",
         resample: str = "never",
         schedule: str = "thesis",
     ) -> None:
