@@ -6,6 +6,7 @@ from pathlib import Path
 from setuptools import find_packages, setup
 
 HERE = Path(__file__).parent
+PRETRAINED = "gan_transfer.prior.pretrained"
 VERSION = re.search(r'__version__ = "([^"]+)"', (HERE / "gan_transfer" / "version.py").read_text()).group(1)
 
 setup(
@@ -14,10 +15,11 @@ setup(
     description="Transfer learning in reinforcement learning with generative adversarial networks (FrozenLake)",
     long_description=(HERE / "README.md").read_text(),
     long_description_content_type="text/markdown",
-    license="MIT",
-    packages=find_packages(include=["gan_transfer", "gan_transfer.*"]),
-    package_data={"gan_transfer": ["prior/pretrained/*.json", "prior/pretrained/*.safetensors"]},
-    include_package_data=True,
+    license_expression="MIT",  # SPDX (see LICENSE); a license classifier is deprecated
+    license_files=["LICENSE"],
+    # the shipped priors live in a data-only folder (no __init__.py), listed so that setuptools installs it
+    packages=[*find_packages(include=["gan_transfer", "gan_transfer.*"]), PRETRAINED],
+    package_data={PRETRAINED: ["*.json", "*.safetensors", "README.md"]},
     python_requires=">=3.10",
     install_requires=[
         "gymnasium[toy-text]>=1.0",
@@ -40,7 +42,6 @@ setup(
     entry_points={"console_scripts": ["gan-transfer=gan_transfer.cli:main"]},
     classifiers=[
         "Programming Language :: Python :: 3",
-        "License :: OSI Approved :: MIT License",
         "Topic :: Scientific/Engineering :: Artificial Intelligence",
     ],
 )
