@@ -246,7 +246,7 @@ def test_pickle_is_never_unpickled(prior: PolicyGAN, tmp_path: Path) -> None:
             load_prior(tmp_path / name)
     tensor_path, meta_path = prior.save(tmp_path / "swapped")
     tensor_path.write_bytes(payload)
-    with pytest.raises(ValueError, match="does not match its metadata"):
+    with pytest.raises(ValueError, match="not a valid safetensors file"):  # its header is refused unread
         load_prior(tensor_path)
     meta = json.loads(meta_path.read_text())
     import hashlib
@@ -256,7 +256,7 @@ def test_pickle_is_never_unpickled(prior: PolicyGAN, tmp_path: Path) -> None:
     with pytest.raises(ValueError, match="not a valid safetensors file"):
         load_prior(tensor_path)
     meta_path.write_bytes(payload)
-    with pytest.raises(ValueError, match="not a JSON metadata file"):
+    with pytest.raises(ValueError, match="not UTF-8|not valid JSON"):
         load_prior(tensor_path)
     torch.save({"x": _CreatesFile(marker)}, tmp_path / "torch_save.pt")
     with pytest.raises(ValueError):
@@ -272,7 +272,7 @@ def test_truncated_and_mismatched_checkpoints(prior: PolicyGAN, tmp_path: Path) 
         load_prior(tmp_path / "p")
     tensor_path.write_bytes(good_tensors)
     meta_path.write_text(good_meta[: len(good_meta) // 2])
-    with pytest.raises(ValueError, match="not a JSON"):
+    with pytest.raises(ValueError, match="not valid JSON"):
         load_prior(tmp_path / "p")
     meta_path.write_text(good_meta)
     with pytest.raises(ValueError, match="16 states"):
@@ -282,7 +282,7 @@ def test_truncated_and_mismatched_checkpoints(prior: PolicyGAN, tmp_path: Path) 
     for edit, message in (
         (lambda m: m.update(size=8, n_states=64), "shape"),
         (lambda m: m["architecture"].update(discriminator_hidden=[64, 16]), "shape"),
-        (lambda m: m["architecture"].pop("z_dim"), "malformed"),
+        (lambda m: m["architecture"].pop("z_dim"), "'architecture.z_dim' is missing"),
         (lambda m: m.update(format_version=99), "format version"),
         (lambda m: m.update(format="something.else"), "not a Policy GAN"),
     ):

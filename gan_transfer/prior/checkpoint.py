@@ -2,18 +2,29 @@
 
 Nothing here unpickles: safetensors holds raw tensor bytes behind a JSON header, and the metadata is
 plain JSON. A checkpoint is the pair ``<stem>.safetensors`` + ``<stem>.json``; the JSON records the
-sha256 of the tensor file, so a truncated, swapped or edited tensor file is refused before it is
-read. Map ids (strings of ``S``/``F``/``H``/``G``) travel as ``uint8`` tensors of their ASCII codes.
+sha256 of the tensor file, so a truncated, swapped or edited tensor file is refused. Map ids (strings
+of ``S``/``F``/``H``/``G``) travel as ``uint8`` tensors of their ASCII codes.
+
+Loading is checked before anything is allocated, in this order: the JSON is read with a bounded size
+and depth (:mod:`gan_transfer.jsonio`); the prior class turns its fields into the exact tensor names,
+dtypes and shapes they imply (a :class:`TensorLayout`, refusing architectures over the caps of
+:mod:`gan_transfer.prior.limits`); the safetensors header (an 8-byte little-endian length, then a
+JSON header) is read alone, bounded, and must declare exactly that layout, with byte ranges that tile
+the file; only then is the file read, hashed and parsed, and only then are networks built.
 """
 
 from __future__ import annotations
 
 import hashlib
 import json
+import math
 import os
+import struct
 import tempfile
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable, Mapping
+from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import torch
@@ -21,12 +32,184 @@ from safetensors import SafetensorError
 from safetensors.torch import load as load_safetensors_bytes
 from safetensors.torch import save as save_safetensors_bytes
 
+from gan_transfer.jsonio import parse_json, read_json
+from gan_transfer.prior.limits import MAX_MAP_ID_BYTES
+
 TENSORS_SUFFIX = ".safetensors"
 METADATA_SUFFIX = ".json"
 #: Larger metadata files are refused before parsing (a real one is a few kB).
 MAX_METADATA_BYTES = 1 << 20
 #: Larger tensor files are refused before reading (the 4x4 prior is under 4 MB).
 MAX_TENSOR_BYTES = 1 << 31
+#: Longer safetensors headers are refused before reading (a prior's is a few kB).
+MAX_HEADER_BYTES = 1 << 20
+#: Bytes per element of the safetensors dtypes.
+DTYPE_BYTES = {
+    "BOOL": 1, "U8": 1, "I8": 1, "F8_E5M2": 1, "F8_E4M3": 1, "I16": 2, "U16": 2, "F16": 2, "BF16": 2,
+    "I32": 4, "U32": 4, "F32": 4, "I64": 8, "U64": 8, "F64": 8,
+}  # fmt: skip
+_TORCH_DTYPES = {torch.uint8: "U8", torch.int64: "I64", torch.float32: "F32", torch.float64: "F64"}
+#: one tensor's name -> (safetensors dtype, shape)
+TensorSpecs = dict[str, tuple[str, tuple[int, ...]]]
+
+
+@dataclass(frozen=True)
+class TensorLayout:
+    """The tensors a checkpoint's metadata implies: exactly these, plus optional map-id tensors.
+
+    :param tensors: name -> ``(dtype, shape)`` of every tensor the prior needs.
+    :param id_tensors: names of optional ``U8`` map-id tensors, ``[n, id_length]`` (or ``[0, 0]``: none).
+    :param id_length: characters of one map id (the map's number of states).
+    """
+
+    tensors: TensorSpecs
+    id_tensors: tuple[str, ...] = field(default=())
+    id_length: int = 0
+
+
+def tensor_specs(tensors: Mapping[str, torch.Tensor]) -> TensorSpecs:
+    """The ``(dtype, shape)`` of tensors already in memory, in safetensors' dtype names."""
+    return {k: (_TORCH_DTYPES.get(t.dtype, str(t.dtype)), tuple(t.shape)) for k, t in tensors.items()}
+
+
+def check_layout(layout: TensorLayout, found: TensorSpecs, source: str) -> None:
+    """Refuse tensors that are not exactly those ``layout`` names, with its dtypes and shapes.
+
+    :param layout: what the metadata implies.
+    :param found: what the file (or a dict of tensors) holds.
+    :param source: the file, named in every error.
+    :raises ValueError: naming the first missing, extra or misshapen tensor.
+    """
+    for name, (dtype, shape) in layout.tensors.items():
+        if name not in found:
+            raise ValueError(f"{source} lacks tensor {name!r} that the metadata's architecture needs")
+        if found[name] != (dtype, shape):
+            got_dtype, got_shape = found[name]
+            raise ValueError(
+                f"{source}: tensor {name!r} has shape {list(got_shape)} {got_dtype}; the metadata's "
+                f"architecture needs shape {list(shape)} {dtype}"
+            )
+    for name in layout.id_tensors:
+        if name not in found:
+            continue
+        dtype, shape = found[name]
+        empty = shape == (0, 0)
+        if dtype != "U8" or len(shape) != 2 or not (empty or (shape[1] == layout.id_length and shape[0] > 0)):
+            raise ValueError(
+                f"{source}: tensor {name!r} is {dtype} {list(shape)}; map ids are U8 [n, {layout.id_length}]"
+            )
+        if shape[0] * shape[1] > MAX_MAP_ID_BYTES:
+            cap = MAX_MAP_ID_BYTES
+            raise ValueError(f"{source}: tensor {name!r} holds {shape[0]:,} map ids, over the {cap:,}-byte cap")
+    unknown = sorted(set(found) - set(layout.tensors) - set(layout.id_tensors))
+    if unknown:
+        raise ValueError(f"{source} has unexpected tensors that the metadata does not declare: {unknown[:5]}")
+
+
+def read_tensor_header(path: str | os.PathLike) -> TensorSpecs:
+    """Read a safetensors file's header alone and check that its byte ranges tile the file exactly.
+
+    Nothing but the first ``8 + header length`` bytes is read, so a header that declares a huge tensor
+    in a tiny file (or a file that is not safetensors, such as a pickle) is refused without allocating.
+
+    :param path: the ``.safetensors`` file.
+    :return: name -> ``(dtype, shape)`` of every tensor it declares.
+    :raises ValueError: naming the file and what is wrong.
+    """
+    path = Path(path)
+    size = path.stat().st_size
+    if size > MAX_TENSOR_BYTES:
+        raise ValueError(f"{path} is {size} bytes, over the {MAX_TENSOR_BYTES}-byte limit")
+    with open(path, "rb") as fh:
+        head = fh.read(8)
+        if len(head) < 8:
+            raise ValueError(f"{path} is not a safetensors file: {size} bytes, shorter than its 8-byte header length")
+        (n_header,) = struct.unpack("<Q", head)
+        if n_header > min(MAX_HEADER_BYTES, size - 8):
+            raise ValueError(
+                f"{path} is not a valid safetensors file: it declares a {n_header}-byte header "
+                f"(the file has {size} bytes; the limit is {MAX_HEADER_BYTES})"
+            )
+        text = fh.read(n_header)
+    header = parse_json(text, f"safetensors header of {path}", max_depth=4)
+    if not isinstance(header, dict):
+        raise ValueError(f"{path} is not a valid safetensors file: its header is not a JSON object")
+    specs: TensorSpecs = {}
+    ranges: list[tuple[int, int, str]] = []
+    for name, entry in header.items():
+        if name == "__metadata__":
+            continue
+        specs[name] = _header_entry(path, name, entry)
+        begin, end = entry["data_offsets"]
+        ranges.append((begin, end, name))
+    # the data must be contiguous from the header's end to the file's end, without gaps or overlaps
+    data_bytes, expected = size - 8 - n_header, 0
+    for begin, end, name in sorted(ranges):
+        if begin != expected:
+            raise ValueError(f"{path}: tensor {name!r} starts at byte {begin}, expected {expected}")
+        expected = end
+    if expected != data_bytes:
+        raise ValueError(
+            f"{path} is truncated or padded: its header declares {expected} bytes of tensors, "
+            f"the file holds {data_bytes}"
+        )
+    return specs
+
+
+def _header_entry(path: Path, name: str, entry: Any) -> tuple[str, tuple[int, ...]]:
+    """One header entry ``{"dtype", "shape", "data_offsets"}`` as ``(dtype, shape)``, its byte count checked."""
+    where = f"{path}: header entry {name!r}"
+    if not isinstance(entry, dict) or set(entry) != {"dtype", "shape", "data_offsets"}:
+        raise ValueError(f"{where} must have exactly 'dtype', 'shape' and 'data_offsets'")
+    dtype, shape, offsets = entry["dtype"], entry["shape"], entry["data_offsets"]
+    if dtype not in DTYPE_BYTES:
+        raise ValueError(f"{where} has unknown dtype {dtype!r}")
+    ints = lambda v: isinstance(v, list) and all(isinstance(x, int) and not isinstance(x, bool) and x >= 0 for x in v)  # noqa: E731
+    if not ints(shape) or len(shape) > 8:
+        raise ValueError(f"{where} has shape {shape!r}; expected a list of at most 8 non-negative integers")
+    if not ints(offsets) or len(offsets) != 2 or offsets[1] < offsets[0]:
+        raise ValueError(f"{where} has data_offsets {offsets!r}; expected [begin, end] with begin <= end")
+    n_bytes = math.prod(shape) * DTYPE_BYTES[dtype]
+    if offsets[1] - offsets[0] != n_bytes:
+        raise ValueError(
+            f"{where} declares {dtype} {shape} ({n_bytes} bytes) in a range of {offsets[1] - offsets[0]} bytes"
+        )
+    return dtype, tuple(shape)
+
+
+def read_metadata(path: str | os.PathLike) -> tuple[Path, dict[str, Any]]:
+    """A checkpoint's JSON, read with a bounded size and nesting (no tensor is touched).
+
+    :param path: the checkpoint's stem or either of its file names.
+    :return: ``(metadata path, metadata)``.
+    :raises FileNotFoundError: the JSON file does not exist.
+    :raises ValueError: the file is too large, not JSON, nested too deeply or not an object.
+    """
+    meta_path = checkpoint_paths(path)[1]
+    return meta_path, read_json(meta_path, "prior metadata", max_bytes=MAX_METADATA_BYTES)
+
+
+def checkpoint_format(path: str | os.PathLike) -> str:
+    """The ``format`` a checkpoint's JSON declares (which class reads it), read safely.
+
+    :param path: the checkpoint's stem or either of its file names.
+    :return: the format name.
+    :raises ValueError: the JSON is unreadable or has no string ``format``.
+    """
+    meta_path, metadata = read_metadata(path)
+    fmt = metadata.get("format")
+    if not isinstance(fmt, str):
+        raise ValueError(f"prior metadata {meta_path}: field 'format' is {fmt!r}; expected a format name")
+    return fmt
+
+
+def find_checkpoint(folder: Path, accept: Callable[[Path], bool] | None = None, what: str = "prior") -> Path:
+    """The one checkpoint in ``folder`` (a ``.json`` beside a ``.safetensors``), optionally filtered by ``accept``."""
+    pairs = (p for p in folder.glob("*.json") if checkpoint_paths(p)[0].is_file())
+    found = sorted(p for p in pairs if accept is None or accept(p))
+    if len(found) != 1:
+        raise ValueError(f"folder {folder} holds {len(found)} {what} checkpoints; name one of them")
+    return found[0]
 
 
 def ids_sha256(ids: Iterable[str]) -> str:
@@ -98,10 +281,15 @@ def save_checkpoint(tensors: dict[str, torch.Tensor], metadata: dict, path: str 
     return tensor_path, meta_path
 
 
-def load_checkpoint(path: str | os.PathLike) -> tuple[dict[str, torch.Tensor], dict]:
+def load_checkpoint(
+    path: str | os.PathLike, layout: Callable[[dict[str, Any], str], TensorLayout] | None = None
+) -> tuple[dict[str, torch.Tensor], dict]:
     """Read a checkpoint without unpickling anything; every failure is a ValueError naming the file.
 
     :param path: the checkpoint's stem or either of its file names (other suffixes are refused).
+    :param layout: the prior class's ``tensor_layout(metadata, source)``: it checks the metadata's
+        fields and returns the tensors they imply, which the file's header must declare exactly
+        before the file is read (``None``: only the header's own consistency is checked).
     :return: ``(tensors, metadata)``.
     """
     p = Path(path)
@@ -114,20 +302,16 @@ def load_checkpoint(path: str | os.PathLike) -> tuple[dict[str, torch.Tensor], d
     for f in (tensor_path, meta_path):
         if not f.is_file():
             raise FileNotFoundError(f"prior checkpoint file {f} does not exist")
-    if meta_path.stat().st_size > MAX_METADATA_BYTES:
-        raise ValueError(f"{meta_path} is {meta_path.stat().st_size} bytes; a prior's metadata is a few kB")
-    try:
-        metadata = json.loads(meta_path.read_bytes().decode("utf-8"))
-    except (UnicodeDecodeError, json.JSONDecodeError) as err:
-        raise ValueError(f"{meta_path} is not a JSON metadata file: {err}") from None
-    if not isinstance(metadata, dict):
-        raise ValueError(f"{meta_path} must hold a JSON object, got {type(metadata).__name__}")
-    if tensor_path.stat().st_size > MAX_TENSOR_BYTES:
-        raise ValueError(f"{tensor_path} is {tensor_path.stat().st_size} bytes, over the {MAX_TENSOR_BYTES}-byte limit")
-    blob = tensor_path.read_bytes()
+    _, metadata = read_metadata(meta_path)
     expected = metadata.get("tensors_sha256")
     if not isinstance(expected, str):
         raise ValueError(f"{meta_path} has no 'tensors_sha256'; it is not a checkpoint written by save_checkpoint")
+    declared = layout(metadata, str(meta_path)) if layout is not None else None
+    specs = read_tensor_header(tensor_path)
+    if declared is not None:
+        check_layout(declared, specs, str(tensor_path))
+    # read once, then hash and parse the same bytes: the file cannot change between the two
+    blob = tensor_path.read_bytes()
     if hashlib.sha256(blob).hexdigest() != expected:
         raise ValueError(
             f"{tensor_path} does not match its metadata (sha256 differs): the file is truncated, "
@@ -140,11 +324,19 @@ def load_checkpoint(path: str | os.PathLike) -> tuple[dict[str, torch.Tensor], d
     return tensors, metadata
 
 
-def check_format(metadata: object, fmt: str, version: int, what: str) -> None:
-    """Refuse metadata that is not a ``what`` checkpoint of format ``fmt``, version ``version``."""
-    if not isinstance(metadata, dict) or metadata.get("format") != fmt:
-        raise ValueError(f"not a {what} checkpoint: metadata 'format' is not {fmt!r}")
+def check_format(metadata: object, fmt: str, version: int, what: str, source: str = "prior metadata") -> None:
+    """Refuse metadata that is not a ``what`` checkpoint of format ``fmt``, version ``version``.
+
+    :param source: the file, named in the error.
+    """
+    if not isinstance(metadata, dict):
+        raise ValueError(f"{source} is not a {what} checkpoint: the metadata is not a JSON object")
+    if metadata.get("format") != fmt:
+        raise ValueError(
+            f"{source} is not a {what} checkpoint: field 'format' is {metadata.get('format')!r}, not {fmt!r}"
+        )
     if metadata.get("format_version") != version:
         raise ValueError(
-            f"{what} checkpoint format version {metadata.get('format_version')!r}; this package reads version {version}"
+            f"{source}: {what} checkpoint format version {metadata.get('format_version')!r}; "
+            f"this package reads version {version}"
         )

@@ -38,12 +38,29 @@ from gan_transfer.envs.knowledge import KnowledgeTracker, check_knowledge, unkno
 from gan_transfer.envs.model import build_model
 from gan_transfer.prior.base import TablePrior, _jsonable, data_sha256
 from gan_transfer.prior.checkpoint import (
+    TensorLayout,
     check_format,
+    check_layout,
+    checkpoint_format,
     checkpoint_paths,
     decode_ids,
     encode_ids,
+    find_checkpoint,
     ids_sha256,
     load_checkpoint,
+    tensor_specs,
+)
+from gan_transfer.prior.limits import (
+    MAX_NETWORK_PARAMS,
+    check_params,
+    float_field,
+    int_field,
+    mlp_params,
+    optional_bool,
+    optional_dict,
+    q_range_field,
+    size_field,
+    widths_field,
 )
 from gan_transfer.prior.policy_gan import LOSSES, NumpyDiscriminator
 from gan_transfer.version import __version__
@@ -569,48 +586,86 @@ class ConditionalPolicyGAN(TablePrior):
         tensors["test_map_ids"] = encode_ids(self.test_map_ids)
         return tensors
 
+    @staticmethod
+    def _fields(metadata: Any, source: str) -> dict[str, Any]:
+        """The constructor's arguments from checkpoint metadata, every field checked and both networks'
+        parameter counts capped (:mod:`gan_transfer.prior.limits`), before anything is built."""
+        check_format(metadata, FORMAT, FORMAT_VERSION, "conditional Policy GAN", source)
+        size, n_states = size_field(metadata, source)
+        fields = {
+            "size": size,
+            "generator_hidden": widths_field(metadata, "architecture.generator_hidden", source),
+            "discriminator_hidden": widths_field(metadata, "architecture.discriminator_hidden", source),
+            "z_dim": int_field(metadata, "architecture.z_dim", source, 1, MAX_NETWORK_PARAMS),
+            "leaky_slope": float_field(metadata, "architecture.leaky_slope", source),
+            "q_range": q_range_field(metadata, source),
+            "l1_weight": float_field(metadata, "l1_weight", source, 0.0) if "l1_weight" in metadata else 0.0,
+        }
+        s4 = n_states * N_ACTIONS
+        g_params = mlp_params([fields["z_dim"] + s4, *fields["generator_hidden"], s4])
+        check_params(g_params, "architecture.generator_hidden", source, what="generator")
+        d_params = mlp_params([2 * s4, *fields["discriminator_hidden"], 1])
+        check_params(d_params, "architecture.discriminator_hidden", source, what="discriminator")
+        return fields
+
+    @staticmethod
+    def _layout(fields: dict[str, Any]) -> TensorLayout:
+        """The tensors a prior of these (checked) fields saves: the names and shapes of :meth:`to_tensors`."""
+        n_states = fields["size"] ** 2
+        s4 = n_states * N_ACTIONS
+        specs: dict[str, tuple[str, tuple[int, ...]]] = {}
+        for net, sizes in (
+            ("generator", [fields["z_dim"] + s4, *fields["generator_hidden"], s4]),
+            ("discriminator", [2 * s4, *fields["discriminator_hidden"], 1]),
+        ):
+            for i in range(len(sizes) - 1):  # Sequential: Linear, LeakyReLU, ..., Linear
+                specs[f"{net}.{2 * i}.weight"] = ("F32", (sizes[i + 1], sizes[i]))
+                specs[f"{net}.{2 * i}.bias"] = ("F32", (sizes[i + 1],))
+        specs["mean_table"] = ("F64", (n_states, N_ACTIONS))
+        return TensorLayout(specs, ("train_map_ids", "val_map_ids", "test_map_ids"), n_states)
+
+    @classmethod
+    def tensor_layout(cls, metadata: Any, source: str = "prior metadata") -> TensorLayout:
+        """The tensors a checkpoint with this metadata must hold, from its checked fields (nothing is built).
+
+        :param metadata: the checkpoint's parsed JSON.
+        :param source: the file, named in every error.
+        :return: the layout :func:`~gan_transfer.prior.checkpoint.check_layout` compares a file's header with.
+        :raises ValueError: naming the file and the first field that is missing, mistyped, out of range or
+            declares a network over :data:`~gan_transfer.prior.limits.MAX_NETWORK_PARAMS`.
+        """
+        return cls._layout(cls._fields(metadata, source))
+
     @classmethod
     def from_tensors(
-        cls, tensors: dict[str, torch.Tensor], metadata: dict[str, Any], device: str | torch.device = "cpu"
+        cls,
+        tensors: dict[str, torch.Tensor],
+        metadata: dict[str, Any],
+        device: str | torch.device = "cpu",
+        source: str = "prior metadata",
     ) -> ConditionalPolicyGAN:
-        """Rebuild a prior from :meth:`to_tensors` and :meth:`metadata`, checking every name and shape."""
-        check_format(metadata, FORMAT, FORMAT_VERSION, "conditional Policy GAN")
-        try:
-            arch = metadata["architecture"]
-            scale = metadata["q_scale"]
-            prior = cls(size=int(metadata["size"]), generator_hidden=arch["generator_hidden"],
-                        discriminator_hidden=arch["discriminator_hidden"], z_dim=arch["z_dim"],
-                        leaky_slope=arch["leaky_slope"], q_range=(scale["low"], scale["high"]),
-                        l1_weight=metadata.get("l1_weight", 0.0), device=device)
-        except (KeyError, TypeError) as err:
-            raise ValueError(f"conditional prior metadata is missing or has a malformed field: {err!r}") from None
-        expected = prior.to_tensors()
-        id_keys = ("train_map_ids", "val_map_ids", "test_map_ids")
-        for name, ref in expected.items():
-            if name in id_keys:
-                continue
-            if name not in tensors:
-                raise ValueError(f"checkpoint lacks tensor {name!r} (architecture {arch})")
-            t = tensors[name]
-            if tuple(t.shape) != tuple(ref.shape) or t.dtype != ref.dtype:
-                raise ValueError(f"tensor {name!r} has shape {tuple(t.shape)} {t.dtype}; the metadata's architecture "
-                                 f"needs {tuple(ref.shape)} {ref.dtype}")
+        """Rebuild a prior from :meth:`to_tensors` and :meth:`metadata`, checking every field, name and shape
+        before the networks are built.
+
+        :param source: where the metadata came from (a file name), named in every error.
+        """
+        fields = cls._fields(metadata, source)
+        check_layout(cls._layout(fields), tensor_specs(tensors), source)
+        for name, t in tensors.items():
             if t.is_floating_point() and not torch.all(torch.isfinite(t)):
-                raise ValueError(f"tensor {name!r} contains NaN or infinite values")
-        unknown = set(tensors) - set(expected)
-        if unknown:
-            raise ValueError(f"checkpoint has unexpected tensors {sorted(unknown)[:5]}")
+                raise ValueError(f"{source}: tensor {name!r} contains NaN or infinite values")
+        dataset_info = optional_dict(metadata, "dataset", source)
+        training_info = optional_dict(metadata, "training", source)
+        untrained = optional_bool(metadata, "untrained", source)
+        prior = cls(**fields, device=device)
         for net, prefix in ((prior.generator, "generator."), (prior.discriminator, "discriminator.")):
             net.load_state_dict({k[len(prefix) :]: v for k, v in tensors.items() if k.startswith(prefix)}, strict=True)
         prior.mean_table = tensors["mean_table"].numpy().astype(np.float64, copy=True)
-        for key in id_keys:
-            ids = decode_ids(tensors[key]) if key in tensors and tensors[key].numel() else []
-            if ids and len(ids[0]) != prior.n_states:
-                raise ValueError(f"{key} hold ids of length {len(ids[0])}; expected {prior.n_states}")
-            setattr(prior, key, ids)
-        prior.dataset_info = dict(metadata.get("dataset") or {})
-        prior.training_info = dict(metadata.get("training") or {})
-        prior.untrained = bool(metadata.get("untrained", False))
+        for key in ("train_map_ids", "val_map_ids", "test_map_ids"):
+            setattr(prior, key, decode_ids(tensors[key]) if key in tensors and tensors[key].numel() else [])
+        prior.dataset_info = dataset_info
+        prior.training_info = training_info
+        prior.untrained = untrained
         return prior
 
     def __repr__(self) -> str:
@@ -631,49 +686,75 @@ def is_conditional(prior: Any) -> bool:
 def load_conditional_prior(
     path: str | os.PathLike = "conditional", expected_n_states: int | None = None, device: str | torch.device = "cpu"
 ) -> ConditionalPolicyGAN:
-    """Load a conditional prior (``"conditional"``: the shipped 4x4 one); nothing is unpickled."""
-    stem = default_conditional_path() if isinstance(path, str) and path == "conditional" else Path(path)
-    if not checkpoint_paths(stem)[0].is_file() and isinstance(path, str) and path == "conditional":
+    """Load a conditional prior (``"conditional"``: the shipped 4x4 one), checked before anything is allocated.
+
+    :param path: ``"conditional"``, a checkpoint stem, either of its files, or a folder holding one checkpoint.
+    :param expected_n_states: refuse a prior for another number of states (e.g. the env's).
+    :param device: torch device of the networks.
+    :return: the prior; nothing is unpickled.
+    """
+    shipped = isinstance(path, str) and path == "conditional"
+    stem = default_conditional_path() if shipped else Path(path)
+    if shipped and not checkpoint_paths(stem)[0].is_file():
         raise FileNotFoundError(f"the shipped conditional prior is missing from the installation ({stem})")
-    tensors, metadata = load_checkpoint(stem)
-    prior = ConditionalPolicyGAN.from_tensors(tensors, metadata, device=device)
+    if stem.is_dir():
+        stem = find_checkpoint(stem, what="conditional prior")
+    tensors, metadata = load_checkpoint(stem, ConditionalPolicyGAN.tensor_layout)
+    source = str(checkpoint_paths(stem)[1])
+    prior = ConditionalPolicyGAN.from_tensors(tensors, metadata, device=device, source=source)
     if expected_n_states is not None:
         prior.check_fits(expected_n_states)
     return prior
 
 
+def prior_loaders() -> dict[str, Any]:
+    """The registry ``format -> loader``: which function opens a checkpoint whose JSON declares that format."""
+    from gan_transfer.prior import mixture, policy_gan
+
+    return {
+        policy_gan.FORMAT: policy_gan.load_prior,
+        FORMAT: load_conditional_prior,
+        mixture.FORMAT: mixture.load_mixture_prior,
+    }
+
+
 def load_any_prior(
     path: str | os.PathLike | Any = "default", expected_n_states: int | None = None, device: str | torch.device = "cpu"
 ) -> Any:
-    """A prior from a checkpoint whose JSON says whether it is conditional, or a prior object as it is.
+    """A prior from a checkpoint, opened by the loader of the format its JSON declares, or a prior object as it is.
+
+    The JSON is read with a bounded size and nesting (:mod:`gan_transfer.jsonio`) to pick the loader;
+    the loader then checks every field and the tensor file's header before anything is allocated.
 
     :param path: ``"default"`` (the shipped unconditional prior), ``"conditional"`` (the shipped
-        conditional one), a checkpoint stem or file (a mixture prior's too), or a ``PolicyGAN`` /
-        ``ConditionalPolicyGAN`` / ``MixturePrior``.
+        conditional one), a checkpoint stem or file (a mixture prior's too), a folder holding one
+        checkpoint, or a ``PolicyGAN`` / ``ConditionalPolicyGAN`` / ``MixturePrior``.
     :return: a ``PolicyGAN``, a :class:`ConditionalPolicyGAN` or a ``MixturePrior``.
+    :raises ValueError: an unreadable JSON, an unknown format, or any check of the loader.
     """
-    from gan_transfer.prior.mixture import MixturePrior, is_mixture_checkpoint, load_mixture_prior
+    from gan_transfer.prior.mixture import MixturePrior
     from gan_transfer.prior.policy_gan import PolicyGAN, load_prior
 
     if isinstance(path, (PolicyGAN, ConditionalPolicyGAN, MixturePrior)):
         prior = path
-    elif isinstance(path, (str, Path)) and path not in ("default", "conditional") and is_mixture_checkpoint(path):
-        prior = load_mixture_prior(path, device=device)
     elif isinstance(path, str) and path == "conditional":
         prior = load_conditional_prior(path, device=device)
-    elif isinstance(path, (str, Path)) and not (isinstance(path, str) and path == "default"):
-        meta_path = checkpoint_paths(path)[1]
-        conditional = False
-        if meta_path.is_file() and meta_path.stat().st_size < (1 << 20):
-            import json
-
-            try:
-                conditional = json.loads(meta_path.read_text()).get("format") == FORMAT
-            except (ValueError, AttributeError):
-                conditional = False
-        prior = load_conditional_prior(path, device=device) if conditional else load_prior(path, device=device)
-    elif isinstance(path, str):
+    elif isinstance(path, str) and path == "default":
         prior = load_prior(path, device=device)
+    elif isinstance(path, (str, Path)):
+        stem = Path(path)
+        if stem.is_dir():
+            stem = find_checkpoint(stem)
+        if not checkpoint_paths(stem)[1].is_file():
+            return load_prior(stem, expected_n_states, device=device)  # names the missing file
+        fmt = checkpoint_format(stem)
+        loaders = prior_loaders()
+        if fmt not in loaders:
+            raise ValueError(
+                f"prior metadata {checkpoint_paths(stem)[1]}: field 'format' is {fmt!r}; "
+                f"known prior formats are {sorted(loaders)}"
+            )
+        prior = loaders[fmt](stem, device=device)
     else:
         raise ValueError(f"prior must be a path, 'default', 'conditional' or a prior object; got {type(path).__name__}")
     if expected_n_states is not None:

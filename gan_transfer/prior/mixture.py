@@ -35,13 +35,27 @@ import torch
 
 from gan_transfer.prior.base import TablePrior, _jsonable
 from gan_transfer.prior.checkpoint import (
+    TensorLayout,
     check_format,
+    check_layout,
+    checkpoint_format,
     checkpoint_paths,
     decode_ids,
     encode_ids,
+    find_checkpoint,
     load_checkpoint,
+    tensor_specs,
 )
 from gan_transfer.prior.device import resolve_device
+from gan_transfer.prior.limits import (
+    MAX_MIXTURE_PARAMS,
+    check_params,
+    float_field,
+    int_field,
+    optional_bool,
+    optional_dict,
+    size_field,
+)
 from gan_transfer.prior.networks import N_ACTIONS
 from gan_transfer.prior.policy_gan import check_disjoint
 from gan_transfer.version import __version__
@@ -378,63 +392,89 @@ class MixturePrior(TablePrior):
             "test_map_ids": encode_ids(self.test_map_ids),
         }
 
+    @staticmethod
+    def _fields(metadata: Any, source: str) -> dict[str, Any]:
+        """The constructor's arguments and the calibration from checkpoint metadata, every field checked and
+        the parameter count capped (:data:`~gan_transfer.prior.limits.MAX_MIXTURE_PARAMS`), before any
+        array is allocated."""
+        check_format(metadata, FORMAT, FORMAT_VERSION, "mixture prior", source)
+        size, n_states = size_field(metadata, source)
+        k = int_field(metadata, "architecture.n_components", source, 1, MAX_MIXTURE_PARAMS)
+        dim = n_states * N_ACTIONS
+        check_params(k * (1 + dim + dim * dim), "architecture.n_components", source, MAX_MIXTURE_PARAMS, "mixture")
+        return {
+            "size": size,
+            "n_components": k,
+            "reg_covar": float_field(metadata, "architecture.reg_covar", source, 0.0, low_open=True),
+            "offset": float_field(metadata, "calibration.offset", source),
+            "temperature": float_field(metadata, "calibration.temperature", source, 0.0, low_open=True),
+        }
+
+    @staticmethod
+    def _layout(fields: dict[str, Any]) -> TensorLayout:
+        """The tensors a mixture of these (checked) fields saves: the names and shapes of :meth:`to_tensors`."""
+        n_states = fields["size"] ** 2
+        k, dim = fields["n_components"], n_states * N_ACTIONS
+        specs = {
+            "weights": ("F64", (k,)),
+            "means": ("F64", (k, dim)),
+            "precisions_cholesky": ("F64", (k, dim, dim)),
+            "mean_table": ("F64", (n_states, N_ACTIONS)),
+        }
+        return TensorLayout(specs, ("train_map_ids", "test_map_ids"), n_states)
+
+    @classmethod
+    def tensor_layout(cls, metadata: Any, source: str = "prior metadata") -> TensorLayout:
+        """The tensors a checkpoint with this metadata must hold, from its checked fields (nothing is allocated).
+
+        :param metadata: the checkpoint's parsed JSON.
+        :param source: the file, named in every error.
+        :return: the layout :func:`~gan_transfer.prior.checkpoint.check_layout` compares a file's header with.
+        :raises ValueError: naming the file and the first field that is missing, mistyped, out of range or
+            declares a mixture over :data:`~gan_transfer.prior.limits.MAX_MIXTURE_PARAMS`.
+        """
+        return cls._layout(cls._fields(metadata, source))
+
     @classmethod
     def from_tensors(
-        cls, tensors: dict[str, torch.Tensor], metadata: dict[str, Any], device: str | torch.device = "cpu"
+        cls,
+        tensors: dict[str, torch.Tensor],
+        metadata: dict[str, Any],
+        device: str | torch.device = "cpu",
+        source: str = "prior metadata",
     ) -> MixturePrior:
-        """Rebuild a prior from :meth:`to_tensors` and :meth:`metadata`, checking every name, shape and value.
+        """Rebuild a prior from :meth:`to_tensors` and :meth:`metadata`, checking every field, name, shape and
+        value before any array is allocated.
 
+        :param source: where the metadata came from (a file name), named in every error.
         :raises ValueError: naming the first field, tensor or value that does not fit.
         """
-        check_format(metadata, FORMAT, FORMAT_VERSION, "mixture prior")
-        try:
-            arch = metadata["architecture"]
-            prior = cls(size=int(metadata["size"]), n_components=int(arch["n_components"]),
-                        reg_covar=float(arch["reg_covar"]), device=device)
-            calibration = {"offset": float(metadata["calibration"]["offset"]),
-                           "temperature": float(metadata["calibration"]["temperature"])}
-        except (KeyError, TypeError) as err:
-            raise ValueError(f"mixture prior metadata is missing or has a malformed field: {err!r}") from None
-        if int(metadata.get("n_states", -1)) != prior.n_states:
-            raise ValueError(f"metadata says n_states {metadata.get('n_states')} but size {prior.size} has "
-                             f"{prior.n_states}")
-        if not (np.isfinite(calibration["offset"]) and calibration["temperature"] > 0):
-            raise ValueError(f"mixture prior calibration {calibration} must have a finite offset and temperature > 0")
-        expected = prior.to_tensors()
-        for name, ref in expected.items():
-            if name in ("train_map_ids", "test_map_ids"):
-                continue
-            if name not in tensors:
-                raise ValueError(f"checkpoint lacks tensor {name!r}")
-            t = tensors[name]
-            if tuple(t.shape) != tuple(ref.shape) or t.dtype != ref.dtype:
-                raise ValueError(f"tensor {name!r} has shape {tuple(t.shape)} {t.dtype}; the metadata needs "
-                                 f"{tuple(ref.shape)} {ref.dtype}")
-            if not torch.all(torch.isfinite(t)):
-                raise ValueError(f"tensor {name!r} contains NaN or infinite values")
-        unknown = set(tensors) - set(expected)
-        if unknown:
-            raise ValueError(f"checkpoint has unexpected tensors {sorted(unknown)[:5]}")
+        fields = cls._fields(metadata, source)
+        check_layout(cls._layout(fields), tensor_specs(tensors), source)
+        for name, t in tensors.items():
+            if t.is_floating_point() and not torch.all(torch.isfinite(t)):
+                raise ValueError(f"{source}: tensor {name!r} contains NaN or infinite values")
         weights = tensors["weights"].numpy().copy()
         if np.any(weights <= 0) or abs(weights.sum() - 1.0) > 1e-6:
-            raise ValueError(f"mixture weights must be positive and sum to 1, got sum {weights.sum():.6g}")
+            raise ValueError(f"{source}: mixture weights must be positive and sum to 1, got sum {weights.sum():.6g}")
         chol = tensors["precisions_cholesky"].numpy().copy()
         if np.any(np.diagonal(chol, axis1=1, axis2=2) <= 0) or np.any(np.tril(chol, -1) != 0):
-            raise ValueError("precisions_cholesky must be upper triangular with a positive diagonal")
+            raise ValueError(f"{source}: precisions_cholesky must be upper triangular with a positive diagonal")
+        dataset_info = optional_dict(metadata, "dataset", source)
+        training_info = optional_dict(metadata, "training", source)
+        untrained = optional_bool(metadata, "untrained", source)
+        calibration = optional_dict(metadata, "calibration", source)
+        calibration.update(offset=fields.pop("offset"), temperature=fields.pop("temperature"))
+        prior = cls(**fields, device=device)
         prior.weights, prior.means, prior.precisions_cholesky = weights, tensors["means"].numpy().copy(), chol
-        prior.calibration = dict(metadata["calibration"])
-        prior.calibration.update(calibration)
+        prior.calibration = calibration
         prior.mean_table = tensors["mean_table"].numpy().copy()
         for key in ("train_map_ids", "test_map_ids"):
-            ids = decode_ids(tensors[key]) if key in tensors else []
-            if ids and len(ids[0]) != prior.n_states:
-                raise ValueError(f"{key} hold ids of length {len(ids[0])}; maps of size {prior.size} have "
-                                 f"{prior.n_states}")
-            setattr(prior, key, ids)
-        prior.dataset_info = dict(metadata.get("dataset") or {})
+            setattr(prior, key, decode_ids(tensors[key]) if key in tensors and tensors[key].numel() else [])
+        prior.dataset_info = dataset_info
         prior._check_recorded_ids()
-        prior.training_info = dict(metadata.get("training") or {})
-        prior.untrained = bool(metadata.get("untrained", False))
+        prior.training_info = training_info
+        prior.untrained = untrained
         prior._refresh()
         return prior
 
@@ -444,36 +484,34 @@ class MixturePrior(TablePrior):
 
 
 def is_mixture_checkpoint(path: str | os.PathLike) -> bool:
-    """Whether the checkpoint named by ``path`` (stem or either file) is a mixture prior's (reads only its JSON)."""
-    import json
+    """Whether the checkpoint named by ``path`` (stem or either file) is a mixture prior's.
 
-    meta_path = checkpoint_paths(path)[1]
-    if not meta_path.is_file() or meta_path.stat().st_size >= (1 << 20):
+    Only its JSON is read, bounded in size and nesting (:func:`~gan_transfer.prior.checkpoint.checkpoint_format`);
+    a missing or unreadable JSON is not a mixture checkpoint.
+    """
+    if not checkpoint_paths(path)[1].is_file():
         return False
     try:
-        return json.loads(meta_path.read_text()).get("format") == FORMAT
-    except (ValueError, AttributeError):
+        return checkpoint_format(path) == FORMAT
+    except ValueError:
         return False
 
 
 def load_mixture_prior(
     path: str | os.PathLike, expected_n_states: int | None = None, device: str | torch.device = "cpu"
 ) -> MixturePrior:
-    """Load a mixture prior from its safetensors + JSON pair, validating everything and unpickling nothing.
+    """Load a mixture prior from its safetensors + JSON pair, checked before anything is allocated.
 
     :param path: a checkpoint stem, either of its files, or a folder holding exactly one mixture checkpoint.
     :param expected_n_states: refuse a prior for another number of states (e.g. the env's).
     :param device: torch device of :meth:`MixturePrior.grad_torch`.
-    :return: the prior.
+    :return: the prior; nothing is unpickled.
     """
     stem = Path(path)
     if stem.is_dir():
-        found = sorted(p for p in stem.glob("*.json") if checkpoint_paths(p)[0].is_file() and is_mixture_checkpoint(p))
-        if len(found) != 1:
-            raise ValueError(f"folder {stem} holds {len(found)} mixture prior checkpoints; name one of them")
-        stem = found[0]
-    tensors, metadata = load_checkpoint(stem)
-    prior = MixturePrior.from_tensors(tensors, metadata, device=device)
+        stem = find_checkpoint(stem, is_mixture_checkpoint, what="mixture prior")
+    tensors, metadata = load_checkpoint(stem, MixturePrior.tensor_layout)
+    prior = MixturePrior.from_tensors(tensors, metadata, device=device, source=str(checkpoint_paths(stem)[1]))
     if expected_n_states is not None:
         prior.check_fits(expected_n_states)
     return prior

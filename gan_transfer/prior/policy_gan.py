@@ -23,13 +23,29 @@ from torch import nn
 
 from gan_transfer.prior.base import TablePrior, _jsonable
 from gan_transfer.prior.checkpoint import (
+    TensorLayout,
     check_format,
+    check_layout,
     checkpoint_paths,
     decode_ids,
     encode_ids,
+    find_checkpoint,
     load_checkpoint,
+    tensor_specs,
 )
 from gan_transfer.prior.device import resolve_device
+from gan_transfer.prior.limits import (
+    MAX_NETWORK_PARAMS,
+    check_params,
+    float_field,
+    int_field,
+    mlp_params,
+    optional_bool,
+    optional_dict,
+    q_range_field,
+    size_field,
+    widths_field,
+)
 from gan_transfer.prior.networks import (
     BN_MOMENTUM,
     DISCRIMINATOR_HIDDEN,
@@ -497,62 +513,101 @@ class PolicyGAN(TablePrior):
         tensors["test_map_ids"] = encode_ids(self.test_map_ids)
         return tensors
 
+    @staticmethod
+    def _fields(metadata: Any, source: str) -> dict[str, Any]:
+        """The constructor's arguments from checkpoint metadata, every field's type and range checked and
+        both networks' parameter counts capped (:mod:`gan_transfer.prior.limits`), before anything is built."""
+        check_format(metadata, FORMAT, FORMAT_VERSION, "Policy GAN", source)
+        size, n_states = size_field(metadata, source)
+        fields = {
+            "size": size,
+            "generator_hidden": widths_field(metadata, "architecture.generator_hidden", source),
+            "discriminator_hidden": widths_field(metadata, "architecture.discriminator_hidden", source),
+            "z_dim": int_field(metadata, "architecture.z_dim", source, 1, MAX_NETWORK_PARAMS),
+            "bn_momentum": float_field(metadata, "architecture.bn_momentum", source, 0.0, 1.0, low_open=True),
+            "leaky_slope": float_field(metadata, "architecture.leaky_slope", source),
+            "q_range": q_range_field(metadata, source),
+        }
+        out, g_hidden = n_states * N_ACTIONS, fields["generator_hidden"]
+        # each BatchNorm holds weight, bias, running mean and variance per unit, plus one step counter
+        g_params = mlp_params([fields["z_dim"], *g_hidden, out]) + sum(4 * h + 1 for h in g_hidden)
+        check_params(g_params, "architecture.generator_hidden", source, what="generator")
+        d_params = mlp_params([out, *fields["discriminator_hidden"], 1])
+        check_params(d_params, "architecture.discriminator_hidden", source, what="discriminator")
+        return fields
+
+    @staticmethod
+    def _layout(fields: dict[str, Any]) -> TensorLayout:
+        """The tensors a prior of these (checked) fields saves: the names and shapes of :meth:`to_tensors`."""
+        n_states = fields["size"] ** 2
+        out = n_states * N_ACTIONS
+        specs: dict[str, tuple[str, tuple[int, ...]]] = {}
+        width = fields["z_dim"]
+        hidden = fields["generator_hidden"]
+        for i, h in enumerate(hidden):  # Sequential: Linear, LeakyReLU, BatchNorm per hidden layer
+            specs[f"generator.net.{3 * i}.weight"] = ("F32", (h, width))
+            specs[f"generator.net.{3 * i}.bias"] = ("F32", (h,))
+            for stat in ("weight", "bias", "running_mean", "running_var"):
+                specs[f"generator.net.{3 * i + 2}.{stat}"] = ("F32", (h,))
+            specs[f"generator.net.{3 * i + 2}.num_batches_tracked"] = ("I64", ())
+            width = h
+        specs[f"generator.net.{3 * len(hidden)}.weight"] = ("F32", (out, width))
+        specs[f"generator.net.{3 * len(hidden)}.bias"] = ("F32", (out,))
+        width = out
+        hidden = fields["discriminator_hidden"]
+        for i, h in enumerate(hidden):  # Sequential: Linear, LeakyReLU per hidden layer
+            specs[f"discriminator.net.{2 * i}.weight"] = ("F32", (h, width))
+            specs[f"discriminator.net.{2 * i}.bias"] = ("F32", (h,))
+            width = h
+        specs[f"discriminator.net.{2 * len(hidden)}.weight"] = ("F32", (1, width))
+        specs[f"discriminator.net.{2 * len(hidden)}.bias"] = ("F32", (1,))
+        specs["mean_table"] = ("F64", (n_states, N_ACTIONS))
+        return TensorLayout(specs, ("train_map_ids", "test_map_ids"), n_states)
+
+    @classmethod
+    def tensor_layout(cls, metadata: Any, source: str = "prior metadata") -> TensorLayout:
+        """The tensors a checkpoint with this metadata must hold, from its checked fields (nothing is built).
+
+        :param metadata: the checkpoint's parsed JSON.
+        :param source: the file, named in every error.
+        :return: the layout :func:`~gan_transfer.prior.checkpoint.check_layout` compares a file's header with.
+        :raises ValueError: naming the file and the first field that is missing, mistyped, out of range or
+            declares a network over :data:`~gan_transfer.prior.limits.MAX_NETWORK_PARAMS`.
+        """
+        return cls._layout(cls._fields(metadata, source))
+
     @classmethod
     def from_tensors(
-        cls, tensors: dict[str, torch.Tensor], metadata: dict[str, Any], device: str | torch.device = "cpu"
+        cls,
+        tensors: dict[str, torch.Tensor],
+        metadata: dict[str, Any],
+        device: str | torch.device = "cpu",
+        source: str = "prior metadata",
     ) -> PolicyGAN:
-        """Rebuild a prior from :meth:`to_tensors` and :meth:`metadata`, checking every name and shape.
+        """Rebuild a prior from :meth:`to_tensors` and :meth:`metadata`, checking every field, name and shape
+        before the networks are built.
 
+        :param source: where the metadata came from (a file name), named in every error.
         :raises ValueError: naming the first field, tensor or shape that does not fit.
         """
-        check_format(metadata, FORMAT, FORMAT_VERSION, "Policy GAN")
-        try:
-            arch = metadata["architecture"]
-            size = int(metadata["size"])
-            scale = metadata["q_scale"]
-            prior = cls(
-                size=size,
-                generator_hidden=arch["generator_hidden"],
-                discriminator_hidden=arch["discriminator_hidden"],
-                z_dim=arch["z_dim"],
-                bn_momentum=arch["bn_momentum"],
-                leaky_slope=arch["leaky_slope"],
-                q_range=(scale["low"], scale["high"]),
-                device=device,
-            )
-        except (KeyError, TypeError) as err:
-            raise ValueError(f"Policy GAN metadata is missing or has a malformed field: {err!r}") from None
-        if int(metadata.get("n_states", -1)) != prior.n_states:
-            raise ValueError(f"metadata says n_states {metadata.get('n_states')} but size {size} has {prior.n_states}")
-        expected = prior.to_tensors()
-        for name, ref in expected.items():
-            if name in ("train_map_ids", "test_map_ids"):
-                continue
-            if name not in tensors:
-                raise ValueError(f"checkpoint lacks tensor {name!r} (architecture {arch})")
-            t = tensors[name]
-            if tuple(t.shape) != tuple(ref.shape) or t.dtype != ref.dtype:
-                raise ValueError(
-                    f"tensor {name!r} has shape {tuple(t.shape)} {t.dtype}; the architecture in the metadata "
-                    f"needs {tuple(ref.shape)} {ref.dtype}"
-                )
+        fields = cls._fields(metadata, source)
+        check_layout(cls._layout(fields), tensor_specs(tensors), source)
+        for name, t in tensors.items():
             if t.is_floating_point() and not torch.all(torch.isfinite(t)):
-                raise ValueError(f"tensor {name!r} contains NaN or infinite values")
-        unknown = set(tensors) - set(expected)
-        if unknown:
-            raise ValueError(f"checkpoint has unexpected tensors {sorted(unknown)[:5]}")
+                raise ValueError(f"{source}: tensor {name!r} contains NaN or infinite values")
+        dataset_info = optional_dict(metadata, "dataset", source)
+        training_info = optional_dict(metadata, "training", source)
+        untrained = optional_bool(metadata, "untrained", source)
+        prior = cls(**fields, device=device)
         for net, prefix in ((prior.generator, "generator."), (prior.discriminator, "discriminator.")):
             net.load_state_dict({k[len(prefix) :]: v for k, v in tensors.items() if k.startswith(prefix)}, strict=True)
         prior.mean_table = tensors["mean_table"].numpy().astype(np.float64, copy=True)
         for key in ("train_map_ids", "test_map_ids"):
-            ids = decode_ids(tensors[key]) if key in tensors else []
-            if ids and len(ids[0]) != prior.n_states:
-                raise ValueError(f"{key} hold ids of length {len(ids[0])}; maps of size {size} have {prior.n_states}")
-            setattr(prior, key, ids)
-        prior.dataset_info = dict(metadata.get("dataset") or {})
+            setattr(prior, key, decode_ids(tensors[key]) if key in tensors and tensors[key].numel() else [])
+        prior.dataset_info = dataset_info
         prior._check_recorded_ids()
-        prior.training_info = dict(metadata.get("training") or {})
-        prior.untrained = bool(metadata.get("untrained", False))
+        prior.training_info = training_info
+        prior.untrained = untrained
         return prior
 
     @classmethod
@@ -602,7 +657,8 @@ def load_prior(
     :param device: torch device of the networks.
     :return: the prior.
     :raises ValueError: a pickle or other non-checkpoint file, a truncated or edited file, sizes that
-        do not fit; :class:`FileNotFoundError` when a file is missing.
+        do not fit, an architecture over the caps of :mod:`gan_transfer.prior.limits` (checked before
+        anything is allocated); :class:`FileNotFoundError` when a file is missing.
     """
     if isinstance(path, str) and path == "default":
         stem = default_prior_path()
@@ -611,12 +667,9 @@ def load_prior(
     else:
         stem = Path(path)
         if stem.is_dir():
-            found = sorted(p for p in stem.glob("*.json") if checkpoint_paths(p)[0].is_file())
-            if len(found) != 1:
-                raise ValueError(f"folder {stem} holds {len(found)} prior checkpoints; name one of them")
-            stem = found[0]
-    tensors, metadata = load_checkpoint(stem)
-    prior = PolicyGAN.from_tensors(tensors, metadata, device=device)
+            stem = find_checkpoint(stem)
+    tensors, metadata = load_checkpoint(stem, PolicyGAN.tensor_layout)
+    prior = PolicyGAN.from_tensors(tensors, metadata, device=device, source=str(checkpoint_paths(stem)[1]))
     if expected_n_states is not None:
         prior.check_fits(expected_n_states)
     return prior
