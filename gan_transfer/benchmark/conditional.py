@@ -499,15 +499,21 @@ def plot_curves(
     import matplotlib.pyplot as plt
 
     from gan_transfer.benchmark.metrics import fraction_of_optimum, seed_band
+    from gan_transfer.benchmark.plotstyle import curve_styles
 
     opt = optimal_value(maps, "sparse")
-    fig, ax = plt.subplots(figsize=(8, 5))
+    # "vanilla" (thesis settings) is the thick black reference; every other row has its own dash and marker
+    styles = curve_styles(list(results), len(grid))
+    fig, ax = plt.subplots(figsize=(8, 5.3))
     for name, per in results.items():
         curves = fraction_of_optimum(np.stack([per[s]["success"] for s in sorted(per)], axis=1), opt)
         mean, low, high = seed_band(curves)
-        style = "--" if name == "model_based" else "-"
-        ax.plot(grid / 1000, mean, style, label=f"{name} (model-based)" if name == "model_based" else name)
-        ax.fill_between(grid / 1000, low, high, alpha=0.2)
+        label = f"{name} (yardstick, not a competitor)" if name == "model_based" else name
+        ax.plot(grid / 1000, mean, label=label, **styles[name])
+        ax.fill_between(grid / 1000, low, high, color=styles[name]["color"], alpha=0.12, linewidth=0)
+    n_seeds = max((len(per) for per in results.values()), default=0)
+    ax.set_title(f"Experience-conditioned prior: exact success / optimum\n({len(maps)} maps x {n_seeds} seeds: "
+                 "mean over maps, band = 95 % interval over seeds)", fontsize=10)
     ax.set_xlabel("timesteps (thousands)")
     ax.set_ylabel("exact success / map's optimum")
     ax.set_ylim(0, 1.02)

@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 
 from gan_transfer.benchmark import metrics as mt
+from gan_transfer.benchmark.plotstyle import curve_styles
 
 #: Thesis tables 7.1 and 7.4 (AuC, unit unknown).
 THESIS_AUC = {"hybrid": 2028.64, "pair": 1816.29, "row": 1615.63, "vanilla": 1420.80, "whole": 1282.46}
@@ -113,18 +114,22 @@ def write_csv(path: Path, data: dict, ids: Sequence[str]) -> None:
 
 
 def _plot(path: Path, data: dict, specs: dict, key: str, ylabel: str, opt: np.ndarray | None,
-          groups: list[tuple[str, list[str]]]) -> None:
+          groups: list[tuple[str, list[str]]], title: str) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    # styles follow the method registry's order, so a method looks the same in every panel and plot
+    styles = curve_styles(list(specs), max(len(d["grid"]) for d in data.values()))
     cols = 2
     n_rows = (len(groups) + cols - 1) // cols
-    fig, axes = plt.subplots(n_rows, cols, figsize=(7.0 * cols, 4.6 * n_rows), squeeze=False)
+    # constrained layout leaves room for the figure's title above the panels' own
+    fig, axes = plt.subplots(n_rows, cols, figsize=(7.0 * cols, 4.6 * n_rows + 0.4), squeeze=False,
+                             layout="constrained")
     for ax in axes.flat[len(groups):]:
         ax.set_visible(False)
-    for ax, (title, names) in zip(axes.flat, groups):
+    for ax, (panel, names) in zip(axes.flat, groups):
         for name in names:
             if name not in data or np.isnan(data[name][key]).all():
                 continue
@@ -133,43 +138,156 @@ def _plot(path: Path, data: dict, specs: dict, key: str, ylabel: str, opt: np.nd
                 y = y / opt[:, None, None]
             mean, lo, hi = mt.seed_band(y)
             grid = data[name]["grid"] / 1000
-            (line,) = ax.plot(grid, mean, label=specs[name].label, lw=1.5)
-            ax.fill_between(grid, lo, hi, color=line.get_color(), alpha=0.2)
+            ax.plot(grid, mean, label=specs[name].label, **styles[name])
+            ax.fill_between(grid, lo, hi, color=styles[name]["color"], alpha=0.12, linewidth=0)
         if key in ("success", "online") and opt is None:
-            ax.axhline(THRESHOLD, color="grey", ls="-.", lw=1, label="thesis threshold 0.32")
-        ax.set_title(title)
+            ax.axhline(THRESHOLD, color="grey", ls=(0, (1, 3)), lw=1, label="thesis threshold 0.32", zorder=1)
+        ax.set_title(panel)
         ax.set_xlabel("timesteps (thousands)")
         ax.set_ylabel(ylabel)
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7, loc="best", framealpha=0.6)
-    fig.tight_layout()
+    fig.suptitle(title)
     fig.savefig(path, dpi=72)
     plt.close(fig)
 
 
-def _plot_search(path: Path, data: dict, ns: Sequence[int]) -> None:
+def _plot_search(path: Path, curves: dict[str, tuple[Sequence[int], np.ndarray, np.ndarray]], title: str) -> None:
+    """:param curves: ``{label: (N values, mean success scored by rollouts, mean success scored exactly)}``."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(6.5, 4.5))
-    for name, lab in (("search_gan", "generated"), ("search_uniform", "uniform random")):
-        if name not in data:
-            continue
-        d = data[name]
-        ax.plot(ns, d["search_success"].mean(axis=(0, 1)), "o-", label=f"{lab}, scored by rollouts")
-        ex = d["search_exact_success"].mean(axis=(0, 1))
-        ax.plot(ns, ex, "s--", label=f"{lab}, scored exactly (not counted)")
+    fig, ax = plt.subplots(figsize=(6.5, 4.8))
+    for (lab, (ns, rollout, exact)), colour in zip(curves.items(), ("tab:blue", "tab:orange", "tab:green")):
+        ax.plot(ns, rollout, "o-", color=colour, label=f"{lab}, scored by rollouts")
+        ax.plot(ns, exact, "s--", color=colour, label=f"{lab}, scored exactly (not counted)")
     ax.plot(list(THESIS_SEARCH), list(THESIS_SEARCH.values()), "k^:", label="thesis table 7.2")
     ax.set_xscale("log")
     ax.set_xlabel("tables sampled (N)")
     ax.set_ylabel("exact success of the chosen table")
+    ax.set_title(title, fontsize=10)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
+
+
+#: the search rows of a benchmark and their legend labels
+SEARCH_LABELS = {"search_gan": "generated", "search_uniform": "uniform random", "search_mixture": "mixture samples"}
+
+
+def _curve_groups(data: dict) -> list[tuple[str, list[str]]]:
+    """The panels of the curve plots: a title and the methods drawn in it (vanilla in each, as the reference)."""
+    def present(names: Sequence[str]) -> list[str]:
+        return [n for n in names if n in data]
+
+    groups = [
+        ("baselines: vanilla, tuned vanilla, L2 toward the mean table",
+         present(("vanilla", "vanilla_tuned", "l2_whole", "l2_pair", "l2_row"))),
+        ("discriminator gradient (trained prior)",
+         present(("vanilla", "disc_whole", "disc_pair", "disc_row", "disc_pair_bounded", "disc_pair_k10"))),
+        ("controls: untrained discriminator",
+         present(("vanilla", "disc_whole_untrained", "disc_pair_untrained", "disc_row_untrained", "disc_pair"))),
+        ("generator: global search and hybrid",
+         present(("vanilla", "vanilla_tuned", "search_gan", "search_uniform", "hybrid", "hybrid_uniform",
+                  "hybrid_exact", "hybrid_exact_uniform"))),
+    ]
+    mix = present(("vanilla", "disc_pair", "mix_whole", "mix_pair", "mix_row", "search_gan", "search_mixture",
+                   "hybrid_exact", "hybrid_exact_mixture"))
+    if any(n.startswith(("mix_", "search_mixture", "hybrid_exact_mixture")) for n in mix):
+        groups.append(("Gaussian-mixture prior (non-adversarial baseline) beside the GAN", mix))
+    return groups
+
+
+def write_plots(out: Path, data: dict, opt: np.ndarray, preset_name: str,
+                search: dict[str, tuple[Sequence[int], np.ndarray, np.ndarray]]) -> list[Path]:
+    """Draw the curve plots and the global-search plot of a results folder.
+
+    :param out: the results folder.
+    :param data: ``{method: {"grid": [T], "success" | "shaped" | "online": [M, S, T]}}``.
+    :param opt: each map's exact optimum under the 0/1 reward, ``[M]``.
+    :param preset_name: named in the titles.
+    :param search: ``{search method: (N values, mean rollout-scored success, mean exactly scored success)}``.
+    :return: the PNG paths written.
+    """
+    from gan_transfer.benchmark.run import METHOD_SPECS
+
+    n_maps, n_seeds = next(iter(data.values()))["success"].shape[:2]
+    setting = (f"{preset_name} preset, {n_maps} maps x {n_seeds} seeds: mean over maps, "
+               "band = 95 % interval over seeds")
+    groups = _curve_groups(data)
+    plots = []
+    for key, fname, ylabel, o, what in (
+            ("success", "curves_success.png", "exact greedy success", None, "Exact greedy success"),
+            ("success", "curves_fraction_of_optimum.png", "success / map's optimum", opt,
+             "Exact greedy success as a fraction of each map's optimum"),
+            ("shaped", "curves_shaped_return.png", "exact greedy return (inverse-steps reward)", None,
+             "Exact greedy return under the shaped inverse-steps reward"),
+            ("online", "curves_online_reward.png", "online reward (rolling 20 episodes)", None,
+             "Online reward while learning (rolling mean of 20 episodes)")):
+        path = out / fname
+        _plot(path, data, METHOD_SPECS, key, ylabel, o, groups, f"{what} ({setting})")
+        plots.append(path)
+    curves = {SEARCH_LABELS[n]: c for n, c in search.items() if n in SEARCH_LABELS}
+    if curves:
+        path = out / "search_by_n.png"
+        _plot_search(path, curves, f"Global search: the best of N sampled tables\n({preset_name} preset, "
+                                   f"{n_maps} maps x {n_seeds} seeds, mean)")
+        plots.append(path)
+    return plots
+
+
+def replot(folder: str | Path) -> list[Path]:
+    """Redraw a results folder's PNG plots from its raw files, without running anything.
+
+    Reads ``curves.csv`` (or ``curves.csv.gz``), ``search.csv`` and ``config.json``, as written by
+    :func:`~gan_transfer.benchmark.run_benchmark`.
+
+    :param folder: the results folder.
+    :return: the PNG paths written.
+    """
+    import gzip
+
+    from gan_transfer.envs.model import optimal_value
+
+    out = Path(folder)
+    config = json.loads((out / "config.json").read_text())
+    raw = out / "curves.csv"
+    if not raw.is_file():
+        raw = out / "curves.csv.gz"
+    if not raw.is_file():
+        raise ValueError(f"{out} has no curves.csv or curves.csv.gz to plot from")
+    with (gzip.open(raw, "rt", newline="") if raw.suffix == ".gz" else open(raw, newline="")) as fh:
+        rows = list(csv.DictReader(fh))
+    if not rows:
+        raise ValueError(f"{raw} has no rows")
+    ids = list(dict.fromkeys(r["map_id"] for r in rows))
+    data: dict[str, dict[str, np.ndarray]] = {}
+    for name in dict.fromkeys(r["method"] for r in rows):
+        mine = [r for r in rows if r["method"] == name]
+        grid = np.array(sorted({int(r["timestep"]) for r in mine}))
+        seeds = sorted({int(r["seed"]) for r in mine})
+        d = {k: np.full((len(ids), len(seeds), len(grid)), np.nan) for k in ("success", "shaped", "online")}
+        m_of, s_of, t_of = ({v: i for i, v in enumerate(x)} for x in (ids, seeds, grid.tolist()))
+        for r in mine:
+            at = (m_of[r["map_id"]], s_of[int(r["seed"])], t_of[int(r["timestep"])])
+            for k, col in (("success", "success"), ("shaped", "shaped_return"), ("online", "online_reward")):
+                d[k][at] = float(r[col])
+        data[name] = {"grid": grid, **d}
+    search: dict[str, tuple[list[int], np.ndarray, np.ndarray]] = {}
+    if (out / "search.csv").is_file():
+        with open(out / "search.csv", newline="") as fh:
+            for r in csv.reader(list(fh)[1:]):
+                ns, rollout, exact = search.setdefault(r[0], ([], [], []))
+                ns.append(int(r[1]))
+                rollout.append(float(r[2]))
+                exact.append(float(r[6]) if r[6] else np.nan)
+        search = {n: (ns, np.array(ro), np.array(ex)) for n, (ns, ro, ex) in search.items()}
+    opt = optimal_value(ids, "sparse", int(config["job"]["max_steps"]))
+    return write_plots(out, data, opt, str(config["preset"]["name"]), search)
 
 
 def write_report(result: Any, data: dict, opt: dict[str, np.ndarray], preset: Any, ids: Sequence[str],
@@ -220,33 +338,9 @@ def write_report(result: Any, data: dict, opt: dict[str, np.ndarray], preset: An
                         f"{sr['rollout'].high:.6g}", f"{sr['steps']:.1f}"]
                        + (["", "", ""] if e is None else [f"{e.value:.6g}", f"{e.low:.6g}", f"{e.high:.6g}"]))
 
-    base = [n for n in ("vanilla", "vanilla_tuned", "l2_whole", "l2_pair", "l2_row") if n in data]
-    disc = [n for n in ("vanilla", "disc_whole", "disc_pair", "disc_row", "disc_pair_bounded", "disc_pair_k10")
-            if n in data]
-    ctrl = [n for n in ("vanilla", "disc_whole_untrained", "disc_pair_untrained", "disc_row_untrained",
-                        "disc_pair") if n in data]
-    gen = [n for n in ("vanilla", "vanilla_tuned", "search_gan", "search_uniform", "hybrid", "hybrid_uniform",
-                       "hybrid_exact", "hybrid_exact_uniform") if n in data]
-    groups = [("baselines: vanilla, tuned vanilla, L2 toward the mean table", base),
-              ("discriminator gradient (trained prior)", disc), ("controls: untrained discriminator", ctrl),
-              ("generator: global search and hybrid", gen)]
-    mix = [n for n in ("vanilla", "disc_pair", "mix_whole", "mix_pair", "mix_row", "search_gan", "search_mixture",
-                       "hybrid_exact", "hybrid_exact_mixture") if n in data]
-    if any(n.startswith(("mix_", "search_mixture", "hybrid_exact_mixture")) for n in mix):
-        groups.append(("Gaussian-mixture prior (non-adversarial baseline) beside the GAN", mix))
-    plots = []
-    for key, fname, ylabel, o in (("success", "curves_success.png", "exact greedy success", None),
-                                  ("success", "curves_fraction_of_optimum.png", "success / map's optimum",
-                                   opt["sparse"]),
-                                  ("shaped", "curves_shaped_return.png", "exact greedy return (6/t reward)", None),
-                                  ("online", "curves_online_reward.png", "online reward (rolling 20 episodes)",
-                                   None)):
-        path = out / fname
-        _plot(path, data, METHOD_SPECS, key, ylabel, o, groups)
-        plots.append(path)
-    if "search_gan" in data or "search_uniform" in data:
-        _plot_search(out / "search_by_n.png", data, preset.search_ns)
-        plots.append(out / "search_by_n.png")
+    search = {n: (list(preset.search_ns), data[n]["search_success"].mean(axis=(0, 1)),
+                  data[n]["search_exact_success"].mean(axis=(0, 1))) for n in SEARCH_LABELS if n in data}
+    plots = write_plots(out, data, opt["sparse"], preset.name, search)
     result.plots = plots
     text = _markdown(rows, names, data, search_rows, preset, opt, config, METHOD_SPECS)
     (out / "report.md").write_text(text)
