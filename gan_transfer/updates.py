@@ -58,7 +58,7 @@ def apply_prior_step(
     beta: float | np.ndarray,
     mode: str,
     max_step: float | None = None,
-) -> None:
+) -> float:
     """``Q -= beta * grad`` in place, restricted by ``mode``, on a batch of tables.
 
     :param q: ``[n, n_states, 4]`` tables, changed in place.
@@ -68,17 +68,22 @@ def apply_prior_step(
     :param beta: step size (scalar, or ``[n]`` to switch the step off per table, e.g. in warm-up).
     :param mode: ``"whole"`` table, visited ``"pair"`` (s, a), or visited ``"row"`` s.
     :param max_step: bound on each entry of ``beta * grad`` (``None``: unbounded).
+    :return: the sum of the absolute changes made to the tables (how much the term acted).
     """
     beta_arr = np.asarray(beta, dtype=q.dtype)
     rows = np.arange(q.shape[0])
     if mode == "pair":
-        b = beta_arr if beta_arr.ndim == 0 else beta_arr
-        q[rows, states, actions] -= bound_step(b * grad[rows, states, actions], max_step)
+        step = bound_step(beta_arr * grad[rows, states, actions], max_step)
+        q[rows, states, actions] -= step
     elif mode == "row":
         b = beta_arr if beta_arr.ndim == 0 else beta_arr[:, None]
-        q[rows, states, :] -= bound_step(b * grad[rows, states, :], max_step)
+        step = bound_step(b * grad[rows, states, :], max_step)
+        q[rows, states, :] -= step
     elif mode == "whole":
         b = beta_arr if beta_arr.ndim == 0 else beta_arr[:, None, None]
-        q -= bound_step(b * grad, max_step)
+        step = bound_step(b * grad, max_step)
+        q -= step
     else:
         check_prior_update(mode)
+        return 0.0
+    return float(np.abs(step).sum())

@@ -46,6 +46,17 @@ DEFAULT_PRIOR_BETA = {"pair": 0.5, "row": 0.5, "whole": 0.3}
 #: The thesis's warm-ups in episodes: 1,000 (pair), 5,000 (row); it gives none for the whole table,
 #: which gets the pair's.
 DEFAULT_PRIOR_WARMUP = {"pair": 1000, "row": 5000, "whole": 1000}
+#: The thesis's discriminator term, raw: pair update, step 0.5, unbounded, never faded out.
+THESIS_PRIOR_TERM: dict[str, Any] = {
+    "prior_update": "pair",
+    "prior_beta": 0.5,
+    "prior_warmup_episodes": 1000,
+    "prior_max_step": None,
+    "prior_anneal_fraction": None,
+}
+#: ``prior_update="auto"``: the discriminator term's mode for each kind of prior. A conditional prior
+#: gets none: its default is the benchmark's ``cond_pull`` (start from the proposal, pull toward it).
+DEFAULT_PRIOR_UPDATE: dict[str, str | None] = {"unconditional": "pair", "conditional": None}
 _PRIOR_PREFIX = "prior."
 
 
@@ -98,11 +109,12 @@ class GANQLearning(QLearning):
         env: GymEnv | str | None,
         prior: Any = "default",
         policy: str | type = "QTablePolicy",
-        prior_update: str | None = "pair",
+        prior_update: str | None = "auto",
         prior_beta: float | None = None,
         prior_loss: str = "squared",
         prior_warmup_episodes: int | None = None,
         prior_max_step: float | None = 0.1,
+        prior_anneal_fraction: float | None = None,
         init: str = "zeros",
         n_samples: int = 50,
         search_episodes: int = 20,
@@ -116,6 +128,16 @@ class GANQLearning(QLearning):
         _init_setup_model: bool = True,
         **kwargs: Any,
     ) -> None:
+        loaded_prior = None
+        if _init_setup_model:
+            from gan_transfer.prior.conditional_gan import load_any_prior
+
+            loaded_prior = load_any_prior(prior)
+        if prior_update == "auto":
+            # the benchmarked default of each kind of prior (see DEFAULT_PRIOR_UPDATE); on SB3's load
+            # path the saved value replaces this one
+            conditional = bool(getattr(loaded_prior, "conditional", False))
+            prior_update = DEFAULT_PRIOR_UPDATE["conditional" if conditional else "unconditional"]
         if prior_update is not None:
             check_prior_update(prior_update)
         if prior_loss not in PRIOR_LOSSES:
@@ -130,6 +152,8 @@ class GANQLearning(QLearning):
             raise ValueError(f"prior_warmup_episodes is {prior_warmup_episodes}; expected a value >= 0")
         if prior_max_step is not None and not (prior_max_step > 0.0):
             raise ValueError(f"prior_max_step is {prior_max_step}; expected a positive bound or None")
+        if prior_anneal_fraction is not None and not (0.0 < prior_anneal_fraction <= 1.0):
+            raise ValueError(f"prior_anneal_fraction is {prior_anneal_fraction}; expected a value in (0, 1] or None")
         if int(n_samples) < 1 or int(search_episodes) < 1:
             raise ValueError(f"n_samples ({n_samples}) and search_episodes ({search_episodes}) must be >= 1")
         if int(requery_every) < 1 or int(requery_samples) < 1:
@@ -157,6 +181,10 @@ class GANQLearning(QLearning):
         self.prior_warmup_episodes = int(DEFAULT_PRIOR_WARMUP[mode] if prior_warmup_episodes is None
                                          else prior_warmup_episodes)
         self.prior_max_step = None if prior_max_step is None else float(prior_max_step)
+        self.prior_anneal_fraction = None if prior_anneal_fraction is None else float(prior_anneal_fraction)
+        #: how much the discriminator term acted: the sum of its absolute changes, and the steps it was called on
+        self._prior_abs_change = 0.0
+        self._prior_term_steps = 0
         self.init = init
         self.n_samples = int(n_samples)
         self.search_episodes = int(search_episodes)
@@ -171,14 +199,24 @@ class GANQLearning(QLearning):
         self.prior: Any = None
         self._disc: Any = None
         # SB3's load path (_init_setup_model=False) must not load a prior: it comes from the zip.
-        self._prior_arg = prior if _init_setup_model else None
+        self._prior_arg = loaded_prior
         super().__init__(env, policy=policy, _init_setup_model=_init_setup_model, **kwargs)
         self._prior_arg = None
 
-    def _init_tensors(self, q_init: str | np.ndarray, l2_target: Any) -> None:
-        from gan_transfer.prior.conditional_gan import load_any_prior
+    @staticmethod
+    def thesis_preset() -> dict[str, Any]:
+        """The thesis's raw discriminator-gradient method, as keyword arguments.
 
-        prior = load_any_prior(self._prior_arg)
+        The thesis author's Q-learning settings (:meth:`QLearning.thesis_preset`) with the pair
+        update at step 0.5 after 1,000 warm-up episodes, its step unbounded and never faded out.
+        Use as ``GANQLearning(env, prior="default", **GANQLearning.thesis_preset())``.
+
+        :return: a fresh dict of keyword arguments.
+        """
+        return {**QLearning.thesis_preset(), **THESIS_PRIOR_TERM}
+
+    def _init_tensors(self, q_init: str | np.ndarray, l2_target: Any) -> None:
+        prior = self._prior_arg
         self._check_prior_size(prior)
         self._set_prior(prior)
         self._prior_metadata = dict(prior.metadata())
@@ -206,6 +244,11 @@ class GANQLearning(QLearning):
     def knowledge(self) -> np.ndarray | None:
         """Tile codes learnt so far (frozen 0, hole 1, goal 2, unknown 3); ``None`` without a conditional prior."""
         return None if self._tracker is None else self._tracker.codes[0].copy()
+
+    @property
+    def prior_term_mean_abs_change(self) -> float:
+        """The discriminator term's mean absolute change to the table per step so far (0: it never acted)."""
+        return self._prior_abs_change / max(self._prior_term_steps, 1)
 
     @property
     def proposal(self) -> np.ndarray | None:
@@ -290,12 +333,21 @@ class GANQLearning(QLearning):
         beta, mode, max_step = self.prior_beta, self.prior_update, self.prior_max_step
         warmup = self.prior_warmup_episodes
 
+        anneal = self.prior_anneal_fraction
+
         def prior_step(s: int, a: int) -> None:
             if l2 is not None:
                 l2(s, a)
+            self._prior_term_steps += 1
             if self._episodes_seen >= warmup:
+                weight = beta
+                if anneal is not None:  # the term fades out linearly over the first part of the budget
+                    weight = beta * max(0.0, 1.0 - (1.0 - self._current_progress_remaining) / anneal)
+                    if weight == 0.0:
+                        return
                 grad = disc.grad(q, loss)
-                apply_prior_step(q3, grad[None], np.array([s]), np.array([a]), beta, mode, max_step)
+                self._prior_abs_change += apply_prior_step(q3, grad[None], np.array([s]), np.array([a]), weight,
+                                                           mode, max_step)
 
         return prior_step
 
