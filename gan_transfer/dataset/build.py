@@ -28,8 +28,10 @@ from typing import Any
 import numpy as np
 
 from gan_transfer.dataset.engine import check_q_learning_config, resolve_penalty, train_q_learning
+from gan_transfer.dataset.safe_npz import NpzReader
 from gan_transfer.envs.maps import MAX_ENUMERATION_SIZE, Map, all_valid_maps, as_map, generate_map, split_maps
 from gan_transfer.envs.model import REWARDS, build_model, evaluate_greedy, optimal_q_tables, optimal_value
+from gan_transfer.jsonio import parse_json, read_json
 from gan_transfer.version import __version__
 
 #: Version of the file layout below; :func:`load_dataset` refuses others.
@@ -575,11 +577,124 @@ def build_dataset(
     return load_dataset(out)
 
 
+# ----------------------------------------------------------------------------- loading
+
+#: largest map side a dataset file may declare (the priors' cap: 64 x 64 = 4,096 states)
+MAX_LOAD_MAP_SIZE = 64
+#: most bytes of arrays a dataset file may declare (refused before any is allocated)
+MAX_LOAD_BYTES = 1 << 32
+#: longest ``config_json`` accepted, in characters
+_MAX_CONFIG_CHARS = 1 << 18
+
+
+def _config_count(config: dict[str, Any], field_path: str, source: str, low: int, high: int) -> int:
+    """An integer setting of a stored config (``"maps.n_maps"``), or a ValueError naming the file and field."""
+    value: Any = config
+    for key in field_path.split("."):
+        value = value.get(key) if isinstance(value, dict) else None
+    if isinstance(value, bool) or not isinstance(value, int) or not low <= value <= high:
+        raise ValueError(f"{source}: config field {field_path!r} is {value!r}; expected an integer in [{low}, {high}]")
+    return value
+
+
+def _expected_arrays(
+    config: dict[str, Any], n_declared: int, meta: dict[str, Any], source: str
+) -> dict[str, tuple[np.dtype, tuple[int, ...]]]:
+    """The dtype and shape of every array a dataset of ``config`` holds, or a ValueError naming the field.
+
+    :param n_declared: the rows ``map_ids``' header declares, checked against the config's map count.
+    """
+    size = _config_count(config, "size", source, 2, MAX_LOAD_MAP_SIZE)
+    n_states = size * size
+    fraction = config.get("test_fraction")
+    if isinstance(fraction, bool) or not isinstance(fraction, (int, float)) or not 0.0 <= fraction < 1.0:
+        raise ValueError(f"{source}: config field 'test_fraction' is {fraction!r}; expected a number in [0, 1)")
+    maps_cfg = config.get("maps")
+    source_kind = maps_cfg.get("source") if isinstance(maps_cfg, dict) else None
+    if source_kind == "sampled":
+        n = _config_count(config, "maps.n_maps", source, 1, MAX_LOAD_BYTES)
+    elif source_kind == "all_valid":
+        _config_count(config, "size", source, 2, MAX_ENUMERATION_SIZE)
+        n = n_declared  # every valid map: at most one per board of free inner tiles
+        if not 1 <= n <= 2 ** (n_states - 2):
+            raise ValueError(f"{source}: {n} maps declared; {size}x{size} has at most {2 ** (n_states - 2)} boards")
+    else:
+        raise ValueError(f"{source}: config field 'maps.source' is {source_kind!r}; expected 'all_valid' or 'sampled'")
+    if "n_maps" in meta and meta["n_maps"] != n:
+        raise ValueError(f"{source}: dataset.json says {meta['n_maps']!r} maps, the config {n}")
+    n_test = int(np.floor(fraction * n))  # split_maps' count
+    f8, i8 = np.dtype(np.float64), np.dtype(np.int64)
+    expected = {
+        "map_ids": (np.dtype(f"<U{n_states}"), (n,)),
+        "q_tables": (f8, (n, n_states, 4)),
+        "train_scores": (f8, (n,)),
+        "timesteps": (i8, (n,)),
+        "train_idx": (i8, (n - n_test,)),
+        "test_idx": (i8, (n_test,)),
+    }
+    for reward in REWARDS:
+        expected[f"greedy_value_{reward}"] = (f8, (n,))
+        expected[f"optimal_value_{reward}"] = (f8, (n,))
+    total = sum(dtype.itemsize * int(np.prod(shape, dtype=object)) for dtype, shape in expected.values())
+    if total > MAX_LOAD_BYTES:
+        cap = MAX_LOAD_BYTES
+        raise ValueError(f"{source}: the config declares {total:,} bytes of arrays, over the {cap:,}-byte cap")
+    return expected
+
+
+def _read_checked(npz: NpzReader, source: str, meta: dict[str, Any]) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+    """Every array of a dataset file, each header compared with what the stored config implies before reading."""
+    required = set(_CHUNK_FIELDS) | {"train_idx", "test_idx", "format_version", "config_json"}
+    missing = required - npz.names
+    if missing:
+        raise ValueError(f"{source} is not a gan_transfer dataset: missing {sorted(missing)}")
+    head = npz.header("format_version")
+    if head.dtype != np.int64 or head.shape != ():
+        raise ValueError(f"{source}: format_version is {head.dtype.str} {list(head.shape)}; expected an int64 scalar")
+    version = int(npz.read("format_version"))
+    if version != FORMAT_VERSION:
+        raise ValueError(f"{source} has format version {version}; this package reads {FORMAT_VERSION}")
+    head = npz.header("config_json")
+    if head.dtype.kind != "U" or head.shape != () or head.dtype.itemsize > 4 * _MAX_CONFIG_CHARS:
+        raise ValueError(f"{source}: config_json is {head.dtype.str} {list(head.shape)}; expected a short string")
+    config = parse_json(str(npz.read("config_json")), f"{source}: config_json")
+    if not isinstance(config, dict):
+        raise ValueError(f"{source}: config_json must hold a JSON object, got {type(config).__name__}")
+    ids_head = npz.header("map_ids")
+    n_declared = ids_head.shape[0] if len(ids_head.shape) == 1 else -1
+    expected = _expected_arrays(config, n_declared, meta, source)
+    for name, (dtype, shape) in expected.items():
+        head = npz.header(name)
+        if head.dtype != dtype or head.shape != shape:
+            raise ValueError(
+                f"{source}: array {name!r} is {head.dtype.str} {list(head.shape)}; its config implies "
+                f"{dtype.str} {list(shape)}"
+            )
+    arrays = {name: npz.read(name) for name in expected}
+    n, n_states = len(arrays["map_ids"]), int(config["size"]) ** 2
+    for name in ("train_idx", "test_idx"):
+        idx = arrays[name]
+        if idx.size and (idx.min() < 0 or idx.max() >= n or np.any(np.diff(idx) <= 0)):
+            raise ValueError(f"{source}: {name} must be ascending row indices in [0, {n})")
+    if np.intersect1d(arrays["train_idx"], arrays["test_idx"]).size:
+        raise ValueError(f"{source}: train_idx and test_idx share rows")
+    if any(len(m) != n_states for m in arrays["map_ids"].tolist()):
+        raise ValueError(f"{source}: map_ids must all have {n_states} tiles")
+    return arrays, config
+
+
 def load_dataset(path: str | os.PathLike) -> Dataset:
-    """Load a dataset from its folder (or its ``dataset.npz`` / ``dataset.json``) without unpickling.
+    """Load a dataset from its folder (or its ``dataset.npz`` / ``dataset.json``), checked before allocating.
+
+    Nothing is unpickled (object arrays are refused); ``dataset.json`` and the stored config are read
+    with a bounded size and nesting (:mod:`gan_transfer.jsonio`); every array's ``.npy`` header is
+    compared with the dtype and shape the stored config implies (map size, map count, split) before
+    its data is read, and the whole declared data is capped at :data:`MAX_LOAD_BYTES`.
 
     :param path: the folder :func:`build_dataset` wrote, or one of its two files.
     :return: the :class:`Dataset`.
+    :raises FileNotFoundError: no ``dataset.npz`` there.
+    :raises ValueError: naming the file and the array or field that is damaged, crafted or inconsistent.
     """
     path = Path(path)
     folder = path.parent if path.suffix in (".npz", ".json") else path
@@ -587,21 +702,10 @@ def load_dataset(path: str | os.PathLike) -> Dataset:
     meta_path = folder / META_FILE
     if not data_path.exists():
         raise FileNotFoundError(f"no dataset at {str(path)!r}: {str(data_path)!r} does not exist")
-    arrays = _read_npz(data_path)
-    missing = set(_CHUNK_FIELDS) | {"train_idx", "test_idx", "format_version", "config_json"}
-    missing -= set(arrays)
-    if missing:
-        raise ValueError(f"{str(data_path)!r} is not a gan_transfer dataset: missing {sorted(missing)}")
-    version = int(arrays["format_version"])
-    if version != FORMAT_VERSION:
-        raise ValueError(f"{str(data_path)!r} has format version {version}; this package reads {FORMAT_VERSION}")
-    config = json.loads(str(arrays["config_json"]))
-    meta = json.loads(meta_path.read_text()) if meta_path.exists() else {"config": config}
+    meta = read_json(meta_path, "dataset description") if meta_path.exists() else None
+    with NpzReader(data_path) as npz:
+        arrays, config = _read_checked(npz, str(data_path), meta or {})
     map_ids = [str(m) for m in arrays["map_ids"].tolist()]
-    n = len(map_ids)
-    for name in _CHUNK_FIELDS[1:]:
-        if len(arrays[name]) != n:
-            raise ValueError(f"{str(data_path)!r} is damaged: {name} has {len(arrays[name])} rows for {n} maps")
     return Dataset(
         map_ids=map_ids,
         maps=[as_map(m) for m in map_ids],
@@ -613,6 +717,6 @@ def load_dataset(path: str | os.PathLike) -> Dataset:
         train_idx=arrays["train_idx"],
         test_idx=arrays["test_idx"],
         config=config,
-        meta=meta,
+        meta=meta if meta is not None else {"config": config},
         path=folder,
     )
