@@ -1,6 +1,6 @@
 """Speed of the Policy GAN prior: training epochs and the batched discriminator gradient.
 
-Targets (issue 4): 1,000 epochs on the ~3,060 train tables in at most 5 minutes on the 2-core CPU;
+Targets: 1,000 epochs on the ~3,060 train tables in at most 5 minutes on the 2-core CPU;
 ``grad`` on 765 tables in at most 6 ms (median of 10 calls). Each figure is printed beside the same
 work done one table at a time, measured in the same run:
 
