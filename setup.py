@@ -1,12 +1,16 @@
 """Installation of the gan-transfer distribution."""
 
 import re
+import warnings
 from pathlib import Path
 
 from setuptools import find_packages, setup
 
 HERE = Path(__file__).parent
 PRETRAINED = "gan_transfer.prior.pretrained"
+# setuptools prints this notice for every editable install of a flat layout (a folder named like the
+# package in the working directory would shadow it); it is information, not a problem of this package
+warnings.filterwarnings("ignore", message="Editable installation", module="setuptools")
 VERSION = re.search(r'__version__ = "([^"]+)"', (HERE / "gan_transfer" / "version.py").read_text()).group(1)
 
 setup(
