@@ -43,9 +43,10 @@ class RandomisedFrozenLakeEnv(FrozenLakeEnv):
     registered; pass ``max_episode_steps=200`` to ``gym.make`` for 8x8 maps, as gymnasium does.
 
     ## Arguments
+
     - ``desc``: an explicit map (rows); overrides ``size``, ``p`` and ``map_seed``.
     - ``size`` (4), ``p`` (0.8), ``map_seed`` (None: fresh entropy), ``schedule`` ("thesis":
-      p *= 1.05 after each failed draw; "fixed").
+      ``p *= 1.05`` after each failed draw; "fixed").
     - ``is_slippery`` (True): the intended move and each perpendicular one with probability 1/3.
     - ``reward``: "sparse" (default) or "inverse_steps".
     - ``resample``: "never" or "reset" (a new map from the env's own ``np_random`` at every reset).
