@@ -1,13 +1,55 @@
-"""The ``gan-transfer`` console script: one command with subcommands."""
+"""The ``gan-transfer`` console script: one command with subcommands.
+
+Every subcommand checks its output path before any work, and every bad input (an argument, a file,
+an address) ends as ``gan-transfer <command>: error: <message>`` with exit status 2 and no traceback.
+"""
 
 from __future__ import annotations
 
 import argparse
+import contextlib
+import os
 import platform
+import re
 import sys
-from collections.abc import Callable, Sequence
+import warnings
+import zipfile
+from collections.abc import Callable, Iterator, Sequence
+from pathlib import Path
+from typing import Any
+
+from gan_transfer.distributed import EXECUTORS
+from gan_transfer.outputs import check_output_dir, check_output_file
 
 SubcommandSetup = Callable[[argparse._SubParsersAction], None]
+
+#: errors that come from what the user gave (arguments, files, addresses, the environment): a message, rc 2
+USER_ERRORS: tuple[type[BaseException], ...] = (ValueError, OSError, ImportError, RecursionError,
+                                                zipfile.BadZipFile, EOFError)
+#: ANSI escape sequences (colours, cursor moves), dropped when the output is not a terminal
+_ANSI = re.compile(r"\x1b\[[0-9;?]*[ -/]*[@-~]")
+
+
+def use_colour(stream: Any = None) -> bool:
+    """Whether ``stream`` (default ``sys.stdout``) should get ANSI colours: a terminal, without ``NO_COLOR``
+    (https://no-color.org) or ``TERM=dumb``."""
+    stream = sys.stdout if stream is None else stream
+    isatty = getattr(stream, "isatty", None)
+    return bool(isatty and isatty()) and not os.environ.get("NO_COLOR") and os.environ.get("TERM") != "dumb"
+
+
+def plain(text: str, stream: Any = None) -> str:
+    """``text`` as is on a terminal, without its ANSI escape codes otherwise (a pipe, a file)."""
+    return text if use_colour(stream) else _ANSI.sub("", text)
+
+
+def _executor_arg(value: str) -> str:
+    """``--executor``: ``local`` (the benchmark's old name) still means ``process``, with a notice."""
+    if value == "local":
+        print("gan-transfer: warning: --executor local is deprecated; use --executor process (the same)",
+              file=sys.stderr)
+        return "process"
+    return value
 
 
 def _cmd_info(args: argparse.Namespace) -> int:
@@ -15,6 +57,11 @@ def _cmd_info(args: argparse.Namespace) -> int:
 
     import gan_transfer
 
+    if args.map_seed < 0:
+        raise ValueError(f"--map-seed is {args.map_seed}; expected a non-negative integer")
+    # the example map first: a bad --size is refused before anything is printed
+    env = gym.make(gan_transfer.ENV_ID, size=args.size, map_seed=args.map_seed, render_mode="ansi")
+    env.reset(seed=0)
     print(f"gan_transfer {gan_transfer.__version__}")
     print(f"python       {platform.python_version()}")
     for name in ("gymnasium", "stable_baselines3", "torch", "numpy", "numba", "ray"):
@@ -25,10 +72,8 @@ def _cmd_info(args: argparse.Namespace) -> int:
             print(f"{name:<12} not installed")
     spec = gym.spec(gan_transfer.ENV_ID)
     print(f"env          {spec.id} -> {spec.entry_point} (max_episode_steps={spec.max_episode_steps})")
-    env = gym.make(gan_transfer.ENV_ID, size=args.size, map_seed=args.map_seed, render_mode="ansi")
-    env.reset(seed=0)
     print(f"map          {env.unwrapped.map_id} (size {args.size}, map_seed {args.map_seed})")
-    print(env.render())
+    print(plain(env.render()))  # the start is highlighted in colour on a terminal only
     return 0
 
 
@@ -40,6 +85,14 @@ def _setup_info(sub: argparse._SubParsersAction) -> None:
 
 
 def _cmd_dataset(args: argparse.Namespace) -> int:
+    from gan_transfer.distributed import check_ray_address, resolve_executor
+    from gan_transfer.jsonio import read_json
+
+    out = check_output_dir(args.out, "--out")
+    if resolve_executor(args.executor, args.address) == "ray":
+        check_ray_address(args.address)  # a dead cluster fails now, not after the maps are drawn
+    if (out / "dataset.json").is_file():  # a damaged description is named here, not met deep in the build
+        read_json(out / "dataset.json", "dataset description")
     from gan_transfer.dataset import build_dataset
 
     ds = build_dataset(
@@ -103,8 +156,11 @@ def _setup_dataset(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--schedule", choices=("thesis", "fixed"), default="thesis", help="generate_map schedule")
     p.add_argument("--map-seed", type=int, default=None, help="seed of sampled maps (default: --seed)")
     p.add_argument("--workers", type=int, default=None, help="parallel workers (default: every CPU)")
-    p.add_argument("--executor", choices=("process", "ray"), default="process")
-    p.add_argument("--address", default=None, help="Ray cluster address (with --executor ray)")
+    p.add_argument("--executor", type=_executor_arg, choices=EXECUTORS, default="process",
+                   help="process: a pool of processes on this machine; ray: Ray tasks (a cluster with --address)")
+    p.add_argument("--address", default=None,
+                   help="Ray cluster address HOST:PORT or ray://HOST:PORT (with --executor ray; default RAY_ADDRESS, "
+                        "else a local Ray); one that does not answer fails within a minute")
     p.add_argument("--chunk-size", type=int, default=128, help="maps per unit of work and per resumable chunk")
     p.add_argument("--overwrite", action="store_true", help="replace a dataset of another configuration")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -129,19 +185,19 @@ def _dataset_command(config: dict, path: str) -> str:
 
 
 def _cmd_train_prior(args: argparse.Namespace) -> int:
-    from pathlib import Path
-
     import torch
 
     from gan_transfer.dataset import load_dataset
     from gan_transfer.prior import PolicyGAN
     from gan_transfer.prior.checkpoint import checkpoint_paths
 
+    out = check_output_dir(args.out, "--out")
+    if not args.no_tensorboard:
+        check_output_dir(out / "tensorboard", "the TensorBoard folder")
     if args.threads is not None:
         if args.threads < 1:
             raise ValueError(f"--threads is {args.threads}; expected at least 1")
         torch.set_num_threads(args.threads)
-    out = Path(args.out)
     ds = load_dataset(args.dataset)
     stem = out / f"policy_gan_{ds.size}x{ds.size}"
     if not args.overwrite and any(p.exists() for p in checkpoint_paths(stem)):
@@ -204,17 +260,19 @@ def _cmd_verify_prior(args: argparse.Namespace) -> int:
     import json
 
     from gan_transfer.dataset import load_dataset
+    from gan_transfer.outputs import write_text_atomic
     from gan_transfer.prior import load_prior
     from gan_transfer.prior.verify import format_report, verify_dataset
 
+    if args.json:
+        check_output_file(args.json, "--json")
     ds = load_dataset(args.dataset)
     prior = load_prior(args.prior, expected_n_states=ds.size * ds.size)
     result = verify_dataset(prior, ds, n_samples=args.samples, seed=args.seed)
     print(f"prior {args.prior} on dataset {args.dataset} (solver {ds.config.get('solver')})")
     print(format_report(result))
     if args.json:
-        with open(args.json, "w") as fh:
-            json.dump(result.as_dict(), fh, indent=2)
+        write_text_atomic(args.json, json.dumps(result.as_dict(), indent=2) + "\n")
     return 0
 
 
@@ -236,7 +294,10 @@ def _print_benchmark(result) -> None:
     print(f"\nreport   {result.report}")
     print(f"curves   {result.csv} (raw), {result.summary} (metrics with 95 % intervals)")
     print(f"plots    {', '.join(str(p) for p in result.plots)}")
-    print(f"time     {result.seconds:.0f} s ({len(result.computed)} method x seed results computed, the rest reused)")
+    done = f"{len(result.computed)} method x seed results computed"
+    if result.reused:  # said only when true: a fresh folder reuses nothing
+        done += f", reused {len(result.reused)} finished results"
+    print(f"time     {result.seconds:.0f} s ({done})")
 
 
 def _cmd_cross_check(args: argparse.Namespace) -> int:
@@ -274,20 +335,24 @@ def _cmd_benchmark(args: argparse.Namespace) -> int:
     result = run_benchmark(args.preset, out=args.out, prior=args.prior, executor=args.executor, methods=methods,
                            seeds=args.seeds, n_maps=args.n_maps, timesteps=args.timesteps,
                            progress=not args.quiet, torch_threads=args.torch_threads,
-                           mixture_prior=args.mixture_prior, device=args.device)
+                           mixture_prior=args.mixture_prior, device=args.device, address=args.address)
     _print_benchmark(result)
     return 0
 
 
 def _setup_benchmark(sub: argparse._SubParsersAction) -> None:
-    from gan_transfer.benchmark.run import EXECUTORS, METHOD_SPECS, PRESETS
+    from gan_transfer.benchmark.run import METHOD_SPECS, PRESETS
 
     p = sub.add_parser("benchmark", help="every transfer method on held-out maps: metrics, report, plots")
     p.add_argument("--preset", choices=tuple(PRESETS), default="quick",
                    help="quick (minutes), standard (under an hour on 2 cores), thesis (765 maps, 500k steps), "
                         "8x8 (needs an 8x8 --prior)")
-    p.add_argument("--executor", choices=EXECUTORS, default="local",
-                   help="local: this process; ray: one Ray task per method x seed (set RAY_ADDRESS for a cluster)")
+    p.add_argument("--executor", type=_executor_arg, choices=EXECUTORS, default="process",
+                   help="process: the jobs run in this process; ray: one Ray task per method x seed "
+                        "(a cluster with --address); 'local' is the deprecated name of 'process'")
+    p.add_argument("--address", default=None,
+                   help="Ray cluster address HOST:PORT or ray://HOST:PORT (with --executor ray; default RAY_ADDRESS, "
+                        "else a local Ray); one that does not answer fails within a minute")
     p.add_argument("--out", default=None, help="results folder (default runs/benchmark/<preset>); reruns resume")
     p.add_argument("--prior", default="default", help="prior checkpoint (stem, file or folder), or 'default'")
     p.add_argument("--methods", default=None, help=f"comma-separated subset of: {', '.join(METHOD_SPECS)}")
@@ -310,6 +375,10 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     from gan_transfer.benchmark.run import held_out_maps, resolve_prior, run_benchmark, tensorboard_example
 
     out = args.out
+    if args.tb_timesteps < 1:
+        raise ValueError(f"--tb-timesteps is {args.tb_timesteps}; expected at least 1")
+    for folder in (out, f"{out}/tensorboard", f"{out}/conditional"):
+        check_output_dir(folder, "--out" if folder == out else "the demo's folder")
     print(f"gan-transfer demo: the quick benchmark with the shipped prior, results in {out}")
     result = run_benchmark("quick", out=out, prior="default", progress=not args.quiet)
     prior = resolve_prior("default")
@@ -337,14 +406,15 @@ def _setup_demo(sub: argparse._SubParsersAction) -> None:
 
 
 def _cmd_train_conditional_prior(args: argparse.Namespace) -> int:
-    from pathlib import Path
-
     import torch
 
     from gan_transfer.dataset import load_dataset
     from gan_transfer.prior.checkpoint import checkpoint_paths
     from gan_transfer.prior.conditional_gan import ConditionalPolicyGAN
 
+    check_output_dir(args.out, "--out")
+    if args.name is not None and (not args.name or Path(args.name).name != args.name):
+        raise ValueError(f"--name {args.name!r} must be a file name (no folder part)")
     if args.threads is not None:
         if args.threads < 1:
             raise ValueError(f"--threads is {args.threads}; expected at least 1")
@@ -406,10 +476,16 @@ def _cmd_benchmark_conditional(args: argparse.Namespace) -> int:
 
     from gan_transfer.benchmark.conditional import run_conditional_benchmark
 
-    torch.set_num_threads(args.torch_threads)
-    extra = dict(item.split("=", 1) for item in args.extra_prior) if args.extra_prior else None
-    if extra and any(not k for k in extra):
+    for flag, value in (("--torch-threads", args.torch_threads), ("--seeds", args.seeds)):
+        if value < 1:
+            raise ValueError(f"{flag} is {value}; expected at least 1")
+    if args.extra_prior and any("=" not in item for item in args.extra_prior):
         raise ValueError("--extra-prior takes NAME=PATH")
+    extra = dict(item.split("=", 1) for item in args.extra_prior) if args.extra_prior else None
+    if extra and any(not k or not v for k, v in extra.items()):
+        raise ValueError("--extra-prior takes NAME=PATH")
+    check_output_dir(args.out, "--out")
+    torch.set_num_threads(args.torch_threads)
     _, text = run_conditional_benchmark(args.out, prior=args.prior, n_maps=args.n_maps, seeds=args.seeds,
                                         timesteps=args.timesteps, eval_every=args.eval_every,
                                         methods=args.methods.split(","), extra_priors=extra, progress=not args.quiet)
@@ -438,12 +514,11 @@ def _setup_benchmark_conditional(sub: argparse._SubParsersAction) -> None:
 
 
 def _cmd_train_mixture_prior(args: argparse.Namespace) -> int:
-    from pathlib import Path
-
     from gan_transfer.dataset import load_dataset
     from gan_transfer.prior.checkpoint import checkpoint_paths
     from gan_transfer.prior.mixture import MixturePrior
 
+    check_output_dir(args.out, "--out")
     if args.components < 1:
         raise ValueError(f"--components is {args.components}; expected at least 1")
     ds = load_dataset(args.dataset)
@@ -494,13 +569,52 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _message(err: BaseException) -> str:
+    """One line for an error: an OS error as 'reason: path', nesting too deep said plainly."""
+    if isinstance(err, OSError) and err.strerror and err.filename is not None:
+        paths = " -> ".join(repr(str(p)) for p in (err.filename, err.filename2) if p is not None)
+        return f"{err.strerror}: {paths}"
+    if isinstance(err, RecursionError):
+        return f"an input nests too deeply to be read ({err})"
+    if isinstance(err, zipfile.BadZipFile):
+        return f"a file is not a valid zip archive ({err})"
+    return str(err) or type(err).__name__
+
+
+@contextlib.contextmanager
+def _warnings_as_lines(command: str) -> Iterator[None]:
+    """Warnings printed as ``gan-transfer <command>: warning: <message>`` (no file and line of the package)."""
+
+    def show(message: Any, category: type[Warning], filename: str, lineno: int, file: Any = None,
+             line: str | None = None) -> None:
+        print(f"gan-transfer {command}: warning: {message}", file=sys.stderr)
+
+    with warnings.catch_warnings():
+        warnings.showwarning = show
+        yield
+
+
 def main(argv: Sequence[str] | None = None) -> int:
+    """Run ``gan-transfer`` with ``argv`` (default ``sys.argv[1:]``).
+
+    :param argv: the arguments after the program name.
+    :return: the exit status: 0, 2 for a bad input (argument, file, address), 130 when interrupted.
+    """
     args = build_parser().parse_args(argv)
-    try:
-        return int(args.func(args) or 0)
-    except (ValueError, FileNotFoundError, FileExistsError, PermissionError) as err:
-        print(f"gan-transfer {args.command}: error: {err}", file=sys.stderr)
-        return 2
+    with _warnings_as_lines(args.command):
+        try:
+            return int(args.func(args) or 0)
+        except KeyboardInterrupt:
+            print(f"gan-transfer {args.command}: interrupted; finished results are kept, rerun to resume",
+                  file=sys.stderr)
+            return 130
+        except BrokenPipeError:  # `gan-transfer info | head -1`: the reader left, nothing to report
+            with contextlib.suppress(OSError):
+                os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+            return 1
+        except USER_ERRORS as err:
+            print(f"gan-transfer {args.command}: error: {_message(err)}", file=sys.stderr)
+            return 2
 
 
 if __name__ == "__main__":

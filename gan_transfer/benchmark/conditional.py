@@ -438,11 +438,13 @@ def run_conditional_benchmark(
     from pathlib import Path
 
     from gan_transfer.benchmark.run import _atomic_save_npz, held_out_maps
+    from gan_transfer.outputs import check_output_dir, write_text_atomic
     from gan_transfer.prior.conditional_gan import load_any_prior
 
     unknown = [m for m in methods if m not in CONDITIONAL_SPECS]
     if unknown:
         raise ValueError(f"unknown conditional method(s) {unknown}; expected names from {tuple(CONDITIONAL_SPECS)}")
+    check_output_dir(out, "conditional benchmark results folder")  # before the runs, not after them
     prior = load_any_prior(prior)
     maps = held_out_maps(prior, n_maps)
     seed_list = list(range(int(seeds)))
@@ -475,13 +477,13 @@ def run_conditional_benchmark(
               f"{eval_every}; regret = area between each map's optimum and the success curve (success x 1k steps); "
               f"mean optimum {opt.mean():.4f}; {time.perf_counter() - t0:.0f} s\n")
     legend = "\n".join(f"  {n}: {labels.get(n, n)}" for n in results)
-    (Path(out) / "summary.txt").write_text(header + text + "\n\n" + legend + "\n")
+    write_text_atomic(Path(out) / "summary.txt", header + text + "\n\n" + legend + "\n")
     as_json = {m: {k: {"value": v.value, "low": v.low, "high": v.high} for k, v in row.items()}
                for m, row in summary.items()}
     meta = {"n_maps": len(maps), "seeds": seed_list, "timesteps": timesteps, "eval_every": eval_every, "at": at,
             "prior": prior.training_info.get("command"), "methods": {m: labels.get(m, m) for m in results},
             "summary": as_json}
-    (Path(out) / "summary.json").write_text(json.dumps(meta, indent=2, default=str) + "\n")
+    write_text_atomic(Path(out) / "summary.json", json.dumps(meta, indent=2, default=str) + "\n")
     plot_curves(results, maps, grid, str(Path(out) / "curves.png"))
     return summary, header + text + "\n\n" + legend
 

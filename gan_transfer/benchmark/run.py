@@ -1,8 +1,9 @@
 """Run every transfer method of thesis chapter 6 on held-out maps, several seeds, resumably.
 
-Each method x seed is one result file ``<out>/runs/<method>__seed<k>.npz`` written atomically as soon
-as it is computed; a rerun with the same configuration skips the files that exist (a file made with
-another configuration is refused, never silently mixed). Learning methods run on the lockstep engine
+Each method x seed is one result file ``<out>/runs/<method>__seed<k>.npz`` written atomically (a
+temporary file renamed) as soon as it is computed; a rerun with the same configuration skips the files
+that exist (a file made with another configuration is refused, never silently mixed; a damaged one is
+named in a warning and recomputed). Learning methods run on the lockstep engine
 (:mod:`gan_transfer.dataset.lockstep`), all missing seeds of a method in one batch; global search
 rolls out greedy policies on the same counter streams. Every figure is exact (the known model)
 unless labelled *online* (the thesis's rolling mean of training-episode returns).
@@ -19,8 +20,9 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-import tempfile
 import time
+import warnings
+import zipfile
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
@@ -29,12 +31,14 @@ from typing import Any
 import numpy as np
 
 from gan_transfer.dataset.lockstep import LinearSchedule, PriorTerm, run_key, run_lockstep, stream_uniforms
+from gan_transfer.distributed import EXECUTORS as EXECUTORS  # the dataset's executors: process, ray
+from gan_transfer.distributed import check_ray_address, init_ray, resolve_executor
 from gan_transfer.envs.maps import all_valid_maps, as_map, map_id, split_maps
 from gan_transfer.envs.model import MapModel, build_model, evaluate_greedy, optimal_value
+from gan_transfer.outputs import atomic_write, check_output_dir, write_text_atomic
 from gan_transfer.updates import THESIS_FAILURE_PENALTY, l2_gradient
 
 RESULT_FORMAT = 1
-EXECUTORS = ("local", "ray")
 
 #: The thesis author's Q-learning (ch. 4, author's code).
 THESIS_Q = {"learning_rate": 0.8, "gamma": 0.95, "epsilon": 0.1, "failure_penalty": THESIS_FAILURE_PENALTY}
@@ -202,7 +206,8 @@ class BenchmarkResult:
     :param plots: paths of the PNG plots.
     :param summary: path of the per-method metric table (CSV).
     :param seconds: wall-clock seconds of this call.
-    :param computed: (method, seed) pairs computed by this call (the rest were loaded).
+    :param computed: (method, seed) pairs computed by this call.
+    :param reused: (method, seed) pairs whose finished result files were loaded instead.
     """
 
     out: Path
@@ -213,28 +218,41 @@ class BenchmarkResult:
     seconds: float
     computed: list[tuple[str, int]] = field(default_factory=list)
     tables: dict[str, Any] = field(default_factory=dict)
+    reused: list[tuple[str, int]] = field(default_factory=list)
 
 
 # ------------------------------------------------------------------------------------ helpers
 def _atomic_save_npz(path: Path, **arrays: np.ndarray) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    os.close(fd)
+    """Write an ``.npz`` atomically (:func:`gan_transfer.outputs.atomic_write`): a kill leaves no partial file."""
+    atomic_write(path, lambda fh: np.savez_compressed(fh, **arrays))
+
+
+#: arrays every result file holds, whatever the method
+_RESULT_KEYS = ("config_hash", "map_ids", "grid", "success", "shaped", "online")
+
+
+def read_result(path: Path) -> dict[str, np.ndarray]:
+    """Every array of one result file, read in full (no pickles).
+
+    :param path: a ``<method>__seed<k>.npz`` file.
+    :return: ``{name: array}``.
+    :raises ValueError: the file is not a readable result file (truncated, not a zip, a damaged member,
+        a pickled array, or a missing or misshapen array); the message names the file.
+    """
     try:
-        with open(tmp, "wb") as fh:
-            np.savez_compressed(fh, **arrays)
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
-def _atomic_write_text(path: Path, text: str) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    with os.fdopen(fd, "w") as fh:
-        fh.write(text)
-    os.chmod(tmp, 0o644)  # mkstemp makes it private; a results file is meant to be read
-    os.replace(tmp, path)
+        with np.load(path, allow_pickle=False) as f:
+            arrays = {k: f[k] for k in f.files}
+    except (OSError, EOFError, ValueError, zipfile.BadZipFile, KeyError) as err:
+        raise ValueError(f"result file {str(path)!r} is damaged ({type(err).__name__}: {err})") from None
+    missing = [k for k in _RESULT_KEYS if k not in arrays]
+    if missing:
+        raise ValueError(f"result file {str(path)!r} is damaged: it lacks {missing}")
+    n_maps, n_points = len(arrays["map_ids"]), len(arrays["grid"])
+    bad = [k for k in ("success", "shaped", "online") if arrays[k].shape != (n_maps, n_points)]
+    if arrays["config_hash"].ndim != 0 or arrays["map_ids"].ndim != 1 or bad:
+        raise ValueError(f"result file {str(path)!r} is damaged: arrays of the wrong shape "
+                         f"({bad or ['config_hash', 'map_ids']})")
+    return arrays
 
 
 def _q_settings(spec: MethodSpec, timesteps: int) -> dict[str, Any]:
@@ -563,7 +581,7 @@ def run_benchmark(
     preset: str | Preset = "quick",
     out: str | os.PathLike | None = None,
     prior: Any = "default",
-    executor: str = "local",
+    executor: str = "process",
     methods: Sequence[str] | None = None,
     seeds: int | None = None,
     n_maps: int | None = None,
@@ -574,14 +592,17 @@ def run_benchmark(
     torch_threads: int = 1,
     mixture_prior: Any = None,
     device: str | None = None,
+    address: str | None = None,
 ) -> BenchmarkResult:
     """Run (or resume) a benchmark and write its results folder.
 
     :param preset: ``"quick"``, ``"standard"``, ``"thesis"`` or a :class:`Preset`.
-    :param out: results folder (default ``runs/benchmark/<preset>``); existing results are reused.
+    :param out: results folder (default ``runs/benchmark/<preset>``); existing results of the same
+        configuration are reused, a damaged one is recomputed (with a warning naming it), and results of
+        another configuration are refused. The folder is checked before any work.
     :param prior: ``"default"`` (shipped prior), a checkpoint path, or a PolicyGAN.
-    :param executor: ``"local"`` (this process) or ``"ray"`` (one Ray task per method x seed; ``ray.init``
-        is called with no address unless Ray is already initialised, so set ``RAY_ADDRESS`` for a cluster).
+    :param executor: ``"process"`` (the jobs run in this process) or ``"ray"`` (one Ray task per method x
+        seed). ``"local"``, the old name of ``"process"``, is accepted with a ``DeprecationWarning``.
     :param methods: override the preset's method list.
     :param seeds: override the number of seeds.
     :param n_maps: override the number of test maps.
@@ -594,8 +615,12 @@ def run_benchmark(
         same split; its methods (``MIXTURE_METHODS``) are added to the preset's unless ``methods`` is given.
     :param device: torch device of the discriminator's gradient (``"cpu"``, ``"cuda[:i]"``, ``"auto"``;
         default: where the prior was loaded, the CPU).
+    :param address: Ray cluster address (``executor="ray"`` only; ``None``: an initialised Ray, else
+        ``RAY_ADDRESS``, else a new local Ray). One that does not answer fails within a minute
+        (:func:`gan_transfer.distributed.init_ray`).
     :return: a :class:`BenchmarkResult`.
     """
+    executor = resolve_executor(executor, address, legacy_local=True)
     if isinstance(preset, str):
         if preset not in PRESETS:
             raise ValueError(f"unknown preset {preset!r}; expected one of {tuple(PRESETS)}")
@@ -621,8 +646,6 @@ def run_benchmark(
         raise ValueError("the method list must include 'vanilla': every comparison is against it")
     if int(torch_threads) < 1:
         raise ValueError(f"torch_threads is {torch_threads}; expected at least 1")
-    if executor not in EXECUTORS:
-        raise ValueError(f"unknown executor {executor!r}; expected one of {EXECUTORS}")
     if preset.seeds < 1:
         raise ValueError(f"seeds is {preset.seeds}; expected at least 1")
     if preset.timesteps < 1 or preset.eval_every < 1 or preset.timesteps % preset.eval_every:
@@ -630,6 +653,11 @@ def run_benchmark(
                          f"({preset.eval_every})")
     if min(preset.search_ns) < 1:
         raise ValueError(f"search sample sizes must be positive, got {preset.search_ns}")
+    out = Path(out) if out is not None else Path("runs") / "benchmark" / preset.name
+    check_output_dir(out, "benchmark results folder")
+    check_output_dir(out / "runs", "the results folder's runs/ folder")
+    if executor == "ray":
+        check_ray_address(address)  # a dead cluster address fails here, before the prior is even loaded
     t0 = time.perf_counter()
     prior = resolve_prior(prior)
     if device is not None:
@@ -647,7 +675,6 @@ def run_benchmark(
         mixture = resolve_mixture_prior(mixture_prior)
         mixture.check_fits(prior.n_states)
         check_disjoint(mixture, ids)
-    out = Path(out) if out is not None else Path("runs") / "benchmark" / preset.name
     run_dir = out / "runs"
     run_dir.mkdir(parents=True, exist_ok=True)
     from gan_transfer.dataset.build import default_max_steps
@@ -660,19 +687,27 @@ def run_benchmark(
     seed_list = list(range(preset.seeds))
 
     todo: list[tuple[MethodSpec, list[int], str]] = []
+    reused: list[tuple[str, int]] = []
     for name in preset.methods:
         spec = METHOD_SPECS[name]
         chash = _config_hash(spec, cfg, ids, mid if name in MIXTURE_METHODS else pid)
         missing = []
         for s in seed_list:
             path = run_dir / f"{name}__seed{s}.npz"
-            if path.exists():
-                with np.load(path) as f:
-                    if str(f["config_hash"]) != chash:
-                        raise ValueError(f"{path} was made with another configuration (maps, prior, budget or "
-                                         "method settings); use another --out folder or delete it")
-            else:
+            if not path.exists():
                 missing.append(s)
+                continue
+            try:
+                stored = read_result(path)
+            except ValueError as err:
+                # a file cut short by a crash of an older version, or damaged on disk: recompute it
+                warnings.warn(f"{err}; recomputing it", RuntimeWarning, stacklevel=2)
+                missing.append(s)
+                continue
+            if str(stored["config_hash"]) != chash:
+                raise ValueError(f"{path} was made with another configuration (maps, prior, budget or "
+                                 "method settings); use another --out folder or delete it")
+            reused.append((name, s))
         if missing:
             todo.append((spec, missing, chash))
 
@@ -686,22 +721,25 @@ def run_benchmark(
             computed.append((spec.name, s))
 
     if executor == "ray" and todo:
+        started_here = init_ray(address)  # a dead address fails within a minute, before any work
         import ray
 
-        if not ray.is_initialized():
-            ray.init()
-        remote = ray.remote(_ray_run_method)
-        prior_ref = ray.put(prior)
-        mix_ref = ray.put(mixture) if mixture is not None else None
-        # one task per (method, seed): a cluster spreads them; results do not depend on the split
-        futures = {remote.remote(spec, maps, [s], cfg, mix_ref if spec.name in MIXTURE_METHODS else prior_ref, False,
-                                 torch_threads): (spec, chash)
-                   for spec, missing, chash in todo for s in missing}
-        pending = list(futures)
-        while pending:
-            ready, pending = ray.wait(pending, num_returns=1)
-            spec, chash = futures[ready[0]]
-            save(spec, chash, ray.get(ready[0]))
+        try:
+            remote = ray.remote(_ray_run_method)
+            prior_ref = ray.put(prior)
+            mix_ref = ray.put(mixture) if mixture is not None else None
+            # one task per (method, seed): a cluster spreads them; results do not depend on the split
+            futures = {remote.remote(spec, maps, [s], cfg, mix_ref if spec.name in MIXTURE_METHODS else prior_ref,
+                                     False, torch_threads): (spec, chash)
+                       for spec, missing, chash in todo for s in missing}
+            pending = list(futures)
+            while pending:
+                ready, pending = ray.wait(pending, num_returns=1)
+                spec, chash = futures[ready[0]]
+                save(spec, chash, ray.get(ready[0]))
+        finally:
+            if started_here:
+                ray.shutdown()
     else:
         for spec, missing, chash in todo:
             job_prior = mixture if spec.name in MIXTURE_METHODS else prior
@@ -709,13 +747,14 @@ def run_benchmark(
                                          torch_threads=torch_threads))
 
     config = {"preset": asdict(preset), "job": asdict(cfg), "prior_id": pid, "n_maps": len(maps),
-              "prior_training": prior.training_info, "executor": executor, "device": str(prior.device),
+              "prior_training": prior.training_info, "executor": executor, "address": address,
+              "device": str(prior.device),
               "mixture_prior_id": mid, "mixture_training": None if mixture is None else mixture.training_info,
               "tuned": "nothing: every hyperparameter is the thesis's (author's code) or QLearning's default"}
-    _atomic_write_text(out / "config.json", json.dumps(config, indent=2, sort_keys=True, default=str) + "\n")
+    write_text_atomic(out / "config.json", json.dumps(config, indent=2, sort_keys=True, default=str) + "\n")
     seconds = time.perf_counter() - t0
     result = BenchmarkResult(out=out, report=out / "report.md", csv=out / "curves.csv", plots=[],
-                             summary=out / "summary.csv", seconds=seconds, computed=computed)
+                             summary=out / "summary.csv", seconds=seconds, computed=computed, reused=reused)
     if report:
         from gan_transfer.benchmark.report import write_report
 
@@ -727,15 +766,22 @@ def run_benchmark(
 
 
 def load_results(out: Path, methods: Sequence[str], seeds: Sequence[int], ids: Sequence[str]) -> dict[str, dict]:
-    """Stack the per-seed files of each method: ``{method: {key: [M, S, ...]}}`` plus ``grid``."""
+    """Stack the per-seed files of each method: ``{method: {key: [M, S, ...]}}`` plus ``grid``.
+
+    :raises FileNotFoundError: a result file is missing.
+    :raises ValueError: a result file is damaged or holds other maps (the message names it).
+    """
     data: dict[str, dict] = {}
     for name in methods:
         per = []
         for s in seeds:
-            with np.load(Path(out) / "runs" / f"{name}__seed{s}.npz") as f:
-                if list(f["map_ids"]) != list(ids):
-                    raise ValueError(f"{name} seed {s}: stored maps differ from this run's maps")
-                per.append({k: f[k] for k in f.files})
+            path = Path(out) / "runs" / f"{name}__seed{s}.npz"
+            if not path.is_file():
+                raise FileNotFoundError(f"result file {str(path)!r} is missing; rerun the benchmark to compute it")
+            arrays = read_result(path)
+            if list(arrays["map_ids"]) != list(ids):
+                raise ValueError(f"result file {str(path)!r} holds other maps than this run's")
+            per.append(arrays)
         keys = [k for k in per[0] if k not in ("config_hash", "map_ids", "grid")]
         d = {k: np.stack([p[k] for p in per], axis=1) if np.ndim(per[0][k]) >= 1 else np.array([p[k] for p in per])
              for k in keys}

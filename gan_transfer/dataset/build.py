@@ -406,14 +406,12 @@ def _run_process_pool(
 def _run_ray(
     jobs: list[ChunkJob], config: dict[str, Any], workers: int | None, address: str | None
 ) -> Iterator[tuple[int, dict[str, np.ndarray]]]:
-    try:
-        import ray
-    except ImportError:
-        raise ImportError("the Ray executor needs Ray: pip install 'gan-transfer[distributed]'") from None
-    started_here = not ray.is_initialized()
-    if started_here:
-        # a cluster address connects to it; none starts a local Ray with `workers` CPUs
-        ray.init(address=address, num_cpus=workers if address is None else None, include_dashboard=False)
+    from gan_transfer.distributed import init_ray
+
+    # a cluster address connects to it (a dead one fails within a minute); none starts a local Ray of `workers` CPUs
+    started_here = init_ray(address, num_cpus=workers)
+    import ray
+
     try:
         remote = ray.remote(num_cpus=1)(compute_chunk)
         pending = {remote.remote(ids, config, 1): index for index, ids in jobs}

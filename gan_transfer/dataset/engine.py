@@ -18,13 +18,18 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
+from gan_transfer import updates
+from gan_transfer.dataset.numba_cache import configure_cache
 from gan_transfer.envs.model import REWARDS, MapModel, build_model, step_rewards
 from gan_transfer.updates import THESIS_FAILURE_PENALTY, td_target, td_update
 
+# a read-only install with no writable home would otherwise fail here, at import (numba finds no cache folder)
+_CACHE = configure_cache([__file__, updates.__file__])
+
 # numba's cache is invalidated by changes to this file only: after editing gan_transfer/updates.py,
 # touch this file (or clear __pycache__) so the cached kernels are recompiled with the new rule.
-_td_target = numba.njit(cache=True)(td_target)
-_td_update = numba.njit(cache=True)(td_update)
+_td_target = numba.njit(cache=_CACHE)(td_target)
+_td_update = numba.njit(cache=_CACHE)(td_update)
 
 
 @dataclass(frozen=True)
@@ -66,7 +71,7 @@ _LOW32 = np.uint64(0xFFFFFFFF)
 _THREE = np.uint64(3)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=_CACHE)
 def _splitmix64(state: np.uint64) -> tuple[np.uint64, np.uint64]:
     """Advance the stream: ``(new state, 64 random bits)``."""
     state = state + _GOLDEN
@@ -76,7 +81,7 @@ def _splitmix64(state: np.uint64) -> tuple[np.uint64, np.uint64]:
     return state, z ^ (z >> _U31)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=_CACHE)
 def _greedy_action(q: np.ndarray, s: int) -> int:
     """``np.argmax(q[s])`` for 4 actions: the first index among ties."""
     # selects rather than branches: the comparisons are unpredictable
@@ -87,7 +92,7 @@ def _greedy_action(q: np.ndarray, s: int) -> int:
     return b23 if v23 > v01 else b01
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=_CACHE)
 def _run(
     outcomes: np.ndarray,
     terminal: np.ndarray,
@@ -154,7 +159,7 @@ def _run(
     return score, steps, done_episodes
 
 
-@numba.njit(parallel=True, cache=True)
+@numba.njit(parallel=True, cache=_CACHE)
 def _run_all(
     outcomes: np.ndarray,
     terminal: np.ndarray,
