@@ -221,7 +221,7 @@ def test_save_load_round_trip_carries_the_prior_as_tensors(tiny_prior, tmp_path)
     np.testing.assert_array_equal(loaded.prior.sample(4, seed=2), tiny_prior.sample(4, seed=2))
     loaded.learn(500)  # goes on learning with the prior from the zip
     with zipfile.ZipFile(tmp_path / "agent.zip") as zf:
-        data = json.loads(zf.read("data"))
+        data = json.loads(zf.read("agent.json"))["attributes"]
     assert "prior" not in data and isinstance(data["_prior_metadata"], dict)  # plain JSON, not pickled
     assert data["_prior_metadata"]["format"] == "gan_transfer.policy_gan"
 

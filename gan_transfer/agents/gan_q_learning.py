@@ -33,9 +33,11 @@ from typing import Any
 import numpy as np
 from stable_baselines3.common.type_aliases import GymEnv
 
+from gan_transfer.agents import serialization as ser
 from gan_transfer.agents.q_learning import QLearning
 from gan_transfer.envs.knowledge import FROZEN, KnowledgeTracker
 from gan_transfer.envs.model import evaluate_greedy
+from gan_transfer.hyperparameters import check_fraction, check_int, check_nonnegative, check_positive
 from gan_transfer.updates import apply_prior_step, check_prior_update, l2_gradient
 
 PRIOR_LOSSES = ("squared", "linear")
@@ -146,20 +148,19 @@ class GANQLearning(QLearning):
             raise ValueError(f"unknown init {init!r}; expected one of {INITS}")
         if search_scoring not in SEARCH_SCORINGS:
             raise ValueError(f"unknown search_scoring {search_scoring!r}; expected one of {SEARCH_SCORINGS}")
-        if prior_beta is not None and not (prior_beta >= 0.0):
-            raise ValueError(f"prior_beta is {prior_beta}; expected a value >= 0")
-        if prior_warmup_episodes is not None and int(prior_warmup_episodes) < 0:
-            raise ValueError(f"prior_warmup_episodes is {prior_warmup_episodes}; expected a value >= 0")
-        if prior_max_step is not None and not (prior_max_step > 0.0):
-            raise ValueError(f"prior_max_step is {prior_max_step}; expected a positive bound or None")
-        if prior_anneal_fraction is not None and not (0.0 < prior_anneal_fraction <= 1.0):
-            raise ValueError(f"prior_anneal_fraction is {prior_anneal_fraction}; expected a value in (0, 1] or None")
-        if int(n_samples) < 1 or int(search_episodes) < 1:
-            raise ValueError(f"n_samples ({n_samples}) and search_episodes ({search_episodes}) must be >= 1")
-        if int(requery_every) < 1 or int(requery_samples) < 1:
-            raise ValueError(f"requery_every ({requery_every}) and requery_samples ({requery_samples}) must be >= 1")
-        if not (proposal_beta >= 0.0):
-            raise ValueError(f"proposal_beta is {proposal_beta}; expected a value >= 0")
+        # ranges through the package's one validator (None keeps a default)
+        if prior_beta is not None:
+            check_nonnegative(prior_beta, "prior_beta")
+        if prior_warmup_episodes is not None:
+            check_int(prior_warmup_episodes, "prior_warmup_episodes", 0)
+        if prior_max_step is not None:
+            check_positive(prior_max_step, "prior_max_step")
+        if prior_anneal_fraction is not None:
+            check_fraction(prior_anneal_fraction, "prior_anneal_fraction")
+        for name, count in (("n_samples", n_samples), ("search_episodes", search_episodes),
+                            ("requery_every", requery_every), ("requery_samples", requery_samples)):
+            check_int(count, name, 1)
+        check_nonnegative(proposal_beta, "proposal_beta")
         check_prior_update(proposal_mode)
         self.requery_every = int(requery_every)
         self.requery_samples = int(requery_samples)
@@ -282,6 +283,41 @@ class GANQLearning(QLearning):
     def _excluded_save_params(self) -> list[str]:
         return [*super()._excluded_save_params(), "prior", "_disc", "_prior_arg", "_tracker", "_proposal", "_disc_box"]
 
+    @classmethod
+    def _saved_attributes(cls) -> dict[str, ser.Codec]:
+        # the prior itself travels as tensors ("extra.prior.*") plus its metadata here
+        return {
+            **super()._saved_attributes(),
+            "prior_update": ser.Optional(ser.Str()),
+            "prior_beta": ser.Float(),
+            "prior_loss": ser.Str(),
+            "prior_warmup_episodes": ser.Int(0),
+            "prior_max_step": ser.Optional(ser.Float()),
+            "prior_anneal_fraction": ser.Optional(ser.Float()),
+            "init": ser.Str(),
+            "n_samples": ser.Int(1),
+            "search_episodes": ser.Int(1),
+            "search_scoring": ser.Str(),
+            "requery_every": ser.Int(1),
+            "requery_samples": ser.Int(1),
+            "proposal_beta": ser.Float(),
+            "proposal_mode": ser.Str(),
+            "proposal_init": ser.Bool(),
+            "assume_goal": ser.Bool(),
+            "conditional": ser.Bool(),
+            "requeries": ser.Int(0),
+            "_next_requery": ser.Int(0),
+            "_proposal_started": ser.Bool(),
+            "_search_done": ser.Bool(),
+            "search_timesteps": ser.Int(0),
+            "search_result": ser.PlainDict(),
+            "_in_learn": ser.Bool(),
+            "_search_outside_learn": ser.Int(0),
+            "_prior_abs_change": ser.Float(0.0),
+            "_prior_term_steps": ser.Int(0),
+            "_prior_metadata": ser.PlainDict(),
+        }
+
     def _on_tensors_loaded(self) -> None:
         super()._on_tensors_loaded()
         # the stored tensors are the prior: rebuild it from them (after load, or new parameters)
@@ -297,7 +333,9 @@ class GANQLearning(QLearning):
         cls = {CONDITIONAL_FORMAT: ConditionalPolicyGAN, MIXTURE_FORMAT: MixturePrior}.get(fmt, PolicyGAN)
         self._disc_box = [None]
         self.requeries = 0
-        self._set_prior(cls.from_tensors(tensors, self._prior_metadata))
+        prior = cls.from_tensors(tensors, self._prior_metadata, source="the agent's prior (metadata and prior tensors)")
+        self._check_prior_size(prior)  # a zip's prior must fit the agent's own table
+        self._set_prior(prior)
 
     def hyperparameters(self) -> dict[str, float | int | str | bool]:
         hp = super().hyperparameters()

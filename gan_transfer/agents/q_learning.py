@@ -8,10 +8,12 @@ default the mean training table stored in a prior, after each TD step.
 
 from __future__ import annotations
 
+import inspect
+import io
 import pathlib
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from typing import Any, ClassVar, TypeVar
 
 import numpy as np
@@ -19,12 +21,23 @@ import torch as th
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.logger import HParam, TensorBoardOutputFormat
+from stable_baselines3.common.save_util import load_from_zip_file
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
-from stable_baselines3.common.utils import LinearSchedule, safe_mean
+from stable_baselines3.common.utils import LinearSchedule, check_for_correct_spaces, get_system_info, safe_mean
 from torch import nn
 
+from gan_transfer.agents import serialization as ser
 from gan_transfer.agents.policies import QTablePolicy, check_discrete_spaces
+from gan_transfer.hyperparameters import (
+    check_epsilon,
+    check_fraction,
+    check_gamma,
+    check_int,
+    check_learning_rate,
+    check_nonnegative,
+)
 from gan_transfer.updates import apply_prior_step, check_prior_update, l2_gradient, td_target, td_update
+from gan_transfer.version import __version__
 
 SelfQLearning = TypeVar("SelfQLearning", bound="QLearning")
 
@@ -89,6 +102,25 @@ def resolve_prior(prior: Any) -> Any:
     raise ValueError(f"prior must be a path, 'default' or a PolicyGAN; got {type(prior).__name__}")
 
 
+#: Attributes an agent zip does not store as attributes: the spaces, the learning rate, the policy
+#: and the tensor list have fields of their own; the rest is SB3 bookkeeping rebuilt by ``__init__``,
+#: ``_setup_model`` or ``learn``.
+_REBUILT_ATTRIBUTES = frozenset({
+    "observation_space", "action_space", "learning_rate", "policy_class", "policy_kwargs",
+    "_extra_tensor_names", "_extra_tensor_shapes", "_extra_tensor_dtypes",
+    "start_time", "action_noise", "use_sde", "sde_sample_freq", "_last_episode_starts", "_last_original_obs",
+})  # fmt: skip
+
+
+def _pickled_refusal(where: str, opt_in: str) -> str:
+    return (
+        f"{where} is in Stable-Baselines3's pickled zip format (a 'data' member with cloudpickled fields, "
+        f".pth tensors read by torch.load): loading such a file can run code, so it is refused. If you trust "
+        f"the file (you saved it yourself, e.g. with an older gan_transfer), use {opt_in}, then save it again "
+        "to convert it to the safe format"
+    )
+
+
 class QLearning(BaseAlgorithm):
     """
     Tabular Q-learning (one shared table for every env of a VecEnv).
@@ -100,7 +132,9 @@ class QLearning(BaseAlgorithm):
 
     :param env: the environment (a Discrete-observation, Discrete-action env, a VecEnv, or an id).
     :param policy: ``"QTablePolicy"`` (a keyword, so that SB3's ``load`` can pass it).
-    :param learning_rate: TD step size, a float or a schedule of the progress remaining (1 to 0).
+    :param learning_rate: TD step size in (0, 1], a float or a schedule of the progress remaining (1 to 0)
+        (checked at 1, 0.5 and 0); ``save`` stores a float or SB3's ``ConstantSchedule`` /
+        ``LinearSchedule`` and refuses other callables.
     :param gamma: discount factor.
     :param exploration_initial_eps: epsilon at the start of training.
     :param exploration_final_eps: epsilon after ``exploration_fraction`` of training.
@@ -144,20 +178,14 @@ class QLearning(BaseAlgorithm):
         device: th.device | str = "auto",
         _init_setup_model: bool = True,
     ) -> None:
-        if not callable(learning_rate) and not (float(learning_rate) > 0.0):
-            raise ValueError(f"learning_rate is {learning_rate}; expected a positive float or a schedule")
-        if not (0.0 <= gamma <= 1.0):
-            raise ValueError(f"gamma is {gamma}; expected a value in [0, 1]")
-        epsilons = {"exploration_initial_eps": exploration_initial_eps, "exploration_final_eps": exploration_final_eps}
-        for name, eps in epsilons.items():
-            if not (0.0 <= eps <= 1.0):
-                raise ValueError(f"{name} is {eps}; expected a value in [0, 1]")
-        if not (0.0 < exploration_fraction <= 1.0):
-            raise ValueError(f"exploration_fraction is {exploration_fraction}; expected a value in (0, 1]")
-        if not (failure_penalty >= 0.0):
-            raise ValueError(f"failure_penalty is {failure_penalty}; expected a value >= 0")
-        if not (l2_beta >= 0.0):
-            raise ValueError(f"l2_beta is {l2_beta}; expected a value >= 0")
+        learning_rate = check_learning_rate(learning_rate)
+        gamma = check_gamma(gamma)
+        exploration_initial_eps = check_epsilon(exploration_initial_eps, "exploration_initial_eps")
+        exploration_final_eps = check_epsilon(exploration_final_eps, "exploration_final_eps")
+        exploration_fraction = check_fraction(exploration_fraction, "exploration_fraction")
+        failure_penalty = check_nonnegative(failure_penalty, "failure_penalty")
+        l2_beta = check_nonnegative(l2_beta, "l2_beta")
+        stats_window_size = check_int(stats_window_size, "stats_window_size", 1)
         check_prior_update(l2_mode)
         if _init_setup_model and env is None:
             raise ValueError(f"{type(self).__name__} needs an env (env=None is only for SB3's load)")
@@ -286,26 +314,369 @@ class QLearning(BaseAlgorithm):
             "_l2_target",
         ]
 
-    def set_parameters(
-        self, load_path_or_dict: Any, exact_match: bool = True, device: th.device | str = "auto"
-    ) -> None:
-        """Load the table (and stored tensors) from a zip or a ``get_parameters()`` dict (SB3 semantics).
+    @classmethod
+    def _saved_attributes(cls) -> dict[str, ser.Codec]:
+        """Every attribute an agent zip stores as JSON, with its codec (what checks it on load).
 
-        The table is copied in place, so the numpy view the agent updates stays valid.
+        The other attributes are rebuilt (:data:`_REBUILT_ATTRIBUTES`: the spaces, the learning rate
+        and the tensor list have their own fields; the rest is SB3 bookkeeping that ``learn`` resets)
+        or excluded (:meth:`_excluded_save_params`: live objects and tensors). ``save`` refuses an
+        attribute that is none of these, so new state is never dropped silently.
         """
-        super().set_parameters(load_path_or_dict, exact_match=exact_match, device=device)
-        self._on_tensors_loaded()
+        return {
+            # constructor arguments: ``load`` passes them back through ``__init__``, which checks them
+            "gamma": ser.Float(),
+            "exploration_initial_eps": ser.Float(),
+            "exploration_final_eps": ser.Float(),
+            "exploration_fraction": ser.Float(),
+            "failure_penalty": ser.Float(),
+            "l2_beta": ser.Float(),
+            "l2_mode": ser.Str(),
+            "_stats_window_size": ser.Int(1),
+            "tensorboard_log": ser.Optional(ser.Str()),
+            "verbose": ser.Int(0),
+            "seed": ser.Optional(ser.Int(None)),
+            # training state
+            "l2_enabled": ser.Bool(),
+            "q_init": ser.Str(("zeros", "table")),
+            "exploration_rate": ser.Float(0.0, 1.0),
+            "num_timesteps": ser.Int(0),
+            "_total_timesteps": ser.Int(0),
+            "_num_timesteps_at_start": ser.Int(0),
+            "_episode_num": ser.Int(0),
+            "_episodes_seen": ser.Int(0),
+            "_n_updates": ser.Int(0),
+            "_current_progress_remaining": ser.Float(),
+            "n_envs": ser.Int(1),
+            "_last_obs": ser.States(),
+            "ep_info_buffer": ser.EpisodeInfos(),
+            "ep_success_buffer": ser.Flags(),
+            "_rng_state": ser.RngState(),
+        }
 
-    def save(self, path: Any, exclude: Any = None, include: Any = None) -> None:
-        """Save the agent in SB3's zip format; stored tensors (a prior, the L2 target) go in as state dicts.
+    @classmethod
+    def _constructor_arguments(cls) -> dict[str, str]:
+        """Saved attribute -> the ``__init__`` argument that sets it (every class of the MRO)."""
+        names: set[str] = set()
+        for klass in cls.__mro__:
+            if klass is BaseAlgorithm:
+                break
+            if "__init__" in vars(klass):
+                names |= set(inspect.signature(klass.__init__).parameters)
+        renamed = {"_stats_window_size": "stats_window_size"}
+        return {attr: renamed.get(attr, attr) for attr in cls._saved_attributes() if renamed.get(attr, attr) in names}
 
-        :param path: file path or file-like object.
-        :param exclude: extra attribute names not to save.
+    def save(
+        self,
+        path: str | pathlib.Path | io.BufferedIOBase,
+        exclude: Iterable[str] | None = None,
+        include: Iterable[str] | None = None,
+    ) -> None:
+        """Save the agent as a zip of plain JSON and safetensors (:mod:`gan_transfer.agents.serialization`).
+
+        Nothing is pickled, so loading the file cannot run code. The learning rate must be a float
+        or a declared schedule (SB3's ``ConstantSchedule`` or ``LinearSchedule``); another callable
+        is refused here. A prior, the L2 target and the Q-table go in as tensors.
+
+        :param path: file path (``.zip`` is appended when it has no suffix, as SB3 does; missing
+            folders are created) or a writable binary file object.
+        :param exclude: extra attribute names not to save (a loaded agent gets their fresh values).
         :param include: attribute names to save although excluded by default.
+        :raises ValueError: the learning rate is an undeclared callable, or an attribute has no JSON form.
         """
         self._rng_state = self._rng.bit_generator.state
         self.exploration_rate = self.policy.exploration_rate
-        super().save(path, exclude=exclude, include=include)
+        name = type(self).__name__
+        learning_rate = ser.encode_learning_rate(self.learning_rate, name)
+        schema = self._saved_attributes()
+        skipped = set(self._excluded_save_params()) | set(exclude or ())
+        skipped -= set(include or ())
+        attributes: dict[str, Any] = {}
+        for key, value in self.__dict__.items():
+            if key in skipped or key in _REBUILT_ATTRIBUTES:
+                continue
+            if key not in schema:
+                raise ValueError(
+                    f"{name}.save does not know how to store attribute {key!r} ({type(value).__name__}) as JSON: "
+                    f"declare it in {name}._saved_attributes, list it in _excluded_save_params, or pass "
+                    f"save(path, exclude=[{key!r}])"
+                )
+            attributes[key] = schema[key].encode(value, key)
+        policy = next((alias for alias, klass in self.policy_aliases.items() if klass is self.policy_class), None)
+        if policy is None:
+            raise ValueError(f"{name}.save stores only the policies {tuple(self.policy_aliases)} (by name); "
+                             f"got {self.policy_class!r}")
+        tensors = {ser.Q_TABLE: self.policy.q_table_tensor}
+        tensors.update({ser.EXTRA_PREFIX + n: self.extra_tensors.tensor(n) for n in self._extra_tensor_names})
+        document = {
+            "format": ser.FORMAT,
+            "format_version": ser.FORMAT_VERSION,
+            "algorithm": name,
+            "package_version": __version__,
+            "system_info": get_system_info(print_info=False)[0],
+            "policy": policy,
+            "observation_space": ser.encode_space(self.observation_space, "observation"),
+            "action_space": ser.encode_space(self.action_space, "action"),
+            "learning_rate": learning_rate,
+            "attributes": attributes,
+        }
+        ser.write_agent_zip(path, document, tensors)
+
+    @classmethod
+    def load(  # type: ignore[override]
+        cls: type[SelfQLearning],
+        path: str | pathlib.Path | io.BufferedIOBase,
+        env: GymEnv | None = None,
+        device: th.device | str = "auto",
+        custom_objects: dict[str, Any] | None = None,
+        print_system_info: bool = False,
+        force_reset: bool = True,
+        trust_pickled_data: bool = False,
+        **kwargs: Any,
+    ) -> SelfQLearning:
+        """Load an agent saved by :meth:`save` (SB3's ``load`` signature), checking the whole file first.
+
+        The zip's members, sizes, JSON and tensor header are checked before anything is allocated;
+        nothing in it is unpickled. Every problem is a ``ValueError`` naming the file, including a
+        zip of another algorithm (``QLearning.load`` on a ``GANQLearning`` zip).
+
+        :param path: path to the zip (tried with ``.zip`` appended when missing) or a binary file object.
+        :param env: the env to run on (its spaces must match the saved ones); ``None``: predict only.
+        :param device: accepted for SB3 compatibility; the table stays on the CPU.
+        :param custom_objects: saved values to replace, by name (e.g. ``{"learning_rate": 0.05}``),
+            as in SB3; names the zip does not hold are ignored.
+        :param print_system_info: print the saving and the current system's versions.
+        :param force_reset: reset the env before the next ``learn`` (SB3's default).
+        :param trust_pickled_data: also read zips in Stable-Baselines3's own format (this package's
+            zips before version 0.2): their ``data`` member is cloudpickled and their tensors go
+            through ``torch.load``, so **this trusts the file to run no code**. Only for files you made.
+        :param kwargs: attributes to change on the loaded model (constructor arguments are checked).
+        :return: the agent; ``learn`` continues from the saved table, counters and generator state.
+        """
+        where = ser.describe(path)
+        start = path.tell() if hasattr(path, "seekable") and path.seekable() else None
+        with ser.open_agent_zip(path) as archive:
+            if ser.is_pickled_sb3_zip(archive):
+                if not trust_pickled_data:
+                    raise ValueError(_pickled_refusal(where, f"{cls.__name__}.load(path, trust_pickled_data=True)"))
+                document = None
+            else:
+                document = ser.read_document(archive, where)
+                spaces_lr = cls._check_document(document, where)
+                tensors = ser.read_tensors(archive, document["tensors"], where)
+        if document is None:
+            if start is not None:
+                path.seek(start)
+            return cls._load_pickled(path, env, device, custom_objects, print_system_info, force_reset, **kwargs)
+        return cls._from_document(document, spaces_lr, tensors, where, env, device, custom_objects or {},
+                                  print_system_info, force_reset, kwargs)
+
+    @classmethod
+    def _check_document(cls, document: dict[str, Any], where: str) -> tuple[Any, Any, Any]:
+        """The class, spaces, learning rate and tensor list of a zip: all checked before tensors are read."""
+        held = document["algorithm"]
+        if held != cls.__name__:
+            raise ValueError(f"{where} holds a {held} agent, not a {cls.__name__}: load it with {held}.load(...)")
+        if document["policy"] not in cls.policy_aliases:
+            raise ValueError(f"{where} names the policy {document['policy']!r}; {cls.__name__} has "
+                             f"{tuple(cls.policy_aliases)}")
+        observation_space = ser.decode_space(document["observation_space"], "observation", ser.MAX_N_STATES)
+        action_space = ser.decode_space(document["action_space"], "action", ser.MAX_N_ACTIONS)
+        check_discrete_spaces(observation_space, action_space)
+        learning_rate = ser.decode_learning_rate(document["learning_rate"])
+        specs: list[ser.TensorSpec] = document["tensors"]
+        expected_q = ser.TensorSpec(ser.Q_TABLE, "float64", (int(observation_space.n), int(action_space.n)))
+        if not specs or specs[0] != expected_q:
+            raise ValueError(f"{where}: the first tensor must be the Q-table, {expected_q.as_json()} for its spaces; "
+                             f"got {specs[0].as_json() if specs else 'none'}")
+        odd = [s.name for s in specs[1:] if not s.name.startswith(ser.EXTRA_PREFIX)]
+        if odd:
+            raise ValueError(f"{where}: tensors {odd[:5]} are neither the Q-table nor extra tensors ('extra.<name>')")
+        return observation_space, action_space, learning_rate
+
+    @classmethod
+    def _from_document(
+        cls: type[SelfQLearning],
+        document: dict[str, Any],
+        spaces_lr: tuple[Any, Any, Any],
+        tensors: dict[str, th.Tensor],
+        where: str,
+        env: GymEnv | None,
+        device: th.device | str,
+        custom_objects: dict[str, Any],
+        print_system_info: bool,
+        force_reset: bool,
+        kwargs: dict[str, Any],
+    ) -> SelfQLearning:
+        """Build the agent as SB3's ``load`` does: bare ``cls(...)``, restore attributes, ``_setup_model``, tensors."""
+        observation_space, action_space, learning_rate = spaces_lr
+        attributes = ser.decode_attributes(document["attributes"], cls._saved_attributes(), where)
+        # SB3's custom_objects: replace saved values by name (the user's own objects, so not decoded)
+        for key, value in custom_objects.items():
+            if key == "learning_rate":
+                learning_rate = value
+            elif key == "observation_space":
+                observation_space = value
+            elif key == "action_space":
+                action_space = value
+            elif key in attributes:
+                attributes[key] = value
+        if print_system_info:
+            print("== SAVED MODEL SYSTEM INFO ==")
+            print("\n".join(f"- {k}: {v}" for k, v in document["system_info"].items()))
+            print("== CURRENT SYSTEM INFO ==")
+            get_system_info()
+        if env is not None:
+            env = cls._wrap_env(env, attributes.get("verbose", 0))
+            check_for_correct_spaces(env, observation_space, action_space)
+            if force_reset:
+                attributes["_last_obs"] = None  # the env is reset before training (SB3 issue #597)
+            attributes["n_envs"] = env.num_envs
+        arguments = cls._constructor_arguments()
+        init_kwargs = {arguments[k]: v for k, v in attributes.items() if k in arguments}
+        init_kwargs["learning_rate"] = learning_rate
+        # the user's overrides of constructor arguments go through __init__'s checks too
+        init_names = set(arguments.values()) | {"learning_rate"}
+        init_kwargs.update({k: v for k, v in kwargs.items() if k in init_names})
+        model = cls(policy=document["policy"], env=env, device=device, _init_setup_model=False, **init_kwargs)
+        state = {k: v for k, v in attributes.items() if k not in arguments}
+        for key in ("ep_info_buffer", "ep_success_buffer"):
+            if key in state:
+                state[key] = ser.restore_deque(state[key], model._stats_window_size)
+        model.__dict__.update(state)
+        model.__dict__.update({k: v for k, v in kwargs.items() if k not in init_names})
+        if env is None:
+            model.observation_space, model.action_space = observation_space, action_space
+        extras = document["tensors"][1:]
+        model._extra_tensor_names = [s.name[len(ser.EXTRA_PREFIX):] for s in extras]
+        model._extra_tensor_shapes = [list(s.shape) for s in extras]
+        model._extra_tensor_dtypes = [s.dtype for s in extras]
+        target = ser.TensorSpec(ser.EXTRA_PREFIX + "l2_target", "float64", document["tensors"][0].shape)
+        has_target = target.name in [s.name for s in extras]
+        if model.l2_enabled != has_target or (has_target and target not in extras):
+            raise ValueError(f"{where}: l2_enabled is {model.l2_enabled} but the zip "
+                             f"{'holds' if has_target else 'lacks'} an l2_target tensor ({target.as_json()})")
+        model._setup_model()
+        model.set_parameters(model._parameters_from(tensors, exact_match=True, where=where), exact_match=True)
+        return model
+
+    @classmethod
+    def _load_pickled(
+        cls: type[SelfQLearning],
+        path: Any,
+        env: GymEnv | None,
+        device: th.device | str,
+        custom_objects: dict[str, Any] | None,
+        print_system_info: bool,
+        force_reset: bool,
+        **kwargs: Any,
+    ) -> SelfQLearning:
+        """A zip in SB3's pickled format, read by SB3's own reader (the caller trusts the file).
+
+        Builds the model as SB3's ``BaseAlgorithm.load`` does, without its DQN retry, so a
+        ``ValueError`` raised while loading reaches the caller as it is.
+        """
+        data, params, _ = load_from_zip_file(path, device=device, custom_objects=custom_objects,
+                                             print_system_info=print_system_info)
+        where = ser.describe(path)
+        if data is None or not params:
+            raise ValueError(f"{where} has no 'data' or no parameters; it is not an SB3 agent zip")
+        # this package's own pickled zips: a GANQLearning zip carries the prior's metadata
+        held = "GANQLearning" if "_prior_metadata" in data else "QLearning"
+        family = next(k.__name__ for k in cls.__mro__ if k.__name__ in ("GANQLearning", "QLearning"))
+        if held != family:
+            raise ValueError(f"{where} holds a {held} agent, not a {cls.__name__}: load it with {held}.load(...)")
+        if "observation_space" not in data or "action_space" not in data:
+            raise ValueError(f"{where} does not record its observation and action spaces")
+        if env is not None:
+            env = cls._wrap_env(env, data.get("verbose", 0))
+            check_for_correct_spaces(env, data["observation_space"], data["action_space"])
+            if force_reset:
+                data["_last_obs"] = None
+            data["n_envs"] = env.num_envs
+        model = cls(policy=data["policy_class"], env=env, device=device, _init_setup_model=False)
+        model.__dict__.update(data)
+        model.__dict__.update(kwargs)
+        model._setup_model()
+        model.set_parameters(params, exact_match=True, device=device)
+        return model
+
+    def _parameters_from(self, tensors: dict[str, th.Tensor], exact_match: bool, where: str) -> dict[str, dict]:
+        """The ``get_parameters()``-style dict of this agent filled from a zip's tensors (names and shapes checked)."""
+        extras = {n[len(ser.EXTRA_PREFIX):]: t for n, t in tensors.items() if n != ser.Q_TABLE}
+        mine = self._extra_tensor_names
+        if exact_match and set(extras) != set(mine):
+            missing, extra = sorted(set(mine) - set(extras)), sorted(set(extras) - set(mine))
+            raise ValueError(f"{where}: its extra tensors differ from this agent's (missing {missing[:5]}, "
+                             f"unexpected {extra[:5]}); pass exact_match=False to load only the shared ones")
+        q = tensors[ser.Q_TABLE]
+        if tuple(q.shape) != self.q_table.shape:
+            raise ValueError(f"{where}: its Q-table has shape {tuple(q.shape)}; this agent's is {self.q_table.shape}")
+        params: dict[str, dict] = {"policy": {"q_table_tensor": q}}
+        if mine:
+            store = {}
+            for i, name in enumerate(mine):
+                if name not in extras:
+                    continue
+                ours, theirs = self.extra_tensors.tensor(name), extras[name]
+                if ours.shape != theirs.shape or ours.dtype != theirs.dtype:
+                    raise ValueError(f"{where}: tensor {name!r} is {theirs.dtype} {tuple(theirs.shape)}; this "
+                                     f"agent's is {ours.dtype} {tuple(ours.shape)}")
+                store[f"t{i}"] = theirs
+            params["extra_tensors"] = store
+        return params
+
+    def set_parameters(
+        self,
+        load_path_or_dict: str | pathlib.Path | io.BufferedIOBase | dict[str, dict],
+        exact_match: bool = True,
+        device: th.device | str = "auto",
+        trust_pickled_data: bool = False,
+    ) -> None:
+        """Load the table (and stored tensors) from a zip or a ``get_parameters()`` dict (SB3 semantics).
+
+        The table is copied in place, so the numpy view the agent updates stays valid. A zip is
+        checked as in :meth:`load` (its tensor names and shapes must fit this agent).
+
+        :param load_path_or_dict: a zip saved by :meth:`save` (path or file object), or a dict
+            ``{"policy": state_dict, "extra_tensors": state_dict}`` as :meth:`get_parameters` returns.
+        :param exact_match: every tensor of this agent must be given (else only the given ones load).
+        :param device: accepted for SB3 compatibility; the table stays on the CPU.
+        :param trust_pickled_data: also read zips in SB3's own format (tensors through
+            ``torch.load``); this trusts the file, see :meth:`load`.
+        """
+        if isinstance(load_path_or_dict, dict):
+            super().set_parameters(load_path_or_dict, exact_match=exact_match, device=device)
+        else:
+            path = load_path_or_dict
+            where = ser.describe(path)
+            start = path.tell() if hasattr(path, "seekable") and path.seekable() else None
+            params = None
+            with ser.open_agent_zip(path) as archive:
+                if ser.is_pickled_sb3_zip(archive):
+                    if not trust_pickled_data:
+                        raise ValueError(_pickled_refusal(where, "set_parameters(path, trust_pickled_data=True)"))
+                else:
+                    document = ser.read_document(archive, where)
+                    specs: list[ser.TensorSpec] = document["tensors"]
+                    if not specs or specs[0].name != ser.Q_TABLE:
+                        raise ValueError(f"{where}: the first tensor must be the Q-table")
+                    tensors = ser.read_tensors(archive, specs, where)
+                    params = self._parameters_from(tensors, exact_match, where)
+            if params is None:
+                if start is not None:
+                    path.seek(start)
+                super().set_parameters(path, exact_match=exact_match, device=device)
+            else:
+                super().set_parameters(params, exact_match=exact_match, device=device)
+        self._on_tensors_loaded()
+
+    def get_parameters(self) -> dict[str, dict]:
+        """The agent's tensors as state dicts: ``{"policy": {"q_table_tensor": ...}, "extra_tensors": {...}}``.
+
+        :return: a dict :meth:`set_parameters` accepts.
+        """
+        return super().get_parameters()
 
     def hyperparameters(self) -> dict[str, float | int | str | bool]:
         """The agent's hyperparameters, flat and TensorBoard-friendly (also logged as hparams)."""

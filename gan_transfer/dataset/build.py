@@ -31,6 +31,7 @@ from gan_transfer.dataset.engine import check_q_learning_config, resolve_penalty
 from gan_transfer.dataset.safe_npz import NpzReader
 from gan_transfer.envs.maps import MAX_ENUMERATION_SIZE, Map, all_valid_maps, as_map, generate_map, split_maps
 from gan_transfer.envs.model import REWARDS, build_model, evaluate_greedy, optimal_q_tables, optimal_value
+from gan_transfer.hyperparameters import check_fraction, check_range
 from gan_transfer.jsonio import parse_json, read_json
 from gan_transfer.version import __version__
 
@@ -166,8 +167,7 @@ def resolve_config(
         raise ValueError(f"seed is {seed!r}; expected an integer")
     if isinstance(split_seed, bool) or not isinstance(split_seed, (int, np.integer)):
         raise ValueError(f"split_seed is {split_seed!r}; expected an integer")
-    if not (0.0 <= float(test_fraction) < 1.0):
-        raise ValueError(f"test_fraction is {test_fraction}; expected a value in [0, 1)")
+    check_range(test_fraction, "test_fraction", 0.0, 1.0, high_open=True)
     n_maps = _positive_int("n_maps", n_maps, allow_none=True)
     if n_maps is None and size > MAX_ENUMERATION_SIZE:
         raise ValueError(
@@ -176,8 +176,7 @@ def resolve_config(
         )
     maps_cfg: dict[str, Any] = {"source": "all_valid"}
     if n_maps is not None:
-        if not (0.0 < float(p) <= 1.0):
-            raise ValueError(f"p is {p}; the probability of a frozen tile must be in (0, 1]")
+        check_fraction(p, "p (the probability of a frozen tile)")
         if schedule not in ("thesis", "fixed"):
             raise ValueError(f"unknown schedule {schedule!r}; expected 'thesis' or 'fixed'")
         if size <= 4 and n_maps > (n_valid := len(all_valid_maps(size))):
@@ -217,8 +216,7 @@ def resolve_config(
                 f"value iteration needs the stationary 'sparse' reward, got {reward!r} "
                 "(the inverse-steps reward depends on the step count, which a Q-table cannot see)"
             )
-        if not (0.0 <= float(gamma) < 1.0):
-            raise ValueError(f"gamma is {gamma}; value iteration needs a discount in [0, 1)")
+        check_range(gamma, "gamma (value iteration needs a discount below 1)", 0.0, 1.0, high_open=True)
         # no training: these settings do not apply, and saying so beats recording unused values
         unused = ("episodes", "timesteps", "restarts", "learning_rate", "epsilon", "failure_penalty")
         config.update(dict.fromkeys(unused))

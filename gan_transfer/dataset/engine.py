@@ -21,6 +21,7 @@ import numpy as np
 from gan_transfer import updates
 from gan_transfer.dataset.numba_cache import configure_cache
 from gan_transfer.envs.model import REWARDS, MapModel, build_model, step_rewards
+from gan_transfer.hyperparameters import check_epsilon, check_gamma, check_learning_rate
 from gan_transfer.updates import THESIS_FAILURE_PENALTY, td_target, td_update
 
 # a read-only install with no writable home would otherwise fail here, at import (numba finds no cache folder)
@@ -240,12 +241,9 @@ def check_q_learning_config(
         _check_positive_int("episodes", episodes)
     else:
         _check_positive_int("timesteps", timesteps)
-    if not (0.0 < float(learning_rate) <= 1.0):
-        raise ValueError(f"learning_rate is {learning_rate}; expected a value in (0, 1]")
-    if not (0.0 <= float(gamma) <= 1.0):
-        raise ValueError(f"gamma is {gamma}; expected a discount in [0, 1]")
-    if not (0.0 <= float(epsilon) <= 1.0):
-        raise ValueError(f"epsilon is {epsilon}; expected a probability in [0, 1]")
+    check_learning_rate(learning_rate)
+    check_gamma(gamma)
+    check_epsilon(epsilon)
     _check_positive_int("max_steps", max_steps)
     if reward not in REWARDS:
         raise ValueError(f"unknown reward {reward!r}; expected one of {REWARDS}")

@@ -31,6 +31,15 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from gan_transfer.envs.model import REWARDS, MapModel, build_model, evaluate_greedy, step_rewards
+from gan_transfer.hyperparameters import (
+    check_epsilon,
+    check_fraction,
+    check_gamma,
+    check_int,
+    check_learning_rate,
+    check_nonnegative,
+    check_positive,
+)
 from gan_transfer.updates import PRIOR_UPDATES, apply_prior_step, td_target, td_update
 
 GradFn = Callable[[np.ndarray], np.ndarray]
@@ -77,11 +86,8 @@ class LinearSchedule:
 
     def __post_init__(self) -> None:
         for name in ("start", "end"):
-            v = float(getattr(self, name))
-            if not 0.0 <= v <= 1.0:
-                raise ValueError(f"epsilon schedule {name} is {v}; expected a probability in [0, 1]")
-        if not 0.0 < float(self.fraction) <= 1.0:
-            raise ValueError(f"epsilon schedule fraction is {self.fraction}; expected a value in (0, 1]")
+            check_epsilon(getattr(self, name), f"epsilon schedule {name}")
+        check_fraction(self.fraction, "epsilon schedule fraction")
 
     def __call__(self, step: int, budget: int) -> float:
         progress = min(1.0, step / (self.fraction * budget))
@@ -112,14 +118,11 @@ class PriorTerm:
             raise ValueError("prior grad_fn must be callable: Q [n, n_states, 4] -> dL/dQ")
         if self.mode not in PRIOR_UPDATES:
             raise ValueError(f"unknown prior update {self.mode!r}; expected one of {PRIOR_UPDATES}")
-        if not np.isfinite(self.beta) or self.beta < 0:
-            raise ValueError(f"prior beta is {self.beta}; expected a finite non-negative number")
-        if self.max_step is not None and not self.max_step > 0:
-            raise ValueError(f"prior max_step is {self.max_step}; expected a positive number or None")
-        if int(self.warmup_episodes) < 0:
-            raise ValueError(f"warmup_episodes is {self.warmup_episodes}; expected a non-negative integer")
-        if int(self.refresh_every) < 1:
-            raise ValueError(f"refresh_every is {self.refresh_every}; expected a positive integer")
+        check_nonnegative(self.beta, "prior beta")
+        if self.max_step is not None:
+            check_positive(self.max_step, "prior max_step")
+        check_int(self.warmup_episodes, "warmup_episodes", 0)
+        check_int(self.refresh_every, "refresh_every", 1)
 
 
 @dataclass
@@ -169,12 +172,10 @@ def _check_config(timesteps, eval_every, learning_rate, gamma, epsilon, max_step
             raise ValueError(f"{name} is {v!r}; expected a positive integer")
     if timesteps % eval_every:
         raise ValueError(f"timesteps ({timesteps}) must be a multiple of eval_every ({eval_every})")
-    if not 0.0 < float(learning_rate) <= 1.0:
-        raise ValueError(f"learning_rate is {learning_rate}; expected a value in (0, 1]")
-    if not 0.0 <= float(gamma) <= 1.0:
-        raise ValueError(f"gamma is {gamma}; expected a discount in [0, 1]")
-    if not isinstance(epsilon, LinearSchedule) and not 0.0 <= float(epsilon) <= 1.0:
-        raise ValueError(f"epsilon is {epsilon}; expected a probability in [0, 1] or a LinearSchedule")
+    check_learning_rate(learning_rate)
+    check_gamma(gamma)
+    if not isinstance(epsilon, LinearSchedule):
+        check_epsilon(epsilon)
     if reward not in REWARDS:
         raise ValueError(f"unknown reward {reward!r}; expected one of {REWARDS}")
 
@@ -226,8 +227,7 @@ def run_lockstep(
         raise ValueError(f"run_maps {run_maps.shape} and seeds {seeds.shape} must be equal non-empty 1-D arrays")
     if run_maps.min() < 0 or run_maps.max() >= model.n_maps:
         raise ValueError(f"run_maps must index the {model.n_maps} maps")
-    if not np.isfinite(failure_penalty) or failure_penalty < 0:
-        raise ValueError(f"failure_penalty is {failure_penalty}; expected a non-negative number")
+    check_nonnegative(failure_penalty, "failure_penalty")
     n_runs, n_states = run_maps.size, model.n_states
     if q_init is None:
         q = np.zeros((n_runs, n_states, 4))
