@@ -4,6 +4,10 @@ The step loop works on numpy only (the table is the numpy view of the policy's b
 the update rules of :mod:`gan_transfer.updates`, so it runs at the speed of SB3's own env and
 callback machinery. The L2 baseline (thesis chapter 6) pulls the table toward a fixed target, by
 default the mean training table stored in a prior, after each TD step.
+
+An agent saves to a zip of plain JSON and safetensors (:mod:`gan_transfer.agents.serialization`):
+``load`` checks the whole file before allocating anything and never unpickles; SB3's own pickled
+zips load only with ``trust_pickled_data=True``.
 """
 
 from __future__ import annotations
@@ -53,7 +57,7 @@ THESIS_SETTINGS: dict[str, Any] = {
 
 
 class TensorStore(nn.Module):
-    """Named CPU tensors that travel in the SB3 zip as a state dict (never pickled).
+    """Named CPU tensors that travel in the agent zip's safetensors member (never pickled).
 
     Buffer names are ``t0, t1, ...`` because state-dict keys of the stored objects may contain dots;
     the real names are kept, in order, in ``names`` (saved by the algorithm as plain data).
@@ -447,9 +451,10 @@ class QLearning(BaseAlgorithm):
             as in SB3; names the zip does not hold are ignored.
         :param print_system_info: print the saving and the current system's versions.
         :param force_reset: reset the env before the next ``learn`` (SB3's default).
-        :param trust_pickled_data: also read zips in Stable-Baselines3's own format (this package's
-            zips before version 0.2): their ``data`` member is cloudpickled and their tensors go
-            through ``torch.load``, so **this trusts the file to run no code**. Only for files you made.
+        :param trust_pickled_data: also read zips in Stable-Baselines3's own format (how this package
+            saved agents before its safe format): their ``data`` member is cloudpickled and their
+            tensors go through ``torch.load``, so **this trusts the file to run no code**. Only for
+            files you made; save the loaded agent again to convert it.
         :param kwargs: attributes to change on the loaded model (constructor arguments are checked).
         :return: the agent; ``learn`` continues from the saved table, counters and generator state.
         """
