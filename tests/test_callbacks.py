@@ -40,7 +40,7 @@ def read_events(folder) -> EventAccumulator:
 
 
 def test_tensorboard_scalars_images_and_hparams_read_back(tmp_path, tiny_prior):
-    env = gym.make("RandomisedFrozenLake-v0", map_seed=3)  # inverse-steps reward
+    env = gym.make("RandomisedFrozenLake-v0", map_seed=3, reward="inverse_steps")
     model = GANQLearning(env, prior=tiny_prior, tensorboard_log=str(tmp_path), prior_warmup_episodes=5, seed=0)
     callbacks = [RewardCurveCallback(), ExactValueCallback(eval_freq=1000), PriorScoreCallback(freq=500),
                  QTableImageCallback(freq=1500)]

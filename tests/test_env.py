@@ -82,7 +82,7 @@ def _walk(env, actions):
 
 
 def test_shaped_reward_is_six_over_t_on_a_known_path():
-    env = gym.make("RandomisedFrozenLake-v0", desc=CLASSIC, is_slippery=False)
+    env = gym.make("RandomisedFrozenLake-v0", desc=CLASSIC, is_slippery=False, reward="inverse_steps")
     # DOWN, DOWN, RIGHT, DOWN, RIGHT, RIGHT: the 6-step path around the holes
     obs, reward, terminated, info = _walk(env, [1, 1, 2, 1, 2, 2])
     assert obs == 15 and terminated and info["is_success"]
@@ -93,7 +93,7 @@ def test_shaped_reward_is_six_over_t_on_a_known_path():
 
 
 def test_hole_gives_zero_and_sparse_gives_one():
-    env = gym.make("RandomisedFrozenLake-v0", desc=CLASSIC, is_slippery=False)
+    env = gym.make("RandomisedFrozenLake-v0", desc=CLASSIC, is_slippery=False, reward="inverse_steps")
     obs, reward, terminated, info = _walk(env, [1, 2])  # into the hole at (1, 1)
     assert obs == 5 and terminated and reward == 0.0 and not info["is_success"]
     sparse = gym.make("RandomisedFrozenLake-v0", desc=CLASSIC, is_slippery=False, reward="sparse")
