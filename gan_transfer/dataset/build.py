@@ -504,7 +504,7 @@ def build_dataset(
     _check_out_dir(out)
     meta_path, data_path = out / META_FILE, out / DATA_FILE
     if meta_path.exists() and data_path.exists() and not overwrite:
-        existing = json.loads(meta_path.read_text())
+        existing = read_json(meta_path, "dataset metadata")
         if existing.get("config") == config:
             return load_dataset(out)
         raise FileExistsError(
