@@ -31,6 +31,36 @@ def td_update(q_sa, target, learning_rate):
     return q_sa + learning_rate * (target - q_sa)
 
 
+def bootstrap_weight(terminated):
+    """The bootstrap weight of a transition: 0 into a terminal state (H or G), 1 otherwise.
+
+    A time limit (truncation) is not terminal: its target still bootstraps from the real next state.
+    Works on a bool, a float or an array of either.
+    """
+    return 1.0 - 1.0 * terminated
+
+
+def failure_penalty(q_sa, penalty, episode_ended, reached_goal):
+    """The thesis author's failure penalty *(author's code)*: ``Q[s,a] -= penalty`` on the last step of
+    an episode that ended (terminated or truncated) without reaching G; ``q_sa`` unchanged otherwise."""
+    return q_sa - penalty * (1.0 * episode_ended) * (1.0 - 1.0 * reached_goal)
+
+
+def warmed_up(episodes, warmup_episodes):
+    """The warm-up gate of a prior term: on once a run has completed ``warmup_episodes`` episodes."""
+    return episodes >= warmup_episodes
+
+
+def epsilon_greedy(greedy_action, explore_draw, random_action, epsilon):
+    """Epsilon-greedy choice: ``random_action`` where ``explore_draw < epsilon``, else ``greedy_action``.
+
+    ``greedy_action`` is the first index among ties of ``argmax Q[s]``; ``explore_draw`` is a uniform
+    draw in [0, 1) and ``random_action`` a uniform action, both from the caller's own random stream
+    (so each loop keeps its own stream: the agents and the engines agree statistically).
+    """
+    return np.where(explore_draw < epsilon, random_action, greedy_action)
+
+
 def l2_gradient(q, target):
     """Gradient of ``0.5 * ||q - target||^2``: the L2 baseline's pull toward a fixed table."""
     return q - target
