@@ -1,0 +1,71 @@
+"""Every named setting in one place: the thesis's, the tuned defaults, the prior terms', the conditional prior's.
+
+The agents' defaults, the benchmark's rows and the report's prose all read these tables, so a
+setting is changed here once. Values marked *(author's code)* come from the thesis author's
+implementation, where the text is silent or differs. This module needs nothing but the standard
+library.
+"""
+
+from __future__ import annotations
+
+from types import MappingProxyType
+from typing import Any
+
+#: The thesis author's extra penalty on the last step of an episode that did not reach G *(author's code)*.
+THESIS_FAILURE_PENALTY = 0.01
+
+#: The thesis author's tabular Q-learning *(author's code)*: constant epsilon 0.1, lr 0.8, gamma 0.95.
+THESIS_Q: MappingProxyType[str, Any] = MappingProxyType({
+    "learning_rate": 0.8,
+    "gamma": 0.95,
+    "exploration_initial_eps": 0.1,
+    "exploration_final_eps": 0.1,
+    "exploration_fraction": 1.0,
+    "failure_penalty": THESIS_FAILURE_PENALTY,
+})
+
+#: ``QLearning``'s defaults (a DQN-like schedule): lr 0.1, gamma 0.99, epsilon 1 -> 0.05 over half the budget.
+TUNED_Q: MappingProxyType[str, Any] = MappingProxyType({
+    "learning_rate": 0.1,
+    "gamma": 0.99,
+    "exploration_initial_eps": 1.0,
+    "exploration_final_eps": 0.05,
+    "exploration_fraction": 0.5,
+    "failure_penalty": 0.0,
+})
+
+#: The thesis's discriminator-term step sizes: 0.5 for the pair and row updates, 0.3 for the whole table.
+THESIS_PRIOR_BETA: MappingProxyType[str, float] = MappingProxyType({"pair": 0.5, "row": 0.5, "whole": 0.3})
+
+#: The thesis's warm-ups in episodes: 1,000 (pair), 5,000 (row); it gives none for the whole table,
+#: which gets the pair's.
+THESIS_PRIOR_WARMUP: MappingProxyType[str, int] = MappingProxyType({"pair": 1000, "row": 5000, "whole": 1000})
+
+#: The L2 baseline's step size (thesis chapter 6).
+THESIS_L2_BETA = 0.5
+
+#: The conditional prior's method (``cond_pull``): re-query every 10 episodes, best of 8 samples by
+#: the conditional discriminator, start from the proposal, pull the whole table toward it at 0.1.
+CONDITIONAL: MappingProxyType[str, Any] = MappingProxyType({
+    "requery_every": 10,
+    "requery_samples": 8,
+    "proposal_beta": 0.1,
+    "proposal_mode": "whole",
+    "proposal_init": True,
+})
+
+#: The conditional discriminator's gradient, when switched on (``cond_grad``): pair, 0.5, bounded at 0.1.
+CONDITIONAL_GRAD: MappingProxyType[str, Any] = MappingProxyType({"prior_update": "pair", "prior_beta": 0.5,
+                                                                 "prior_max_step": 0.1})
+
+
+def as_kwargs(*tables: MappingProxyType[str, Any]) -> dict[str, Any]:
+    """A fresh, mutable dict merging ``tables`` left to right (for ``Agent(env, **as_kwargs(...))``).
+
+    :param tables: preset tables of this module.
+    :return: their union, later tables winning.
+    """
+    merged: dict[str, Any] = {}
+    for table in tables:
+        merged.update(table)
+    return merged
