@@ -44,6 +44,27 @@ THESIS_PRIOR_WARMUP: MappingProxyType[str, int] = MappingProxyType({"pair": 1000
 #: The L2 baseline's step size (thesis chapter 6).
 THESIS_L2_BETA = 0.5
 
+#: ``GANQLearning``'s default discriminator term with an unconditional prior: the thesis's pair update
+#: (step 0.5 after 1,000 warm-up episodes) with each step bounded at 0.01 and its weight fading out
+#: linearly over the first half of the budget. Chosen on validation maps (map seeds 101-115) for
+#: never collapsing next to ``QLearning``'s defaults: benchmarks/results/defaults_search/.
+GAN_DEFAULT_TERM: MappingProxyType[str, Any] = MappingProxyType({
+    "prior_update": "pair",
+    "prior_beta": 0.5,
+    "prior_warmup_episodes": 1000,
+    "prior_max_step": 0.01,
+    "prior_anneal_fraction": 0.5,
+})
+
+#: The thesis's discriminator term, raw: pair update, step 0.5 after 1,000 episodes, unbounded, never faded.
+THESIS_PRIOR_TERM: MappingProxyType[str, Any] = MappingProxyType({
+    "prior_update": "pair",
+    "prior_beta": 0.5,
+    "prior_warmup_episodes": 1000,
+    "prior_max_step": None,
+    "prior_anneal_fraction": None,
+})
+
 #: The conditional prior's method (``cond_pull``): re-query every 10 episodes, best of 8 samples by
 #: the conditional discriminator, start from the proposal, pull the whole table toward it at 0.1.
 CONDITIONAL: MappingProxyType[str, Any] = MappingProxyType({

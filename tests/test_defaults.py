@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 
 from gan_transfer import GANQLearning, QLearning
-from gan_transfer.agents.gan_q_learning import THESIS_PRIOR_TERM
 from gan_transfer.benchmark.conditional import CONDITIONAL_SPECS, TUNED
 from gan_transfer.envs.model import evaluate_greedy
+from gan_transfer.presets import THESIS_PRIOR_TERM
 
 
 def test_env_default_reward_is_sparse() -> None:

@@ -38,6 +38,7 @@ from gan_transfer.agents.q_learning import QLearning
 from gan_transfer.envs.knowledge import FROZEN, KnowledgeTracker
 from gan_transfer.envs.model import evaluate_greedy
 from gan_transfer.hyperparameters import check_fraction, check_int, check_nonnegative, check_positive
+from gan_transfer.presets import GAN_DEFAULT_TERM, THESIS_PRIOR_TERM, THESIS_Q, as_kwargs
 from gan_transfer.updates import apply_prior_step, check_prior_update, l2_gradient
 
 PRIOR_LOSSES = ("squared", "linear")
@@ -48,17 +49,9 @@ DEFAULT_PRIOR_BETA = {"pair": 0.5, "row": 0.5, "whole": 0.3}
 #: The thesis's warm-ups in episodes: 1,000 (pair), 5,000 (row); it gives none for the whole table,
 #: which gets the pair's.
 DEFAULT_PRIOR_WARMUP = {"pair": 1000, "row": 5000, "whole": 1000}
-#: The thesis's discriminator term, raw: pair update, step 0.5, unbounded, never faded out.
-THESIS_PRIOR_TERM: dict[str, Any] = {
-    "prior_update": "pair",
-    "prior_beta": 0.5,
-    "prior_warmup_episodes": 1000,
-    "prior_max_step": None,
-    "prior_anneal_fraction": None,
-}
 #: ``prior_update="auto"``: the discriminator term's mode for each kind of prior. A conditional prior
 #: gets none: its default is the benchmark's ``cond_pull`` (start from the proposal, pull toward it).
-DEFAULT_PRIOR_UPDATE: dict[str, str | None] = {"unconditional": "pair", "conditional": None}
+DEFAULT_PRIOR_UPDATE: dict[str, str | None] = {"unconditional": GAN_DEFAULT_TERM["prior_update"], "conditional": None}
 _PRIOR_PREFIX = "prior."
 
 
@@ -75,15 +68,25 @@ class GANQLearning(QLearning):
         4x4 prior), ``"conditional"`` (the shipped 4x4 experience-conditioned prior), a ``PolicyGAN`` or a
         ``ConditionalPolicyGAN``.
     :param policy: ``"QTablePolicy"``.
-    :param prior_update: ``"pair"``, ``"row"``, ``"whole"``, or ``None`` (no discriminator term).
+    :param prior_update: ``"auto"`` (default): ``"pair"`` with an unconditional prior, ``None`` with a
+        conditional one (its default is the benchmark's ``cond_pull``: start from the prior's proposal
+        and pull toward it; the conditional gradient made things worse there); or ``"pair"``,
+        ``"row"``, ``"whole"``, ``None`` (no discriminator term).
     :param prior_beta: step size of the discriminator term; ``None``: the thesis's 0.5 for pair and
         row, 0.3 for the whole table.
     :param prior_loss: ``"squared"``: ``(1 - D)^2`` (the author's code); ``"linear"``: ``1 - D``.
     :param prior_warmup_episodes: episodes of plain Q-learning before the term starts; ``None``: the
         thesis's 1,000 (pair) or 5,000 (row), and 1,000 for the whole table.
-    :param prior_max_step: bound on each entry of ``beta * dL/dQ`` per step. The thesis's raw step is
-        unbounded and reaches hundreds where D saturates, far outside the range of real Q-values;
-        ``None`` restores that behaviour (for reproductions).
+    :param prior_max_step: bound on each entry of ``beta * dL/dQ`` per step (default 0.01). The
+        thesis's raw step is unbounded and reaches hundreds where D saturates, far outside the range of
+        real Q-values; ``None`` restores that behaviour (for reproductions). A bound near the TD step
+        (0.1 at learning rate 0.1) still lets the term outrun TD: Q-values grew to 3-6 under a 0/1
+        reward and greedy success fell to 0 on some maps.
+    :param prior_anneal_fraction: the term's weight falls linearly from ``prior_beta`` to 0 over this
+        fraction of each ``learn`` budget (default 0.5, the exploration phase), so TD has the last word;
+        ``None``: constant (the thesis). The defaults were chosen on validation maps for never
+        collapsing next to :class:`QLearning`'s defaults; ``GANQLearning.thesis_preset()`` is the raw
+        thesis method.
     :param init: ``"zeros"`` or ``"global_search"`` (best of ``n_samples`` generated tables).
     :param n_samples: generated tables scored by global search.
     :param search_episodes: greedy episodes per sample when ``search_scoring="rollouts"``. The default
@@ -115,8 +118,8 @@ class GANQLearning(QLearning):
         prior_beta: float | None = None,
         prior_loss: str = "squared",
         prior_warmup_episodes: int | None = None,
-        prior_max_step: float | None = 0.1,
-        prior_anneal_fraction: float | None = None,
+        prior_max_step: float | None = GAN_DEFAULT_TERM["prior_max_step"],
+        prior_anneal_fraction: float | None = GAN_DEFAULT_TERM["prior_anneal_fraction"],
         init: str = "zeros",
         n_samples: int = 50,
         search_episodes: int = 20,
@@ -214,7 +217,7 @@ class GANQLearning(QLearning):
 
         :return: a fresh dict of keyword arguments.
         """
-        return {**QLearning.thesis_preset(), **THESIS_PRIOR_TERM}
+        return as_kwargs(THESIS_Q, THESIS_PRIOR_TERM)
 
     def _init_tensors(self, q_init: str | np.ndarray, l2_target: Any) -> None:
         prior = self._prior_arg
