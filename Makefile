@@ -1,6 +1,6 @@
-# The two commands of the README. Both create (or reuse) .venv and install CPU torch first, so that
-# pip never pulls a multi-GB CUDA build for the package's torch>=2.3 requirement; both skip the install
-# when nothing it depends on changed.
+# The two commands of the README, and `make docs`. Each creates (or reuses) .venv and installs CPU torch
+# first, so that pip never pulls a multi-GB CUDA build for the package's torch>=2.3 requirement; each skips
+# the install when nothing it depends on changed.
 PYTHON ?= python3
 VENV ?= .venv
 BIN := $(VENV)/bin
@@ -9,8 +9,12 @@ TORCH := torch==2.13.0
 # pins) are newer, or on a fresh clone where the stamp does not exist. The package is installed editable,
 # so source edits need no reinstall.
 STAMP := $(VENV)/.installed
+# The docs (guide and API reference) built with warnings as errors; -E rereads every page, since Sphinx
+# does not notice a changed docstring.
+DOCS_OUT := build/docs
+SPHINX := $(BIN)/sphinx-build -E -q -W --keep-going -b html docs $(DOCS_OUT)
 
-.PHONY: setup demo test lint clean
+.PHONY: setup demo test docs lint clean
 
 $(BIN)/activate:
 	$(PYTHON) -m venv $(VENV)
@@ -18,7 +22,7 @@ $(BIN)/activate:
 
 $(STAMP): $(BIN)/activate setup.py pyproject.toml Makefile
 	$(BIN)/pip install $(TORCH)
-	$(BIN)/pip install -e ".[tests,distributed]"
+	$(BIN)/pip install -e ".[tests,docs,distributed]"
 	touch $@
 
 setup: $(STAMP)
@@ -28,7 +32,12 @@ demo: setup
 
 test: setup
 	$(BIN)/ruff check .
+	$(SPHINX)
 	$(BIN)/python -m pytest -q
+
+docs: setup
+	$(SPHINX)
+	@echo "docs built: $(DOCS_OUT)/index.html"
 
 clean:
 	rm -rf $(VENV) build *.egg-info

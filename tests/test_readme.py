@@ -2,40 +2,22 @@
 
 A reader pastes the blocks one after another into one session, so a block may use what an earlier one
 defined, and nothing else. They run in an empty temporary folder, so every relative path they write
-lands there, and each must finish within a minute (long jobs belong in console blocks).
+lands there, and each must finish within a minute (long jobs belong in console blocks). The runner is
+shared with tests/test_docs.py (tests/code_blocks.py).
 """
 
 from __future__ import annotations
 
-import json
 import re
-import subprocess
-import sys
 import textwrap
 from pathlib import Path
 
 import pytest
+from code_blocks import CodeBlock, group_folder, run_blocks
 
 README = Path(__file__).resolve().parent.parent / "README.md"
-BLOCK_LIMIT_S = 60.0
 # a fence may be indented (inside a list item); its closing fence has the same indent
 FENCE = re.compile(r"^(?P<indent>[ ]*)```(?P<lang>[^\n`]*)\n(?P<body>.*?)^(?P=indent)```[ ]*$", re.M | re.S)
-
-# Runs in the child: each block compiled under its own name (tracebacks say which block), one shared
-# namespace named __main__ as in an interactive session, and the seconds of each block printed as JSON.
-DRIVER = """
-import json, sys, time
-blocks = json.load(open(sys.argv[1]))
-namespace = {"__name__": "__main__"}
-seconds = []
-for i, block in enumerate(blocks, 1):
-    code = compile(block, f"<README.md python block {i}>", "exec")
-    t0 = time.perf_counter()
-    exec(code, namespace)
-    seconds.append(time.perf_counter() - t0)
-    print(f"README block {i} took {seconds[-1]:.1f} s", file=sys.stderr, flush=True)
-print("SECONDS " + json.dumps(seconds))
-"""
 
 
 def python_blocks(markdown: str) -> list[str]:
@@ -72,16 +54,9 @@ def test_readme_python_blocks_run_in_order_in_a_fresh_folder(tmp_path: Path) -> 
     blocks = python_blocks(README.read_text())
     assert len(blocks) >= 3, "the README's Python examples were not found"
     runs = [pair for block in blocks for pair in tensorboard_runs(block)]
-    (tmp_path / "blocks.json").write_text(json.dumps(blocks))
-    work = tmp_path / "work"
-    work.mkdir()
-    result = subprocess.run([sys.executable, "-c", DRIVER, str(tmp_path / "blocks.json")], cwd=work,
-                            capture_output=True, text=True, timeout=BLOCK_LIMIT_S * len(blocks) + 120)
-    assert result.returncode == 0, result.stderr[-4000:]
-    seconds = json.loads(result.stdout.rsplit("SECONDS ", 1)[1])
-    assert len(seconds) == len(blocks)
-    slow = {i + 1: round(s, 1) for i, s in enumerate(seconds) if s >= BLOCK_LIMIT_S}
-    assert not slow, f"README blocks over {BLOCK_LIMIT_S:.0f} s (block: seconds): {slow}"
+    run_blocks([CodeBlock("README.md", f"README.md python block {i}", code) for i, code in enumerate(blocks, 1)],
+               tmp_path)
+    work = group_folder(tmp_path, "README.md")
     # what the README says its examples write is there
     for log_dir, name in runs:
         assert list((work / log_dir).glob(f"{name}_*/events.out.tfevents.*")), f"no TensorBoard run {log_dir}/{name}"
