@@ -10,7 +10,7 @@ import torch
 
 import gan_transfer  # noqa: F401  (registers the env)
 from gan_transfer.dataset import build_dataset
-from gan_transfer.dataset.lockstep import PriorTerm, run_lockstep
+from gan_transfer.engine import PriorTerm, run_lockstep
 from gan_transfer.envs.maps import generate_map, is_valid_map
 from gan_transfer.envs.model import build_model, evaluate_greedy, optimal_q_tables
 from gan_transfer.envs.task import frozen_lake_task

@@ -13,8 +13,7 @@ import gan_transfer  # noqa: F401  (registers the env)
 from gan_transfer import GANQLearning, QLearning
 from gan_transfer.dataset.build import resolve_config
 from gan_transfer.dataset.engine import check_q_learning_config
-from gan_transfer.dataset.lockstep import LinearSchedule as EpsilonSchedule
-from gan_transfer.dataset.lockstep import PriorTerm, run_lockstep
+from gan_transfer.engine import EpsilonSchedule, PriorTerm, run_lockstep
 from gan_transfer.hyperparameters import (
     check_epsilon,
     check_fraction,

@@ -3,7 +3,16 @@
 import numpy as np
 import pytest
 
-from gan_transfer.dataset.lockstep import LinearSchedule, PriorTerm, run_key, run_lockstep, stream_uniforms
+from gan_transfer.engine import (
+    EpsilonSchedule,
+    KnowledgeTracking,
+    ModelBasedPlanner,
+    PriorTerm,
+    ProposalPull,
+    run_key,
+    run_lockstep,
+    stream_uniforms,
+)
 from gan_transfer.envs.model import build_model, evaluate_greedy, optimal_value
 from gan_transfer.updates import l2_gradient, td_target, td_update
 
@@ -55,7 +64,7 @@ def test_streams_do_not_depend_on_layout():
 
 def test_learning_approaches_the_optimum_and_online_reward():
     res = run_lockstep(MAPS[1:2] * 1, [0] * 4, range(4), 20000, 5000, learning_rate=0.1, gamma=0.99,
-                       epsilon=LinearSchedule(1.0, 0.05, 0.5))
+                       epsilon=EpsilonSchedule(1.0, 0.05, 0.5))
     opt = optimal_value(MAPS[1:2])[0]
     assert res.success[:, 0].max() == 0.0  # all-zero tables go LEFT into the wall
     assert res.success[:, -1].mean() > 0.8 * opt
@@ -64,11 +73,11 @@ def test_learning_approaches_the_optimum_and_online_reward():
 
 
 def test_epsilon_schedule():
-    sched = LinearSchedule(1.0, 0.05, 0.5)
+    sched = EpsilonSchedule(1.0, 0.05, 0.5)
     assert sched(0, 100) == 1.0 and sched(50, 100) == pytest.approx(0.05) and sched(99, 100) == pytest.approx(0.05)
     assert sched(25, 100) == pytest.approx(0.525)
     with pytest.raises(ValueError, match="fraction"):
-        LinearSchedule(1.0, 0.0, 0.0)
+        EpsilonSchedule(1.0, 0.0, 0.0)
 
 
 def test_l2_prior_term_pulls_toward_target_after_warmup():
@@ -139,3 +148,89 @@ def test_bad_input_raises_before_work():
         PriorTerm(lambda q: q, "cell")
     with pytest.raises(ValueError, match="learning_rate"):
         run_lockstep(MAPS, [0], [0], 100, 100, learning_rate=0.0)
+
+
+# ----------------------------------------------------------------------------- components
+
+
+def _fake_propose(calls):
+    """A stand-in conditional prior: the proposal's value says how many tiles are known and the noise seed."""
+
+    def propose(codes, seed):
+        calls.append((codes.copy(), seed))
+        known = (codes != 3).sum(axis=1).astype(np.float64)
+        return np.broadcast_to((known / 16.0)[:, None, None], (len(codes), 16, 4)) + (seed % 7) * 1e-3
+
+    return propose
+
+
+def test_proposal_replaces_the_table_and_requeries_every_k_episodes():
+    calls = []
+    pull = ProposalPull(_fake_propose(calls), beta=0.0, requery_every=3, replace_table=True)
+    res = run_lockstep(MAPS, [0, 1], [0, 0], 600, 300, epsilon=1.0, td=False, components=[KnowledgeTracking(), pull])
+    np.testing.assert_array_equal(res.q_tables, pull.proposal)  # the table is the latest proposal
+    np.testing.assert_array_equal(res.extra["requeries"], 1 + res.episodes // 3)
+    assert np.all(np.diff(res.extra["known"], axis=1) >= 0) and res.extra["known"][:, -1].min() > 1 / 16
+    assert len(calls[0][0]) == 2  # the first query: both runs of seed 0 at once
+
+
+def test_proposal_pull_and_init():
+    target = np.full((16, 4), 0.25)
+    pull = ProposalPull(lambda codes, seed: np.broadcast_to(target, (len(codes), 16, 4)), beta=0.5, mode="whole")
+    res = run_lockstep(MAPS, [0, 1], [0, 0], 200, 100, components=[KnowledgeTracking(), pull])
+    assert np.abs(res.q_tables - 0.25).max() < 0.2  # started at the proposal and pulled toward it at every step
+    cold = ProposalPull(pull.propose, beta=0.0, init=False)
+    plain = run_lockstep(MAPS, [0, 1], [0, 0], 200, 100)
+    np.testing.assert_array_equal(run_lockstep(MAPS, [0, 1], [0, 0], 200, 100, components=[KnowledgeTracking(), cold])
+                                  .q_tables, plain.q_tables)  # no init, no pull: plain Q-learning
+
+
+def test_proposals_do_not_depend_on_the_other_seeds_in_the_batch():
+    def run(runs, seeds):
+        calls = []
+        comps = [KnowledgeTracking(), ProposalPull(_fake_propose(calls), beta=0.1, requery_every=2)]
+        return run_lockstep(MAPS, runs, seeds, 500, 250, components=comps)
+
+    alone = run([0, 1, 2], [4, 4, 4])
+    together = run([0, 1, 2, 0, 1, 2], [4, 4, 4, 5, 5, 5])
+    np.testing.assert_array_equal(alone.q_tables, together.q_tables[:3])
+    np.testing.assert_array_equal(alone.extra["requeries"], together.extra["requeries"][:3])
+
+
+def test_conditioned_prior_term_sees_the_latest_query():
+    seen = []
+    calls = []
+    pull = ProposalPull(_fake_propose(calls), beta=0.0, requery_every=2)
+
+    def grad_fn(q, codes):
+        seen.append(codes.copy())
+        return np.zeros_like(q)
+
+    run_lockstep(MAPS, [0, 1], [0, 0], 300, 300, components=[KnowledgeTracking(), pull,
+                                                            PriorTerm(grad_fn, "pair", 0.5, condition=pull)])
+    assert len(seen) == 300
+    np.testing.assert_array_equal(seen[-1], pull.queried)
+    # the knowledge it is conditioned on changes only when a run is re-queried (the current knowledge changes
+    # far more often: at almost every step that reaches a new tile)
+    changes = sum(not np.array_equal(a, b) for a, b in zip(seen, seen[1:]))
+    assert 0 < changes <= len(calls) - 1
+
+
+def test_model_based_planner_and_component_checks():
+    from gan_transfer.envs.model import optimal_value
+
+    res = run_lockstep(MAPS, [0, 1, 2], [0, 0, 0], 2000, 1000, epsilon=0.05, td=False,
+                       components=[KnowledgeTracking(), ModelBasedPlanner()])
+    assert (res.success[:, -1] / optimal_value(MAPS)).mean() > 0.9
+    with pytest.raises(ValueError, match="KnowledgeTracking before it"):
+        run_lockstep(MAPS, [0], [0], 100, 100, components=[ModelBasedPlanner()])
+    with pytest.raises(ValueError, match="engine Components"):
+        run_lockstep(MAPS, [0], [0], 100, 100, components=[lambda run: None])
+    pull = ProposalPull(lambda c, s: np.zeros((len(c), 16, 4)))
+    with pytest.raises(ValueError, match="after its ProposalPull"):
+        run_lockstep(MAPS, [0], [0], 100, 100, components=[PriorTerm(lambda q, c: q, condition=pull)])
+    with pytest.raises(ValueError, match="propose returned shape"):
+        run_lockstep(MAPS, [0], [0], 100, 100, components=[KnowledgeTracking(),
+                                                           ProposalPull(lambda c, s: np.zeros((1, 9, 4)))])
+    frozen = run_lockstep(MAPS, [0], [0], 100, 100, td=False, q_init=np.full((1, 16, 4), 0.5))
+    assert np.all(frozen.q_tables == 0.5)  # no TD, no component: the table never changes

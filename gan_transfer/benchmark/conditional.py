@@ -13,7 +13,7 @@ learnt only from its transitions, the goal assumed at the bottom-right as on eve
   assumed frozen) by value iteration (discount 0.99), replans when it finds a hole, and acts
   epsilon-greedily (0.05) on its plan. It uses the known transition rules, which no other row does.
 
-The random streams are the lockstep engine's (:func:`gan_transfer.dataset.lockstep.run_key`, ``stream_uniforms``),
+The random streams are the lockstep engine's (:func:`gan_transfer.engine.streams.run_key`, ``stream_uniforms``),
 keyed by ``(seed, map id)``, so the slips and exploration coins are common with the vanilla rows of
 :mod:`gan_transfer.benchmark.run`. The generator's noise at a re-query is drawn per step for the runs due
 then, so (unlike the rest) it depends on the batch layout. Results come as
@@ -30,10 +30,8 @@ from typing import Any
 
 import numpy as np
 
-from gan_transfer.dataset.lockstep import LinearSchedule, run_key, stream_uniforms
-from gan_transfer.envs.knowledge import HOLE, KnowledgeTracker
-from gan_transfer.envs.model import build_model, evaluate_greedy, optimal_q_tables, optimal_value, step_rewards
-from gan_transfer.updates import PRIOR_UPDATES, apply_prior_step, l2_gradient, td_target, td_update
+from gan_transfer.envs.model import optimal_value
+from gan_transfer.updates import PRIOR_UPDATES
 
 #: ``QLearning``'s defaults, as the benchmark's tuned vanilla row uses them.
 TUNED = {"learning_rate": 0.1, "gamma": 0.99, "epsilon": (1.0, 0.05, 0.5)}
@@ -100,9 +98,28 @@ CONDITIONAL_SPECS: dict[str, ConditionalSpec] = {
 }
 
 
-def _plan(maps: list[tuple[str, ...]]) -> np.ndarray:
-    """Discounted Q* of assumed maps (value iteration; the model-based yardstick's plan)."""
-    return optimal_q_tables(maps, gamma=MODEL_BASED_GAMMA, tol=1e-8)
+def _components(spec: ConditionalSpec, prior: Any) -> list:
+    """The engine components of one conditional method (or of the model-based yardstick)."""
+    import torch
+
+    from gan_transfer.engine import KnowledgeTracking, ModelBasedPlanner, PriorTerm, ProposalPull
+    from gan_transfer.envs.knowledge import one_hot
+
+    if spec.kind == "model_based":
+        return [KnowledgeTracking(), ModelBasedPlanner(gamma=MODEL_BASED_GAMMA)]
+    pull = ProposalPull(lambda codes, seed: prior.propose(codes, spec.n_samples, seed=seed)[0], beta=spec.pull_beta,
+                        mode=spec.pull_mode, requery_every=spec.requery_every, init=spec.init_from_proposal,
+                        replace_table=not spec.td)
+    comps = [KnowledgeTracking(), pull]
+    if spec.grad_beta:
+        device = prior.device
+
+        def grad_fn(q: np.ndarray, codes: np.ndarray) -> np.ndarray:
+            k = torch.as_tensor(one_hot(codes), device=device)
+            return prior.grad_torch(torch.from_numpy(q).to(device), k).double().cpu().numpy()
+
+        comps.append(PriorTerm(grad_fn, spec.grad_mode, spec.grad_beta, spec.grad_max_step, 0, 1, condition=pull))
+    return comps
 
 
 def run_conditional_lockstep(
@@ -119,150 +136,33 @@ def run_conditional_lockstep(
 ) -> dict[int, dict[str, np.ndarray]]:
     """One method on every map for every seed (one lockstep batch of ``len(maps) * len(seeds)`` runs).
 
-    :param spec: the method.
-    :param maps: the held-out maps.
-    :param seeds: the seeds.
-    :param timesteps: environment steps per run (a multiple of ``eval_every``).
-    :param eval_every: timesteps between exact evaluations.
-    :param prior: a :class:`~gan_transfer.prior.conditional_gan.ConditionalPolicyGAN` (not needed by
-        the model-based yardstick).
-    :param max_steps: episode step limit.
-    :param window: episodes in the online reward's rolling mean.
-    :param assume_goal: the trackers know the goal is bottom-right.
-    :param progress: tqdm bar.
     :return: ``{seed: {"success": [M, T], "shaped": [M, T], "online": [M, T], "episodes": [M],
         "search_steps": [M], "known": [M, T], "requeries": [M], "prior_step_max", "seconds"}}``.
     """
-    import torch
+    from gan_transfer.engine import EpsilonSchedule, run_lockstep
 
     if int(timesteps) < 1 or int(eval_every) < 1 or timesteps % eval_every:
         raise ValueError(f"timesteps ({timesteps}) must be a positive multiple of eval_every ({eval_every})")
-    if spec.kind == "conditional":
-        if not getattr(prior, "conditional", False):
-            raise ValueError(f"method {spec.name} needs a conditional prior (ConditionalPolicyGAN)")
+    if spec.kind == "conditional" and not getattr(prior, "conditional", False):
+        raise ValueError(f"method {spec.name} needs a conditional prior (ConditionalPolicyGAN)")
     if not seeds:
         raise ValueError("no seeds given")
     t_start = time.perf_counter()
-    model = build_model(maps)
-    n_maps, n_states = model.n_maps, model.n_states
-    seeds = [int(s) for s in seeds]
-    run_maps = np.tile(np.arange(n_maps), len(seeds))
-    run_seeds = np.repeat(seeds, n_maps)
-    n_runs = len(run_maps)
-    rows = np.arange(n_runs)
-    ids = model.map_ids
-    keys = np.array([run_key(int(s), ids[m]) for m, s in zip(run_maps, run_seeds)], dtype=np.uint64)
-    run_model = build_model([model.maps[m] for m in run_maps])
-    outcomes, terminal, goal = model.outcomes[run_maps], model.terminal[run_maps], model.goal[run_maps]
-    start = model.start[run_maps]
-    goal_reward = step_rewards("sparse", model.size, int(max_steps))
-    tracker = KnowledgeTracker(n_states, n_runs, assume_goal=assume_goal, start=0)
-    lr, gamma = TUNED["learning_rate"], TUNED["gamma"]
-    eps_schedule = LinearSchedule(*TUNED["epsilon"])
-    torch_gen = torch.Generator().manual_seed(int(run_key(seeds[0], "conditional-noise:" + spec.name) >> 1))
-    device = getattr(prior, "device", torch.device("cpu"))
-
-    def query(runs: np.ndarray) -> np.ndarray:
-        k = torch.as_tensor(tracker.one_hot()[runs], device=device)
-        kk = k.repeat_interleave(spec.n_samples, dim=0)
-        with torch.no_grad():
-            z = torch.randn(len(kk), prior.z_dim, generator=torch_gen).to(device)
-            tables = prior.generate_torch(z, kk)
-            scores = torch.sigmoid(prior.logit_torch(tables, kk)).reshape(len(runs), spec.n_samples)
-            best = torch.argmax(scores, dim=1)
-            out = tables.reshape(len(runs), spec.n_samples, n_states, 4)[torch.arange(len(runs)), best]
-        return out.double().cpu().numpy()
-
-    requeries = np.zeros(n_runs, dtype=np.int64)
-    if spec.kind == "model_based":
-        q = _plan([tracker.assumed_map(i) for i in range(n_runs)])
-        proposal = None
-    else:
-        proposal = query(rows)
-        requeries += 1
-        q = proposal.copy() if spec.init_from_proposal else np.zeros((n_runs, n_states, 4))
-
-    state = start.copy()
-    ep_t = np.zeros(n_runs, dtype=np.int64)
-    ep_ret = np.zeros(n_runs)
-    episodes = np.zeros(n_runs, dtype=np.int64)
-    recent = np.zeros((n_runs, window))
-    n_evals = timesteps // eval_every + 1
-    success, shaped, online, known = (np.zeros((n_runs, n_evals)) for _ in range(4))
-    step_max = 0.0
-
-    def evaluate(k: int) -> None:
-        success[:, k] = evaluate_greedy(run_model, q, reward="sparse", max_steps=max_steps)
-        shaped[:, k] = evaluate_greedy(run_model, q, reward="inverse_steps", max_steps=max_steps)
-        filled = np.minimum(episodes, window)
-        online[:, k] = np.where(filled > 0, recent.sum(axis=1) / np.maximum(filled, 1), 0.0)
-        known[:, k] = tracker.known_fraction()
-
-    bar = None
-    if progress:
-        from tqdm.auto import tqdm
-
-        bar = tqdm(total=timesteps, desc=spec.name, unit="step", leave=False, mininterval=1.0)
-    evaluate(0)
-    for t in range(int(timesteps)):
-        u = stream_uniforms(keys, t * 3, 3)
-        eps = MODEL_BASED_EPSILON if spec.kind == "model_based" else eps_schedule(t, timesteps)
-        greedy = np.argmax(q[rows, state], axis=1)
-        action = np.where(u[:, 0] < eps, (u[:, 1] * 4.0).astype(np.int64), greedy)
-        nxt = outcomes[rows, state, action, (u[:, 2] * 3.0).astype(np.int64)]
-        ep_t += 1
-        at_goal = goal[rows, nxt]
-        term = terminal[rows, nxt]
-        ended = term | (ep_t >= max_steps)
-        r = np.where(at_goal, goal_reward[ep_t - 1], 0.0)
-        before = tracker.codes[rows, nxt].copy()
-        tracker.observe(state, nxt, r, term)
-        if spec.kind == "model_based":
-            found = np.flatnonzero((tracker.codes[rows, nxt] == HOLE) & (before != HOLE))
-            if found.size:
-                q[found] = _plan([tracker.assumed_map(i) for i in found])
-        else:
-            if spec.td:
-                target = td_target(r, q[rows, nxt].max(axis=1), gamma, (~term).astype(np.float64))
-                q[rows, state, action] = td_update(q[rows, state, action], target, lr)
-                if spec.pull_beta:
-                    apply_prior_step(q, l2_gradient(q, proposal), state, action, spec.pull_beta, spec.pull_mode)
-                if spec.grad_beta:
-                    g = prior.grad_torch(torch.from_numpy(q).to(device),
-                                         torch.as_tensor(tracker.one_hot(), device=device)).double().cpu().numpy()
-                    prev = q[rows, state].copy()
-                    apply_prior_step(q, g, state, action, spec.grad_beta, spec.grad_mode, spec.grad_max_step)
-                    step_max = max(step_max, float(np.max(np.abs(q[rows, state] - prev))))
-        ep_ret += r
-        done = np.flatnonzero(ended)
-        if done.size:
-            recent[done, episodes[done] % window] = ep_ret[done]
-            episodes[done] += 1
-            ep_ret[done] = 0.0
-            ep_t[done] = 0
-            nxt = nxt.copy()
-            nxt[done] = start[done]
-            if spec.kind == "conditional":
-                due = done[episodes[done] % spec.requery_every == 0]
-                if due.size:
-                    proposal[due] = query(due)
-                    requeries[due] += 1
-                    if not spec.td:
-                        q[due] = proposal[due]
-        state = nxt
-        if (t + 1) % eval_every == 0:
-            evaluate((t + 1) // eval_every)
-            if bar is not None:
-                bar.update(eval_every)
-    if bar is not None:
-        bar.close()
+    n_maps, seeds = len(maps), [int(s) for s in seeds]
+    eps = MODEL_BASED_EPSILON if spec.kind == "model_based" else EpsilonSchedule(*TUNED["epsilon"])
+    res = run_lockstep(maps, np.tile(np.arange(n_maps), len(seeds)), np.repeat(seeds, n_maps), int(timesteps),
+                       int(eval_every), learning_rate=TUNED["learning_rate"], gamma=TUNED["gamma"], epsilon=eps,
+                       max_steps=max_steps, window=window, components=_components(spec, prior),
+                       td=spec.kind == "conditional" and spec.td, progress=progress, progress_desc=spec.name)
     seconds = (time.perf_counter() - t_start) / len(seeds)
+    requeries = res.extra.get("requeries", np.zeros(len(res.episodes), dtype=np.int64))
     out: dict[int, dict[str, np.ndarray]] = {}
     for i, s in enumerate(seeds):
         sl = slice(i * n_maps, (i + 1) * n_maps)
-        out[s] = {"success": success[sl], "shaped": shaped[sl], "online": online[sl], "episodes": episodes[sl],
-                  "search_steps": np.zeros(n_maps, dtype=np.int64), "known": known[sl], "requeries": requeries[sl],
-                  "prior_step_max": np.array(step_max), "seconds": np.array(seconds)}
+        out[s] = {"success": res.success[sl], "shaped": res.shaped[sl], "online": res.online[sl],
+                  "episodes": res.episodes[sl], "search_steps": np.zeros(n_maps, dtype=np.int64),
+                  "known": res.extra["known"][sl], "requeries": requeries[sl],
+                  "prior_step_max": np.array(res.prior_step_max), "seconds": np.array(seconds)}
     return out
 
 

@@ -4,7 +4,7 @@ Each method x seed is one result file ``<out>/runs/<method>__seed<k>.npz`` writt
 temporary file renamed) as soon as it is computed; a rerun with the same configuration skips the files
 that exist (a file made with another configuration is refused, never silently mixed; a damaged one is
 named in a warning and recomputed). Learning methods run on the lockstep engine
-(:mod:`gan_transfer.dataset.lockstep`), all missing seeds of a method in one batch; global search
+(:mod:`gan_transfer.engine.lockstep`), all missing seeds of a method in one batch; global search
 rolls out greedy policies on the same counter streams. Every figure is exact (the known model)
 unless labelled *online* (the thesis's rolling mean of training-episode returns).
 
@@ -30,7 +30,7 @@ from typing import Any
 
 import numpy as np
 
-from gan_transfer.dataset.lockstep import LinearSchedule, PriorTerm, run_key, run_lockstep, stream_uniforms
+from gan_transfer.engine import EpsilonSchedule, PriorTerm, run_key, run_lockstep, stream_uniforms
 from gan_transfer.distributed import EXECUTORS as EXECUTORS  # the dataset's executors: process, ray
 from gan_transfer.distributed import check_ray_address, init_ray, resolve_executor
 from gan_transfer.envs.maps import all_valid_maps, as_map, map_id, split_maps
@@ -258,7 +258,7 @@ def read_result(path: Path) -> dict[str, np.ndarray]:
 def _q_settings(spec: MethodSpec, timesteps: int) -> dict[str, Any]:
     cfg = dict(THESIS_Q if spec.q == "thesis" else TUNED_Q)
     eps = cfg.pop("epsilon")
-    cfg["epsilon"] = LinearSchedule(*eps) if isinstance(eps, tuple) else float(eps)
+    cfg["epsilon"] = EpsilonSchedule(*eps) if isinstance(eps, tuple) else float(eps)
     return cfg
 
 
@@ -813,7 +813,7 @@ def cross_check(
     q = _q_settings(spec, timesteps)
     eps = q["epsilon"]
     agent_kw = {"learning_rate": q["learning_rate"], "gamma": q["gamma"], "failure_penalty": q["failure_penalty"]}
-    if isinstance(eps, LinearSchedule):
+    if isinstance(eps, EpsilonSchedule):
         agent_kw.update(exploration_initial_eps=eps.start, exploration_final_eps=eps.end,
                         exploration_fraction=eps.fraction)
     else:

@@ -1,0 +1,305 @@
+"""The per-step terms of the lockstep engine: each method of transfer is a list of these.
+
+A component sees the whole batch (:class:`~gan_transfer.engine.state.RunState`) and acts on every run
+at once, so no term adds Python work per run. The engine calls, in the order the components are
+given: :meth:`Component.start` once, :meth:`Component.step` after every TD step (and failure penalty),
+:meth:`Component.end_episodes` for the runs whose episode just ended, and :meth:`Component.evaluate` at
+every evaluation point; :meth:`Component.outputs` says what each adds to the result.
+
+- :class:`PriorTerm`: a prior's gradient (the discriminator's, the mixture's, or the L2 pull toward a
+  fixed table, :func:`l2_pull`), with warm-up, bound and refresh; conditioned on knowledge when asked.
+- :class:`KnowledgeTracking`: what each run has learnt of its map (needed by the next two).
+- :class:`ProposalPull`: a conditional prior's proposal, re-queried every few episodes under the run's
+  knowledge, the table started from it, pulled toward it, or replaced by it.
+- :class:`ModelBasedPlanner`: the model-based yardstick's plan on the discovered map.
+
+The engine imports no prior: every term that needs one takes a function handed in by its caller.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from functools import partial
+from typing import Any, ClassVar
+
+import numpy as np
+
+from gan_transfer.engine.state import RunState
+from gan_transfer.engine.streams import noise_seed
+from gan_transfer.envs.knowledge import HOLE, KnowledgeTracker
+from gan_transfer.envs.model import optimal_q_tables
+from gan_transfer.hyperparameters import check_gamma, check_int, check_nonnegative, check_positive
+from gan_transfer.updates import PRIOR_UPDATES, apply_prior_step, check_prior_update, l2_gradient, warmed_up
+
+#: ``grad_fn(Q [n, n_states, 4]) -> dL/dQ``, or with knowledge ``grad_fn(Q, codes [n, n_states])``
+GradFn = Callable[..., np.ndarray]
+#: ``propose(codes [n, n_states], seed) -> tables [n, n_states, 4]``: a conditional prior's best sample
+ProposeFn = Callable[[np.ndarray, int], np.ndarray]
+
+
+class Component:
+    """Base of the engine's per-step terms: every hook does nothing.
+
+    :cvar needs_knowledge: the component reads ``run.knowledge``, so a :class:`KnowledgeTracking`
+        must come before it.
+    """
+
+    needs_knowledge: ClassVar[bool] = False
+
+    def start(self, run: RunState) -> None:
+        """Reset the component's state for a new batch (``run.q`` holds the initial tables)."""
+
+    def step(self, run: RunState) -> None:
+        """Act after the TD step of timestep ``run.t`` (the transition is in ``run``)."""
+
+    def end_episodes(self, run: RunState, done: np.ndarray) -> None:
+        """Act for the runs ``done`` whose episode ended at this step (``run.episodes`` already counts it)."""
+
+    def evaluate(self, run: RunState, k: int) -> None:
+        """Record what the component measures at evaluation point ``k``."""
+
+    def outputs(self) -> dict[str, Any]:
+        """Arrays (``[R, ...]``) and figures the component adds to the result's ``extra``."""
+        return {}
+
+
+def _prior_step(q: np.ndarray, grad: np.ndarray, states: np.ndarray, actions: np.ndarray, term: PriorTerm) -> float:
+    """Apply the prior step in place (``updates.apply_prior_step``); return the largest change it made."""
+    rows = np.arange(len(q))
+    if term.mode == "pair":
+        touched = lambda: q[rows, states, actions]  # noqa: E731
+    elif term.mode == "row":
+        touched = lambda: q[rows, states]  # noqa: E731
+    else:
+        touched = lambda: q.copy()  # noqa: E731
+    before = touched()
+    apply_prior_step(q, grad, states, actions, term.beta, term.mode, term.max_step)
+    return float(np.max(np.abs(touched() - before)))
+
+
+@dataclass(eq=False)
+class PriorTerm(Component):
+    """A prior term applied after every TD step: ``Q -= beta * dL/dQ`` on the whole table, pair or row.
+
+    :param grad_fn: ``Q [n, n_states, 4] -> dL/dQ`` of the same shape (Q scale), batched; with
+        ``condition``, ``grad_fn(Q, codes [n, n_states])``.
+    :param mode: ``"whole"``, ``"pair"`` or ``"row"``.
+    :param beta: step size.
+    :param max_step: bound on each entry of the step (``None``: unbounded, the thesis).
+    :param warmup_episodes: episodes a run completes before its prior term switches on.
+    :param refresh_every: the gradient is recomputed every this many steps and reused in between.
+    :param condition: a :class:`ProposalPull` earlier in the list: the gradient is conditioned on the
+        knowledge of its latest query (as ``GANQLearning`` conditions its discriminator).
+    :ivar calls: how many times the gradient was computed in the last batch.
+    :ivar step_max: the largest absolute change of any entry by one step (after bounding).
+    """
+
+    grad_fn: GradFn
+    mode: str = "pair"
+    beta: float = 0.5
+    max_step: float | None = None
+    warmup_episodes: int = 0
+    refresh_every: int = 1
+    condition: ProposalPull | None = None
+    calls: int = field(default=0, init=False)
+    step_max: float = field(default=0.0, init=False)
+    _grad: np.ndarray | None = field(default=None, init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        if not callable(self.grad_fn):
+            raise ValueError("prior grad_fn must be callable: Q [n, n_states, 4] -> dL/dQ")
+        if self.mode not in PRIOR_UPDATES:
+            raise ValueError(f"unknown prior update {self.mode!r}; expected one of {PRIOR_UPDATES}")
+        check_nonnegative(self.beta, "prior beta")
+        if self.max_step is not None:
+            check_positive(self.max_step, "prior max_step")
+        check_int(self.warmup_episodes, "warmup_episodes", 0)
+        check_int(self.refresh_every, "refresh_every", 1)
+        if self.condition is not None and not isinstance(self.condition, ProposalPull):
+            raise ValueError("a prior term's condition must be a ProposalPull (it reads its latest query's knowledge)")
+
+    def start(self, run: RunState) -> None:
+        if self.condition is not None and self.condition.queried is None:
+            raise ValueError("a conditioned PriorTerm must come after its ProposalPull in the components")
+        self.calls, self.step_max = 0, 0.0
+        self._grad = np.zeros_like(run.q)
+
+    def _gradient(self, q: np.ndarray, runs: np.ndarray | None) -> np.ndarray:
+        if self.condition is None:
+            return self.grad_fn(q)
+        codes = self.condition.queried
+        return self.grad_fn(q, codes if runs is None else codes[runs])
+
+    def step(self, run: RunState) -> None:
+        q, grad = run.q, self._grad
+        active = np.flatnonzero(warmed_up(run.episodes, self.warmup_episodes))
+        refresh = run.t % self.refresh_every == 0
+        if active.size == run.n_runs:  # every run past its warm-up: work in place, no gathers
+            if refresh:
+                grad[:] = self._gradient(q, None)
+                self.calls += 1
+            self.step_max = max(self.step_max, _prior_step(q, grad, run.state, run.action, self))
+        elif active.size:
+            if refresh:
+                grad[active] = self._gradient(q[active], active)
+                self.calls += 1
+            sub = q[active]
+            self.step_max = max(self.step_max, _prior_step(sub, grad[active], run.state[active], run.action[active],
+                                                           self))
+            q[active] = sub
+
+    def outputs(self) -> dict[str, Any]:
+        return {"prior_calls": self.calls, "prior_step_max": self.step_max}
+
+
+def l2_pull(target: np.ndarray, mode: str = "pair", beta: float = 0.5, warmup_episodes: int = 0,
+            refresh_every: int = 1) -> PriorTerm:
+    """The L2 baseline: a :class:`PriorTerm` whose gradient is ``Q - target`` (``updates.l2_gradient``).
+
+    :param target: ``[n_states, 4]`` the fixed table (e.g. a prior's mean training table).
+    :param mode: ``"whole"``, ``"pair"`` or ``"row"``.
+    :param beta: step size.
+    :param warmup_episodes: episodes before the pull starts.
+    :param refresh_every: gradient recomputed every this many steps.
+    :return: the term.
+    """
+    table = np.asarray(target, dtype=np.float64)
+    if table.ndim != 2 or table.shape[1] != 4 or not np.all(np.isfinite(table)):
+        raise ValueError(f"the L2 target must be a finite [n_states, 4] table, got shape {table.shape}")
+    return PriorTerm(partial(l2_gradient, target=table), mode, beta, None, warmup_episodes, refresh_every)
+
+
+class KnowledgeTracking(Component):
+    """Each run's tile knowledge, learnt from its own transitions only.
+
+    A :class:`~gan_transfer.envs.knowledge.KnowledgeTracker` for the batch.
+
+    Sets ``run.knowledge`` and, at every step, ``run.found_hole``; records the known fraction of the
+    tiles at each evaluation (output ``known``, ``[R, T]``).
+
+    :param assume_goal: the goal is known to be the bottom-right tile (as on every generated map).
+    """
+
+    def __init__(self, assume_goal: bool = True) -> None:
+        self.assume_goal = bool(assume_goal)
+        self.known: np.ndarray | None = None
+
+    def start(self, run: RunState) -> None:
+        starts = np.unique(run.model.start)
+        start = int(starts[0]) if len(starts) == 1 else None
+        run.knowledge = KnowledgeTracker(run.n_states, run.n_runs, assume_goal=self.assume_goal, start=start)
+        run.found_hole = np.zeros(run.n_runs, dtype=bool)
+        self.known = np.zeros((run.n_runs, run.n_evals))
+
+    def step(self, run: RunState) -> None:
+        codes, rows, nxt = run.knowledge.codes, run.rows, run.next_state
+        before = codes[rows, nxt]
+        run.knowledge.observe(run.state, nxt, run.reward, run.terminated)
+        run.found_hole = (codes[rows, nxt] == HOLE) & (before != HOLE)
+
+    def evaluate(self, run: RunState, k: int) -> None:
+        self.known[:, k] = run.knowledge.known_fraction()
+
+    def outputs(self) -> dict[str, Any]:
+        return {"known": self.known}
+
+
+class ProposalPull(Component):
+    """A conditional prior's proposal: queried under each run's knowledge, then every ``requery_every`` episodes.
+
+    The runs of one seed are queried together, with noise seeded by ``(salt, seed, timestep)``, so a
+    run's proposals do not depend on which other seeds share the batch.
+
+    :param propose: ``propose(codes [n, n_states], seed) -> tables [n, n_states, 4]`` (e.g. a conditional
+        prior's best of N samples by its discriminator).
+    :param beta: step of the pull toward the proposal after each TD step, ``Q -= beta (Q - proposal)``
+        (0: off).
+    :param mode: the pull's ``"whole"`` table, visited ``"pair"`` or ``"row"``.
+    :param requery_every: episodes between two queries.
+    :param init: start each table from its first proposal (else the engine's initial table).
+    :param replace_table: the table *is* the latest proposal (with the engine's ``td=False``: what the
+        prior alone knows).
+    :param salt: names the noise stream (runs with the same salt and seed share their first proposal).
+    :ivar queried: ``[R, n_states]`` the knowledge codes of each run's latest query.
+    :ivar proposal: ``[R, n_states, 4]`` each run's latest proposal.
+    """
+
+    needs_knowledge = True
+
+    def __init__(self, propose: ProposeFn, beta: float = 0.1, mode: str = "whole", requery_every: int = 10,
+                 init: bool = True, replace_table: bool = False, salt: str = "proposal") -> None:
+        if not callable(propose):
+            raise ValueError("propose must be callable: (codes [n, n_states], seed) -> tables [n, n_states, 4]")
+        self.propose = propose
+        self.beta = check_nonnegative(beta, "proposal beta")
+        self.mode = check_prior_update(mode)
+        self.requery_every = check_int(requery_every, "requery_every", 1)
+        self.init, self.replace_table, self.salt = bool(init), bool(replace_table), str(salt)
+        self.queried: np.ndarray | None = None
+        self.proposal: np.ndarray | None = None
+        self.requeries: np.ndarray | None = None
+
+    def _query(self, run: RunState, runs: np.ndarray, when: int | str) -> None:
+        codes = run.knowledge.codes
+        seeds = run.seeds[runs]
+        for s in np.unique(seeds):
+            sel = runs[seeds == s]
+            tables = np.asarray(self.propose(codes[sel].copy(), noise_seed(self.salt, int(s), when)), dtype=np.float64)
+            if tables.shape != (len(sel),) + run.q.shape[1:]:
+                raise ValueError(f"propose returned shape {tables.shape}; expected {(len(sel),) + run.q.shape[1:]}")
+            self.proposal[sel] = tables
+            self.queried[sel] = codes[sel]
+            self.requeries[sel] += 1
+
+    def start(self, run: RunState) -> None:
+        self.proposal = np.zeros_like(run.q)
+        self.queried = run.knowledge.codes.copy()
+        self.requeries = np.zeros(run.n_runs, dtype=np.int64)
+        self._query(run, run.rows, "start")
+        if self.init or self.replace_table:
+            run.q[:] = self.proposal
+
+    def step(self, run: RunState) -> None:
+        if self.beta:
+            apply_prior_step(run.q, l2_gradient(run.q, self.proposal), run.state, run.action, self.beta, self.mode)
+
+    def end_episodes(self, run: RunState, done: np.ndarray) -> None:
+        due = done[run.episodes[done] % self.requery_every == 0]
+        if due.size:
+            self._query(run, due, run.t)
+            if self.replace_table:
+                run.q[due] = self.proposal[due]
+
+    def outputs(self) -> dict[str, Any]:
+        return {"requeries": self.requeries}
+
+
+class ModelBasedPlanner(Component):
+    """The model-based yardstick: the table is the discounted Q* of the discovered map, replanned on each new hole.
+
+    Unknown tiles are assumed frozen (:meth:`~gan_transfer.envs.knowledge.KnowledgeTracker.assumed_map`).
+    It uses the known transition rules, which no learning method does: a yardstick, not a competitor.
+    Run it with the engine's ``td=False``.
+
+    :param gamma: discount of the plan.
+    :param tol: value iteration's tolerance.
+    """
+
+    needs_knowledge = True
+
+    def __init__(self, gamma: float = 0.99, tol: float = 1e-8) -> None:
+        self.gamma = check_gamma(gamma)
+        self.tol = check_positive(tol, "tol")
+
+    def _plan(self, run: RunState, runs: np.ndarray) -> np.ndarray:
+        maps = [run.knowledge.assumed_map(int(i)) for i in runs]
+        return optimal_q_tables(maps, gamma=self.gamma, tol=self.tol)
+
+    def start(self, run: RunState) -> None:
+        run.q[:] = self._plan(run, run.rows)
+
+    def step(self, run: RunState) -> None:
+        found = np.flatnonzero(run.found_hole)
+        if found.size:
+            run.q[found] = self._plan(run, found)

@@ -1,0 +1,302 @@
+"""Tabular Q-learning on many runs in lockstep: one environment step of every run per iteration.
+
+A *run* is a (map, seed) pair. All runs advance together, vectorised with numpy over ``[R]``
+states and ``[R, n_states, 4]`` Q-tables, so that a prior term can be evaluated for every run in
+one batched call (the discriminator's gradient is one torch call per step for all runs). The
+benchmark runs every method on this engine: a method is a list of components
+(:mod:`gan_transfer.engine.components`) plugged into the one step loop, with TD learning on or off.
+
+- Dynamics: :func:`gan_transfer.envs.model.build_model` (``outcomes``, ``terminal``, ``goal``,
+  ``start``): each step picks one of the three equally likely outcomes of the action.
+- Update rules: only :mod:`gan_transfer.updates` (``epsilon_greedy``, ``td_target``,
+  ``bootstrap_weight``, ``td_update``, ``failure_penalty``; the components use ``warmed_up``,
+  ``apply_prior_step``, ``l2_gradient``). Each step: act, TD step and failure penalty (``td=True``),
+  then every component's ``step`` in the order given, then the episode bookkeeping and the
+  components' ``end_episodes``.
+- Random streams (:mod:`gan_transfer.engine.streams`): each run owns a splitmix64 counter stream
+  keyed by ``(seed, map id)``; draw ``j`` of step ``t`` is a pure function of the key, ``t`` and ``j``.
+  Results therefore do not depend on the batch layout except through the components' batched calls
+  (a prior's float sums may differ in the last bits between layouts); for the same layout and seed
+  they are identical.
+- Evaluation: every ``eval_every`` timesteps (and at 0), the exact success probability and shaped
+  return of every run's greedy policy (:func:`gan_transfer.envs.model.evaluate_greedy`), and the
+  thesis's online training reward: the mean return of each run's last ``window`` episodes.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from gan_transfer.engine.components import Component, KnowledgeTracking, PriorTerm
+from gan_transfer.engine.state import RunState
+from gan_transfer.engine.streams import DRAWS_PER_STEP, run_key, stream_uniforms
+from gan_transfer.envs.model import REWARDS, MapModel, build_model, evaluate_greedy, step_rewards
+from gan_transfer.hyperparameters import (
+    check_epsilon,
+    check_fraction,
+    check_gamma,
+    check_learning_rate,
+    check_nonnegative,
+)
+from gan_transfer.updates import bootstrap_weight, epsilon_greedy, td_target, td_update
+from gan_transfer.updates import failure_penalty as penalise_failure
+
+
+@dataclass(frozen=True)
+class EpsilonSchedule:
+    """Epsilon from ``start`` to ``end`` linearly over the first ``fraction`` of the budget, then ``end``.
+
+    :param start: value at timestep 0.
+    :param end: value from ``fraction * budget`` on.
+    :param fraction: share of the budget over which the value moves, in (0, 1].
+    """
+
+    start: float
+    end: float
+    fraction: float
+
+    def __post_init__(self) -> None:
+        for name in ("start", "end"):
+            check_epsilon(getattr(self, name), f"epsilon schedule {name}")
+        check_fraction(self.fraction, "epsilon schedule fraction")
+
+    def __call__(self, step: int, budget: int) -> float:
+        progress = min(1.0, step / (self.fraction * budget))
+        return self.start + (self.end - self.start) * progress
+
+
+@dataclass
+class LockstepResult:
+    """Curves of every run on the evaluation grid.
+
+    :param timesteps: ``[T]`` the grid (0, eval_every, ..., the budget).
+    :param success: ``[R, T]`` exact success probability of the greedy policy.
+    :param shaped: ``[R, T]`` exact expected inverse-steps return of the greedy policy.
+    :param online: ``[R, T]`` mean return of each run's last ``window`` training episodes (0 before any).
+    :param episodes: ``[R]`` training episodes completed.
+    :param q_tables: ``[R, n_states, 4]`` final tables.
+    :param prior_calls: how many times the prior terms' gradients were computed.
+    :param prior_step_max: largest absolute change of any entry by one prior step (after bounding).
+    :param extra: ``nonfinite_runs``: runs whose table held NaN or infinite values at an evaluation
+        (their greedy policy is then taken with NaN ranked lowest); and what the components output
+        (``known`` ``[R, T]``, ``requeries`` ``[R]``, ...).
+    """
+
+    timesteps: np.ndarray
+    success: np.ndarray
+    shaped: np.ndarray
+    online: np.ndarray
+    episodes: np.ndarray
+    q_tables: np.ndarray
+    prior_calls: int = 0
+    prior_step_max: float = 0.0
+    extra: dict = field(default_factory=dict)
+
+
+def _check_config(timesteps, eval_every, learning_rate, gamma, epsilon, max_steps, reward, window, td) -> None:
+    for name, v in (("timesteps", timesteps), ("eval_every", eval_every), ("max_steps", max_steps), ("window", window)):
+        if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
+            raise ValueError(f"{name} is {v!r}; expected a positive integer")
+    if timesteps % eval_every:
+        raise ValueError(f"timesteps ({timesteps}) must be a multiple of eval_every ({eval_every})")
+    check_learning_rate(learning_rate)
+    check_gamma(gamma)
+    if not isinstance(epsilon, EpsilonSchedule):
+        check_epsilon(epsilon)
+    if reward not in REWARDS:
+        raise ValueError(f"unknown reward {reward!r}; expected one of {REWARDS}")
+    if not isinstance(td, (bool, np.bool_)):
+        raise ValueError(f"td is {td!r}; expected True or False")
+
+
+def _check_components(components: Sequence[Component]) -> list[Component]:
+    comps = list(components)
+    tracked = False
+    for c in comps:
+        if not isinstance(c, Component):
+            raise ValueError(f"components must be engine Components (gan_transfer.engine.components), got "
+                             f"{type(c).__name__}")
+        if c.needs_knowledge and not tracked:
+            raise ValueError(f"{type(c).__name__} reads the runs' knowledge: put a KnowledgeTracking before it")
+        tracked = tracked or isinstance(c, KnowledgeTracking)
+    if len(set(map(id, comps))) != len(comps):
+        raise ValueError("a component appears twice in the list (each keeps its own state)")
+    return comps
+
+
+def _runs(model: MapModel, run_maps, seeds, q_init, timesteps: int, eval_every: int) -> RunState:
+    """The batch's :class:`RunState`, its inputs checked."""
+    run_maps = np.asarray(run_maps, dtype=np.int64)
+    seeds = np.asarray(seeds, dtype=np.int64)
+    if run_maps.ndim != 1 or run_maps.shape != seeds.shape or run_maps.size == 0:
+        raise ValueError(f"run_maps {run_maps.shape} and seeds {seeds.shape} must be equal non-empty 1-D arrays")
+    if run_maps.min() < 0 or run_maps.max() >= model.n_maps:
+        raise ValueError(f"run_maps must index the {model.n_maps} maps")
+    n_runs, n_states = run_maps.size, model.n_states
+    if q_init is None:
+        q = np.zeros((n_runs, n_states, 4))
+    else:
+        q = np.array(q_init, dtype=np.float64)
+        if q.shape != (n_runs, n_states, 4) or not np.all(np.isfinite(q)):
+            raise ValueError(f"q_init must be finite with shape {(n_runs, n_states, 4)}, got {np.shape(q_init)}")
+    ids = model.map_ids
+    keys = np.array([run_key(int(s), ids[m]) for m, s in zip(run_maps, seeds)], dtype=np.uint64)
+    run_model = build_model([model.maps[m] for m in run_maps])
+    return RunState(model=run_model, map_ids=[ids[m] for m in run_maps], seeds=seeds, keys=keys, q=q,
+                    timesteps=int(timesteps), eval_every=int(eval_every), episodes=np.zeros(n_runs, dtype=np.int64),
+                    state=run_model.start.copy())
+
+
+class _Curves:
+    """The evaluation grid's curves and the online reward's ring buffer."""
+
+    def __init__(self, run: RunState, window: int, max_steps: int) -> None:
+        self.run, self.window, self.max_steps = run, window, max_steps
+        self.grid = np.arange(run.n_evals, dtype=np.int64) * run.eval_every
+        self.success, self.shaped, self.online = (np.zeros((run.n_runs, run.n_evals)) for _ in range(3))
+        self.recent = np.zeros((run.n_runs, window))  # the last `window` episode returns of each run
+        self.nonfinite: set[int] = set()
+
+    def record_episodes(self, done: np.ndarray, returns: np.ndarray) -> None:
+        self.recent[done, self.run.episodes[done] % self.window] = returns
+
+    def evaluate(self, k: int, components: Sequence[Component]) -> None:
+        run = self.run
+        q = q_eval = run.q
+        if not np.all(np.isfinite(q)):  # an unbounded prior step can diverge: keep the run, rank NaN lowest
+            q_eval = np.nan_to_num(q, nan=-1e300, posinf=1e300, neginf=-1e300)
+            self.nonfinite.update(np.flatnonzero(~np.isfinite(q).all(axis=(1, 2))).tolist())
+        self.success[:, k] = evaluate_greedy(run.model, q_eval, reward="sparse", max_steps=self.max_steps)
+        self.shaped[:, k] = evaluate_greedy(run.model, q_eval, reward="inverse_steps", max_steps=self.max_steps)
+        filled = np.minimum(run.episodes, self.window)
+        self.online[:, k] = np.where(filled > 0, self.recent.sum(axis=1) / np.maximum(filled, 1), 0.0)
+        for c in components:
+            c.evaluate(run, k)
+
+
+def run_lockstep(
+    maps_or_model: Sequence[Sequence[str] | str] | MapModel,
+    run_maps: Sequence[int] | np.ndarray,
+    seeds: Sequence[int] | np.ndarray,
+    timesteps: int,
+    eval_every: int,
+    learning_rate: float = 0.8,
+    gamma: float = 0.95,
+    epsilon: float | EpsilonSchedule = 0.1,
+    max_steps: int = 100,
+    reward: str = "sparse",
+    failure_penalty: float = 0.0,
+    q_init: np.ndarray | None = None,
+    prior: PriorTerm | None = None,
+    components: Sequence[Component] = (),
+    td: bool = True,
+    window: int = 20,
+    progress: bool = False,
+    progress_desc: str = "lockstep",
+) -> LockstepResult:
+    """Q-learning on ``R`` runs at once, run ``i`` on map ``run_maps[i]`` with seed ``seeds[i]``.
+
+    :param maps_or_model: maps of one size (rows or ids), or their :class:`MapModel`.
+    :param run_maps: ``[R]`` index of each run's map.
+    :param seeds: ``[R]`` each run's seed (its stream is keyed by ``(seed, map id)``).
+    :param timesteps: environment steps per run.
+    :param eval_every: timesteps between exact evaluations (divides ``timesteps``).
+    :param learning_rate: TD step size.
+    :param gamma: discount.
+    :param epsilon: exploration probability, constant or an :class:`EpsilonSchedule` over ``timesteps``.
+    :param max_steps: episode step limit; at the limit the TD target bootstraps (not terminal).
+    :param reward: the training reward, ``"sparse"`` or ``"inverse_steps"``.
+    :param failure_penalty: subtracted from ``Q[s,a]`` on the last step of an episode that did not reach G
+        (the thesis author's 0.01; 0 for none).
+    :param q_init: ``[R, n_states, 4]`` initial tables (default zeros), e.g. global search's best sample.
+    :param prior: a :class:`~gan_transfer.engine.components.PriorTerm`, applied after ``components``.
+    :param components: the method's per-step terms (:mod:`gan_transfer.engine.components`), in order.
+    :param td: learn by TD (``False``: the table changes only through the components).
+    :param window: episodes in the online reward's rolling mean (the thesis's 20).
+    :param progress: show a tqdm progress bar.
+    :param progress_desc: its label.
+    :return: a :class:`LockstepResult`.
+    """
+    _check_config(timesteps, eval_every, learning_rate, gamma, epsilon, max_steps, reward, window, td)
+    check_nonnegative(failure_penalty, "failure_penalty")
+    comps = _check_components([*components, *([prior] if prior is not None else [])])
+    model = build_model(maps_or_model)
+    run = _runs(model, run_maps, seeds, q_init, timesteps, eval_every)
+    curves = _Curves(run, window, max_steps)
+    for c in comps:
+        c.start(run)
+    bar = None
+    if progress:
+        from tqdm.auto import tqdm
+
+        bar = tqdm(total=timesteps, desc=progress_desc, unit="step", leave=False, mininterval=1.0)
+    try:
+        curves.evaluate(0, comps)
+        _loop(run, curves, comps, step_rewards(reward, model.size, int(max_steps)), learning_rate, gamma, epsilon,
+              int(max_steps), float(failure_penalty), bool(td), bar)
+    finally:
+        if bar is not None:
+            bar.close()
+    extra: dict[str, Any] = {"nonfinite_runs": sorted(curves.nonfinite)}
+    for c in comps:
+        extra.update(c.outputs())
+    terms = [c for c in comps if isinstance(c, PriorTerm)]
+    return LockstepResult(
+        timesteps=curves.grid, success=curves.success, shaped=curves.shaped, online=curves.online,
+        episodes=run.episodes, q_tables=run.q, prior_calls=sum(c.calls for c in terms),
+        prior_step_max=max((c.step_max for c in terms), default=0.0), extra=extra,
+    )
+
+
+def _loop(run: RunState, curves: _Curves, comps: list[Component], goal_reward: np.ndarray, learning_rate: float,
+          gamma: float, epsilon: float | EpsilonSchedule, max_steps: int, penalty: float, td: bool, bar: Any) -> None:
+    """The step loop: every run acts, learns, and the components act, once per timestep."""
+    model, q, rows, keys, episodes = run.model, run.q, run.rows, run.keys, run.episodes
+    outcomes, terminal, goal, start = model.outcomes, model.terminal, model.goal, model.start
+    state = run.state
+    ep_t = np.zeros(run.n_runs, dtype=np.int64)
+    ep_ret = np.zeros(run.n_runs)
+    timesteps, eval_every = run.timesteps, run.eval_every
+    for t in range(timesteps):
+        eps = epsilon(t, timesteps) if isinstance(epsilon, EpsilonSchedule) else float(epsilon)
+        u = stream_uniforms(keys, t * DRAWS_PER_STEP, DRAWS_PER_STEP)
+        action = epsilon_greedy(np.argmax(q[rows, state], axis=1), u[:, 0], (u[:, 1] * 4.0).astype(np.int64), eps)
+        nxt = outcomes[rows, state, action, (u[:, 2] * 3.0).astype(np.int64)]
+        ep_t += 1
+        at_goal = goal[rows, nxt]
+        term = terminal[rows, nxt]
+        ended = term | (ep_t >= max_steps)
+        r = np.where(at_goal, goal_reward[ep_t - 1], 0.0)
+        if td:
+            target = td_target(r, q[rows, nxt].max(axis=1), gamma, bootstrap_weight(term))
+            q_sa = td_update(q[rows, state, action], target, learning_rate)
+            if penalty:
+                q_sa = penalise_failure(q_sa, penalty, ended, at_goal)
+            q[rows, state, action] = q_sa
+        if comps:
+            run.t, run.state, run.action, run.next_state = t, state, action, nxt
+            run.reward, run.terminated, run.ended, run.at_goal = r, term, ended, at_goal
+            for c in comps:
+                c.step(run)
+        ep_ret += r
+        done = np.flatnonzero(ended)
+        if done.size:
+            curves.record_episodes(done, ep_ret[done])
+            episodes[done] += 1
+            ep_ret[done] = 0.0
+            ep_t[done] = 0
+            nxt = nxt.copy()
+            nxt[done] = start[done]
+            for c in comps:
+                c.end_episodes(run, done)
+        state = nxt
+        if (t + 1) % eval_every == 0:
+            run.state = state
+            curves.evaluate((t + 1) // eval_every, comps)
+            if bar is not None:
+                bar.update(eval_every)
+    run.state = state
