@@ -1,12 +1,14 @@
 """Batched tabular Q-learning over many maps at once: the dataset's hot loop, compiled by numba.
 
-Every (map, restart) run is independent and gets its own random stream (SplitMix64, seeded with the
-64-bit ``blake2b(f"{seed}:{restart}:{map_id}")``), so a run's result depends only on its map, the seed and
-the hyperparameters, never on how many threads or processes share the work or how maps are chunked.
+Every (map, restart) run is independent and gets its own random stream (SplitMix64,
+:mod:`gan_transfer.rng`, seeded with the 64-bit ``blake2b(f"{seed}:{restart}:{map_id}")``), so a
+run's result depends only on its map, the seed and the hyperparameters, never on how many threads or
+processes share the work or how maps are chunked.
 The dynamics are the env's (``gan_transfer.envs.model.build_model``): each step draws one of the
 three equally likely outcomes of the action (gymnasium's slippery rule; a non-slippery model has
-three identical outcomes). The TD step is the package's one definition (``gan_transfer.updates``),
-compiled here with numba.
+three identical outcomes). The TD step, the bootstrap convention and the failure penalty are the
+package's one definition of each (:mod:`gan_transfer.updates`), compiled here with numba; the
+defaults are the thesis author's settings (:data:`gan_transfer.presets.THESIS_Q`).
 """
 
 from __future__ import annotations
@@ -18,19 +20,24 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
-from gan_transfer import updates
+from gan_transfer import rng, updates
 from gan_transfer.dataset.numba_cache import configure_cache
 from gan_transfer.envs.model import REWARDS, MapModel, build_model, step_rewards
 from gan_transfer.hyperparameters import check_epsilon, check_gamma, check_learning_rate
-from gan_transfer.updates import THESIS_FAILURE_PENALTY, td_target, td_update
+from gan_transfer.presets import THESIS_FAILURE_PENALTY, THESIS_Q
+from gan_transfer.rng import GOLDEN, splitmix64_mix
+from gan_transfer.updates import bootstrap_weight, failure_penalty, td_target, td_update
 
 # a read-only install with no writable home would otherwise fail here, at import (numba finds no cache folder)
-_CACHE = configure_cache([__file__, updates.__file__])
+_CACHE = configure_cache([__file__, updates.__file__, rng.__file__])
 
-# numba's cache is invalidated by changes to this file only: after editing gan_transfer/updates.py,
-# touch this file (or clear __pycache__) so the cached kernels are recompiled with the new rule.
+# numba's cache is invalidated by changes to this file only: after editing gan_transfer/updates.py or
+# gan_transfer/rng.py, touch this file (or clear __pycache__) so the cached kernels are recompiled.
 _td_target = numba.njit(cache=_CACHE)(td_target)
 _td_update = numba.njit(cache=_CACHE)(td_update)
+_bootstrap_weight = numba.njit(cache=_CACHE)(bootstrap_weight)
+_failure_penalty = numba.njit(cache=_CACHE)(failure_penalty)
+_mix = numba.njit(cache=_CACHE)(splitmix64_mix)
 
 
 @dataclass(frozen=True)
@@ -62,12 +69,8 @@ def run_seed(seed: int, restart: int, map_id: str) -> int:
     return int.from_bytes(digest, "little")
 
 
-# SplitMix64 (Steele, Lea & Flood 2014): a 64-bit counter through a bijective mixer. It passes
-# BigCrush, needs one word of state, and is a few instructions, which matters in a loop of ~1e9 steps.
-_GOLDEN = np.uint64(0x9E3779B97F4A7C15)
-_MIX1 = np.uint64(0xBF58476D1CE4E5B9)
-_MIX2 = np.uint64(0x94D049BB133111EB)
-_U27, _U30, _U31, _U32, _U62 = np.uint64(27), np.uint64(30), np.uint64(31), np.uint64(32), np.uint64(62)
+# SplitMix64 (gan_transfer.rng): one word of state per run, advanced by GOLDEN and mixed.
+_U32, _U62 = np.uint64(32), np.uint64(62)
 _LOW32 = np.uint64(0xFFFFFFFF)
 _THREE = np.uint64(3)
 
@@ -75,11 +78,8 @@ _THREE = np.uint64(3)
 @numba.njit(cache=_CACHE)
 def _splitmix64(state: np.uint64) -> tuple[np.uint64, np.uint64]:
     """Advance the stream: ``(new state, 64 random bits)``."""
-    state = state + _GOLDEN
-    z = state
-    z = (z ^ (z >> _U30)) * _MIX1
-    z = (z ^ (z >> _U27)) * _MIX2
-    return state, z ^ (z >> _U31)
+    state = state + GOLDEN
+    return state, _mix(state)
 
 
 @numba.njit(cache=_CACHE)
@@ -138,13 +138,12 @@ def _run(
             reward = goal_reward[t] if goal[s_next] else 0.0
             best_next = max(max(q[s_next, 0], q[s_next, 1]), max(q[s_next, 2], q[s_next, 3]))
             # terminal next states do not bootstrap; a time limit does (the state is not terminal)
-            bootstrap = 0.0 if terminal[s_next] else 1.0
+            bootstrap = _bootstrap_weight(terminal[s_next])
             q[s, a] = _td_update(q[s, a], _td_target(reward, best_next, gamma, bootstrap), learning_rate)
             episode_reward += reward
             if terminal[s_next] or t == max_steps - 1:
-                if not goal[s_next]:
-                    # the thesis author's extra penalty: the episode ended in a hole or at the time limit
-                    q[s, a] -= penalty
+                # the thesis author's extra penalty: the episode ended in a hole or at the time limit
+                q[s, a] = _failure_penalty(q[s, a], penalty, True, goal[s_next])
                 completed = True
                 break
             s = s_next
@@ -254,9 +253,9 @@ def train_q_learning(
     maps_or_model: Sequence[Sequence[str] | str] | MapModel,
     episodes: int | None = 10_000,
     timesteps: int | None = None,
-    learning_rate: float = 0.8,
-    gamma: float = 0.95,
-    epsilon: float = 0.1,
+    learning_rate: float = THESIS_Q["learning_rate"],
+    gamma: float = THESIS_Q["gamma"],
+    epsilon: float = THESIS_Q["exploration_initial_eps"],
     max_steps: int = 100,
     reward: str = "sparse",
     failure_penalty: bool | float = True,

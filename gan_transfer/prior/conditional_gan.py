@@ -34,7 +34,14 @@ import numpy as np
 import torch
 from torch import nn
 
-from gan_transfer.envs.knowledge import KnowledgeTracker, check_knowledge, unknown_knowledge
+from gan_transfer.envs.knowledge import (
+    N_CODES,
+    TILE_CODES,
+    UNKNOWN,
+    KnowledgeTracker,
+    check_knowledge,
+    unknown_knowledge,
+)
 from gan_transfer.envs.model import build_model
 from gan_transfer.prior.base import TablePrior, _jsonable, data_sha256
 from gan_transfer.prior.checkpoint import (
@@ -68,8 +75,6 @@ from gan_transfer.version import __version__
 FORMAT = "gan_transfer.conditional_policy_gan"
 FORMAT_VERSION = 1
 N_ACTIONS = 4
-N_CODES = 4  # frozen, hole, goal, unknown (gan_transfer.agents.knowledge)
-UNKNOWN = 3
 CONDITIONAL_NAME = "conditional_4x4"
 GENERATOR_HIDDEN = (256, 256)
 DISCRIMINATOR_HIDDEN = (256, 256)
@@ -556,7 +561,7 @@ class ConditionalPolicyGAN(TablePrior):
             "format": FORMAT,
             "format_version": FORMAT_VERSION,
             "conditional": True,
-            "knowledge_codes": ["frozen", "hole", "goal", "unknown"],
+            "knowledge_codes": list(TILE_CODES),
             "package_version": __version__,
             "size": self.size,
             "n_states": self.n_states,
