@@ -51,6 +51,15 @@ def warmed_up(episodes, warmup_episodes):
     return episodes >= warmup_episodes
 
 
+def explores(explore_draw, epsilon):
+    """The epsilon-greedy coin: ``True`` (take a uniform random action) where ``explore_draw < epsilon``.
+
+    One transition's coin, for a loop that draws its random action only when it explores (the SB3
+    agents); :func:`epsilon_greedy` is the same rule for a batch.
+    """
+    return explore_draw < epsilon
+
+
 def epsilon_greedy(greedy_action, explore_draw, random_action, epsilon):
     """Epsilon-greedy choice: ``random_action`` where ``explore_draw < epsilon``, else ``greedy_action``.
 
@@ -58,7 +67,7 @@ def epsilon_greedy(greedy_action, explore_draw, random_action, epsilon):
     draw in [0, 1) and ``random_action`` a uniform action, both from the caller's own random stream
     (so each loop keeps its own stream: the agents and the engines agree statistically).
     """
-    return np.where(explore_draw < epsilon, random_action, greedy_action)
+    return np.where(explores(explore_draw, epsilon), random_action, greedy_action)
 
 
 def l2_gradient(q, target):
