@@ -43,7 +43,7 @@ def main() -> None:
 
     import gan_transfer  # noqa: F401
     from gan_transfer.agents import GANQLearning
-    from gan_transfer.benchmark.run import held_out_maps, prior_grad_fn
+    from gan_transfer.benchmark.priors import held_out_maps, prior_grad_fn
     from gan_transfer.engine import PriorTerm, run_lockstep
 
     torch.set_num_threads(args.torch_threads)

@@ -15,7 +15,8 @@ import torch
 
 import gan_transfer  # noqa: F401
 from gan_transfer import GANQLearning, QLearning
-from gan_transfer.benchmark.conditional import CONDITIONAL_SPECS, run_conditional_lockstep
+from gan_transfer.benchmark.methods import JobConfig, run_method
+from gan_transfer.benchmark.specs import METHOD_SPECS
 from gan_transfer.envs.maps import as_map
 from gan_transfer.prior.conditional_gan import load_conditional_prior
 
@@ -50,12 +51,11 @@ def main() -> None:
         print(f"  {name:<33} {t:7.3f} s  {t / base:5.2f}x")
     maps = [as_map(i) for i in prior.test_map_ids[:50]]
     print(f"lockstep, 50 maps x 2 seeds, {LOCKSTEP_STEPS} steps (median of {REPEATS})")
-    base = _median(lambda: run_conditional_lockstep(CONDITIONAL_SPECS["model_based"], maps, [0, 1],
-                                                    LOCKSTEP_STEPS, 1000))
+    cfg = JobConfig(LOCKSTEP_STEPS, 1000, (1,), 1, 1, 1, 1)
+    base = _median(lambda: run_method(METHOD_SPECS["model_based"], maps, [0, 1], cfg, None))
     print(f"  model_based                       {base:7.3f} s  1.00x")
     for name in ("cond_pull", "cond_grad"):
-        t = _median(lambda name=name: run_conditional_lockstep(CONDITIONAL_SPECS[name], maps, [0, 1], LOCKSTEP_STEPS,
-                                                               1000, prior))
+        t = _median(lambda name=name: run_method(METHOD_SPECS[name], maps, [0, 1], cfg, prior))
         print(f"  {name:<33} {t:7.3f} s  {t / base:5.2f}x")
 
 

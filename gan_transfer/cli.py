@@ -292,7 +292,7 @@ def _print_benchmark(result) -> None:
     names = [n for n in result.tables if not n.startswith("_")]
     print(text_table(result.tables, names))
     print(f"\nreport   {result.report}")
-    print(f"curves   {result.csv} (raw), {result.summary} (metrics with 95 % intervals)")
+    print(f"curves   {result.csv} (raw), {result.summary} (metrics with 95 % intervals), {result.out}/runs/ (per run)")
     print(f"plots    {', '.join(str(p) for p in result.plots)}")
     done = f"{len(result.computed)} method x seed results computed"
     if result.reused:  # said only when true: a fresh folder reuses nothing
@@ -300,53 +300,64 @@ def _print_benchmark(result) -> None:
     print(f"time     {result.seconds:.0f} s ({done})")
 
 
+def _extra_priors(items: Sequence[str] | None) -> dict[str, str] | None:
+    """``--extra-prior NAME=PATH`` (repeatable) as ``{NAME: PATH}``."""
+    if not items:
+        return None
+    if any("=" not in item for item in items):
+        raise ValueError("--extra-prior takes NAME=PATH")
+    extra = dict(item.split("=", 1) for item in items)
+    if any(not k or not v for k, v in extra.items()):
+        raise ValueError("--extra-prior takes NAME=PATH")
+    return extra
+
+
 def _cmd_cross_check(args: argparse.Namespace) -> int:
-    import numpy as np
+    from gan_transfer.benchmark.crosscheck import TOLERANCE, format_checks, run_cross_check
 
-    from gan_transfer.benchmark.metrics import seed_band
-    from gan_transfer.benchmark.run import cross_check, held_out_maps, resolve_prior
-
-    prior = resolve_prior(args.prior)
-    maps = held_out_maps(prior, args.cross_check)
-    steps = args.timesteps or 20_000
-    every = max(1, steps // 10)
-    if steps % every:
-        raise ValueError(f"--timesteps {steps} must be a multiple of 10 for the cross-check")
-    print(f"cross-check: {len(maps)} held-out maps x 3 seeds x {steps:,} steps, SB3 agents vs lockstep engine "
-          "(mean exact greedy success over maps, 95 % interval over seeds)")
-    for settings in ("thesis", "tuned"):
-        res = cross_check(maps, [0, 1, 2], steps, every, settings=settings)
-        print(f"\n{settings} settings\n{'timestep':>9} {'SB3 QLearning':>24} {'lockstep':>24}")
-        bands = [seed_band(res[k]) for k in ("sb3", "lockstep")]
-        for k, t in enumerate(res["grid"]):
-            cells = [f"{m[k]:.3f} [{lo[k]:.3f}, {hi[k]:.3f}]" for m, lo, hi in bands]
-            print(f"{int(t):>9} {cells[0]:>24} {cells[1]:>24}")
-        diff = np.abs(res["sb3"].mean(axis=(0, 1)) - res["lockstep"].mean(axis=(0, 1))).max()
-        print(f"largest difference of the mean curves: {diff:.3f}")
+    methods = args.methods.split(",") if args.methods else ["vanilla", "vanilla_tuned"]
+    checks, ran = run_cross_check(methods, n_maps=args.cross_check, seeds=args.seeds or 3,
+                                  timesteps=args.timesteps or 20_000, prior=args.prior,
+                                  conditional_prior=args.conditional_prior, mixture_prior=args.mixture_prior,
+                                  extra_priors=_extra_priors(args.extra_prior), device=args.device, preset=args.preset)
+    print(f"cross-check: {len(ran['maps'])} held-out maps x {len(ran['seeds'])} seeds x {ran['timesteps']:,} "
+          "timesteps; final exact success of the SB3 agent and of the lockstep engine, configured from the same "
+          "row (means over maps x seeds), and their paired difference with its 95 % bootstrap interval")
+    print(format_checks(checks))
+    failed = [c.method for c in checks if not c.passed]
+    if failed:
+        print(f"\nFAILED for {', '.join(failed)}: the interval excludes 0 and the difference exceeds {TOLERANCE}")
+        return 1
+    print(f"\nevery row agrees (no interval that excludes 0 with a difference above {TOLERANCE})")
     return 0
 
 
 def _cmd_benchmark(args: argparse.Namespace) -> int:
-    from gan_transfer.benchmark.run import run_benchmark
+    from gan_transfer.benchmark import run_benchmark
 
+    for flag, value in (("--torch-threads", args.torch_threads), ("--cross-check", args.cross_check)):
+        if value < (1 if flag == "--torch-threads" else 0):
+            raise ValueError(f"{flag} is {value}; expected at least {1 if flag == '--torch-threads' else 0}")
     if args.cross_check:
         return _cmd_cross_check(args)
     methods = args.methods.split(",") if args.methods else None
     result = run_benchmark(args.preset, out=args.out, prior=args.prior, executor=args.executor, methods=methods,
-                           seeds=args.seeds, n_maps=args.n_maps, timesteps=args.timesteps,
+                           seeds=args.seeds, n_maps=args.n_maps, timesteps=args.timesteps, eval_every=args.eval_every,
                            progress=not args.quiet, torch_threads=args.torch_threads,
-                           mixture_prior=args.mixture_prior, device=args.device, address=args.address)
+                           mixture_prior=args.mixture_prior, device=args.device, address=args.address,
+                           conditional_prior=args.conditional_prior, extra_priors=_extra_priors(args.extra_prior))
     _print_benchmark(result)
     return 0
 
 
 def _setup_benchmark(sub: argparse._SubParsersAction) -> None:
-    from gan_transfer.benchmark.run import METHOD_SPECS, PRESETS
+    from gan_transfer.benchmark.specs import METHOD_SPECS, PRESETS
 
     p = sub.add_parser("benchmark", help="every transfer method on held-out maps: metrics, report, plots")
     p.add_argument("--preset", choices=tuple(PRESETS), default="quick",
                    help="quick (minutes), standard (under an hour on 2 cores), thesis (765 maps, 500k steps), "
-                        "8x8 (needs an 8x8 --prior)")
+                        "8x8 (needs an 8x8 --prior), conditional (the conditional prior's rows and the yardstick "
+                        "beside both vanillas: 100 maps x 5 seeds x 50k steps)")
     p.add_argument("--executor", type=_executor_arg, choices=EXECUTORS, default="process",
                    help="process: the jobs run in this process; ray: one Ray task per method x seed "
                         "(a cluster with --address); 'local' is the deprecated name of 'process'")
@@ -354,51 +365,58 @@ def _setup_benchmark(sub: argparse._SubParsersAction) -> None:
                    help="Ray cluster address HOST:PORT or ray://HOST:PORT (with --executor ray; default RAY_ADDRESS, "
                         "else a local Ray); one that does not answer fails within a minute")
     p.add_argument("--out", default=None, help="results folder (default runs/benchmark/<preset>); reruns resume")
-    p.add_argument("--prior", default="default", help="prior checkpoint (stem, file or folder), or 'default'")
-    p.add_argument("--methods", default=None, help=f"comma-separated subset of: {', '.join(METHOD_SPECS)}")
+    p.add_argument("--prior", default="default",
+                   help="the unconditional GAN of the l2_/disc_/search_/hybrid rows: a checkpoint (stem, file or "
+                        "folder), or 'default'")
+    p.add_argument("--conditional-prior", default="conditional",
+                   help="the experience-conditioned prior of the cond_ rows: a checkpoint, or 'conditional' (shipped)")
+    p.add_argument("--mixture-prior", default=None,
+                   help="a Gaussian-mixture prior checkpoint (train-mixture-prior): adds its rows to the preset's")
+    p.add_argument("--extra-prior", action="append", default=None, metavar="NAME=PATH",
+                   help="also run cond_pull with this conditional prior, as the row cond_pull_NAME (repeatable)")
+    p.add_argument("--methods", default=None, help=f"comma-separated rows, any mix of: {', '.join(METHOD_SPECS)}")
     p.add_argument("--seeds", type=int, default=None, help="override the preset's number of seeds")
     p.add_argument("--n-maps", type=int, default=None, help="override the preset's number of test maps")
     p.add_argument("--timesteps", type=int, default=None, help="override the preset's budget per run")
-    p.add_argument("--torch-threads", type=int, default=1, help="torch threads for the discriminator gradient")
-    p.add_argument("--mixture-prior", default=None,
-                   help="a Gaussian-mixture prior checkpoint (train-mixture-prior): adds its rows to the preset's")
+    p.add_argument("--eval-every", type=int, default=None, help="override the preset's evaluation interval")
+    p.add_argument("--torch-threads", type=int, default=1, help="torch threads for the priors' batched calls")
     p.add_argument("--device", default=None,
-                   help="torch device of the discriminator gradient: cpu, cuda, cuda:<i> or auto (default cpu)")
+                   help="torch device of the priors' batched calls: cpu, cuda, cuda:<i> or auto (default cpu)")
     p.add_argument("--cross-check", type=int, default=0, metavar="N",
-                   help="instead: learn N held-out maps with the SB3 agents and the lockstep engine, print both curves")
+                   help="instead: run every --methods row (default vanilla,vanilla_tuned) with the SB3 agent and the "
+                        "lockstep engine on N held-out maps x --seeds (default 3) x --timesteps (default 20000); "
+                        "exit 1 when a row's paired difference of final success has a 95 %% interval that excludes 0 "
+                        "and exceeds 0.05")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     p.set_defaults(func=_cmd_benchmark)
 
 
 def _cmd_demo(args: argparse.Namespace) -> int:
-    from gan_transfer.benchmark.conditional import run_conditional_benchmark
-    from gan_transfer.benchmark.run import held_out_maps, resolve_prior, run_benchmark, tensorboard_example
+    from gan_transfer.benchmark import PRESETS, run_benchmark
+    from gan_transfer.benchmark.demo import tensorboard_example
+    from gan_transfer.benchmark.priors import held_out_maps, load_slot
 
     out = args.out
     if args.tb_timesteps < 1:
         raise ValueError(f"--tb-timesteps is {args.tb_timesteps}; expected at least 1")
-    for folder in (out, f"{out}/tensorboard", f"{out}/conditional"):
+    for folder in (out, f"{out}/tensorboard"):
         check_output_dir(folder, "--out" if folder == out else "the demo's folder")
-    print(f"gan-transfer demo: the quick benchmark with the shipped prior, results in {out}")
-    result = run_benchmark("quick", out=out, prior="default", progress=not args.quiet)
-    prior = resolve_prior("default")
+    # beyond the thesis: the experience-conditioned prior and the model-based yardstick, as two more rows
+    methods = (*PRESETS["quick"].methods, "model_based", "cond_pull")
+    print(f"gan-transfer demo: the quick benchmark with the shipped priors (and {', '.join(methods[-2:])}), "
+          f"results in {out}")
+    result = run_benchmark("quick", out=out, prior="default", methods=methods, progress=not args.quiet)
+    prior = load_slot("default", "gan", "unconditional")
     rows = held_out_maps(prior, 1)[0]
     tb = tensorboard_example(prior, rows, f"{out}/tensorboard", timesteps=args.tb_timesteps)
     _print_benchmark(result)
-    # beyond the thesis: the experience-conditioned prior and the model-based yardstick, on held-out maps
-    _, text = run_conditional_benchmark(f"{out}/conditional", prior="conditional", n_maps=12, seeds=5,
-                                        timesteps=20_000, eval_every=1000, methods=("model_based", "cond_pull"),
-                                        progress=not args.quiet)
-    print("\nthe experience-conditioned prior (shipped conditional_4x4), 12 held-out maps x 5 seeds x 20k steps:")
-    print(text)
-    print(f"conditional  {out}/conditional/summary.txt, {out}/conditional/curves.png")
     print(f"tensorboard  {tb} (GANQLearning, pair update, on held-out map {''.join(rows)}): "
           f"tensorboard --logdir {out}/tensorboard")
     return 0
 
 
 def _setup_demo(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("demo", help="the quick benchmark with the shipped prior, plus a TensorBoard example run")
+    p = sub.add_parser("demo", help="the quick benchmark with the shipped priors, plus a TensorBoard example run")
     p.add_argument("--out", default="runs/demo", help="results folder")
     p.add_argument("--tb-timesteps", type=int, default=20_000, help="timesteps of the TensorBoard example run")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
@@ -471,48 +489,6 @@ def _setup_train_conditional_prior(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=_cmd_train_conditional_prior)
 
 
-def _cmd_benchmark_conditional(args: argparse.Namespace) -> int:
-    import torch
-
-    from gan_transfer.benchmark.conditional import run_conditional_benchmark
-
-    for flag, value in (("--torch-threads", args.torch_threads), ("--seeds", args.seeds)):
-        if value < 1:
-            raise ValueError(f"{flag} is {value}; expected at least 1")
-    if args.extra_prior and any("=" not in item for item in args.extra_prior):
-        raise ValueError("--extra-prior takes NAME=PATH")
-    extra = dict(item.split("=", 1) for item in args.extra_prior) if args.extra_prior else None
-    if extra and any(not k or not v for k, v in extra.items()):
-        raise ValueError("--extra-prior takes NAME=PATH")
-    check_output_dir(args.out, "--out")
-    torch.set_num_threads(args.torch_threads)
-    _, text = run_conditional_benchmark(args.out, prior=args.prior, n_maps=args.n_maps, seeds=args.seeds,
-                                        timesteps=args.timesteps, eval_every=args.eval_every,
-                                        methods=args.methods.split(","), extra_priors=extra, progress=not args.quiet)
-    print(text)
-    print(f"\nresults  {args.out}/runs/*.npz, {args.out}/summary.txt, {args.out}/summary.json")
-    return 0
-
-
-def _setup_benchmark_conditional(sub: argparse._SubParsersAction) -> None:
-    from gan_transfer.benchmark.conditional import CONDITIONAL_SPECS
-
-    p = sub.add_parser("benchmark-conditional",
-                       help="conditional-prior rows and the model-based yardstick beside vanilla, on held-out maps")
-    p.add_argument("--prior", default="conditional", help="conditional checkpoint, or 'conditional' (shipped)")
-    p.add_argument("--out", default="runs/benchmark/conditional", help="results folder")
-    p.add_argument("--n-maps", type=int, default=100)
-    p.add_argument("--seeds", type=int, default=5)
-    p.add_argument("--timesteps", type=int, default=50_000)
-    p.add_argument("--eval-every", type=int, default=1000)
-    p.add_argument("--methods", default=",".join(CONDITIONAL_SPECS), help="comma-separated conditional methods")
-    p.add_argument("--extra-prior", action="append", default=None, metavar="NAME=PATH",
-                   help="also run cond_pull with this prior, as cond_pull_NAME (repeatable)")
-    p.add_argument("--torch-threads", type=int, default=1)
-    p.add_argument("--quiet", action="store_true", help="no progress bars")
-    p.set_defaults(func=_cmd_benchmark_conditional)
-
-
 def _cmd_train_mixture_prior(args: argparse.Namespace) -> int:
     from gan_transfer.dataset import load_dataset
     from gan_transfer.prior.checkpoint import checkpoint_paths
@@ -558,7 +534,7 @@ def _setup_train_mixture_prior(sub: argparse._SubParsersAction) -> None:
 
 SUBCOMMANDS: list[SubcommandSetup] = [_setup_info, _setup_dataset, _setup_train_prior, _setup_verify_prior,
                                       _setup_benchmark, _setup_demo, _setup_train_conditional_prior,
-                                      _setup_benchmark_conditional, _setup_train_mixture_prior]
+                                      _setup_train_mixture_prior]
 
 
 def build_parser() -> argparse.ArgumentParser:

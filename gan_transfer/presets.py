@@ -79,6 +79,18 @@ CONDITIONAL: MappingProxyType[str, Any] = MappingProxyType({
 CONDITIONAL_GRAD: MappingProxyType[str, Any] = MappingProxyType({"prior_update": "pair", "prior_beta": 0.5,
                                                                  "prior_max_step": 0.1})
 
+#: The bound on each entry of a bounded discriminator step (the benchmark's ``disc_pair_bounded``).
+BOUNDED_PRIOR_STEP = 0.1
+
+#: The model-based yardstick (the benchmark's ``model_based``, not a learner): it plans with discount 0.99
+#: on the map it has discovered and acts epsilon-greedily on its plan at a constant 0.05.
+MODEL_BASED: MappingProxyType[str, Any] = MappingProxyType({
+    "gamma": 0.99,
+    "exploration_initial_eps": 0.05,
+    "exploration_final_eps": 0.05,
+    "exploration_fraction": 1.0,
+})
+
 
 def as_kwargs(*tables: MappingProxyType[str, Any]) -> dict[str, Any]:
     """A fresh, mutable dict merging ``tables`` left to right (for ``Agent(env, **as_kwargs(...))``).

@@ -102,7 +102,7 @@ def test_lockstep_with_a_mixture_term_on_8x8(dataset) -> None:
 
 @pytest.mark.skipif(not torch.cuda.is_available(), reason="needs a CUDA GPU")
 def test_gan_training_and_lockstep_gradient_on_cuda(dataset) -> None:
-    from gan_transfer.benchmark.run import prior_grad_fn
+    from gan_transfer.benchmark.priors import prior_grad_fn
 
     gan = PolicyGAN(**TINY_GAN, device="cuda").fit(dataset, epochs=2, batch_size=8, seed=0)
     assert gan.training_info["device"].startswith("cuda")
@@ -117,7 +117,7 @@ def test_benchmark_on_8x8_maps(dataset, tmp_path) -> None:
     import json
     from dataclasses import replace
 
-    from gan_transfer.benchmark.run import PRESETS, run_benchmark
+    from gan_transfer.benchmark import PRESETS, run_benchmark
 
     gan = PolicyGAN(**TINY_GAN).fit(dataset, epochs=2, batch_size=8, seed=0)
     preset = replace(PRESETS["8x8"], n_maps=2, seeds=1, timesteps=1000, eval_every=500, search_ns=(1, 10),

@@ -6,23 +6,27 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from gan_transfer.benchmark.run import (
+from gan_transfer.benchmark import run_benchmark
+from gan_transfer.benchmark.methods import JobConfig, run_method
+from gan_transfer.benchmark.priors import held_out_maps
+from gan_transfer.benchmark.search import best_first, greedy_rollout_scores
+from gan_transfer.benchmark.specs import (
+    CONDITIONAL_METHODS,
+    GROUPS,
     METHOD_SPECS,
     MIXTURE_METHODS,
-    JobConfig,
+    PRESETS,
+    MethodSpec,
     Preset,
-    _best_first,
-    cross_check,
-    greedy_rollout_scores,
-    held_out_maps,
-    run_benchmark,
-    run_method,
+    with_prior,
 )
 from gan_transfer.envs import all_valid_maps, map_id, split_maps
 from gan_transfer.envs.model import build_model, evaluate_greedy
 
+# the thesis's rows and their controls (the mixture's: test_mixture_prior; the conditional ones: below and in
+# test_conditional_benchmark)
 TINY = Preset("tiny", n_maps=3, seeds=2, timesteps=1000, eval_every=500,
-              methods=tuple(m for m in METHOD_SPECS if m not in MIXTURE_METHODS),  # those: test_mixture_prior
+              methods=tuple(m for m in METHOD_SPECS if m not in MIXTURE_METHODS + CONDITIONAL_METHODS),
               search_ns=(1, 10, 40), search_episodes=3, search_exact_max=40, hybrid_n=5, hybrid_exact_n=20, n_boot=50)
 
 
@@ -78,6 +82,8 @@ def test_refuses_prior_trained_on_test_maps(prior, tmp_path):
         run_benchmark("huge", out=tmp_path, prior=prior)
     with pytest.raises(ValueError, match="vanilla"):
         run_benchmark(replace(TINY, methods=("l2_pair",)), out=tmp_path, prior=prior)
+    with pytest.raises(ValueError, match="unconditional prior"):  # a conditional prior is not the GAN's slot
+        run_benchmark(replace(TINY, methods=("vanilla", "disc_pair")), out=tmp_path, prior="conditional")
     maps = held_out_maps(prior, 5)
     assert len(maps) == 5 and not {map_id(m) for m in maps} & set(prior.train_map_ids)
 
@@ -100,7 +106,7 @@ def test_gradient_methods_and_hybrid_run(prior):
 
 
 def test_search_running_best_and_rollouts():
-    np.testing.assert_array_equal(_best_first(np.array([0.1, 0.5, 0.5, 0.7, 0.2])), [0, 1, 1, 3, 3])
+    np.testing.assert_array_equal(best_first(np.array([0.1, 0.5, 0.5, 0.7, 0.2])), [0, 1, 1, 3, 3])
     maps = [("SFFF", "FFFF", "FFFF", "FFFG")]
     model = build_model(maps)
     good = np.argmax(np.tile([0.0, 1.0, 1.0, 0.0], (16, 1)), axis=-1)  # DOWN everywhere: reaches G often
@@ -109,21 +115,6 @@ def test_search_running_best_and_rollouts():
     exact = evaluate_greedy(maps, np.stack([np.eye(4)[np.r_[[good]]][0], np.eye(4)[np.r_[[left]]][0]]), cross=True)[0]
     assert abs(scores[0] - exact[0]) < 0.1 and scores[1] == exact[1] == 0.0
     assert steps[1] == 200 * 100  # every episode of the wall-hugging policy runs to the limit
-
-
-@pytest.mark.slow
-def test_lockstep_agrees_with_sb3_agents():
-    maps = [("SFFF", "FHFH", "FFFH", "HFFG"), ("SFFF", "FFHF", "FFFF", "HFFG")]
-    seeds = list(range(4))
-    res = cross_check(maps, seeds, timesteps=6000, eval_every=2000, settings="tuned")
-    sb3, lock = res["sb3"], res["lockstep"]
-    assert sb3.shape == lock.shape == (2, 4, 4)
-    for m in range(2):
-        a, b = sb3[m, :, -1], lock[m, :, -1]
-        # final exact success per seed: the two means agree within their combined spread
-        spread = np.sqrt(a.var(ddof=1) / len(a) + b.var(ddof=1) / len(b)) + 0.02
-        assert abs(a.mean() - b.mean()) < 3 * spread, (a, b)
-    assert abs(sb3[:, :, 1:].mean() - lock[:, :, 1:].mean()) < 0.1
 
 
 def test_cli_benchmark(prior, tmp_path, capsys):
@@ -152,10 +143,67 @@ def test_ray_executor_gives_the_same_curves(prior, tmp_path):
     assert local.csv.read_bytes() == remote.csv.read_bytes()
 
 
-def test_cli_cross_check(prior, tmp_path, capsys):
-    from gan_transfer.cli import main
+# ----------------------------------------------------------------------------- one spec type, any mix of priors
 
-    prior.save(tmp_path / "prior")
-    assert main(["benchmark", "--prior", str(tmp_path / "prior"), "--cross-check", "1", "--timesteps", "1000"]) == 0
-    text = capsys.readouterr().out
-    assert "SB3 QLearning" in text and "largest difference" in text
+
+def test_the_registry_and_presets_are_consistent():
+    names = set(METHOD_SPECS)
+    for spec in METHOD_SPECS.values():
+        assert spec.group in GROUPS
+        assert spec.versus is None or spec.versus in names, spec.name
+        assert all(other in names for other, _ in spec.beats), spec.name
+    for preset in PRESETS.values():
+        assert set(preset.methods) <= names and not set(preset.methods) & set(MIXTURE_METHODS)
+    cond = PRESETS["conditional"]
+    assert (cond.n_maps, cond.seeds, cond.timesteps, cond.eval_every, cond.success_at) == (100, 5, 50_000, 1000,
+                                                                                            10_000)
+    assert set(CONDITIONAL_METHODS) <= set(cond.methods) and {"vanilla", "vanilla_tuned"} <= set(cond.methods)
+    with pytest.raises(ValueError, match="prior slot"):
+        MethodSpec("x", "x", term="grad")  # a term needs a prior
+    with pytest.raises(ValueError, match="group"):
+        MethodSpec("x", "x", group="nowhere")
+    with pytest.raises(ValueError, match="name"):
+        MethodSpec("a/b", "x")
+    extra = with_prior(METHOD_SPECS["cond_pull"], "qlearning")
+    assert (extra.name, extra.prior, extra.versus) == ("cond_pull_qlearning", "qlearning", "cond_pull")
+    with pytest.raises(ValueError, match="uses no prior"):
+        with_prior(METHOD_SPECS["vanilla"], "x")
+
+
+def test_config_hash_covers_settings_and_prior_not_presentation():
+    from gan_transfer.benchmark.runner import config_hash
+
+    cfg = JobConfig(1000, 500, (1,), 1, 1, 1, 1)
+    spec = METHOD_SPECS["disc_pair"]
+    base = config_hash(spec, cfg, ["a"], "p1")
+    assert config_hash(replace(spec, label="renamed", group="controls"), cfg, ["a"], "p1") == base
+    assert config_hash(replace(spec, beta=0.25), cfg, ["a"], "p1") != base
+    assert config_hash(spec, cfg, ["a"], "p2") != base
+    assert config_hash(spec, replace(cfg, timesteps=2000), ["a"], "p1") != base
+
+
+@pytest.mark.slow
+def test_one_run_mixes_rows_of_several_priors_and_resumes(prior, tmp_path):
+    import json
+
+    from gan_transfer.benchmark.priors import load_slot, prior_id
+    from gan_transfer.benchmark.results import read_result
+
+    methods = ("vanilla_tuned", "disc_pair", "cond_pull", "model_based")
+    kw = dict(prior=prior, methods=methods, n_maps=2, seeds=1, timesteps=1000, progress=False)
+    first = run_benchmark("quick", out=tmp_path, **kw)
+    assert sorted(first.computed) == sorted((m, 0) for m in methods)
+    gan, cond = prior_id(prior), prior_id(load_slot("conditional", "conditional"))
+    assert gan != cond and first.prior_ids == {"gan": gan, "conditional": cond}
+    stored = {m: read_result(tmp_path / "runs" / f"{m}__seed0.npz") for m in methods}
+    assert [str(stored[m]["prior_id"]) for m in methods] == ["", gan, cond, ""]
+    assert stored["cond_pull"]["known"].shape == (2, 2) and np.all(stored["cond_pull"]["requeries"] >= 1)
+    assert list(stored["model_based"]["map_ids"]) == list(stored["disc_pair"]["map_ids"])
+    rows = json.loads((tmp_path / "config.json").read_text())["rows"]
+    assert rows["cond_pull"]["prior_id"] == cond and rows["vanilla_tuned"]["prior_id"] is None
+    report = first.report.read_text()
+    assert "`model_based`: MODEL-BASED yardstick" in report and "(yardstick, not a competitor)" in report
+    assert f"prior `conditional` ({cond})" in report
+    again = run_benchmark("quick", out=tmp_path, **kw)
+    assert again.computed == [] and sorted(again.reused) == sorted(first.computed)
+    assert again.csv.read_bytes() == first.csv.read_bytes()

@@ -33,7 +33,6 @@ WRITERS = {
     "train-conditional-prior": ["train-conditional-prior", "--dataset", "missing-dataset", "--quiet"],
     "train-mixture-prior": ["train-mixture-prior", "--dataset", "missing-dataset"],
     "benchmark": ["benchmark", "--prior", "missing-prior", "--quiet"],
-    "benchmark-conditional": ["benchmark-conditional", "--prior", "missing-prior", "--quiet"],
     "demo": ["demo", "--quiet"],
 }
 TINY_BENCH = ["--methods", "vanilla,vanilla_tuned", "--n-maps", "2", "--seeds", "2", "--timesteps", "1000", "--quiet"]
@@ -187,7 +186,8 @@ def _damage(path: Path, how: str) -> None:
 
 @pytest.mark.parametrize("how", ["truncated", "garbage", "empty", "missing_array", "pickled"])
 def test_damaged_result_is_named_and_recomputed(prior_stem, tmp_path, how):
-    from gan_transfer.benchmark.run import PRESETS, read_result, run_benchmark
+    from gan_transfer.benchmark import PRESETS, run_benchmark
+    from gan_transfer.benchmark.results import read_result
 
     kwargs = dict(prior=str(prior_stem), methods=("vanilla",), n_maps=2, seeds=2, timesteps=1000, progress=False,
                   report=False)
@@ -217,10 +217,10 @@ def test_benchmark_out_that_is_a_file_in_a_subprocess(tmp_path):
 
 
 def test_one_executor_vocabulary():
-    from gan_transfer.benchmark import run
+    from gan_transfer.benchmark import runner
     from gan_transfer.dataset import build
 
-    assert EXECUTORS == build.EXECUTORS == run.EXECUTORS == ("process", "ray")
+    assert EXECUTORS == build.EXECUTORS == runner.EXECUTORS == ("process", "ray")
     with pytest.warns(DeprecationWarning, match="'local' is deprecated"):
         assert resolve_executor("local", legacy_local=True) == "process"
     with pytest.raises(ValueError, match="unknown executor"):
@@ -230,7 +230,7 @@ def test_one_executor_vocabulary():
 
 
 def test_benchmark_api_accepts_local_as_deprecated_process(prior_stem, tmp_path):
-    from gan_transfer.benchmark.run import PRESETS, run_benchmark
+    from gan_transfer.benchmark import PRESETS, run_benchmark
 
     with pytest.warns(DeprecationWarning, match="use 'process'"):
         res = run_benchmark(PRESETS["quick"], out=tmp_path, prior=str(prior_stem), executor="local",
@@ -374,11 +374,14 @@ BAD_INPUTS = [
     ["benchmark", "--device", "no-such-device"],
     ["benchmark", "--mixture-prior", "missing-prior"],
     ["benchmark", "--cross-check", "-1"],
-    ["benchmark-conditional", "--extra-prior", "no-equals-sign"],
-    ["benchmark-conditional", "--seeds", "0"],
-    ["benchmark-conditional", "--torch-threads", "0"],
-    ["benchmark-conditional", "--methods", "nope"],
-    ["benchmark-conditional", "--prior", "missing-prior"],
+    ["benchmark", "--extra-prior", "no-equals-sign"],
+    ["benchmark", "--extra-prior", "=path"],
+    ["benchmark", "--methods", "nope"],
+    ["benchmark", "--methods", "disc_pair"],
+    ["benchmark", "--eval-every", "0"],
+    ["benchmark", "--methods", "vanilla,cond_pull", "--conditional-prior", "missing-prior"],
+    ["benchmark", "--methods", "vanilla,cond_pull", "--conditional-prior", "default"],
+    ["benchmark", "--methods", "vanilla,mix_pair"],
     ["demo", "--tb-timesteps", "0"],
 ]
 

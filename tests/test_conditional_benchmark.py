@@ -1,26 +1,25 @@
-"""Tests of the lockstep conditional rows and the model-based yardstick."""
+"""The conditional prior's rows and the model-based yardstick: rows of the one benchmark, on the one engine."""
 
 from __future__ import annotations
+
+from dataclasses import replace
 
 import numpy as np
 import pytest
 import torch
 
-from gan_transfer.benchmark.conditional import (
-    CONDITIONAL_SPECS,
-    ConditionalSpec,
-    format_summary,
-    run_conditional,
-    run_conditional_lockstep,
-    summarize,
-    vanilla_rows,
-)
+from gan_transfer.benchmark.methods import JobConfig, run_method
+from gan_transfer.benchmark.specs import METHOD_SPECS
 from gan_transfer.envs.maps import all_valid_maps, as_map, map_id
 from gan_transfer.envs.model import optimal_q_tables, optimal_value
 from gan_transfer.prior.conditional_gan import ConditionalPolicyGAN
 
 MAPS = [("SFFF", "FHFH", "FFFH", "HFFG"), ("SFFH", "FFFF", "HFHF", "FFFG"), ("SFHF", "FFFF", "FHFF", "HFFG")]
-KEYS = {"success", "shaped", "online", "episodes", "search_steps", "prior_step_max", "seconds"}
+KEYS = {"success", "shaped", "online", "episodes", "search_steps", "prior_step_max", "seconds", "known"}
+
+
+def _cfg(timesteps: int, eval_every: int) -> JobConfig:
+    return JobConfig(timesteps, eval_every, (1,), 1, 1, 1, 1)
 
 
 class _Data:
@@ -46,7 +45,7 @@ def prior() -> ConditionalPolicyGAN:
 
 
 def test_model_based_yardstick_reaches_the_optimum() -> None:
-    res = run_conditional_lockstep(CONDITIONAL_SPECS["model_based"], MAPS, [0, 1], 2000, 500)
+    res = run_method(METHOD_SPECS["model_based"], MAPS, [0, 1], _cfg(2000, 500), None)
     assert set(res) == {0, 1}
     for s in (0, 1):
         assert KEYS <= set(res[s]) and res[s]["success"].shape == (3, 5)
@@ -54,83 +53,92 @@ def test_model_based_yardstick_reaches_the_optimum() -> None:
     opt = optimal_value(MAPS)
     final = np.stack([res[s]["success"][:, -1] for s in (0, 1)], axis=1)
     assert (final / opt[:, None]).mean() > 0.95
-    again = run_conditional_lockstep(CONDITIONAL_SPECS["model_based"], MAPS, [0, 1], 2000, 500)
+    again = run_method(METHOD_SPECS["model_based"], MAPS, [0, 1], _cfg(2000, 500), None)
     assert np.array_equal(again[0]["success"], res[0]["success"])
 
 
-def test_conditional_rows_structure_and_summary(prior: ConditionalPolicyGAN) -> None:
-    methods = ["cond_proposal", "cond_pull", "cond_grad",
-               ConditionalSpec("pull_pair", "pull, pair", pull_beta=0.5, pull_mode="pair", requery_every=2)]
-    res = run_conditional(MAPS, [0, 1], 1000, 500, prior, methods=methods)
-    assert set(res) == {"cond_proposal", "cond_pull", "cond_grad", "pull_pair"}
+def test_conditional_rows_structure(prior: ConditionalPolicyGAN) -> None:
+    pair_pull = replace(METHOD_SPECS["cond_pull"], name="pull_pair", proposal_beta=0.5, proposal_mode="pair",
+                        requery_every=2)
+    specs = [METHOD_SPECS[n] for n in ("cond_proposal", "cond_pull", "cond_grad")] + [pair_pull]
+    res = {spec.name: run_method(spec, MAPS, [0, 1], _cfg(1000, 500), prior) for spec in specs}
     for per in res.values():
-        assert KEYS <= set(per[0]) and per[0]["success"].shape == (3, 3) and np.all(per[0]["requeries"] >= 1)
+        assert KEYS | {"requeries"} <= set(per[0]) and per[0]["success"].shape == (3, 3)
+        assert np.all(per[0]["requeries"] >= 1)
     assert res["cond_grad"][0]["prior_step_max"] <= 0.1 + 1e-12  # the bounded gradient step
-    res.update(vanilla_rows(MAPS, [0, 1], 1000, 500, names=("vanilla_tuned",)))
-    summary = summarize(res, MAPS, np.arange(3) * 500, baselines=("vanilla_tuned",), at=500, n_boot=200)
-    row = summary["cond_pull"]
-    assert row["regret"].low <= row["regret"].value <= row["regret"].high
-    assert "regret_ratio_vanilla_tuned" in row and "regret_ratio_vanilla_tuned" not in summary["vanilla_tuned"]
-    assert "cond_pull" in format_summary(summary, at=500)
+    assert np.all(res["pull_pair"][0]["requeries"] >= res["cond_pull"][0]["requeries"])  # every 2 episodes, not 10
+    # without TD the table is the latest proposal: its first evaluation is the first proposal's
+    np.testing.assert_array_equal(res["cond_proposal"][0]["success"][:, 0], res["cond_pull"][0]["success"][:, 0])
+    # a seed's proposals do not depend on the other seeds of the batch
+    alone = run_method(METHOD_SPECS["cond_pull"], MAPS, [1], _cfg(1000, 500), prior)
+    np.testing.assert_allclose(alone[1]["success"], res["cond_pull"][1]["success"], atol=1e-9)
 
 
-def test_bad_input(prior: ConditionalPolicyGAN) -> None:
+def test_bad_input(prior: ConditionalPolicyGAN, tmp_path) -> None:
+    from gan_transfer.benchmark import run_benchmark
+
     with pytest.raises(ValueError, match="conditional prior"):
-        run_conditional_lockstep(CONDITIONAL_SPECS["cond_pull"], MAPS, [0], 1000, 500, prior=None)
+        run_benchmark("quick", out=tmp_path, methods=["vanilla_tuned", "cond_pull"], conditional_prior="default",
+                      n_maps=2, seeds=1, timesteps=1000, progress=False)
+    with pytest.raises(ValueError, match="need a conditional prior"):
+        run_benchmark("quick", out=tmp_path, methods=["vanilla_tuned", "cond_pull"], conditional_prior=None,
+                      n_maps=2, seeds=1, timesteps=1000, progress=False)
     with pytest.raises(ValueError, match="multiple"):
-        run_conditional_lockstep(CONDITIONAL_SPECS["model_based"], MAPS, [0], 1000, 300)
-    with pytest.raises(ValueError, match="pull_mode"):
-        ConditionalSpec("x", "x", pull_mode="diagonal")
-    trained_on = [as_map(prior.train_map_ids[0])]
+        run_method(METHOD_SPECS["model_based"], MAPS, [0], _cfg(1000, 300), None)
+    from gan_transfer.benchmark.specs import MethodSpec
+
+    with pytest.raises(ValueError, match="proposal_mode"):
+        MethodSpec("x", "x", prior="conditional", proposal=True, proposal_mode="diagonal")
+    from gan_transfer.benchmark.runner import pick_maps
+    from gan_transfer.benchmark.specs import PRESETS
+
+    leaky = ConditionalPolicyGAN(generator_hidden=(8,), discriminator_hidden=(8,), z_dim=2)
+    leaky.train_map_ids, leaky.test_map_ids = list(prior.test_map_ids[:1]), list(prior.test_map_ids)
     with pytest.raises(ValueError, match="training set"):
-        run_conditional(trained_on, [0], 500, 500, prior, methods=["cond_pull"])
-    with pytest.raises(ValueError, match="grid"):
-        summarize({"m": {0: {"success": np.zeros((3, 3))}}}, MAPS, np.arange(3) * 500, at=700)
+        pick_maps({"conditional": prior, "other": leaky}, replace(PRESETS["quick"], n_maps=None))
 
 
 @pytest.mark.slow
-def test_sb3_agent_matches_the_lockstep_row() -> None:
-    """GANQLearning with the shipped conditional prior and the lockstep cond_pull row agree on held-out maps."""
-    import gymnasium as gym
-
-    from gan_transfer import GANQLearning
-    from gan_transfer.envs.model import evaluate_greedy
+def test_the_shipped_conditional_prior_transfers_to_held_out_maps() -> None:
+    """The agreement with the SB3 agent is tests/test_crosscheck.py's; this is the row's own figure."""
     from gan_transfer.prior.conditional_gan import load_conditional_prior
 
     prior = load_conditional_prior("conditional")
     maps = [as_map(i) for i in prior.test_map_ids[::150][:4]]
-    sb3 = np.zeros((len(maps), 2))
-    for i, rows in enumerate(maps):
-        for s in range(2):
-            env = gym.make("RandomisedFrozenLake-v0", desc=list(rows), reward="sparse")
-            agent = GANQLearning(env, prior=prior, prior_update=None, seed=s).learn(3000)
-            sb3[i, s] = evaluate_greedy([rows], agent.q_table.copy())[0]
-    res = run_conditional_lockstep(CONDITIONAL_SPECS["cond_pull"], maps, [0, 1], 3000, 1000, prior)
+    res = run_method(METHOD_SPECS["cond_pull"], maps, [0, 1], _cfg(3000, 1000), prior)
     lock = np.stack([res[s]["success"][:, -1] for s in (0, 1)], axis=1)
-    assert abs(sb3.mean() - lock.mean()) < 0.05
-    assert lock.mean() / optimal_value(maps).mean() > 0.7  # the shipped prior transfers to held-out maps
+    assert lock.mean() / optimal_value(maps).mean() > 0.7
 
 
+@pytest.mark.slow
 def test_cli_end_to_end(prior: ConditionalPolicyGAN, tmp_path, capsys: pytest.CaptureFixture) -> None:
     import json
 
+    from gan_transfer.benchmark.priors import prior_id
+    from gan_transfer.benchmark.results import read_result
     from gan_transfer.cli import main
 
     prior.save(tmp_path / "cond")
+    other = ConditionalPolicyGAN(generator_hidden=(16,), discriminator_hidden=(16,), z_dim=4, seed=3)
+    other.train_map_ids, other.test_map_ids = prior.train_map_ids, prior.test_map_ids
+    other.save(tmp_path / "other")
     out = tmp_path / "bench"
-    rc = main(["benchmark-conditional", "--prior", str(tmp_path / "cond"), "--out", str(out), "--n-maps", "2",
-               "--seeds", "2", "--timesteps", "10000", "--eval-every", "5000", "--methods", "model_based,cond_pull",
-               "--quiet"])
-    assert rc == 0
+    args = ["benchmark", "--preset", "conditional", "--conditional-prior", str(tmp_path / "cond"), "--out", str(out),
+            "--n-maps", "2", "--seeds", "2", "--timesteps", "10000", "--eval-every", "5000", "--methods",
+            "vanilla_tuned,vanilla,model_based,cond_pull", "--extra-prior", f"other={tmp_path / 'other'}", "--quiet"]
+    assert main(args) == 0
     assert "model_based" in capsys.readouterr().out
+    rows = ("vanilla_tuned", "vanilla", "model_based", "cond_pull", "cond_pull_other")
     files = sorted(p.name for p in (out / "runs").iterdir())
-    assert files == sorted(f"{m}__seed{s}.npz" for m in ("vanilla", "vanilla_tuned", "model_based", "cond_pull")
-                           for s in (0, 1))
-    meta = json.loads((out / "summary.json").read_text())
-    assert meta["n_maps"] == 2 and "regret_ratio_vanilla_tuned" in meta["summary"]["cond_pull"]
-    assert (out / "curves.png").stat().st_size > 1000 and (out / "summary.txt").is_file()
-    with np.load(out / "runs" / "cond_pull__seed1.npz") as f:
-        assert f["success"].shape == (2, 3) and list(f["grid"]) == [0, 5000, 10000]
-    assert main(["benchmark-conditional", "--prior", str(tmp_path / "cond"), "--out", str(out), "--methods", "nope",
-                 "--quiet"]) == 2
-    assert "unknown conditional method" in capsys.readouterr().err
+    assert files == sorted(f"{m}__seed{s}.npz" for m in rows for s in (0, 1))
+    f = read_result(out / "runs" / "cond_pull_other__seed1.npz")
+    assert f["success"].shape == (2, 3) and list(f["grid"]) == [0, 5000, 10000]
+    assert str(f["prior_id"]) == prior_id(other) != prior_id(prior)
+    config = json.loads((out / "config.json").read_text())
+    assert config["rows"]["cond_pull_other"]["prior"] == "other" and config["preset"]["success_at"] == 10_000
+    report = (out / "report.md").read_text()
+    assert "## Regret and success against each map's optimum" in report and "success@10k / optimum" in report
+    assert "| cond_pull_other |" in report and (out / "curves_fraction_of_optimum.png").stat().st_size > 1000
+    assert main(args) == 0 and "reused 10 finished results" in capsys.readouterr().out
+    assert main([*args[:-3], "--methods", "nope", "--quiet"]) == 2
+    assert "unknown methods ['nope']" in capsys.readouterr().err

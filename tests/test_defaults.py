@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from gan_transfer import GANQLearning, QLearning
-from gan_transfer.benchmark.conditional import CONDITIONAL_SPECS, TUNED
+from gan_transfer.benchmark.specs import METHOD_SPECS, Q_SETTINGS
 from gan_transfer.envs.model import evaluate_greedy
 from gan_transfer.presets import THESIS_PRIOR_TERM
 
@@ -31,16 +31,18 @@ def test_conditional_one_liner_is_the_benchmarked_cond_pull() -> None:
     """``GANQLearning(env, prior="conditional")`` runs exactly the benchmark's ``cond_pull`` row."""
     env = gym.make("RandomisedFrozenLake-v0", map_seed=7)
     agent = GANQLearning(env, prior="conditional")
-    spec = CONDITIONAL_SPECS["cond_pull"]
+    spec = METHOD_SPECS["cond_pull"]
     assert agent.conditional
-    assert spec.td and spec.grad_beta == 0.0 and agent.prior_update is None
-    assert agent.proposal_beta == spec.pull_beta and agent.proposal_mode == spec.pull_mode
-    assert agent.requery_every == spec.requery_every and agent.requery_samples == spec.n_samples
-    assert agent.proposal_init == spec.init_from_proposal
+    assert spec.td and spec.term is None and agent.prior_update is None
+    assert agent.proposal_beta == spec.proposal_beta and agent.proposal_mode == spec.proposal_mode
+    assert agent.requery_every == spec.requery_every and agent.requery_samples == spec.requery_samples
+    assert agent.proposal_init == spec.proposal_init
     # the row's Q-learning is QLearning's defaults
-    assert agent.learning_rate == TUNED["learning_rate"] and agent.gamma == TUNED["gamma"]
+    tuned = Q_SETTINGS[spec.q]
+    assert agent.learning_rate == tuned["learning_rate"] and agent.gamma == tuned["gamma"]
     eps = (agent.exploration_initial_eps, agent.exploration_final_eps, agent.exploration_fraction)
-    assert eps == TUNED["epsilon"] and agent.failure_penalty == 0.0
+    assert eps == tuple(tuned[k] for k in ("exploration_initial_eps", "exploration_final_eps", "exploration_fraction"))
+    assert agent.failure_penalty == tuned["failure_penalty"] == 0.0
 
 
 def test_conditional_default_does_not_switch_on_the_gradient_later() -> None:

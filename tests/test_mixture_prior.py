@@ -220,7 +220,8 @@ def test_mixture_grad_on_cuda_matches_cpu(prior: MixturePrior, data: dict) -> No
 
 @pytest.mark.slow
 def test_benchmark_runs_the_mixture_rows(tmp_path) -> None:
-    from gan_transfer.benchmark.run import MIXTURE_METHODS, PRESETS, Preset, run_benchmark
+    from gan_transfer.benchmark import PRESETS, Preset, run_benchmark
+    from gan_transfer.benchmark.specs import MIXTURE_METHODS
     from gan_transfer.envs.maps import split_maps
 
     train, test = split_maps(all_valid_maps(4), 0.2, 0)

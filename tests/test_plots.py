@@ -13,9 +13,8 @@ import pytest
 from matplotlib.figure import Figure
 
 from gan_transfer.benchmark import report
-from gan_transfer.benchmark.conditional import plot_curves
 from gan_transfer.benchmark.plotstyle import curve_styles
-from gan_transfer.benchmark.run import METHOD_SPECS
+from gan_transfer.benchmark.specs import GROUPS, METHOD_SPECS
 from gan_transfer.envs import all_valid_maps, map_id
 
 MAPS = all_valid_maps(4)[:3]
@@ -125,14 +124,16 @@ def test_replot_without_raw_curves_is_a_clear_error(tmp_path) -> None:
         report.replot(tmp_path)
 
 
-def test_conditional_plot_is_titled_and_every_row_visible(tmp_path, saved_figures: list[Figure]) -> None:
+def test_conditional_rows_get_their_panel_and_every_row_is_visible(tmp_path, saved_figures: list[Figure]) -> None:
     rows = ("vanilla_tuned", "vanilla", "model_based", "cond_proposal", "cond_pull")
     # cond_proposal and cond_pull draw the same curve, as they nearly do in the shipped results
-    results = {name: {s: {"success": curve(0.4 if name.startswith("cond") else 0.2 + 0.1 * i)[:, 0]}
-                      for s in range(2)} for i, name in enumerate(rows)}
-    path = plot_curves(results, MAPS, GRID, str(tmp_path / "curves.png"))
-    assert (tmp_path / "curves.png").is_file() and path.endswith("curves.png")
-    (fig,) = saved_figures
-    check_figure(fig)
-    assert "3 maps x 2 seeds" in fig.axes[0].get_title()
-    assert len(method_lines(fig.axes[0])) == len(rows)
+    data = {name: {"grid": GRID, "success": curve(0.4 if name.startswith("cond") else 0.2 + 0.1 * i, 0.01),
+                   "shaped": curve(0.1), "online": curve(0.2)} for i, name in enumerate(rows)}
+    report.write_plots(tmp_path, data, np.full(len(MAPS), 0.6), "conditional", {})
+    assert len(saved_figures) == 4  # no search rows: no search plot
+    for fig in saved_figures:
+        check_figure(fig)
+    (panel,) = [ax for ax in saved_figures[1].axes if ax.get_visible()]
+    assert panel.get_title() == GROUPS["conditional"]["title"]
+    labels = [ln.get_label() for ln in method_lines(panel)]
+    assert len(labels) == len(rows) and any(label.endswith("(yardstick, not a competitor)") for label in labels)

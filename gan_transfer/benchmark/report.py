@@ -1,34 +1,39 @@
-"""The benchmark's outputs: raw CSV, metric tables, the Markdown report and PNG plots.
+"""The benchmark's outputs: raw CSV, metric tables, the Markdown report (plots: :mod:`~gan_transfer.benchmark.plots`).
 
-The tables mirror the thesis's tables 7.1-7.4 (AuC of the discriminator methods; global search by
-number of samples; the hybrid after local search; AuC of the hybrid) with the thesis's own figures
-beside ours. The thesis's AuC unit is unknown, so it is compared only as a ratio to vanilla.
-Every interval is a 95 % percentile bootstrap over maps x seeds, paired by map where two methods
-are compared.
+Everything is built from the rows' specs (:mod:`gan_transfer.benchmark.specs`): the comparisons are
+against the reference rows that ran (:data:`~gan_transfer.benchmark.specs.REFERENCES`), the thesis's
+tables 7.1-7.4 (AuC of the discriminator methods; global search by number of samples; the hybrid
+after local search; AuC of the hybrid) list the rows that reproduce a thesis row (``thesis``), with
+the thesis's own figures beside ours, and each group's paired comparisons list the rows that name
+another (``versus``). The thesis's AuC unit is unknown, so it is compared only as a ratio to vanilla.
+Every interval is a 95 % percentile bootstrap over maps x seeds, paired by map where two rows are
+compared.
 """
 
 from __future__ import annotations
 
 import csv
 import json
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from gan_transfer import presets
 from gan_transfer.benchmark import metrics as mt
-from gan_transfer.benchmark.plotstyle import curve_styles
+from gan_transfer.benchmark.plots import THESIS_SEARCH, THRESHOLD, replot, specs_of, write_plots
+from gan_transfer.benchmark.specs import GROUPS, REFERENCES, MethodSpec
+
+__all__ = ["per_run_metrics", "replot", "summarise", "text_table", "write_csv", "write_plots", "write_report"]
 
 #: Thesis tables 7.1 and 7.4 (AuC, unit unknown).
 THESIS_AUC = {"hybrid": 2028.64, "pair": 1816.29, "row": 1615.63, "vanilla": 1420.80, "whole": 1282.46}
 #: Thesis timesteps to reach the 0.32 threshold on its rolling-20 curve.
 THESIS_THRESHOLD_TIME = {"vanilla": 250_000, "pair": 190_000, "row": 210_000, "whole": 430_000}
-#: Thesis table 7.2 (global search) and 7.3 (hybrid after local search), by number of samples.
-THESIS_SEARCH = {1: 0.2123, 10: 0.2738, 1000: 0.2801, 5000: 0.2832, 10_000: 0.2902, 100_000: 0.2932}
+#: Thesis table 7.3 (hybrid after local search), by number of samples.
 THESIS_HYBRID = {1: 0.5223, 10: 0.5238, 1000: 0.5401, 5000: 0.5632, 10_000: 0.5702, 100_000: 0.5712}
 THESIS_VANILLA_ASYMPTOTE = 0.36
-THRESHOLD = 0.32
 #: Which metric direction is better.
 BETTER = {"auc": 1, "regret": -1, "final": 1, "jumpstart": 1}
 METRIC_NAMES = {"auc": "AuC (success x 1k steps)", "regret": "cumulative regret", "final": "final success",
@@ -41,6 +46,11 @@ def _fmt(iv: mt.Interval | None, spec: str = ".3f") -> str:
 
 def _steps(x: float, censored: bool = False) -> str:
     return (">" if censored else "") + (f"{x / 1000:.1f}k" if x < 10_000 else f"{x / 1000:.0f}k")
+
+
+def suffix(reference: str) -> str:
+    """The column suffix of comparisons against a reference row: none for the first, ``_<last word>`` after."""
+    return "" if reference == REFERENCES[0] else "_" + reference.rsplit("_", 1)[-1]
 
 
 def per_run_metrics(data: dict, opt: dict[str, np.ndarray]) -> dict[str, dict[str, np.ndarray]]:
@@ -64,30 +74,50 @@ def per_run_metrics(data: dict, opt: dict[str, np.ndarray]) -> dict[str, dict[st
     return out
 
 
-def summarise(data: dict, opt: dict[str, np.ndarray], n_boot: int) -> dict[str, dict[str, Any]]:
-    """Every method's metrics with intervals, differences and ratios against both vanillas."""
+def _comparisons(r: dict, runs: dict, name: str, kw: dict) -> dict[str, Any]:
+    """Ratios and paired differences of one row against every reference row (``None`` where it did not run)."""
+    row: dict[str, Any] = {}
+    for ref in REFERENCES:
+        base, sfx = runs.get(ref), suffix(ref)
+        row[f"auc_ratio{sfx}"] = None if base is None else mt.bootstrap_ratio(r["auc"], base["auc"], **kw)
+        row[f"regret_ratio{sfx}"] = (None if base is None or ref == name else
+                                     mt.bootstrap_ratio(r["regret"], base["regret"], **kw))
+        for k in BETTER:
+            row[f"{k}_diff{sfx}"] = None if base is None else mt.bootstrap_difference(r[k], base[k], **kw)
+    return row
+
+
+def summarise(data: dict, opt: dict[str, np.ndarray], n_boot: int, success_at: int | None = None
+              ) -> dict[str, dict[str, Any]]:
+    """Every row's metrics with intervals, differences and ratios against the reference rows that ran.
+
+    :param data: ``{method: {"grid", "success", "shaped", "online": [M, S, T], ...}}``.
+    :param opt: each map's exact optimum, ``{"sparse": [M], "inverse_steps": [M]}``.
+    :param n_boot: bootstrap replicates.
+    :param success_at: also the success at this timestep (a grid point) as a fraction of the optimum.
+    :return: ``{method: {metric: Interval | (Interval, censored) | None}}`` and ``_vanilla_asymptote``.
+    """
     runs = per_run_metrics(data, opt)
     kw = {"n_boot": n_boot, "rng": 0}
-    base = runs["vanilla"]
-    tuned = runs.get("vanilla_tuned")
-    grid = data["vanilla"]["grid"]
-    vanilla_asym = float(base["final"].mean())
+    primary = next(n for n in REFERENCES if n in runs)
+    asymptote = float(runs[primary]["final"].mean())
     rows: dict[str, dict[str, Any]] = {}
     for name, r in runs.items():
-        d = data[name]
+        d, grid = data[name], data[name]["grid"]
         row: dict[str, Any] = {k: mt.bootstrap_mean(v, **kw) for k, v in r.items()}
-        row["auc_ratio"] = mt.bootstrap_ratio(r["auc"], base["auc"], **kw)
-        row["auc_ratio_tuned"] = mt.bootstrap_ratio(r["auc"], tuned["auc"], **kw) if tuned is not None else None
-        for k in BETTER:
-            row[f"{k}_diff"] = mt.bootstrap_difference(r[k], base[k], **kw)
-            row[f"{k}_diff_tuned"] = mt.bootstrap_difference(r[k], tuned[k], **kw) if tuned is not None else None
+        row.update(_comparisons(r, runs, name, kw))
         row["t_exact"] = mt.bootstrap_threshold_time(grid, d["success"], THRESHOLD, **kw)
-        row["t_90"] = mt.bootstrap_threshold_time(grid, d["success"], 0.9 * vanilla_asym, **kw)
+        row["t_90"] = mt.bootstrap_threshold_time(grid, d["success"], 0.9 * asymptote, **kw)
         online = d["online"]
         row["t_online"] = None if np.isnan(online).all() else mt.bootstrap_threshold_time(grid, online, THRESHOLD, **kw)
+        row["success_end"] = mt.bootstrap_mean(mt.fraction_of_optimum(d["success"][:, :, -1], opt["sparse"]), **kw)
+        row["success_at"] = None
+        if success_at is not None:
+            k = int(np.flatnonzero(grid == success_at)[0])
+            row["success_at"] = mt.bootstrap_mean(mt.fraction_of_optimum(d["success"][:, :, k], opt["sparse"]), **kw)
         row["seconds"] = float(np.sum(d["seconds"]))
         rows[name] = row
-    rows["_vanilla_asymptote"] = {"value": vanilla_asym}
+    rows["_vanilla_asymptote"] = {"value": asymptote, "reference": primary}
     return rows
 
 
@@ -113,222 +143,51 @@ def write_csv(path: Path, data: dict, ids: Sequence[str]) -> None:
                                     f"{d['shaped'][m, s, k]:.6g}", f"{d['online'][m, s, k]:.6g}"])
 
 
-def _plot(path: Path, data: dict, specs: dict, key: str, ylabel: str, opt: np.ndarray | None,
-          groups: list[tuple[str, list[str]]], title: str) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    # styles follow the method registry's order, so a method looks the same in every panel and plot
-    styles = curve_styles(list(specs), max(len(d["grid"]) for d in data.values()))
-    cols = 2
-    n_rows = (len(groups) + cols - 1) // cols
-    # constrained layout leaves room for the figure's title above the panels' own
-    fig, axes = plt.subplots(n_rows, cols, figsize=(7.0 * cols, 4.6 * n_rows + 0.4), squeeze=False,
-                             layout="constrained")
-    for ax in axes.flat[len(groups):]:
-        ax.set_visible(False)
-    for ax, (panel, names) in zip(axes.flat, groups):
-        for name in names:
-            if name not in data or np.isnan(data[name][key]).all():
-                continue
-            y = data[name][key]
-            if opt is not None:
-                y = y / opt[:, None, None]
-            mean, lo, hi = mt.seed_band(y)
-            grid = data[name]["grid"] / 1000
-            ax.plot(grid, mean, label=specs[name].label, **styles[name])
-            ax.fill_between(grid, lo, hi, color=styles[name]["color"], alpha=0.12, linewidth=0)
-        if key in ("success", "online") and opt is None:
-            ax.axhline(THRESHOLD, color="grey", ls=(0, (1, 3)), lw=1, label="thesis threshold 0.32", zorder=1)
-        ax.set_title(panel)
-        ax.set_xlabel("timesteps (thousands)")
-        ax.set_ylabel(ylabel)
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=7, loc="best", framealpha=0.6)
-    fig.suptitle(title)
-    fig.savefig(path, dpi=72)
-    plt.close(fig)
+_SUMMARY_KEYS = ["auc", "auc_ratio", "auc_ratio_tuned", "regret", "final", "final_fraction", "final_shaped_fraction",
+                 "auc_shaped", "jumpstart", "auc_diff", "regret_diff", "final_diff", "jumpstart_diff", "t_exact",
+                 "t_online", "t_90", "regret_ratio", "regret_ratio_tuned", "success_at", "success_end"]
 
 
-def _plot_search(path: Path, curves: dict[str, tuple[Sequence[int], np.ndarray, np.ndarray]], title: str) -> None:
-    """:param curves: ``{label: (N values, mean success scored by rollouts, mean success scored exactly)}``."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(6.5, 4.8))
-    for (lab, (ns, rollout, exact)), colour in zip(curves.items(), ("tab:blue", "tab:orange", "tab:green")):
-        ax.plot(ns, rollout, "o-", color=colour, label=f"{lab}, scored by rollouts")
-        ax.plot(ns, exact, "s--", color=colour, label=f"{lab}, scored exactly (not counted)")
-    ax.plot(list(THESIS_SEARCH), list(THESIS_SEARCH.values()), "k^:", label="thesis table 7.2")
-    ax.set_xscale("log")
-    ax.set_xlabel("tables sampled (N)")
-    ax.set_ylabel("exact success of the chosen table")
-    ax.set_title(title, fontsize=10)
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-
-
-#: the search rows of a benchmark and their legend labels
-SEARCH_LABELS = {"search_gan": "generated", "search_uniform": "uniform random", "search_mixture": "mixture samples"}
-
-
-def _curve_groups(data: dict) -> list[tuple[str, list[str]]]:
-    """The panels of the curve plots: a title and the methods drawn in it (vanilla in each, as the reference)."""
-    def present(names: Sequence[str]) -> list[str]:
-        return [n for n in names if n in data]
-
-    groups = [
-        ("baselines: vanilla, tuned vanilla, L2 toward the mean table",
-         present(("vanilla", "vanilla_tuned", "l2_whole", "l2_pair", "l2_row"))),
-        ("discriminator gradient (trained prior)",
-         present(("vanilla", "disc_whole", "disc_pair", "disc_row", "disc_pair_bounded", "disc_pair_k10"))),
-        ("controls: untrained discriminator",
-         present(("vanilla", "disc_whole_untrained", "disc_pair_untrained", "disc_row_untrained", "disc_pair"))),
-        ("generator: global search and hybrid",
-         present(("vanilla", "vanilla_tuned", "search_gan", "search_uniform", "hybrid", "hybrid_uniform",
-                  "hybrid_exact", "hybrid_exact_uniform"))),
-    ]
-    mix = present(("vanilla", "disc_pair", "mix_whole", "mix_pair", "mix_row", "search_gan", "search_mixture",
-                   "hybrid_exact", "hybrid_exact_mixture"))
-    if any(n.startswith(("mix_", "search_mixture", "hybrid_exact_mixture")) for n in mix):
-        groups.append(("Gaussian-mixture prior (non-adversarial baseline) beside the GAN", mix))
-    return groups
-
-
-def write_plots(out: Path, data: dict, opt: np.ndarray, preset_name: str,
-                search: dict[str, tuple[Sequence[int], np.ndarray, np.ndarray]]) -> list[Path]:
-    """Draw the curve plots and the global-search plot of a results folder.
-
-    :param out: the results folder.
-    :param data: ``{method: {"grid": [T], "success" | "shaped" | "online": [M, S, T]}}``.
-    :param opt: each map's exact optimum under the 0/1 reward, ``[M]``.
-    :param preset_name: named in the titles.
-    :param search: ``{search method: (N values, mean rollout-scored success, mean exactly scored success)}``.
-    :return: the PNG paths written.
-    """
-    from gan_transfer.benchmark.run import METHOD_SPECS
-
-    n_maps, n_seeds = next(iter(data.values()))["success"].shape[:2]
-    setting = (f"{preset_name} preset, {n_maps} maps x {n_seeds} seeds: mean over maps, "
-               "band = 95 % interval over seeds")
-    groups = _curve_groups(data)
-    plots = []
-    for key, fname, ylabel, o, what in (
-            ("success", "curves_success.png", "exact greedy success", None, "Exact greedy success"),
-            ("success", "curves_fraction_of_optimum.png", "success / map's optimum", opt,
-             "Exact greedy success as a fraction of each map's optimum"),
-            ("shaped", "curves_shaped_return.png", "exact greedy return (inverse-steps reward)", None,
-             "Exact greedy return under the shaped inverse-steps reward"),
-            ("online", "curves_online_reward.png", "online reward (rolling 20 episodes)", None,
-             "Online reward while learning (rolling mean of 20 episodes)")):
-        path = out / fname
-        _plot(path, data, METHOD_SPECS, key, ylabel, o, groups, f"{what} ({setting})")
-        plots.append(path)
-    curves = {SEARCH_LABELS[n]: c for n, c in search.items() if n in SEARCH_LABELS}
-    if curves:
-        path = out / "search_by_n.png"
-        _plot_search(path, curves, f"Global search: the best of N sampled tables\n({preset_name} preset, "
-                                   f"{n_maps} maps x {n_seeds} seeds, mean)")
-        plots.append(path)
-    return plots
-
-
-def replot(folder: str | Path) -> list[Path]:
-    """Redraw a results folder's PNG plots from its raw files, without running anything.
-
-    Reads ``curves.csv`` (or ``curves.csv.gz``), ``search.csv`` and ``config.json``, as written by
-    :func:`~gan_transfer.benchmark.run_benchmark`.
-
-    :param folder: the results folder.
-    :return: the PNG paths written.
-    """
-    import gzip
-
-    from gan_transfer.envs.model import optimal_value
-
-    out = Path(folder)
-    config = json.loads((out / "config.json").read_text())
-    raw = out / "curves.csv"
-    if not raw.is_file():
-        raw = out / "curves.csv.gz"
-    if not raw.is_file():
-        raise ValueError(f"{out} has no curves.csv or curves.csv.gz to plot from")
-    with (gzip.open(raw, "rt", newline="") if raw.suffix == ".gz" else open(raw, newline="")) as fh:
-        rows = list(csv.DictReader(fh))
-    if not rows:
-        raise ValueError(f"{raw} has no rows")
-    ids = list(dict.fromkeys(r["map_id"] for r in rows))
-    data: dict[str, dict[str, np.ndarray]] = {}
-    for name in dict.fromkeys(r["method"] for r in rows):
-        mine = [r for r in rows if r["method"] == name]
-        grid = np.array(sorted({int(r["timestep"]) for r in mine}))
-        seeds = sorted({int(r["seed"]) for r in mine})
-        d = {k: np.full((len(ids), len(seeds), len(grid)), np.nan) for k in ("success", "shaped", "online")}
-        m_of, s_of, t_of = ({v: i for i, v in enumerate(x)} for x in (ids, seeds, grid.tolist()))
-        for r in mine:
-            at = (m_of[r["map_id"]], s_of[int(r["seed"])], t_of[int(r["timestep"])])
-            for k, col in (("success", "success"), ("shaped", "shaped_return"), ("online", "online_reward")):
-                d[k][at] = float(r[col])
-        data[name] = {"grid": grid, **d}
-    search: dict[str, tuple[list[int], np.ndarray, np.ndarray]] = {}
-    if (out / "search.csv").is_file():
-        with open(out / "search.csv", newline="") as fh:
-            for r in csv.reader(list(fh)[1:]):
-                ns, rollout, exact = search.setdefault(r[0], ([], [], []))
-                ns.append(int(r[1]))
-                rollout.append(float(r[2]))
-                exact.append(float(r[6]) if r[6] else np.nan)
-        search = {n: (ns, np.array(ro), np.array(ex)) for n, (ns, ro, ex) in search.items()}
-    opt = optimal_value(ids, "sparse", int(config["job"]["max_steps"]))
-    return write_plots(out, data, opt, str(config["preset"]["name"]), search)
-
-
-def write_report(result: Any, data: dict, opt: dict[str, np.ndarray], preset: Any, ids: Sequence[str],
-                 config: dict) -> None:
-    """Write ``curves.csv``, ``summary.csv``, ``search.csv``, ``report.md`` and the PNG plots."""
-    from gan_transfer.benchmark.run import METHOD_SPECS
-
-    out = Path(result.out)
-    write_csv(out / "curves.csv", data, ids)
-    rows = summarise(data, opt, preset.n_boot)
-    names = [n for n in preset.methods if n in data]
-    with open(out / "summary.csv", "w", newline="") as fh:
+def _write_summary_csv(path: Path, rows: dict, names: Sequence[str], specs: Mapping[str, MethodSpec],
+                       prior_ids: Mapping[str, str]) -> None:
+    with open(path, "w", newline="") as fh:
         w = csv.writer(fh)
-        keys = ["auc", "auc_ratio", "auc_ratio_tuned", "regret", "final", "final_fraction", "final_shaped_fraction",
-                "auc_shaped", "jumpstart", "auc_diff", "regret_diff", "final_diff", "jumpstart_diff", "t_exact",
-                "t_online", "t_90"]
-        w.writerow(["method", "label", "control", "seconds"] + [f"{k}{s}" for k in keys for s in ("", "_lo", "_hi")]
-                   + ["t_exact_censored", "t_online_censored", "t_90_censored"])
+        w.writerow(["method", "label", "control", "seconds"] + [f"{k}{s}" for k in _SUMMARY_KEYS for s in
+                                                                ("", "_lo", "_hi")]
+                   + ["t_exact_censored", "t_online_censored", "t_90_censored", "prior", "prior_id"])
         for n in names:
             r = rows[n]
             vals = []
-            for k in keys:
-                iv = r[k]
+            for k in _SUMMARY_KEYS:
+                iv = r.get(k)
                 if isinstance(iv, tuple):
                     iv = iv[0]
                 vals += ["", "", ""] if iv is None else [f"{iv.value:.6g}", f"{iv.low:.6g}", f"{iv.high:.6g}"]
             cens = [(r[k][1] if r[k] is not None else "") for k in ("t_exact", "t_online", "t_90")]
-            w.writerow([n, METHOD_SPECS[n].label, METHOD_SPECS[n].control, f"{r['seconds']:.1f}"] + vals + cens)
-    search_rows = []
-    for n in ("search_gan", "search_uniform", "search_mixture"):
-        if n in data:
-            d = data[n]
-            for j, k in enumerate(preset.search_ns):
-                search_rows.append({
-                    "method": n, "n": k,
-                    "rollout": mt.bootstrap_mean(d["search_success"][:, :, j], n_boot=preset.n_boot, rng=0),
-                    "steps": float(d["search_steps"][:, :, j].mean()),
-                    "exact": (None if np.isnan(d["search_exact_success"][:, :, j]).any() else
-                              mt.bootstrap_mean(d["search_exact_success"][:, :, j], n_boot=preset.n_boot, rng=0)),
-                })
-    with open(out / "search.csv", "w", newline="") as fh:
+            slot = specs[n].prior
+            w.writerow([n, specs[n].label, specs[n].control, f"{r['seconds']:.1f}"] + vals + cens
+                       + [slot or "", prior_ids.get(slot, "") if slot else ""])
+
+
+def _search_rows(data: dict, names: Sequence[str], specs: Mapping[str, MethodSpec], preset: Any) -> list[dict]:
+    out = []
+    for n in names:
+        if specs[n].kind != "search":
+            continue
+        d = data[n]
+        for j, k in enumerate(preset.search_ns):
+            out.append({
+                "method": n, "n": k,
+                "rollout": mt.bootstrap_mean(d["search_success"][:, :, j], n_boot=preset.n_boot, rng=0),
+                "steps": float(d["search_steps"][:, :, j].mean()),
+                "exact": (None if np.isnan(d["search_exact_success"][:, :, j]).any() else
+                          mt.bootstrap_mean(d["search_exact_success"][:, :, j], n_boot=preset.n_boot, rng=0)),
+            })
+    return out
+
+
+def _write_search_csv(path: Path, search_rows: list[dict]) -> None:
+    with open(path, "w", newline="") as fh:
         w = csv.writer(fh)
         w.writerow(["method", "n_samples", "rollout_scored_success", "lo", "hi", "rollout_steps_mean",
                     "exact_scored_success", "lo", "hi"])
@@ -338,204 +197,150 @@ def write_report(result: Any, data: dict, opt: dict[str, np.ndarray], preset: An
                         f"{sr['rollout'].high:.6g}", f"{sr['steps']:.1f}"]
                        + (["", "", ""] if e is None else [f"{e.value:.6g}", f"{e.low:.6g}", f"{e.high:.6g}"]))
 
+
+def write_report(result: Any, data: dict, opt: dict[str, np.ndarray], preset: Any, ids: Sequence[str],
+                 config: dict) -> None:
+    """Write ``curves.csv``, ``summary.csv``, ``search.csv``, ``report.md`` and the PNG plots.
+
+    :param result: the :class:`~gan_transfer.benchmark.runner.BenchmarkResult` (its ``specs``; its
+        ``plots`` and ``tables`` are filled in).
+    :param data: :func:`~gan_transfer.benchmark.results.load_results`'s arrays.
+    :param opt: each map's exact optimum, ``{"sparse": [M], "inverse_steps": [M]}``.
+    :param preset: the preset run.
+    :param ids: the maps.
+    :param config: what config.json records.
+    """
+    out = Path(result.out)
+    names = [n for n in preset.methods if n in data]
+    specs = specs_of(names, getattr(result, "specs", None))
+    write_csv(out / "curves.csv", data, ids)
+    rows = summarise(data, opt, preset.n_boot, getattr(preset, "success_at", None))
+    _write_summary_csv(out / "summary.csv", rows, names, specs, getattr(result, "prior_ids", {}))
+    search_rows = _search_rows(data, names, specs, preset)
+    _write_search_csv(out / "search.csv", search_rows)
     search = {n: (list(preset.search_ns), data[n]["search_success"].mean(axis=(0, 1)),
-                  data[n]["search_exact_success"].mean(axis=(0, 1))) for n in SEARCH_LABELS if n in data}
-    plots = write_plots(out, data, opt["sparse"], preset.name, search)
-    result.plots = plots
-    text = _markdown(rows, names, data, search_rows, preset, opt, config, METHOD_SPECS)
-    (out / "report.md").write_text(text)
+                  data[n]["search_exact_success"].mean(axis=(0, 1))) for n in names if specs[n].kind == "search"}
+    result.plots = write_plots(out, data, opt["sparse"], preset.name, search, specs)
+    ctx = _Context(rows, names, data, search_rows, preset, opt, config, specs)
+    (out / "report.md").write_text(_markdown(ctx))
     result.tables = rows
 
 
-def _markdown(rows: dict, names: list[str], data: dict, search_rows: list[dict], preset: Any,
-              opt: dict[str, np.ndarray], config: dict, specs: dict) -> str:
-    n_maps, n_seeds = data["vanilla"]["success"].shape[:2]
-    grid = data["vanilla"]["grid"]
-    L: list[str] = []
-    a = L.append
-    a(f"# Transfer benchmark: preset `{preset.name}`\n")
-    a(f"{n_maps} held-out test maps of the prior's split x {n_seeds} seeds x {preset.timesteps:,} timesteps, "
-      f"exact greedy evaluation every {preset.eval_every:,} timesteps. Intervals: 95 % bootstrap over maps x "
-      f"seeds ({preset.n_boot} replicates), paired by map for differences and ratios. Mean optimum over these maps: "
-      f"success {opt['sparse'].mean():.3f}, shaped return {opt['inverse_steps'].mean():.3f}. "
-      f"Training reward: sparse (0/1, the author's code). Areas are success x 1k timesteps.\n")
-    if getattr(preset, "map_size", None) not in (None, 4):
-        a(f"**Map size {preset.map_size}x{preset.map_size}** (step limit {config.get('job', {}).get('max_steps')}): "
-          "the thesis's figures quoted below are for 4x4 maps and are shown for reference only.\n")
-    a("**Tuning:** nothing was tuned. Every method uses the thesis's settings (author's code: learning rate 0.8, "
-      "discount 0.95, epsilon 0.1, failure penalty 0.01; discriminator beta 0.3 whole / 0.5 pair and row, "
-      "warm-up 1,000 episodes for whole and pair, 5,000 for row, loss (1 - D)^2, unbounded steps; L2 beta 0.5, "
-      "no warm-up) except `vanilla_tuned`, which uses `QLearning`'s defaults (learning rate 0.1, discount 0.99, "
-      "epsilon 1 -> 0.05 over the first half, no penalty), fixed before any benchmark ran. No test map was used "
-      "to choose anything.\n")
-    a(f"Global search scores each table by {preset.search_episodes} greedy episodes on the map, and those "
-      "episodes count in its timesteps (its curve is the best table found so far); the thesis's accounting "
-      "(scored exactly, not counted) is reported beside it and labelled. Hybrid with rollouts counted starts "
-      "learning only once its search is paid for.\n")
+class _Context:
+    """What every section of the Markdown report reads."""
 
-    a("## Which methods beat vanilla\n")
-    a("Paired difference to vanilla (thesis settings) and to the tuned vanilla; *better* / *worse* when the 95 % "
-      "interval excludes 0.\n")
-    a("| method | AuC diff | regret diff | final success diff | jumpstart diff | vs tuned: AuC diff |")
-    a("|---|---|---|---|---|---|")
-    for n in names:
-        if n == "vanilla":
-            continue
-        r = rows[n]
-        cells = [f"{_fmt(r[f'{k}_diff'])} ({_verdict(r[f'{k}_diff'], b)})" for k, b in BETTER.items()]
-        t = r["auc_diff_tuned"]
-        cells.append("n/a" if t is None else f"{_fmt(t)} ({_verdict(t, 1)})")
-        a(f"| {n} | " + " | ".join(cells) + " |")
-    a("")
-    better = {k: [n for n in names if n != "vanilla" and _verdict(rows[n][f"{k}_diff"], b) == "better"]
-              for k, b in BETTER.items()}
-    for k, lst in better.items():
-        a(f"- Better than vanilla on {METRIC_NAMES[k]}: {', '.join(lst) if lst else 'none'}.")
-    if "vanilla_tuned" in rows:
-        bt = [n for n in names if n not in ("vanilla", "vanilla_tuned") and rows[n]["auc_diff_tuned"] is not None
-              and rows[n]["auc_diff_tuned"].low > 0]
-        a(f"- Better than the tuned vanilla on AuC: {', '.join(bt) if bt else 'none'}.")
-    a("")
+    def __init__(self, rows: dict, names: list[str], data: dict, search_rows: list[dict], preset: Any,
+                 opt: dict[str, np.ndarray], config: dict, specs: Mapping[str, MethodSpec]) -> None:
+        self.rows, self.names, self.data, self.search_rows = rows, names, data, search_rows
+        self.preset, self.opt, self.config, self.specs = preset, opt, config, specs
+        self.refs = [n for n in REFERENCES if n in names]
+        self.primary = self.refs[0]
 
-    a("## Thesis claims\n")
-    for line in _claims(rows, data, search_rows, preset, opt):
-        a(f"- {line}")
-    a("")
+    def ran(self, name: str | None) -> bool:
+        return name is not None and name in self.names
 
-    a("## All methods\n")
-    a("| method | AuC | AuC / vanilla | AuC / tuned | regret | final success | final / optimum | "
-      "shaped final / optimum | t(0.32) online | t(0.32) exact | t(90 % vanilla asymptote) | seconds |")
-    a("|---|---|---|---|---|---|---|---|---|---|---|---|")
-    for n in names:
-        r = rows[n]
+    def thesis_rows(self, key: str, hybrid: bool | None = None) -> list[str]:
+        """The rows that reproduce the thesis's row ``key`` (``hybrid``: only rows with / without a search)."""
+        return [n for n in self.names if self.specs[n].thesis == key
+                and (hybrid is None or (self.specs[n].source is not None) == hybrid)]
 
-        def t(key: str, r: dict = r) -> str:
-            v = r[key]
-            return "n/a" if v is None else f"{_steps(v[0].value, v[1])} [{_steps(v[0].low)}, {_steps(v[0].high)}]"
-
-        a(f"| {n} | {_fmt(r['auc'], '.1f')} | {_fmt(r['auc_ratio'], '.2f')} | {_fmt(r['auc_ratio_tuned'], '.2f')} | "
-          f"{_fmt(r['regret'], '.1f')} | {_fmt(r['final'])} | {_fmt(r['final_fraction'], '.2f')} | "
-          f"{_fmt(r['final_shaped_fraction'], '.2f')} | {t('t_online')} | {t('t_exact')} | {t('t_90')} | "
-          f"{r['seconds']:.0f} |")
-    a(f"\nFinal = mean of the last {max(1, len(grid) // 10)} evaluation points. '>' marks a curve that never "
-      f"reached the level within the budget (censored at {preset.timesteps // 1000}k). Vanilla's asymptote here: "
-      f"{rows['_vanilla_asymptote']['value']:.3f} (thesis: 0.36 on its rolling-20 curve).\n")
-    for n in names:
-        a(f"- `{n}`: {specs[n].label}" + (" (control)" if specs[n].control else ""))
-    a("")
-
-    a("## Table 7.1: discriminator techniques (AuC)\n")
-    a("| approach | AuC (ours) | ours / vanilla | thesis AuC | thesis / vanilla |")
-    a("|---|---|---|---|---|")
-    for n, key in (("disc_pair", "pair"), ("disc_row", "row"), ("vanilla", "vanilla"), ("disc_whole", "whole")):
-        if n in rows:
-            a(f"| {n} | {_fmt(rows[n]['auc'], '.1f')} | {_fmt(rows[n]['auc_ratio'], '.2f')} | {THESIS_AUC[key]} | "
-              f"{THESIS_AUC[key] / THESIS_AUC['vanilla']:.2f} |")
-    a("")
-    a("## Table 7.2: global search by number of sampled tables\n")
-    a("Exact success of the table chosen; 'steps' = timesteps its rollouts cost (mean per map).\n")
-    a("| N | thesis | generated, rollouts | steps | generated, exact (not counted) | uniform, rollouts | "
-      "uniform, exact (not counted) |")
-    a("|---|---|---|---|---|---|---|")
-    by = {(sr["method"], sr["n"]): sr for sr in search_rows}
-    for k in preset.search_ns:
-        g, u = by.get(("search_gan", k)), by.get(("search_uniform", k))
-        a(f"| {k:,} | {THESIS_SEARCH.get(k, 'n/a')} | {_fmt(g and g['rollout'])} | "
-          f"{(g['steps'] if g else float('nan')):,.0f} | {_fmt(g and g['exact'])} | {_fmt(u and u['rollout'])} | "
-          f"{_fmt(u and u['exact'])} |")
-    a("")
-    a("## Table 7.3: hybrid after local search (final success)\n")
-    a("| method | N | final success | final / optimum | thesis (same N) |")
-    a("|---|---|---|---|---|")
-    for n in ("hybrid", "hybrid_uniform", "hybrid_exact", "hybrid_exact_uniform"):
-        if n in rows:
-            k = preset.hybrid_exact_n if "exact" in n else preset.hybrid_n
-            a(f"| {n} | {k:,} | {_fmt(rows[n]['final'])} | {_fmt(rows[n]['final_fraction'], '.2f')} | "
-              f"{THESIS_HYBRID.get(k, 'n/a')} |")
-    a("")
-    a("## Table 7.4: hybrid against pair and vanilla (AuC)\n")
-    a("| approach | AuC (ours) | ours / vanilla | thesis AuC | thesis / vanilla |")
-    a("|---|---|---|---|---|")
-    for n, key in (("hybrid_exact", "hybrid"), ("hybrid", "hybrid"), ("disc_pair", "pair"), ("vanilla", "vanilla")):
-        if n in rows:
-            a(f"| {n} | {_fmt(rows[n]['auc'], '.1f')} | {_fmt(rows[n]['auc_ratio'], '.2f')} | {THESIS_AUC[key]} | "
-              f"{THESIS_AUC[key] / THESIS_AUC['vanilla']:.2f} |")
-    a("")
-    if "disc_pair" in rows and "disc_pair_k10" in rows:
-        d = mt.bootstrap_difference(per_run_metrics({"a": data["disc_pair_k10"]}, opt)["a"]["auc"],
-                                    per_run_metrics({"b": data["disc_pair"]}, opt)["b"]["auc"],
-                                    n_boot=preset.n_boot, rng=0)
-        a("## Refreshing the gradient every k steps\n")
-        a(f"Pair update with the gradient recomputed every 10 steps instead of every step: AuC difference "
-          f"{_fmt(d, '.2f')}, {rows['disc_pair_k10']['seconds']:.0f} s against {rows['disc_pair']['seconds']:.0f} s "
-          "for all seeds.\n")
-    step_max = {n: float(np.max(data[n]["prior_step_max"])) for n in names if "prior_step_max" in data[n]}
-    if step_max:
-        a("## Largest single prior step\n")
-        a(", ".join(f"`{n}` {v:.3g}" for n, v in step_max.items() if v > 0) + "\n")
-    diverged = {n: int(np.sum(data[n]["nonfinite"])) for n in names if "nonfinite" in data[n]}
-    if any(diverged.values()):
-        a("Runs whose table held NaN or infinite values (the unbounded step diverged): "
-          + ", ".join(f"`{n}` {v}" for n, v in diverged.items() if v) + ".\n")
-    L.extend(_mixture_section(rows, data, search_rows, preset, opt))
-    a("## Plots\n")
-    for f, cap in (("curves_success.png", "exact success"), ("curves_fraction_of_optimum.png", "fraction of optimum"),
-                   ("curves_shaped_return.png", "shaped return"), ("curves_online_reward.png", "online reward"),
-                   ("search_by_n.png", "global search by N")):
-        a(f"![{cap}]({f})")
-    a("\n## Configuration\n")
-    a("```json\n" + json.dumps(config, indent=1, sort_keys=True, default=str)[:4000] + "\n```")
-    return "\n".join(L) + "\n"
+    def diff(self, a: str, b: str, metric: str = "auc") -> mt.Interval:
+        """Paired difference ``a - b`` of a per-run metric."""
+        m = per_run_metrics({"a": self.data[a], "b": self.data[b]}, self.opt)
+        return mt.bootstrap_difference(m["a"][metric], m["b"][metric], n_boot=self.preset.n_boot, rng=0)
 
 
-def _mixture_section(rows: dict, data: dict, search_rows: list[dict], preset: Any, opt: dict) -> list[str]:
-    """The Gaussian-mixture prior against the GAN, paired by map and seed (empty without mixture rows)."""
-    pairs = [(g, m) for g, m in (("disc_whole", "mix_whole"), ("disc_pair", "mix_pair"), ("disc_row", "mix_row"),
-                                 ("hybrid_exact", "hybrid_exact_mixture")) if m in rows]
-    mix_search = [sr for sr in search_rows if sr["method"] == "search_mixture"]
-    if not pairs and not mix_search:
-        return []
-    out = ["## Gaussian-mixture prior (non-adversarial baseline)\n",
-           "The same updates and searches with a Gaussian mixture over Q-tables in place of the GAN (its score "
-           "`sigmoid((log p - c) / T)`, loss `(1 - score)^2`, the discriminator's betas and warm-ups). A GAN claim "
-           "holds only where the GAN row beats the mixture row; paired differences GAN - mixture, 95 % intervals.\n",
-           "| GAN method | mixture method | AuC (GAN) | AuC (mixture) | AuC diff GAN - mixture | final diff |",
-           "|---|---|---|---|---|---|"]
-    for g, m in pairs:
-        if g not in rows:
-            out.append(f"| {g} (not run) | {m} | n/a | {_fmt(rows[m]['auc'], '.1f')} | n/a | n/a |")
-            continue
-        pm = per_run_metrics({"g": data[g], "m": data[m]}, opt)
-        d_auc = mt.bootstrap_difference(pm["g"]["auc"], pm["m"]["auc"], n_boot=preset.n_boot, rng=0)
-        d_fin = mt.bootstrap_difference(pm["g"]["final"], pm["m"]["final"], n_boot=preset.n_boot, rng=0)
-        out.append(f"| {g} | {m} | {_fmt(rows[g]['auc'], '.1f')} | {_fmt(rows[m]['auc'], '.1f')} | "
-                   f"{_fmt(d_auc, '.1f')} ({_verdict(d_auc, 1)}) | {_fmt(d_fin)} ({_verdict(d_fin, 1)}) |")
-    out.append("")
-    if mix_search:
-        by = {(sr["method"], sr["n"]): sr for sr in search_rows}
-        out += ["Global search by number of samples, GAN against mixture (exact success of the table chosen):\n",
-                "| N | generated, rollouts | mixture, rollouts | generated, exact (not counted) | "
-                "mixture, exact (not counted) |", "|---|---|---|---|---|"]
-        for k in preset.search_ns:
-            g, m = by.get(("search_gan", k)), by.get(("search_mixture", k))
-            out.append(f"| {k:,} | {_fmt(g and g['rollout'])} | {_fmt(m and m['rollout'])} | "
-                       f"{_fmt(g and g['exact'])} | {_fmt(m and m['exact'])} |")
-        if "search_gan" in data:
-            d = mt.bootstrap_difference(data["search_gan"]["search_success"][:, :, -1],
-                                        data["search_mixture"]["search_success"][:, :, -1], n_boot=preset.n_boot, rng=0)
-            out.append(f"\nAt N = {preset.search_ns[-1]:,} (rollouts): GAN - mixture {_fmt(d)} ({_verdict(d, 1)}).")
-        out.append("")
+def _markdown(ctx: _Context) -> str:
+    lines: list[str] = []
+    for section in (_header, _beats_references, _claims_section, _all_methods, _thesis_tables, _refresh_section,
+                    _step_section, _paired_sections, _regret_section, _plots_and_config):
+        lines += section(ctx)
+    return "\n".join(lines) + "\n"
+
+
+def _tuning(ctx: _Context) -> str:
+    th, tu, cond, grad = presets.THESIS_Q, presets.TUNED_Q, presets.CONDITIONAL, presets.CONDITIONAL_GRAD
+    beta, warm = presets.THESIS_PRIOR_BETA, presets.THESIS_PRIOR_WARMUP
+    tuned = [n for n in ctx.names if ctx.specs[n].q == "tuned"]
+    text = (f"**Tuning:** nothing was tuned. Every method uses the thesis's settings (author's code: learning rate "
+            f"{th['learning_rate']}, discount {th['gamma']}, epsilon {th['exploration_initial_eps']}, failure penalty "
+            f"{th['failure_penalty']}; discriminator beta {beta['whole']} whole / {beta['pair']} pair and row, "
+            f"warm-up {warm['pair']:,} episodes for whole and pair, {warm['row']:,} for row, loss (1 - D)^2, unbounded "
+            f"steps; L2 beta {presets.THESIS_L2_BETA}, no warm-up)")
+    if tuned:
+        text += (f" except {', '.join(f'`{n}`' for n in tuned)}, which use `QLearning`'s defaults (learning rate "
+                 f"{tu['learning_rate']}, discount {tu['gamma']}, epsilon {tu['exploration_initial_eps']} -> "
+                 f"{tu['exploration_final_eps']} over the first {tu['exploration_fraction']:.0%} of the budget, no "
+                 "penalty), fixed before any benchmark ran")
+    text += ". No test map was used to choose anything."
+    if any(ctx.specs[n].proposal for n in ctx.names):
+        text += (f" The conditional rows use the conditional prior's preset (re-query every {cond['requery_every']} "
+                 f"episodes, best of {cond['requery_samples']} samples, start from the proposal and pull the "
+                 f"{cond['proposal_mode']} table toward it at {cond['proposal_beta']}; its gradient "
+                 f"{grad['prior_update']}, {grad['prior_beta']}, bounded {grad['prior_max_step']}); how those were "
+                 "chosen is not on record in this repository.")
+    return text + "\n"
+
+
+def _header(ctx: _Context) -> list[str]:
+    p, opt = ctx.preset, ctx.opt
+    n_maps, n_seeds = ctx.data[ctx.primary]["success"].shape[:2]
+    out = [f"# Transfer benchmark: preset `{p.name}`\n",
+           f"{n_maps} held-out test maps of the prior's split x {n_seeds} seeds x {p.timesteps:,} timesteps, "
+           f"exact greedy evaluation every {p.eval_every:,} timesteps. Intervals: 95 % bootstrap over maps x "
+           f"seeds ({p.n_boot} replicates), paired by map for differences and ratios. Mean optimum over these maps: "
+           f"success {opt['sparse'].mean():.3f}, shaped return {opt['inverse_steps'].mean():.3f}. "
+           "Training reward: sparse (0/1, the author's code). Areas are success x 1k timesteps.\n"]
+    if getattr(p, "map_size", None) not in (None, 4):
+        out.append(f"**Map size {p.map_size}x{p.map_size}** (step limit {ctx.config.get('job', {}).get('max_steps')}):"
+                   " the thesis's figures quoted below are for 4x4 maps and are shown for reference only.\n")
+    out.append(_tuning(ctx))
+    if any(ctx.specs[n].source is not None for n in ctx.names):
+        out.append(f"Global search scores each table by {p.search_episodes} greedy episodes on the map, and those "
+                   "episodes count in its timesteps (its curve is the best table found so far); the thesis's "
+                   "accounting (scored exactly, not counted) is reported beside it and labelled. Hybrid with rollouts "
+                   "counted starts learning only once its search is paid for.\n")
     return out
 
 
-def _claims(rows: dict, data: dict, search_rows: list[dict], preset: Any, opt: dict) -> list[str]:
-    out = []
+def _beats_references(ctx: _Context) -> list[str]:
+    ref, sfx = ctx.primary, suffix(ctx.primary)
+    others = [r for r in ctx.refs if r != ref]
+    out = [f"## Which methods beat {ref}\n",
+           f"Paired difference to `{ref}`" + "".join(f" and to `{o}`" for o in others)
+           + "; *better* / *worse* when the 95 % interval excludes 0.\n",
+           "| method | AuC diff | regret diff | final success diff | jumpstart diff |"
+           + "".join(f" vs {o}: AuC diff |" for o in others), "|---|---|---|---|---|" + "---|" * len(others)]
+    for n in ctx.names:
+        if n == ref:
+            continue
+        r = ctx.rows[n]
+        cells = [f"{_fmt(r[f'{k}_diff{sfx}'])} ({_verdict(r[f'{k}_diff{sfx}'], b)})" for k, b in BETTER.items()]
+        for o in others:
+            t = r[f"auc_diff{suffix(o)}"]
+            cells.append("n/a" if t is None or n == o else f"{_fmt(t)} ({_verdict(t, 1)})")
+        out.append(f"| {n} | " + " | ".join(cells) + " |")
+    out.append("")
+    for k, b in BETTER.items():
+        lst = [n for n in ctx.names if n != ref and _verdict(ctx.rows[n][f"{k}_diff{sfx}"], b) == "better"]
+        out.append(f"- Better than {ref} on {METRIC_NAMES[k]}: {', '.join(lst) if lst else 'none'}.")
+    for o in others:
+        bt = [n for n in ctx.names if n not in ctx.refs and ctx.rows[n][f"auc_diff{suffix(o)}"].low > 0]
+        out.append(f"- Better than {o} on AuC: {', '.join(bt) if bt else 'none'}.")
+    return out + [""]
 
-    def ratio_claim(n: str, thesis_key: str, direction: int) -> None:
-        if n not in rows:
-            return
-        iv = rows[n]["auc_ratio"]
-        thesis_ratio = THESIS_AUC[thesis_key] / THESIS_AUC["vanilla"]
+
+def _ratio_claims(ctx: _Context) -> list[str]:
+    out = []
+    if REFERENCES[0] not in ctx.names:  # the thesis's ratios are to its vanilla
+        return out
+    for n in ctx.names:
+        key = ctx.specs[n].thesis
+        if key not in THESIS_AUC or key == "vanilla":
+            continue
+        iv = ctx.rows[n]["auc_ratio"]
+        thesis_ratio = THESIS_AUC[key] / THESIS_AUC["vanilla"]
+        direction = 1 if thesis_ratio > 1 else -1
         if (direction > 0 and iv.low > 1) or (direction < 0 and iv.high < 1):
             verdict = "**reproduces**"
         elif (direction > 0 and iv.high < 1) or (direction < 0 and iv.low > 1):
@@ -544,78 +349,260 @@ def _claims(rows: dict, data: dict, search_rows: list[dict], preset: Any, opt: d
             verdict = "**does not reproduce** (no difference detected)"
         word = "above" if direction > 0 else "below"
         out.append(f"AuC of {n} {word} vanilla (thesis ratio {thesis_ratio:.2f}): ours {_fmt(iv, '.2f')}: {verdict}.")
+    for n in ctx.names:
+        for other, claim in ctx.specs[n].beats:
+            if ctx.ran(other):
+                d = ctx.diff(n, other)
+                out.append(f"{claim}: {n} - {other} = {_fmt(d, '.1f')}: "
+                           + ("**reproduces**." if d.low > 0 else "**does not reproduce**."))
+    return out
 
-    ratio_claim("disc_pair", "pair", 1)
-    ratio_claim("disc_row", "row", 1)
-    ratio_claim("disc_whole", "whole", -1)
-    ratio_claim("hybrid_exact", "hybrid", 1)
-    ratio_claim("hybrid", "hybrid", 1)
-    if "hybrid_exact" in rows and "disc_pair" in rows:
-        a = per_run_metrics({"h": data["hybrid_exact"], "p": data["disc_pair"]}, opt)
-        d = mt.bootstrap_difference(a["h"]["auc"], a["p"]["auc"], n_boot=preset.n_boot, rng=0)
-        out.append("Hybrid's AuC above pair's (thesis 2028.64 vs 1816.29): hybrid_exact - disc_pair = "
-                   f"{_fmt(d, '.1f')}: " + ("**reproduces**." if d.low > 0 else "**does not reproduce**."))
-    if "disc_pair" in rows and "l2_pair" in rows:
-        a = per_run_metrics({"g": data["disc_pair"], "l": data["l2_pair"]}, opt)
-        d = mt.bootstrap_difference(a["g"]["auc"], a["l"]["auc"], n_boot=preset.n_boot, rng=0)
-        out.append(f"The discriminator (pair) beats the L2 pull toward the mean (pair) on AuC: difference "
-                   f"{_fmt(d, '.1f')}: " + ("**reproduces**." if d.low > 0 else "**does not reproduce**."))
-    for n, key in (("disc_pair", "pair"), ("disc_row", "row"), ("disc_whole", "whole")):
-        if n in rows and rows[n]["t_online"] is not None:
-            tv, tm = rows["vanilla"]["t_online"], rows[n]["t_online"]
-            earlier = THESIS_THRESHOLD_TIME[key] < THESIS_THRESHOLD_TIME["vanilla"]
-            ours_earlier = tm[0].high < tv[0].low
-            ours_later = tm[0].low > tv[0].high
-            if tm[1] and tv[1]:
-                verdict = "**not testable here**: neither curve reaches 0.32 within the budget"
-            elif earlier:
-                verdict = "**reproduces**" if ours_earlier else "**does not reproduce**"
-            else:
-                verdict = "**reproduces**" if ours_later else "**does not reproduce**"
-            out.append(f"{n} reaches 0.32 on the online rolling-20 curve {'before' if earlier else 'after'} vanilla "
-                       f"(thesis {THESIS_THRESHOLD_TIME[key] // 1000}k vs 250k): ours "
-                       f"{_steps(tm[0].value, tm[1])} [{_steps(tm[0].low)}, {_steps(tm[0].high)}] vs "
-                       f"{_steps(tv[0].value, tv[1])} [{_steps(tv[0].low)}, {_steps(tv[0].high)}]: {verdict}"
-                       + (f" (budget {preset.timesteps // 1000}k, shorter than the thesis's crossings)"
-                          if preset.timesteps < 250_000 else "") + ".")
-    gan = [sr for sr in search_rows if sr["method"] == "search_gan"]
-    uni = {sr["n"]: sr for sr in search_rows if sr["method"] == "search_uniform"}
-    if gan:
-        last, first = gan[-1], gan[0]
-        found = data["search_gan"]["search_success"]  # [M, S, len(ns)], paired by map with every other method
-        van_final = per_run_metrics({"v": data["vanilla"]}, opt)["v"]["final"]
-        d = mt.bootstrap_difference(found[:, :, -1], van_final, n_boot=preset.n_boot, rng=0)
-        verdict = "**reproduces**" if d.high < 0 else "**does not reproduce**"
-        out.append(f"Best of {last['n']:,} generated tables (scored by rollouts) is below vanilla's asymptote "
-                   f"(thesis 0.2932 vs 0.36): ours {_fmt(last['rollout'])} vs vanilla final "
-                   f"{_fmt(rows['vanilla']['final'])}, paired difference {_fmt(d)}: {verdict}.")
-        d = mt.bootstrap_difference(found[:, :, -1], found[:, :, 0], n_boot=preset.n_boot, rng=0)
-        verdict = "**reproduces**" if d.low > 0 else "**does not reproduce**"
+
+def _threshold_claims(ctx: _Context) -> list[str]:
+    out = []
+    vanilla = ctx.thesis_rows("vanilla")
+    if not vanilla or ctx.rows[vanilla[0]]["t_online"] is None:
+        return out
+    tv = ctx.rows[vanilla[0]]["t_online"]
+    for n in ctx.names:
+        key = ctx.specs[n].thesis
+        if key not in THESIS_THRESHOLD_TIME or key == "vanilla" or ctx.specs[n].source is not None:
+            continue
+        tm = ctx.rows[n]["t_online"]
+        if tm is None:
+            continue
+        earlier = THESIS_THRESHOLD_TIME[key] < THESIS_THRESHOLD_TIME["vanilla"]
+        if tm[1] and tv[1]:
+            verdict = "**not testable here**: neither curve reaches 0.32 within the budget"
+        elif earlier:
+            verdict = "**reproduces**" if tm[0].high < tv[0].low else "**does not reproduce**"
+        else:
+            verdict = "**reproduces**" if tm[0].low > tv[0].high else "**does not reproduce**"
+        out.append(f"{n} reaches 0.32 on the online rolling-20 curve {'before' if earlier else 'after'} vanilla "
+                   f"(thesis {THESIS_THRESHOLD_TIME[key] // 1000}k vs 250k): ours "
+                   f"{_steps(tm[0].value, tm[1])} [{_steps(tm[0].low)}, {_steps(tm[0].high)}] vs "
+                   f"{_steps(tv[0].value, tv[1])} [{_steps(tv[0].low)}, {_steps(tv[0].high)}]: {verdict}"
+                   + (f" (budget {ctx.preset.timesteps // 1000}k, shorter than the thesis's crossings)"
+                      if ctx.preset.timesteps < 250_000 else "") + ".")
+    return out
+
+
+def _search_claims(ctx: _Context) -> list[str]:
+    out, nb = [], ctx.preset.n_boot
+    vanilla = ctx.thesis_rows("vanilla")
+    for n in ctx.thesis_rows("search"):
+        mine = [sr for sr in ctx.search_rows if sr["method"] == n]
+        first, last = mine[0], mine[-1]
+        found = ctx.data[n]["search_success"]  # [M, S, len(ns)], paired by map with every other row
+        if vanilla:
+            van_final = per_run_metrics({"v": ctx.data[vanilla[0]]}, ctx.opt)["v"]["final"]
+            d = mt.bootstrap_difference(found[:, :, -1], van_final, n_boot=nb, rng=0)
+            out.append(f"Best of {last['n']:,} generated tables (scored by rollouts) is below vanilla's asymptote "
+                       f"(thesis 0.2932 vs 0.36): ours {_fmt(last['rollout'])} vs vanilla final "
+                       f"{_fmt(ctx.rows[vanilla[0]]['final'])}, paired difference {_fmt(d)}: "
+                       + ("**reproduces**." if d.high < 0 else "**does not reproduce**."))
+        d = mt.bootstrap_difference(found[:, :, -1], found[:, :, 0], n_boot=nb, rng=0)
         out.append(f"Global search improves with N (thesis 0.2123 at 1 to 0.2932 at 100,000): ours "
                    f"{_fmt(first['rollout'])} at {first['n']:,} to {_fmt(last['rollout'])} at {last['n']:,}, "
-                   f"paired difference {_fmt(d)}: {verdict}.")
-        if last["n"] in uni:
-            u = uni[last["n"]]
-            rand = data["search_uniform"]["search_success"]
-            d = mt.bootstrap_difference(found[:, :, -1], rand[:, :, -1], n_boot=preset.n_boot, rng=0)
-            text = (f"(Not a thesis figure.) Generated against uniform random tables at N = {last['n']:,}: "
-                    f"{_fmt(last['rollout'])} vs {_fmt(u['rollout'])} by rollouts (paired difference {_fmt(d)})")
+                   f"paired difference {_fmt(d)}: " + ("**reproduces**." if d.low > 0 else "**does not reproduce**."))
+        for c in ctx.names:
+            if ctx.specs[c].versus != n or ctx.specs[c].kind != "search" or not ctx.specs[c].control:
+                continue
+            u = [sr for sr in ctx.search_rows if sr["method"] == c][-1]
+            other = ctx.data[c]["search_success"]
+            d = mt.bootstrap_difference(found[:, :, -1], other[:, :, -1], n_boot=nb, rng=0)
+            text = (f"(Not a thesis figure.) {ctx.specs[n].short or n} against {ctx.specs[c].short or c} tables at "
+                    f"N = {last['n']:,}: {_fmt(last['rollout'])} vs {_fmt(u['rollout'])} by rollouts (paired "
+                    f"difference {_fmt(d)})")
             if last["exact"] and u["exact"]:
-                ex = mt.bootstrap_difference(data["search_gan"]["search_exact_success"][:, :, -1],
-                                             data["search_uniform"]["search_exact_success"][:, :, -1],
-                                             n_boot=preset.n_boot, rng=0)
+                ex = mt.bootstrap_difference(ctx.data[n]["search_exact_success"][:, :, -1],
+                                             ctx.data[c]["search_exact_success"][:, :, -1], n_boot=nb, rng=0)
                 text += f"; scored exactly {_fmt(last['exact'])} vs {_fmt(u['exact'])} (difference {_fmt(ex)})"
             out.append(text + ".")
     return out
 
 
+def _claims_section(ctx: _Context) -> list[str]:
+    claims = _ratio_claims(ctx) + _threshold_claims(ctx) + _search_claims(ctx)
+    return ["## Thesis claims\n", *[f"- {c}" for c in claims], ""] if claims else []
+
+
+def _all_methods(ctx: _Context) -> list[str]:
+    sfx2 = suffix(ctx.refs[1]) if len(ctx.refs) > 1 else None
+    out = ["## All methods\n",
+           f"| method | AuC | AuC / {ctx.primary} | AuC / {ctx.refs[1] if sfx2 else '-'} | regret | final success | "
+           "final / optimum | shaped final / optimum | t(0.32) online | t(0.32) exact | t(90 % reference asymptote) "
+           "| seconds |", "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    sfx = suffix(ctx.primary)
+    for n in ctx.names:
+        r = ctx.rows[n]
+
+        def t(key: str, r: dict = r) -> str:
+            v = r[key]
+            return "n/a" if v is None else f"{_steps(v[0].value, v[1])} [{_steps(v[0].low)}, {_steps(v[0].high)}]"
+
+        second = r[f"auc_ratio{sfx2}"] if sfx2 else None
+        out.append(f"| {n} | {_fmt(r['auc'], '.1f')} | {_fmt(r[f'auc_ratio{sfx}'], '.2f')} | {_fmt(second, '.2f')} | "
+                   f"{_fmt(r['regret'], '.1f')} | {_fmt(r['final'])} | {_fmt(r['final_fraction'], '.2f')} | "
+                   f"{_fmt(r['final_shaped_fraction'], '.2f')} | {t('t_online')} | {t('t_exact')} | {t('t_90')} | "
+                   f"{r['seconds']:.0f} |")
+    grid = ctx.data[ctx.primary]["grid"]
+    out.append(f"\nFinal = mean of the last {max(1, len(grid) // 10)} evaluation points. '>' marks a curve that never "
+               f"reached the level within the budget (censored at {ctx.preset.timesteps // 1000}k). The asymptote of "
+               f"`{ctx.primary}` here: {ctx.rows['_vanilla_asymptote']['value']:.3f} (thesis vanilla: "
+               f"{THESIS_VANILLA_ASYMPTOTE} on its rolling-20 curve).\n")
+    ids = {r["prior"]: r["prior_id"] for r in (ctx.config.get("rows") or {}).values()}
+    for n in ctx.names:
+        s = ctx.specs[n]
+        tags = " (control)" if s.control else " (yardstick, not a competitor)" if s.yardstick else ""
+        prior = f"; prior `{s.prior}` ({ids.get(s.prior)})" if s.prior else ""
+        out.append(f"- `{n}`: {s.label}{tags}{prior}")
+    return out + [""]
+
+
+def _auc_table(ctx: _Context, title: str, keys: Sequence[str]) -> list[str]:
+    listed = [(n, key) for key in keys for n in ctx.thesis_rows(key, hybrid=None if key == "hybrid" else False)]
+    if not listed or REFERENCES[0] not in ctx.names:
+        return []
+    out = [f"## {title}\n", "| approach | AuC (ours) | ours / vanilla | thesis AuC | thesis / vanilla |",
+           "|---|---|---|---|---|"]
+    for n, key in listed:
+        out.append(f"| {n} | {_fmt(ctx.rows[n]['auc'], '.1f')} | {_fmt(ctx.rows[n]['auc_ratio'], '.2f')} | "
+                   f"{THESIS_AUC[key]} | {THESIS_AUC[key] / THESIS_AUC['vanilla']:.2f} |")
+    return out + [""]
+
+
+def _search_table(ctx: _Context) -> list[str]:
+    searched = list(dict.fromkeys(sr["method"] for sr in ctx.search_rows))
+    if not searched:
+        return []
+    short = {n: ctx.specs[n].short or n for n in searched}
+    out = ["## Table 7.2: global search by number of sampled tables\n",
+           "Exact success of the table chosen; 'steps' = timesteps its rollouts cost (mean per map).\n",
+           "| N | thesis | " + " | ".join(f"{short[n]}, rollouts | steps | {short[n]}, exact (not counted)"
+                                      for n in searched) + " |", "|---|---|" + "---|---|---|" * len(searched)]
+    by = {(sr["method"], sr["n"]): sr for sr in ctx.search_rows}
+    for k in ctx.preset.search_ns:
+        cells = []
+        for n in searched:
+            sr = by[(n, k)]
+            cells += [_fmt(sr["rollout"]), f"{sr['steps']:,.0f}", _fmt(sr["exact"])]
+        out.append(f"| {k:,} | {THESIS_SEARCH.get(k, 'n/a')} | " + " | ".join(cells) + " |")
+    return out + [""]
+
+
+def _hybrid_table(ctx: _Context) -> list[str]:
+    hybrids = [n for n in ctx.names if ctx.specs[n].kind == "learn" and ctx.specs[n].source is not None]
+    if not hybrids:
+        return []
+    out = ["## Table 7.3: hybrid after local search (final success)\n",
+           "| method | N | final success | final / optimum | thesis (same N) |", "|---|---|---|---|---|"]
+    for n in hybrids:
+        k = ctx.preset.hybrid_exact_n if ctx.specs[n].scoring == "exact" else ctx.preset.hybrid_n
+        out.append(f"| {n} | {k:,} | {_fmt(ctx.rows[n]['final'])} | {_fmt(ctx.rows[n]['final_fraction'], '.2f')} | "
+                   f"{THESIS_HYBRID.get(k, 'n/a')} |")
+    return out + [""]
+
+
+def _thesis_tables(ctx: _Context) -> list[str]:
+    return (_auc_table(ctx, "Table 7.1: discriminator techniques (AuC)", ("pair", "row", "vanilla", "whole"))
+            + _search_table(ctx) + _hybrid_table(ctx)
+            + _auc_table(ctx, "Table 7.4: hybrid against pair and vanilla (AuC)", ("hybrid", "pair", "vanilla")))
+
+
+def _refresh_section(ctx: _Context) -> list[str]:
+    out = []
+    for n in ctx.names:
+        s = ctx.specs[n]
+        if s.refresh_every > 1 and ctx.ran(s.versus):
+            d = ctx.diff(n, s.versus)
+            out += [f"## Refreshing the gradient every {s.refresh_every} steps\n",
+                    f"`{n}` against `{s.versus}` (the gradient recomputed every {s.refresh_every} steps instead of "
+                    f"every step): AuC difference {_fmt(d, '.2f')}, {ctx.rows[n]['seconds']:.0f} s against "
+                    f"{ctx.rows[s.versus]['seconds']:.0f} s for all seeds.\n"]
+    return out
+
+
+def _step_section(ctx: _Context) -> list[str]:
+    out = []
+    step_max = {n: float(np.max(ctx.data[n]["prior_step_max"])) for n in ctx.names if "prior_step_max" in ctx.data[n]}
+    if any(v > 0 for v in step_max.values()):
+        out += ["## Largest single prior step\n", ", ".join(f"`{n}` {v:.3g}" for n, v in step_max.items() if v > 0)
+                + "\n"]
+    diverged = {n: int(np.sum(ctx.data[n]["nonfinite"])) for n in ctx.names if "nonfinite" in ctx.data[n]}
+    if any(diverged.values()):
+        out.append("Runs whose table held NaN or infinite values (the unbounded step diverged): "
+                   + ", ".join(f"`{n}` {v}" for n, v in diverged.items() if v) + ".\n")
+    return out
+
+
+def _paired_sections(ctx: _Context) -> list[str]:
+    """A section per group with an ``intro``: each of its rows against the row it names (``versus``)."""
+    out = []
+    for group, info in GROUPS.items():
+        members = [n for n in ctx.names if ctx.specs[n].group == group and ctx.ran(ctx.specs[n].versus)]
+        if "intro" not in info or not members:
+            continue
+        out += [f"## {info['title']}\n", info["intro"] + "\n",
+                "| method | compared with | AuC (method) | AuC (compared) | AuC diff method - compared | final diff |",
+                "|---|---|---|---|---|---|"]
+        learners = [n for n in members if ctx.specs[n].kind != "search"]
+        for n in learners:
+            v = ctx.specs[n].versus
+            d_auc, d_fin = ctx.diff(v, n), ctx.diff(v, n, "final")
+            out.append(f"| {v} | {n} | {_fmt(ctx.rows[v]['auc'], '.1f')} | {_fmt(ctx.rows[n]['auc'], '.1f')} | "
+                       f"{_fmt(d_auc, '.1f')} ({_verdict(d_auc, 1)}) | {_fmt(d_fin)} ({_verdict(d_fin, 1)}) |")
+        out.append("")
+        for n in members:
+            v = ctx.specs[n].versus
+            if ctx.specs[n].kind == "search" and ctx.specs[v].kind == "search":
+                d = mt.bootstrap_difference(ctx.data[v]["search_success"][:, :, -1],
+                                            ctx.data[n]["search_success"][:, :, -1], n_boot=ctx.preset.n_boot, rng=0)
+                out.append(f"Global search at N = {ctx.preset.search_ns[-1]:,} (rollouts): {v} - {n} {_fmt(d)} "
+                           f"({_verdict(d, 1)}).\n")
+    return out
+
+
+def _regret_section(ctx: _Context) -> list[str]:
+    at = getattr(ctx.preset, "success_at", None)
+    if at is None:
+        return []
+    out = ["## Regret and success against each map's optimum\n",
+           "Regret = area between each map's optimum and the exact success curve (success x 1k steps); ratios of "
+           "mean regrets, paired by map.\n",
+           "| method | regret | " + " | ".join(f"regret / {r}" for r in ctx.refs)
+           + f" | success@{at // 1000}k / optimum | success@end / optimum | zero-shot success |",
+           "|---|---|" + "---|" * len(ctx.refs) + "---|---|---|"]
+    for n in ctx.names:
+        r = ctx.rows[n]
+        ratios = [_fmt(r[f"regret_ratio{suffix(ref)}"]) if ref != n else "-" for ref in ctx.refs]
+        label = f"{n} (yardstick, not a competitor)" if ctx.specs[n].yardstick else n
+        out.append(f"| {label} | {_fmt(r['regret'])} | " + " | ".join(ratios)
+                   + f" | {_fmt(r['success_at'])} | {_fmt(r['success_end'])} | {_fmt(r['jumpstart'])} |")
+    return out + [""]
+
+
+def _plots_and_config(ctx: _Context) -> list[str]:
+    out = ["## Plots\n"]
+    for f, cap in (("curves_success.png", "exact success"), ("curves_fraction_of_optimum.png", "fraction of optimum"),
+                   ("curves_shaped_return.png", "shaped return"), ("curves_online_reward.png", "online reward")):
+        out.append(f"![{cap}]({f})")
+    if ctx.search_rows:
+        out.append("![global search by N](search_by_n.png)")
+    out += ["\n## Configuration\n",
+            "```json\n" + json.dumps({k: v for k, v in ctx.config.items() if k != "rows"}, indent=1, sort_keys=True,
+                                     default=str)[:4000] + "\n```"]
+    return out
+
 
 def text_table(rows: dict, names: Sequence[str]) -> str:
-    """A plain-text summary of the main metrics, for the terminal."""
-    head = f"{'method':<24} {'AuC':>16} {'AuC/vanilla':>18} {'final success':>22} {'final/optimum':>18}"
+    """A plain-text summary of the main metrics, for the terminal (AuC as a ratio to the first reference row)."""
+    ref = rows.get("_vanilla_asymptote", {}).get("reference", REFERENCES[0])
+    head = f"{'method':<24} {'AuC':>16} {'AuC/' + ref:>18} {'final success':>22} {'final/optimum':>18}"
     lines = [head, "-" * len(head)]
     for n in names:
         r = rows[n]
-        cells = (_fmt(r["auc"], ".1f"), _fmt(r["auc_ratio"], ".2f"), _fmt(r["final"]), _fmt(r["final_fraction"], ".2f"))
+        cells = (_fmt(r["auc"], ".1f"), _fmt(r[f"auc_ratio{suffix(ref)}"], ".2f"), _fmt(r["final"]),
+                 _fmt(r["final_fraction"], ".2f"))
         lines.append(f"{n:<24} {cells[0]:>16} {cells[1]:>18} {cells[2]:>22} {cells[3]:>18}")
     return "\n".join(lines)

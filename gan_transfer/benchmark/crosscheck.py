@@ -1,0 +1,192 @@
+"""The core contract: the SB3 agents and the lockstep engine, configured from the same row, learn alike.
+
+For every row named, :func:`cross_check` trains the SB3 agent (``QLearning`` or ``GANQLearning``, every
+setting passed explicitly from the row's spec and :mod:`gan_transfer.presets`, none left to the agents'
+defaults) on each map and seed, one gymnasium env each, and runs the row on the engine on the same maps
+and seeds. Each loop keeps its own random stream, so they agree statistically, not bit for bit: the
+check is the paired difference (agent - engine) of their final exact success, over maps x seeds, with
+a 95 % bootstrap interval. A row *fails* when the interval excludes 0 and the difference exceeds
+:data:`TOLERANCE` in size.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from gan_transfer.benchmark.methods import JobConfig, run_method
+from gan_transfer.benchmark.metrics import Interval, bootstrap_difference
+from gan_transfer.benchmark.priors import untrained_like
+from gan_transfer.benchmark.specs import Q_SETTINGS, MethodSpec
+from gan_transfer.envs.model import evaluate_greedy
+
+#: the largest difference of final exact success the contract lets through even when the interval excludes 0
+TOLERANCE = 0.05
+
+
+@dataclass(frozen=True)
+class CrossCheck:
+    """One row's agreement between the SB3 agent and the engine.
+
+    :param method: the row.
+    :param sb3: ``[M, S]`` the agent's final exact success per map and seed.
+    :param engine: ``[M, S]`` the engine's.
+    :param difference: mean of ``sb3 - engine`` with its 95 % interval (paired by map and seed).
+    """
+
+    method: str
+    sb3: np.ndarray
+    engine: np.ndarray
+    difference: Interval
+
+    @property
+    def passed(self) -> bool:
+        """Not both: an interval that excludes 0, and a difference larger than :data:`TOLERANCE`."""
+        return not (self.difference.excludes(0.0) and abs(self.difference.value) > TOLERANCE)
+
+
+def agent_settings(spec: MethodSpec, prior: Any, cfg: JobConfig) -> tuple[str, dict[str, Any]]:
+    """The SB3 agent that runs a row, and every keyword it is built with.
+
+    :param spec: the row (a learning row with TD; global search alone, the yardstick and ``cond_proposal``
+        have no agent counterpart).
+    :param prior: the prior of the row's slot (``None`` if it uses none).
+    :param cfg: the job's settings (search sizes, loss).
+    :return: ``("QLearning" | "GANQLearning", keywords)``.
+    :raises ValueError: the row has no agent counterpart.
+    """
+    why = ("it does not learn by TD" if spec.kind != "learn" or not spec.td else
+           "the agent recomputes its gradient every step" if spec.refresh_every != 1 else
+           "the agent searches its prior's samples only" if spec.source == "uniform" else None)
+    if why:
+        raise ValueError(f"method {spec.name!r} has no SB3 agent counterpart ({why})")
+    q = Q_SETTINGS[spec.q]
+    base = {"learning_rate": q["learning_rate"], "gamma": q["gamma"],
+            "exploration_initial_eps": q["exploration_initial_eps"],
+            "exploration_final_eps": q["exploration_final_eps"], "exploration_fraction": q["exploration_fraction"],
+            "failure_penalty": q["failure_penalty"], "q_init": "zeros", "l2_target": None, "l2_beta": 0.0,
+            "l2_mode": "pair"}
+    if spec.prior is None:
+        return "QLearning", base
+    if spec.term == "l2":
+        return "QLearning", {**base, "l2_target": np.asarray(prior.mean_table, dtype=np.float64),
+                             "l2_beta": spec.beta, "l2_mode": spec.mode}
+    grad = spec.term == "grad"
+    return "GANQLearning", {
+        **base, "prior": prior if spec.discriminator == "trained" else untrained_like(prior),
+        "prior_update": spec.mode if grad else None, "prior_beta": spec.beta if grad else 0.0,
+        "prior_loss": cfg.loss, "prior_warmup_episodes": spec.warmup, "prior_max_step": spec.max_step,
+        "prior_anneal_fraction": None, "init": "global_search" if spec.source == "prior" else "zeros",
+        "n_samples": cfg.hybrid_n if spec.scoring == "rollout" else cfg.hybrid_exact_n,
+        "search_episodes": cfg.search_episodes, "search_scoring": "rollouts" if spec.scoring == "rollout" else "exact",
+        "requery_every": spec.requery_every, "requery_samples": spec.requery_samples,
+        "proposal_beta": spec.proposal_beta, "proposal_mode": spec.proposal_mode,
+        "proposal_init": spec.proposal_init, "assume_goal": True,
+    }
+
+
+def agent_final_success(spec: MethodSpec, maps: Sequence[Sequence[str]], seeds: Sequence[int], cfg: JobConfig,
+                        prior: Any) -> np.ndarray:
+    """The SB3 agent's final exact success on each map and seed, ``[M, S]`` (one env per run)."""
+    import gymnasium as gym
+
+    import gan_transfer  # noqa: F401  (registers the env)
+    from gan_transfer.agents import GANQLearning, QLearning
+
+    name, kwargs = agent_settings(spec, prior, cfg)
+    cls = {"QLearning": QLearning, "GANQLearning": GANQLearning}[name]
+    out = np.zeros((len(maps), len(seeds)))
+    for i, rows in enumerate(maps):
+        for j, s in enumerate(seeds):
+            env = gym.make("RandomisedFrozenLake-v0", desc=list(rows), reward="sparse",
+                           max_episode_steps=cfg.max_steps)
+            agent = cls(env, seed=int(s), **kwargs)
+            agent.learn(cfg.timesteps)
+            out[i, j] = evaluate_greedy([rows], agent.q_table.copy(), max_steps=cfg.max_steps)[0]
+    return out
+
+
+def cross_check(
+    rows: Sequence[MethodSpec], maps: Sequence[Sequence[str]], seeds: Sequence[int], cfg: JobConfig,
+    priors: Mapping[str, Any], n_boot: int = 2000,
+) -> list[CrossCheck]:
+    """Run every row with the SB3 agent and with the engine on the same maps and seeds.
+
+    :param rows: the rows (see :func:`agent_settings` for which have an agent counterpart).
+    :param maps: the held-out maps.
+    :param seeds: the seeds.
+    :param cfg: the budget (``timesteps``), step limit and search sizes.
+    :param priors: the prior of each slot the rows use.
+    :param n_boot: bootstrap replicates of the interval.
+    :return: one :class:`CrossCheck` per row, in order.
+    """
+    for spec in rows:  # every row is refused before any of them runs
+        agent_settings(spec, priors.get(spec.prior), cfg)
+    checks = []
+    for spec in rows:
+        prior = priors.get(spec.prior)
+        sb3 = agent_final_success(spec, maps, seeds, cfg, prior)
+        res = run_method(spec, maps, seeds, cfg, prior)
+        engine = np.stack([res[int(s)]["success"][:, -1] for s in seeds], axis=1)
+        checks.append(CrossCheck(spec.name, sb3, engine, bootstrap_difference(sb3, engine, n_boot=n_boot, rng=0)))
+    return checks
+
+
+def format_checks(checks: Sequence[CrossCheck]) -> str:
+    """A plain-text table of :func:`cross_check`'s figures, one line per row."""
+    head = f"{'method':<22} {'SB3 agent':>10} {'engine':>10} {'SB3 - engine [95 % interval]':>32}  verdict"
+    lines = [head, "-" * len(head)]
+    for c in checks:
+        verdict = "agree" if c.passed else f"DISAGREE (interval excludes 0 and |difference| > {TOLERANCE})"
+        diff = format(c.difference, ".3f")
+        lines.append(f"{c.method:<22} {c.sb3.mean():>10.3f} {c.engine.mean():>10.3f} {diff:>32}  {verdict}")
+    return "\n".join(lines)
+
+
+def run_cross_check(
+    methods: Sequence[str] = ("vanilla", "vanilla_tuned"),
+    n_maps: int = 3,
+    seeds: int = 3,
+    timesteps: int = 20_000,
+    prior: Any = "default",
+    conditional_prior: Any = "conditional",
+    mixture_prior: Any = None,
+    extra_priors: Mapping[str, Any] | None = None,
+    device: str | None = None,
+    preset: str = "quick",
+    n_boot: int = 2000,
+) -> tuple[list[CrossCheck], dict[str, Any]]:
+    """:func:`cross_check` on held-out maps, its priors loaded as ``run_benchmark`` loads them.
+
+    :param methods: the rows.
+    :param n_maps: held-out maps (the benchmark's fixed random subset).
+    :param seeds: seeds ``0 .. seeds-1``.
+    :param timesteps: the budget per run.
+    :param prior: the unconditional GAN (``"default"``: the shipped one).
+    :param conditional_prior: the conditional prior (``"conditional"``: the shipped one).
+    :param mixture_prior: the mixture prior, for its rows.
+    :param extra_priors: ``{name: prior}`` for ``cond_pull_<name>`` rows.
+    :param device: torch device of the priors.
+    :param preset: whose search sizes a hybrid row uses.
+    :param n_boot: bootstrap replicates.
+    :return: the checks and what they ran on (``maps``, ``seeds``, ``timesteps``).
+    """
+    from gan_transfer.benchmark.runner import fill_slots, pick_maps, resolve_preset, resolve_rows
+    from gan_transfer.dataset.build import default_max_steps
+
+    if int(n_maps) < 1:
+        raise ValueError(f"the cross-check needs at least 1 map, got {n_maps}")
+    chosen = resolve_preset(preset, methods, seeds=seeds, n_maps=n_maps, timesteps=timesteps, eval_every=timesteps)
+    rows = resolve_rows(chosen.methods, extra_priors, require_reference=False)
+    given = {"gan": prior, "mixture": mixture_prior, "conditional": conditional_prior, **dict(extra_priors or {})}
+    priors = fill_slots(rows, given, device)
+    maps = pick_maps(priors, chosen)
+    cfg = JobConfig(chosen.timesteps, chosen.timesteps, tuple(chosen.search_ns), chosen.search_episodes,
+                    chosen.search_exact_max, chosen.hybrid_n, chosen.hybrid_exact_n,
+                    max_steps=default_max_steps(len(maps[0])))
+    seed_list = list(range(chosen.seeds))
+    checks = cross_check(rows, maps, seed_list, cfg, priors, n_boot=n_boot)
+    return checks, {"maps": maps, "seeds": seed_list, "timesteps": chosen.timesteps}

@@ -1,0 +1,372 @@
+"""Run (or resume) the benchmark: every row of any mix, on held-out maps, several seeds, locally or on Ray.
+
+Each method x seed is one result file ``<out>/runs/<method>__seed<k>.npz``
+(:mod:`gan_transfer.benchmark.results`) written atomically as soon as it is computed; a rerun with the
+same configuration skips the files that exist (a file made with another configuration is refused, never
+silently mixed; a damaged one is named in a warning and recomputed). A row's configuration hash covers
+its settings, the job's budget and grid, the maps and the content hash of the prior it used, so one
+folder can hold rows of several priors. Learning rows and the yardstick run on the lockstep engine
+(:mod:`gan_transfer.engine`), all missing seeds of a row in one batch; global search rolls out greedy
+policies on the same counter streams. Every figure is exact (the known model) unless labelled *online*
+(the thesis's rolling mean of training-episode returns).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import time
+import warnings
+from collections.abc import Mapping, Sequence
+from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+from gan_transfer.benchmark.methods import JobConfig, run_method
+from gan_transfer.benchmark.priors import SLOT_KINDS, check_held_out, held_out_maps, load_slot, prior_id, prior_kind
+from gan_transfer.benchmark.results import RESULT_FORMAT, load_results, read_result, result_path, write_result
+from gan_transfer.benchmark.specs import (
+    METHOD_SPECS,
+    MIXTURE_METHODS,
+    PRESETS,
+    PRIOR_SLOTS,
+    REFERENCES,
+    MethodSpec,
+    Preset,
+    spec_settings,
+    with_prior,
+)
+from gan_transfer.distributed import EXECUTORS as EXECUTORS  # the dataset's executors: process, ray
+from gan_transfer.distributed import check_ray_address, init_ray, resolve_executor
+from gan_transfer.envs.maps import map_id
+from gan_transfer.envs.model import optimal_value
+from gan_transfer.outputs import check_output_dir, write_text_atomic
+
+
+@dataclass
+class BenchmarkResult:
+    """What :func:`run_benchmark` returns.
+
+    :param out: the results folder.
+    :param report: path of the Markdown report.
+    :param csv: path of the raw CSV (one row per method x seed x map x evaluation point).
+    :param plots: paths of the PNG plots.
+    :param summary: path of the per-method metric table (CSV).
+    :param seconds: wall-clock seconds of this call.
+    :param computed: (method, seed) pairs computed by this call.
+    :param tables: the report's figures per method (after ``report=True``).
+    :param reused: (method, seed) pairs whose finished result files were loaded instead.
+    :param specs: the rows run, in order.
+    :param prior_ids: the content hash of each prior slot used.
+    """
+
+    out: Path
+    report: Path
+    csv: Path
+    plots: list[Path]
+    summary: Path
+    seconds: float
+    computed: list[tuple[str, int]] = field(default_factory=list)
+    tables: dict[str, Any] = field(default_factory=dict)
+    reused: list[tuple[str, int]] = field(default_factory=list)
+    specs: list[MethodSpec] = field(default_factory=list)
+    prior_ids: dict[str, str] = field(default_factory=dict)
+
+
+def config_hash(spec: MethodSpec, cfg: JobConfig, map_ids: Sequence[str], prior_hash: str | None) -> str:
+    """The hash that keys a row's result files: its settings, the job, the maps and its prior's content hash."""
+    blob = json.dumps({"spec": spec_settings(spec, presentation=False), "cfg": asdict(cfg), "maps": list(map_ids),
+                       "prior": prior_hash, "format": RESULT_FORMAT}, sort_keys=True, default=str)
+    return hashlib.sha256(blob.encode()).hexdigest()[:16]
+
+
+def resolve_preset(preset: str | Preset, methods: Sequence[str] | None = None, **overrides: Any) -> Preset:
+    """A :class:`Preset` by name (or as given) with the overrides that are not ``None``.
+
+    :param preset: a name of :data:`~gan_transfer.benchmark.specs.PRESETS` or a preset.
+    :param methods: the rows to run instead of the preset's.
+    :param overrides: ``seeds``, ``n_maps``, ``timesteps``, ``eval_every``.
+    :return: the preset.
+    """
+    if isinstance(preset, str):
+        if preset not in PRESETS:
+            raise ValueError(f"unknown preset {preset!r}; expected one of {tuple(PRESETS)}")
+        preset = PRESETS[preset]
+    changes = {k: v for k, v in overrides.items() if v is not None}
+    if methods is not None:
+        changes["methods"] = tuple(methods)
+    preset = replace(preset, **changes)
+    if preset.seeds < 1:
+        raise ValueError(f"seeds is {preset.seeds}; expected at least 1")
+    if preset.timesteps < 1 or preset.eval_every < 1 or preset.timesteps % preset.eval_every:
+        raise ValueError(f"timesteps ({preset.timesteps}) must be a positive multiple of eval_every "
+                         f"({preset.eval_every})")
+    if min(preset.search_ns) < 1:
+        raise ValueError(f"search sample sizes must be positive, got {preset.search_ns}")
+    if preset.success_at is not None and preset.success_at > preset.timesteps:
+        preset = replace(preset, success_at=None)  # a shorter budget than the preset's: no such column
+    if preset.success_at is not None and preset.success_at % preset.eval_every:
+        raise ValueError(f"success_at ({preset.success_at}) must be on the evaluation grid (every "
+                         f"{preset.eval_every})")
+    return preset
+
+
+def resolve_rows(names: Sequence[str], extra_priors: Mapping[str, Any] | None = None,
+                 require_reference: bool = True) -> list[MethodSpec]:
+    """The rows named (``cond_pull_<name>`` for each extra prior added after them, unless named already).
+
+    :param names: names of :data:`~gan_transfer.benchmark.specs.METHOD_SPECS`, or ``cond_pull_<extra prior>``.
+    :param extra_priors: ``{name: prior}``: ``cond_pull`` again with each.
+    :param require_reference: refuse a list without a reference row (the report compares with it).
+    :return: the specs, in order, each once.
+    """
+    extra = dict(extra_priors or {})
+    variants = {f"cond_pull_{slot}": with_prior(METHOD_SPECS["cond_pull"], slot) for slot in extra}
+    names = list(dict.fromkeys(names))
+    names += [n for n in variants if n not in names]
+    unknown = [n for n in names if n not in METHOD_SPECS and n not in variants]
+    if unknown:
+        raise ValueError(f"unknown methods {unknown}; expected names from {tuple(METHOD_SPECS)}"
+                         + (f" or {tuple(variants)}" if variants else ""))
+    if require_reference and not any(n in REFERENCES for n in names):
+        raise ValueError(f"the method list must include one of {tuple(REFERENCES)}: every comparison is against it")
+    return [METHOD_SPECS[n] if n in METHOD_SPECS else variants[n] for n in names]
+
+
+def fill_slots(rows: Sequence[MethodSpec], given: Mapping[str, Any], device: str | None) -> dict[str, Any]:
+    """Load the prior of every slot the rows use (the GAN slot's too when no row uses a prior: it picks the maps).
+
+    :param rows: the rows.
+    :param given: ``{slot: what the caller gave}`` (a name, a path or a prior object).
+    :param device: torch device to move every prior to (``None``: where it was loaded).
+    :return: ``{slot: prior}``, in the order the rows first use them.
+    """
+    used = list(dict.fromkeys(r.prior for r in rows if r.prior is not None)) or ["gan"]
+    priors = {}
+    for slot in used:
+        if given.get(slot) is None:
+            names = [r.name for r in rows if r.prior == slot]
+            arg = PRIOR_SLOTS.get(slot, "extra_priors")
+            raise ValueError(f"methods {names} need a {slot} prior ({arg}= / --{arg.replace('_', '-')})")
+        priors[slot] = load_slot(given[slot], slot, SLOT_KINDS.get(slot))
+        if device is not None:
+            if not hasattr(priors[slot], "to"):
+                raise ValueError(f"the {slot} prior cannot be moved to {device}; load it there instead")
+            priors[slot].to(device)
+    return priors
+
+
+def pick_maps(priors: Mapping[str, Any], preset: Preset) -> list[tuple[str, ...]]:
+    """The held-out maps, from the first prior loaded; every prior must be for their size and not trained on them.
+
+    :param priors: :func:`fill_slots`'s priors.
+    :param preset: the preset (its ``n_maps`` and ``map_size``).
+    :return: the maps.
+    """
+    first = next(iter(priors.values()))
+    if preset.map_size is not None and first.size != preset.map_size:
+        raise ValueError(f"preset {preset.name!r} is for {preset.map_size}x{preset.map_size} maps, but the prior is "
+                         f"for {first.size}x{first.size}; pass --prior with a {preset.map_size}x{preset.map_size} one")
+    maps = held_out_maps(first, preset.n_maps)
+    ids = [map_id(m) for m in maps]
+    for p in priors.values():
+        check_held_out(p, ids)
+    return maps
+
+
+def _plan(rows: Sequence[MethodSpec], out: Path, seeds: Sequence[int], cfg: JobConfig, ids: Sequence[str],
+          prior_ids: Mapping[str, str]) -> tuple[list[tuple[MethodSpec, list[int], str]], list[tuple[str, int]]]:
+    """Which (row, seed) results exist and can be reused, and which must be computed."""
+    todo, reused = [], []
+    for spec in rows:
+        chash = config_hash(spec, cfg, ids, prior_ids.get(spec.prior))
+        missing = []
+        for s in seeds:
+            path = result_path(out, spec.name, s)
+            if not path.exists():
+                missing.append(s)
+                continue
+            try:
+                stored = read_result(path)
+            except ValueError as err:
+                # a file cut short by a crash of an older version, or damaged on disk: recompute it
+                warnings.warn(f"{err}; recomputing it", RuntimeWarning, stacklevel=3)
+                missing.append(s)
+                continue
+            if str(stored["config_hash"]) != chash:
+                raise ValueError(f"{path} was made with another configuration (maps, prior, budget or "
+                                 "method settings); use another --out folder or delete it")
+            reused.append((spec.name, s))
+        if missing:
+            todo.append((spec, missing, chash))
+    return todo, reused
+
+
+def _ray_run_method(*args: Any, **kwargs: Any) -> dict[int, dict[str, Any]]:
+    return run_method(*args, **kwargs)
+
+
+def _execute(todo, maps, cfg: JobConfig, priors: Mapping[str, Any], save, executor: str, address: str | None,
+             progress: bool, torch_threads: int) -> None:
+    """Compute every missing (row, seed): here, or one Ray task per (row, seed)."""
+    if executor != "ray" or not todo:
+        for spec, missing, chash in todo:
+            save(spec, chash, run_method(spec, maps, missing, cfg, priors.get(spec.prior), progress=progress,
+                                         torch_threads=torch_threads))
+        return
+    started_here = init_ray(address)  # a dead address fails within a minute, before any work
+    import ray
+
+    try:
+        remote = ray.remote(_ray_run_method)
+        refs = {slot: ray.put(p) for slot, p in priors.items()}
+        # one task per (row, seed): a cluster spreads them; results do not depend on the split
+        futures = {remote.remote(spec, maps, [s], cfg, refs.get(spec.prior), False, torch_threads): (spec, chash)
+                   for spec, missing, chash in todo for s in missing}
+        pending = list(futures)
+        while pending:
+            ready, pending = ray.wait(pending, num_returns=1)
+            spec, chash = futures[ready[0]]
+            save(spec, chash, ray.get(ready[0]))
+    finally:
+        if started_here:
+            ray.shutdown()
+
+
+def _check_call(executor: str, address: str | None, torch_threads: int, device: str | None,
+                out: str | os.PathLike | None, preset: Preset) -> tuple[str, str | None, Path]:
+    executor = resolve_executor(executor, address, legacy_local=True)
+    if isinstance(torch_threads, bool) or not isinstance(torch_threads, int) or torch_threads < 1:
+        raise ValueError(f"torch_threads is {torch_threads}; expected at least 1")
+    if device is not None:
+        from gan_transfer.prior.device import resolve_device
+
+        device = resolve_device(device)
+    out = Path(out) if out is not None else Path("runs") / "benchmark" / preset.name
+    check_output_dir(out, "benchmark results folder")
+    check_output_dir(out / "runs", "the results folder's runs/ folder")
+    if executor == "ray":
+        check_ray_address(address)  # a dead cluster address fails here, before a prior is even loaded
+    return executor, device, out
+
+
+def _config(preset: Preset, cfg: JobConfig, rows: Sequence[MethodSpec], priors: Mapping[str, Any],
+            given: Mapping[str, Any], prior_ids: Mapping[str, str], hashes: Mapping[str, str], n_maps: int,
+            executor: str, address: str | None) -> dict[str, Any]:
+    """What config.json records: the preset, the job, every prior slot (content hash, training) and every row."""
+    slots = {slot: {"id": prior_ids[slot], "kind": prior_kind(p), "given": str(given.get(slot)),
+                    "training": p.training_info, "device": str(getattr(p, "device", "cpu"))}
+             for slot, p in priors.items()}
+    return {"preset": asdict(preset), "job": asdict(cfg), "n_maps": n_maps, "executor": executor, "address": address,
+            "priors": slots, "prior_id": prior_ids.get("gan"),
+            "rows": {r.name: {"prior": r.prior, "prior_id": prior_ids.get(r.prior), "config_hash": hashes[r.name],
+                              "settings": spec_settings(r)} for r in rows},
+            "tuned": "nothing: every hyperparameter is the thesis's (author's code), QLearning's default or the "
+                     "conditional prior's preset (gan_transfer.presets)"}
+
+
+def run_benchmark(
+    preset: str | Preset = "quick",
+    out: str | os.PathLike | None = None,
+    prior: Any = "default",
+    executor: str = "process",
+    methods: Sequence[str] | None = None,
+    seeds: int | None = None,
+    n_maps: int | None = None,
+    timesteps: int | None = None,
+    eval_every: int | None = None,
+    progress: bool = True,
+    report: bool = True,
+    torch_threads: int = 1,
+    mixture_prior: Any = None,
+    device: str | None = None,
+    address: str | None = None,
+    conditional_prior: Any = "conditional",
+    extra_priors: Mapping[str, Any] | None = None,
+) -> BenchmarkResult:
+    """Run (or resume) a benchmark and write its results folder.
+
+    :param preset: a name of :data:`~gan_transfer.benchmark.specs.PRESETS` (``"quick"``, ``"standard"``,
+        ``"thesis"``, ``"8x8"``, ``"conditional"``) or a :class:`Preset`.
+    :param out: results folder (default ``runs/benchmark/<preset>``); existing results of the same
+        configuration are reused, a damaged one is recomputed (with a warning naming it), and results of
+        another configuration are refused. The folder is checked before any work.
+    :param prior: the unconditional Policy GAN of the ``gan`` rows: ``"default"`` (shipped), a checkpoint
+        path, or a PolicyGAN.
+    :param executor: ``"process"`` (the jobs run in this process) or ``"ray"`` (one Ray task per method x
+        seed). ``"local"``, the old name of ``"process"``, is accepted with a ``DeprecationWarning``.
+    :param methods: the rows to run instead of the preset's (any mix of
+        :data:`~gan_transfer.benchmark.specs.METHOD_SPECS`; one of ``vanilla`` / ``vanilla_tuned`` among them).
+    :param seeds: override the number of seeds.
+    :param n_maps: override the number of test maps.
+    :param timesteps: override the learning budget.
+    :param eval_every: override the evaluation interval.
+    :param progress: show progress bars.
+    :param report: write the CSV, Markdown report and plots (otherwise only the per-run files).
+    :param torch_threads: torch threads per job for the priors' batched calls (see :func:`run_method`).
+    :param mixture_prior: a :class:`~gan_transfer.prior.mixture.MixturePrior` or its checkpoint, trained on the
+        same split; its rows (``MIXTURE_METHODS``) are added to the preset's unless ``methods`` is given.
+    :param device: torch device of the priors' batched calls (``"cpu"``, ``"cuda[:i]"``, ``"auto"``;
+        default: where each prior was loaded, the CPU).
+    :param address: Ray cluster address (``executor="ray"`` only; ``None``: an initialised Ray, else
+        ``RAY_ADDRESS``, else a new local Ray). One that does not answer fails within a minute
+        (:func:`gan_transfer.distributed.init_ray`).
+    :param conditional_prior: the experience-conditioned prior of the ``cond_*`` rows (``"conditional"``:
+        the shipped one), loaded only when such a row runs.
+    :param extra_priors: ``{name: prior}``: ``cond_pull`` again with each of these conditional priors, as
+        the row ``cond_pull_<name>``.
+    :return: a :class:`BenchmarkResult`.
+    """
+    preset = resolve_preset(preset, methods, seeds=seeds, n_maps=n_maps, timesteps=timesteps, eval_every=eval_every)
+    if methods is None and mixture_prior is not None:
+        preset = replace(preset, methods=tuple(dict.fromkeys((*preset.methods, *MIXTURE_METHODS))))
+    rows = resolve_rows(preset.methods, extra_priors)
+    preset = replace(preset, methods=tuple(r.name for r in rows))
+    executor, device, out = _check_call(executor, address, torch_threads, device, out, preset)
+    t0 = time.perf_counter()
+    given = {"gan": prior, "mixture": mixture_prior, "conditional": conditional_prior, **dict(extra_priors or {})}
+    priors = fill_slots(rows, given, device)
+    maps = pick_maps(priors, preset)
+    ids = [map_id(m) for m in maps]
+    from gan_transfer.dataset.build import default_max_steps
+
+    cfg = JobConfig(preset.timesteps, preset.eval_every, tuple(preset.search_ns), preset.search_episodes,
+                    preset.search_exact_max, preset.hybrid_n, preset.hybrid_exact_n,
+                    max_steps=default_max_steps(len(maps[0])))
+    prior_ids = {slot: prior_id(p) for slot, p in priors.items()}
+    seed_list = list(range(preset.seeds))
+    todo, reused = _plan(rows, out, seed_list, cfg, ids, prior_ids)
+    (out / "runs").mkdir(parents=True, exist_ok=True)
+    computed: list[tuple[str, int]] = []
+
+    def save(spec: MethodSpec, chash: str, per_seed: dict[int, dict[str, Any]]) -> None:
+        for s, arrays in per_seed.items():
+            write_result(result_path(out, spec.name, s), chash, prior_ids.get(spec.prior, ""), ids, cfg.grid, arrays)
+            computed.append((spec.name, s))
+
+    _execute(todo, maps, cfg, priors, save, executor, address, progress, torch_threads)
+    result = BenchmarkResult(out=out, report=out / "report.md", csv=out / "curves.csv", plots=[],
+                             summary=out / "summary.csv", seconds=0.0, computed=computed, reused=reused,
+                             specs=list(rows), prior_ids=prior_ids)
+    _finish(result, preset, cfg, rows, priors, given, maps, executor, address, report)
+    result.seconds = time.perf_counter() - t0
+    return result
+
+
+def _finish(result: BenchmarkResult, preset: Preset, cfg: JobConfig, rows: Sequence[MethodSpec],
+            priors: Mapping[str, Any], given: Mapping[str, Any], maps: Sequence[Sequence[str]], executor: str,
+            address: str | None, report: bool) -> None:
+    """Write config.json and, with ``report``, the report, its CSVs and plots."""
+    out, prior_ids = result.out, result.prior_ids
+    ids = [map_id(m) for m in maps]
+    hashes = {r.name: config_hash(r, cfg, ids, prior_ids.get(r.prior)) for r in rows}
+    config = _config(preset, cfg, rows, priors, given, prior_ids, hashes, len(maps), executor, address)
+    write_text_atomic(out / "config.json", json.dumps(config, indent=2, sort_keys=True, default=str) + "\n")
+    if report:
+        from gan_transfer.benchmark.report import write_report
+
+        data = load_results(out, preset.methods, range(preset.seeds), ids)
+        opt = {"sparse": optimal_value(maps, "sparse", cfg.max_steps),
+               "inverse_steps": optimal_value(maps, "inverse_steps", cfg.max_steps)}
+        write_report(result, data, opt, preset, ids, config)

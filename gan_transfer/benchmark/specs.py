@@ -1,0 +1,353 @@
+"""What the benchmark runs: one spec type for every row, the registry of rows, the report's groups, the presets.
+
+Every method is a :class:`MethodSpec`: the thesis's (vanilla, L2 pull, discriminator gradient, global
+search, hybrid), the controls (tuned vanilla, untrained discriminator, uniform tables), the Gaussian
+mixture's rows, the conditional prior's rows and the model-based yardstick. A row names the *prior
+slot* it uses (``"gan"``, ``"mixture"``, ``"conditional"``, or the name of an extra prior), so one run
+can mix rows of several priors; the runner (:mod:`gan_transfer.benchmark.runner`) fills the slots and
+records each row's prior by its content hash. Settings come from :mod:`gan_transfer.presets`. The
+report (:mod:`gan_transfer.benchmark.report`) builds its panels and tables from these specs.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass, fields, replace
+from types import MappingProxyType
+from typing import Any
+
+from gan_transfer import presets
+from gan_transfer.updates import PRIOR_UPDATES
+
+KINDS = ("learn", "search", "model_based")
+#: the Q-learning (or acting) settings a row can use: a table of :mod:`gan_transfer.presets` each
+Q_SETTINGS: Mapping[str, Mapping[str, Any]] = MappingProxyType(
+    {"thesis": presets.THESIS_Q, "tuned": presets.TUNED_Q, "model_based": presets.MODEL_BASED})
+TERMS = ("l2", "grad")
+SOURCES = ("prior", "uniform")
+SCORINGS = ("rollout", "exact")
+#: the prior slots of the built-in rows: which argument of ``run_benchmark`` fills each
+PRIOR_SLOTS: Mapping[str, str] = MappingProxyType(
+    {"gan": "prior", "mixture": "mixture_prior", "conditional": "conditional_prior"})
+#: every comparison of the report is against these rows, when they ran (the first is the reference)
+REFERENCES = ("vanilla", "vanilla_tuned")
+
+
+@dataclass(frozen=True)
+class MethodSpec:
+    """One row of the benchmark.
+
+    :param name: file-safe key.
+    :param label: human-readable name for tables and plots.
+    :param kind: ``"learn"`` (lockstep Q-learning, optionally from a searched table), ``"search"``
+        (best of N tables) or ``"model_based"`` (the yardstick: plans on the discovered map).
+    :param q: the settings of :data:`Q_SETTINGS`: ``"thesis"``, ``"tuned"`` or ``"model_based"``.
+    :param td: learn by TD (``False``: the table is the latest proposal, or the plan).
+    :param prior: the prior slot the row uses (``None``: none).
+    :param term: ``None``, ``"l2"`` (pull toward the prior's mean table) or ``"grad"`` (the prior's own
+        gradient: the discriminator's, the mixture's, or the conditional discriminator's under the
+        knowledge of the latest query).
+    :param mode: the term's ``whole`` / ``pair`` / ``row``.
+    :param beta: the term's step size.
+    :param warmup: episodes per run before the term starts.
+    :param discriminator: ``"trained"`` or ``"untrained"`` (control: fresh random weights).
+    :param refresh_every: gradient recomputed every this many steps.
+    :param max_step: bound on each entry of a term's step (``None``: unbounded, the thesis).
+    :param source: tables searched: ``"prior"`` (the row's prior's samples) or ``"uniform"`` (control);
+        ``None`` for none.
+    :param scoring: ``"rollout"`` (episodes counted in the timesteps) or ``"exact"`` (the known model,
+        not counted: the thesis's accounting).
+    :param proposal: the conditional prior's proposal: queried under the run's knowledge, re-queried
+        every ``requery_every`` episodes (the best of ``requery_samples``), the table started from it
+        (``proposal_init``) and pulled toward it (``proposal_beta``, ``proposal_mode``).
+    :param requery_every: episodes between two queries.
+    :param requery_samples: generated tables per query.
+    :param proposal_beta: step of the pull toward the proposal (0: off).
+    :param proposal_mode: the pull's ``whole`` / ``pair`` / ``row``.
+    :param proposal_init: start the table from the first proposal.
+    :param group: the report's panel (a key of :data:`GROUPS`).
+    :param control: a control rather than a method.
+    :param yardstick: a yardstick (uses what no learner has), not a competitor.
+    :param thesis: the thesis's row this reproduces (a key of the report's ``THESIS_AUC``), if any.
+    :param versus: the row this one is a control of, or an alternative to (the report pairs them).
+    :param beats: ``((other row, claim), ...)``: the report tests that this row's AuC is above the other's.
+    :param short: a short name for legends (global search's plot).
+    """
+
+    name: str
+    label: str
+    kind: str = "learn"
+    q: str = "thesis"
+    td: bool = True
+    prior: str | None = None
+    term: str | None = None
+    mode: str = "pair"
+    beta: float = 0.5
+    warmup: int = 0
+    discriminator: str = "trained"
+    refresh_every: int = 1
+    max_step: float | None = None
+    source: str | None = None
+    scoring: str = "rollout"
+    proposal: bool = False
+    requery_every: int = presets.CONDITIONAL["requery_every"]
+    requery_samples: int = presets.CONDITIONAL["requery_samples"]
+    proposal_beta: float = 0.0
+    proposal_mode: str = presets.CONDITIONAL["proposal_mode"]
+    proposal_init: bool = presets.CONDITIONAL["proposal_init"]
+    group: str = "baselines"
+    control: bool = False
+    yardstick: bool = False
+    thesis: str | None = None
+    versus: str | None = None
+    beats: tuple[tuple[str, str], ...] = ()
+    short: str = ""
+
+    def __post_init__(self) -> None:
+        _check_spec(self)
+
+    @property
+    def uses_prior(self) -> bool:
+        """Whether the row needs its prior slot filled."""
+        return self.prior is not None
+
+
+def _check_spec(spec: MethodSpec) -> None:
+    def choice(field: str, allowed: Iterable[Any]) -> None:
+        if getattr(spec, field) not in tuple(allowed):
+            raise ValueError(f"method {spec.name!r}: {field} is {getattr(spec, field)!r}; expected one of "
+                             f"{tuple(allowed)}")
+
+    if not spec.name or not spec.name.replace("_", "").isalnum():
+        raise ValueError(f"method name {spec.name!r} must be letters, digits and underscores (it names files)")
+    choice("kind", KINDS)
+    choice("q", Q_SETTINGS)
+    choice("term", (None, *TERMS))
+    choice("source", (None, *SOURCES))
+    choice("scoring", SCORINGS)
+    choice("discriminator", ("trained", "untrained"))
+    choice("mode", PRIOR_UPDATES)
+    choice("proposal_mode", PRIOR_UPDATES)
+    choice("group", GROUPS)
+    for name in ("refresh_every", "requery_every", "requery_samples"):
+        if int(getattr(spec, name)) < 1:
+            raise ValueError(f"method {spec.name!r}: {name} must be at least 1")
+    if spec.warmup < 0 or spec.beta < 0 or spec.proposal_beta < 0:
+        raise ValueError(f"method {spec.name!r}: warmup, beta and proposal_beta must be >= 0")
+    needs_prior = spec.term is not None or spec.proposal or spec.source == "prior"
+    if needs_prior != (spec.prior is not None):
+        raise ValueError(f"method {spec.name!r}: a prior slot is needed exactly when a term, a proposal or a "
+                         "search of the prior's samples is")
+    if spec.kind == "search" and (spec.source is None or spec.term or spec.proposal):
+        raise ValueError(f"method {spec.name!r}: a search row searches a source and has no term or proposal")
+    if spec.kind == "model_based" and (spec.td or spec.prior is not None):
+        raise ValueError(f"method {spec.name!r}: the model-based yardstick learns no TD and uses no prior")
+    if not spec.td and spec.kind == "learn" and not spec.proposal:
+        raise ValueError(f"method {spec.name!r}: without TD, a learning row's table must be its proposal")
+
+
+#: the report's panels: a title each; ``intro`` is the paragraph of a group's paired comparisons
+GROUPS: Mapping[str, Mapping[str, str]] = MappingProxyType({
+    "baselines": {"title": "baselines: vanilla, tuned vanilla, L2 toward the mean table"},
+    "discriminator": {"title": "discriminator gradient (trained prior)"},
+    "controls": {"title": "controls: untrained discriminator"},
+    "search": {"title": "generator: global search and hybrid"},
+    "mixture": {
+        "title": "Gaussian-mixture prior (non-adversarial baseline)",
+        "intro": "The same updates and searches with a Gaussian mixture over Q-tables in place of the GAN (its score "
+                 "`sigmoid((log p - c) / T)`, loss `(1 - score)^2`, the discriminator's betas and warm-ups). A GAN "
+                 "claim holds only where the GAN row beats the mixture row; paired differences GAN - mixture, 95 % "
+                 "intervals.",
+    },
+    "conditional": {"title": "experience-conditioned prior and the model-based yardstick"},
+})
+
+
+def _thesis_rows() -> list[MethodSpec]:
+    beta, warm, l2 = presets.THESIS_PRIOR_BETA, presets.THESIS_PRIOR_WARMUP, presets.THESIS_L2_BETA
+    s = [MethodSpec("vanilla", "vanilla Q-learning (thesis settings)", thesis="vanilla"),
+         MethodSpec("vanilla_tuned", "vanilla Q-learning, tuned (QLearning defaults)", q="tuned", control=True)]
+    for mode in ("whole", "pair", "row"):
+        s.append(MethodSpec(f"l2_{mode}", f"L2 toward mean table, {mode}", prior="gan", term="l2", mode=mode,
+                            beta=l2))
+    for mode in ("whole", "pair", "row"):
+        s.append(MethodSpec(f"disc_{mode}", f"discriminator gradient, {mode}", prior="gan", term="grad", mode=mode,
+                            beta=beta[mode], warmup=warm[mode], thesis=mode, group="discriminator",
+                            beats=(("l2_pair", "The discriminator (pair) beats the L2 pull toward the mean (pair) on "
+                                    "AuC"),) if mode == "pair" else ()))
+        s.append(MethodSpec(f"disc_{mode}_untrained", f"discriminator gradient, {mode}, untrained D", prior="gan",
+                            term="grad", mode=mode, beta=beta[mode], warmup=warm[mode], discriminator="untrained",
+                            control=True, group="controls", versus=f"disc_{mode}"))
+    s.append(MethodSpec("disc_pair_bounded", "discriminator gradient, pair, step bounded at "
+                        f"{presets.BOUNDED_PRIOR_STEP} (GANQLearning default)", prior="gan", term="grad",
+                        beta=beta["pair"], warmup=warm["pair"], max_step=presets.BOUNDED_PRIOR_STEP,
+                        group="discriminator"))
+    s.append(MethodSpec("disc_pair_k10", "discriminator gradient, pair, refreshed every 10 steps", prior="gan",
+                        term="grad", beta=beta["pair"], warmup=warm["pair"], refresh_every=10, group="discriminator",
+                        versus="disc_pair"))
+    s.append(MethodSpec("search_gan", "global search, generated tables", kind="search", prior="gan", source="prior",
+                        group="search", thesis="search", short="generated"))
+    s.append(MethodSpec("search_uniform", "global search, uniform random tables", kind="search", source="uniform",
+                        control=True, group="search", versus="search_gan", short="uniform random"))
+    for source, ctrl, tag in (("prior", False, ""), ("uniform", True, "_uniform")):
+        what = "generated" if source == "prior" else "uniform random"
+        s.append(MethodSpec(f"hybrid{tag}", f"hybrid: best {what} table (rollouts counted), then pair", prior="gan",
+                            term="grad", beta=beta["pair"], warmup=warm["pair"], source=source, scoring="rollout",
+                            control=ctrl, thesis=None if ctrl else "hybrid", group="search",
+                            versus="hybrid" if ctrl else None))
+        s.append(MethodSpec(
+            f"hybrid_exact{tag}", f"hybrid: best {what} table (exact, not counted), then pair", prior="gan",
+            term="grad", beta=beta["pair"], warmup=warm["pair"], source=source, scoring="exact", control=ctrl,
+            thesis=None if ctrl else "hybrid", group="search", versus="hybrid_exact" if ctrl else None,
+            beats=() if ctrl else (("disc_pair", "Hybrid's AuC above pair's (thesis 2028.64 vs 1816.29)"),)))
+    return s
+
+
+def _mixture_rows() -> list[MethodSpec]:
+    """The Gaussian-mixture prior's rows: its gradient with the discriminator's step sizes and warm-ups,
+    global search on its samples, and the exact hybrid (each paired with its GAN row)."""
+    beta, warm = presets.THESIS_PRIOR_BETA, presets.THESIS_PRIOR_WARMUP
+    s = [MethodSpec(f"mix_{mode}", f"mixture prior gradient, {mode}", prior="mixture", term="grad", mode=mode,
+                    beta=beta[mode], warmup=warm[mode], group="mixture", versus=f"disc_{mode}")
+         for mode in ("whole", "pair", "row")]
+    s.append(MethodSpec("search_mixture", "global search, mixture samples", kind="search", prior="mixture",
+                        source="prior", group="mixture", versus="search_gan", short="mixture samples"))
+    s.append(MethodSpec("hybrid_exact_mixture", "hybrid: best mixture sample (exact, not counted), then mixture pair",
+                        prior="mixture", term="grad", beta=beta["pair"], warmup=warm["pair"], source="prior",
+                        scoring="exact", group="mixture", versus="hybrid_exact"))
+    return s
+
+
+def _conditional_rows() -> list[MethodSpec]:
+    """The experience-conditioned prior's rows (tuned Q-learning) and the model-based yardstick."""
+    cond, grad = presets.CONDITIONAL, presets.CONDITIONAL_GRAD
+    pull = {"prior": "conditional", "q": "tuned", "proposal": True, "group": "conditional"}
+    term = {"term": "grad", "mode": grad["prior_update"], "beta": grad["prior_beta"],
+            "max_step": grad["prior_max_step"]}
+    pull_text = f"pull toward the proposal ({cond['proposal_mode']}, {cond['proposal_beta']})"
+    grad_text = (f"conditional discriminator gradient ({grad['prior_update']}, {grad['prior_beta']}, bounded "
+                 f"{grad['prior_max_step']})")
+    return [
+        MethodSpec("model_based", "MODEL-BASED yardstick: plans on the discovered map (unknown = frozen), replans on "
+                   f"each hole, epsilon {presets.MODEL_BASED['exploration_initial_eps']}", kind="model_based",
+                   q="model_based", td=False, yardstick=True, group="conditional"),
+        MethodSpec("cond_proposal", "conditional prior only: the table is the latest proposal (no TD)", td=False,
+                   **pull),
+        MethodSpec("cond_pull", f"conditional prior: tuned Q-learning + {pull_text}",
+                   proposal_beta=cond["proposal_beta"], **pull),
+        MethodSpec("cond_grad", f"conditional prior: tuned Q-learning from the proposal + {grad_text}", **pull,
+                   **term),
+        MethodSpec("cond_pull_grad", f"conditional prior: {pull_text} + {grad_text}",
+                   proposal_beta=cond["proposal_beta"], **pull, **term),
+    ]
+
+
+METHOD_SPECS: Mapping[str, MethodSpec] = MappingProxyType(
+    {m.name: m for m in (*_thesis_rows(), *_mixture_rows(), *_conditional_rows())})
+#: Rows that need the mixture prior (``mixture_prior=``): in no preset's default list.
+MIXTURE_METHODS = tuple(n for n, m in METHOD_SPECS.items() if m.prior == "mixture")
+#: Rows of the experience-conditioned prior and the yardstick.
+CONDITIONAL_METHODS = tuple(n for n, m in METHOD_SPECS.items() if m.group == "conditional")
+ALL_METHODS = tuple(METHOD_SPECS)
+
+
+def with_prior(spec: MethodSpec, slot: str) -> MethodSpec:
+    """The same row with another prior, named ``<name>_<slot>`` (e.g. ``cond_pull`` with an extra prior).
+
+    :param spec: a row that uses a prior.
+    :param slot: the extra prior's name (letters, digits, underscores).
+    :return: the new row.
+    """
+    if spec.prior is None:
+        raise ValueError(f"method {spec.name!r} uses no prior; it cannot be run with another one")
+    if slot in PRIOR_SLOTS or not slot or not slot.replace("_", "").isalnum():
+        raise ValueError(f"extra prior name {slot!r} must be letters, digits and underscores, and not one of "
+                         f"{tuple(PRIOR_SLOTS)}")
+    return replace(spec, name=f"{spec.name}_{slot}", label=f"{spec.label}, prior {slot!r}", prior=slot,
+                   versus=spec.name)
+
+
+#: fields that say how a row is presented, not what it computes (left out of its configuration hash)
+PRESENTATION_FIELDS = ("name", "label", "group", "control", "yardstick", "thesis", "versus", "beats", "short")
+
+
+def spec_settings(spec: MethodSpec, presentation: bool = True) -> dict[str, Any]:
+    """A row as plain data with its resolved settings (what config.json and the configuration hash record).
+
+    :param spec: the row.
+    :param presentation: include the fields of :data:`PRESENTATION_FIELDS`.
+    :return: the fields, plus ``q_settings``: the preset table its ``q`` names.
+    """
+    out = {f.name: getattr(spec, f.name) for f in fields(spec)
+           if presentation or f.name not in PRESENTATION_FIELDS}
+    if "beats" in out:
+        out["beats"] = [list(b) for b in spec.beats]
+    out["q_settings"] = dict(Q_SETTINGS[spec.q])
+    return out
+
+
+@dataclass(frozen=True)
+class Preset:
+    """A benchmark size.
+
+    :param name: the preset's name.
+    :param n_maps: test maps used (``None``: all of the split's test maps); a fixed random subset.
+    :param seeds: number of seeds.
+    :param timesteps: learning budget per run.
+    :param eval_every: timesteps between exact evaluations.
+    :param methods: method names run.
+    :param search_ns: global search sample sizes reported (the thesis's table 7.2).
+    :param search_episodes: rollout episodes per table when scoring by rollouts.
+    :param search_exact_max: largest N for which the exact best-of-N (not counted) is also computed.
+    :param hybrid_n: tables sampled by the hybrid with rollout scoring.
+    :param hybrid_exact_n: tables sampled by the hybrid with exact scoring (the thesis used 10,000).
+    :param n_boot: bootstrap replicates of every interval.
+    :param map_size: the map side the preset is for (``None``: the prior's); the step limit follows the
+        size (100, and 200 from 8x8 up, as gymnasium's).
+    :param success_at: timestep of the report's "success at t / optimum" column (``None``: none; a grid point).
+    """
+
+    name: str
+    n_maps: int | None
+    seeds: int
+    timesteps: int
+    eval_every: int
+    methods: tuple[str, ...]
+    search_ns: tuple[int, ...] = (1, 10, 1000, 5000, 10_000, 100_000)
+    search_episodes: int = 10
+    search_exact_max: int = 100_000
+    hybrid_n: int = 100
+    hybrid_exact_n: int = 10_000
+    n_boot: int = 2000
+    map_size: int | None = None
+    success_at: int | None = None
+
+
+def _methods(names: Sequence[str], exclude: Sequence[str] = ()) -> tuple[str, ...]:
+    return tuple(n for n in names if n not in exclude)
+
+
+_QUICK = ("vanilla", "vanilla_tuned", "l2_pair", "disc_pair", "disc_pair_untrained", "search_gan", "search_uniform",
+          "hybrid_exact", "hybrid_exact_uniform")
+_THESIS_ROWS = tuple(m.name for m in _thesis_rows())
+PRESETS: Mapping[str, Preset] = MappingProxyType({
+    "quick": Preset("quick", n_maps=12, seeds=5, timesteps=20_000, eval_every=1000, methods=_QUICK,
+                    search_ns=(1, 10, 100, 1000), search_exact_max=1000, hybrid_n=10, hybrid_exact_n=1000,
+                    n_boot=500),
+    # sized for under an hour on 2 shared cores: the discriminator's gradient costs ~15-20 us per table-step
+    "standard": Preset("standard", n_maps=20, seeds=5, timesteps=100_000, eval_every=5000,
+                       methods=_methods(_THESIS_ROWS, ("hybrid_uniform",)), search_ns=(1, 10, 1000, 5000, 10_000),
+                       search_exact_max=10_000, hybrid_n=100, hybrid_exact_n=10_000),
+    "thesis": Preset("thesis", n_maps=None, seeds=5, timesteps=500_000, eval_every=5000, methods=_THESIS_ROWS,
+                     search_exact_max=10_000),
+    # 8x8 maps (needs an 8x8 prior, --prior): the quick preset's methods and controls, the 200-step limit.
+    # About 10 minutes on 2 shared CPU cores (with three mixture rows). 8x8 episodes run ~50 steps, so at
+    # 50k timesteps only about half of the runs pass the thesis's 1,000-episode warm-up of the gradient rows.
+    "8x8": Preset("8x8", n_maps=12, seeds=3, timesteps=50_000, eval_every=2500, methods=_QUICK,
+                  search_ns=(1, 10, 100, 1000), search_exact_max=1000, hybrid_n=10, hybrid_exact_n=1000, n_boot=500,
+                  map_size=8),
+    # the experience-conditioned prior's rows and the yardstick beside both vanillas (the shipped conditional
+    # prior; about 15 minutes on 2 shared cores)
+    "conditional": Preset("conditional", n_maps=100, seeds=5, timesteps=50_000, eval_every=1000,
+                          methods=("vanilla_tuned", "vanilla", *CONDITIONAL_METHODS), success_at=10_000),
+})
