@@ -1,4 +1,6 @@
-"""The lockstep engine's random streams: one splitmix64 counter stream per run, keyed by ``(seed, map id)``.
+"""The lockstep engine's random streams: one SplitMix64 counter stream (:mod:`gan_transfer.rng`) per run.
+
+Each run's stream is keyed by ``(seed, map id)``.
 
 Draw ``j`` of a stream is a pure function of the run's key and ``j``, so a run's numbers do not depend
 on which other runs share its batch. The generator's noise of a conditional prior's re-query is seeded
@@ -11,9 +13,8 @@ import hashlib
 
 import numpy as np
 
-_GOLDEN = np.uint64(0x9E3779B97F4A7C15)
-_MIX1 = np.uint64(0xBF58476D1CE4E5B9)
-_MIX2 = np.uint64(0x94D049BB133111EB)
+from gan_transfer.rng import GOLDEN, splitmix64_mix
+
 #: draws per run per step: the explore coin, the random action, the slip outcome
 DRAWS_PER_STEP = 3
 
@@ -39,13 +40,6 @@ def noise_seed(*parts: object) -> int:
     return int.from_bytes(digest, "little") >> 1
 
 
-def _mix(z: np.ndarray) -> np.ndarray:
-    """splitmix64's output function (uint64 arithmetic wraps, as the algorithm intends)."""
-    z = (z ^ (z >> np.uint64(30))) * _MIX1
-    z = (z ^ (z >> np.uint64(27))) * _MIX2
-    return z ^ (z >> np.uint64(31))
-
-
 def stream_uniforms(keys: np.ndarray, counter: int, n: int) -> np.ndarray:
     """Draws ``counter .. counter+n-1`` of every run's stream as uniforms in [0, 1).
 
@@ -54,7 +48,7 @@ def stream_uniforms(keys: np.ndarray, counter: int, n: int) -> np.ndarray:
     :param n: draws per run.
     :return: ``[R, n]`` float64.
     """
-    idx = (np.arange(counter, counter + n, dtype=np.uint64) + np.uint64(1)) * _GOLDEN
+    idx = (np.arange(counter, counter + n, dtype=np.uint64) + np.uint64(1)) * GOLDEN
     with np.errstate(over="ignore"):
-        z = _mix(keys[:, None] + idx[None, :])
+        z = splitmix64_mix(keys[:, None] + idx[None, :])
     return (z >> np.uint64(11)).astype(np.float64) * (1.0 / (1 << 53))
