@@ -207,3 +207,23 @@ def test_one_run_mixes_rows_of_several_priors_and_resumes(prior, tmp_path):
     again = run_benchmark("quick", out=tmp_path, **kw)
     assert again.computed == [] and sorted(again.reused) == sorted(first.computed)
     assert again.csv.read_bytes() == first.csv.read_bytes()
+
+
+@pytest.mark.slow
+def test_demo_runs_its_rows_through_the_one_runner(tmp_path, monkeypatch, capsys):
+    import gan_transfer.benchmark as benchmark
+    from gan_transfer.cli import main
+
+    calls = []
+
+    def small(preset, **kwargs):  # the demo's own call, on 2 maps x 1 seed x 1,000 steps
+        calls.append((preset, kwargs["methods"]))
+        return run_benchmark(preset, **{**kwargs, "n_maps": 2, "seeds": 1, "timesteps": 1000})
+
+    monkeypatch.setattr(benchmark, "run_benchmark", small)
+    assert main(["demo", "--out", str(tmp_path), "--tb-timesteps", "200", "--quiet"]) == 0
+    out = capsys.readouterr().out
+    assert calls == [("quick", (*PRESETS["quick"].methods, "model_based", "cond_pull"))]
+    assert "cond_pull" in out and "tensorboard --logdir" in out
+    assert (tmp_path / "runs" / "cond_pull__seed0.npz").is_file() and (tmp_path / "report.md").is_file()
+    assert any((tmp_path / "tensorboard").rglob("events.out.tfevents.*"))

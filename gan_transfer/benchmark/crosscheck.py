@@ -20,7 +20,7 @@ import numpy as np
 from gan_transfer.benchmark.methods import JobConfig, run_method
 from gan_transfer.benchmark.metrics import Interval, bootstrap_difference
 from gan_transfer.benchmark.priors import untrained_like
-from gan_transfer.benchmark.specs import Q_SETTINGS, MethodSpec
+from gan_transfer.benchmark.specs import Q_SETTINGS, REFERENCES, MethodSpec
 from gan_transfer.envs.model import evaluate_greedy
 
 #: the largest difference of final exact success the contract lets through even when the interval excludes 0
@@ -147,7 +147,7 @@ def format_checks(checks: Sequence[CrossCheck]) -> str:
 
 
 def run_cross_check(
-    methods: Sequence[str] = ("vanilla", "vanilla_tuned"),
+    methods: Sequence[str] = REFERENCES,
     n_maps: int = 3,
     seeds: int = 3,
     timesteps: int = 20_000,

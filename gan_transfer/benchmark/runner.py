@@ -27,6 +27,7 @@ from gan_transfer.benchmark.methods import JobConfig, run_method
 from gan_transfer.benchmark.priors import SLOT_KINDS, check_held_out, held_out_maps, load_slot, prior_id, prior_kind
 from gan_transfer.benchmark.results import RESULT_FORMAT, load_results, read_result, result_path, write_result
 from gan_transfer.benchmark.specs import (
+    EXTRA_PRIOR_ROW,
     METHOD_SPECS,
     MIXTURE_METHODS,
     PRESETS,
@@ -117,12 +118,12 @@ def resolve_rows(names: Sequence[str], extra_priors: Mapping[str, Any] | None = 
     """The rows named (``cond_pull_<name>`` for each extra prior added after them, unless named already).
 
     :param names: names of :data:`~gan_transfer.benchmark.specs.METHOD_SPECS`, or ``cond_pull_<extra prior>``.
-    :param extra_priors: ``{name: prior}``: ``cond_pull`` again with each.
+    :param extra_priors: ``{name: prior}``: :data:`~gan_transfer.benchmark.specs.EXTRA_PRIOR_ROW` again with each.
     :param require_reference: refuse a list without a reference row (the report compares with it).
     :return: the specs, in order, each once.
     """
     extra = dict(extra_priors or {})
-    variants = {f"cond_pull_{slot}": with_prior(METHOD_SPECS["cond_pull"], slot) for slot in extra}
+    variants = {f"{EXTRA_PRIOR_ROW}_{slot}": with_prior(METHOD_SPECS[EXTRA_PRIOR_ROW], slot) for slot in extra}
     names = list(dict.fromkeys(names))
     names += [n for n in variants if n not in names]
     unknown = [n for n in names if n not in METHOD_SPECS and n not in variants]

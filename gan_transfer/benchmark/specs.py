@@ -251,6 +251,10 @@ CONDITIONAL_METHODS = tuple(n for n, m in METHOD_SPECS.items() if m.group == "co
 ALL_METHODS = tuple(METHOD_SPECS)
 
 
+#: the row that ``extra_priors`` (``--extra-prior NAME=PATH``) runs again with each extra prior
+EXTRA_PRIOR_ROW = "cond_pull"
+
+
 def with_prior(spec: MethodSpec, slot: str) -> MethodSpec:
     """The same row with another prior, named ``<name>_<slot>`` (e.g. ``cond_pull`` with an extra prior).
 
