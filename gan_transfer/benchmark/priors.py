@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
 from collections.abc import Callable, Sequence
 from typing import Any
 
@@ -30,22 +31,32 @@ def prior_kind(prior: Any) -> str:
     return "mixture" if isinstance(prior, MixturePrior) else "unconditional"
 
 
-def load_slot(value: Any, slot: str, expected: str | None = None) -> Any:
+def _a(word: str) -> str:
+    return ("an " if word[0] in "aeiou" else "a ") + word
+
+
+def load_slot(value: Any, slot: str, expected: str | None = None, device: str | None = None) -> Any:
     """The prior of one slot, loaded by its checkpoint's declared format (or the object given) and checked.
 
     :param value: ``"default"``, ``"conditional"``, a checkpoint path, or a prior object.
     :param slot: the slot's name (named in errors).
     :param expected: the kind the slot needs (``None``: any).
+    :param device: torch device to load the prior on, or move a given prior to (``None``: as it is, the CPU).
     :return: the prior.
     :raises ValueError: the checkpoint cannot be loaded, or holds another kind of prior.
     """
     from gan_transfer.prior.conditional_gan import load_any_prior
 
-    prior = load_any_prior(value)
+    given_object = not isinstance(value, (str, os.PathLike))
+    prior = load_any_prior(value) if given_object or device is None else load_any_prior(value, device=device)
     kind = prior_kind(prior)
     if expected is not None and kind != expected:
         flag = {"gan": "--prior", "mixture": "--mixture-prior", "conditional": "--conditional-prior"}.get(slot, slot)
-        raise ValueError(f"the {slot!r} prior ({flag}) must be a {expected} prior, but {value!r} is a {kind} one")
+        raise ValueError(f"the {slot!r} prior ({flag}) must be {_a(expected)} prior, but {value!r} is {_a(kind)} one")
+    if given_object and device is not None and str(getattr(prior, "device", "cpu")) != str(device):
+        if not hasattr(prior, "to"):
+            raise ValueError(f"the {slot!r} prior cannot be moved to {device}; load it from its checkpoint there")
+        prior.to(device)
     return prior
 
 
@@ -148,7 +159,7 @@ def untrained_like(prior: Any) -> Any:
     from gan_transfer.prior import PolicyGAN
 
     if not isinstance(prior, PolicyGAN):
-        raise ValueError(f"an untrained-discriminator control needs a Policy GAN, not a {prior_kind(prior)} prior")
+        raise ValueError(f"an untrained-discriminator control needs a Policy GAN, not {_a(prior_kind(prior))} prior")
     return PolicyGAN.untrained_like(prior, seed=1234)
 
 

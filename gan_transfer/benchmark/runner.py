@@ -150,11 +150,7 @@ def fill_slots(rows: Sequence[MethodSpec], given: Mapping[str, Any], device: str
             names = [r.name for r in rows if r.prior == slot]
             arg = PRIOR_SLOTS.get(slot, "extra_priors")
             raise ValueError(f"methods {names} need a {slot} prior ({arg}= / --{arg.replace('_', '-')})")
-        priors[slot] = load_slot(given[slot], slot, SLOT_KINDS.get(slot))
-        if device is not None:
-            if not hasattr(priors[slot], "to"):
-                raise ValueError(f"the {slot} prior cannot be moved to {device}; load it there instead")
-            priors[slot].to(device)
+        priors[slot] = load_slot(given[slot], slot, SLOT_KINDS.get(slot), device)
     return priors
 
 
