@@ -132,7 +132,8 @@ def test_cli_benchmark(prior, tmp_path, capsys):
 @pytest.mark.slow
 def test_ray_executor_gives_the_same_curves(prior, tmp_path):
     ray = pytest.importorskip("ray")
-    small = replace(TINY, methods=("vanilla", "search_gan"), n_maps=2)
+    # cond_pull too: a seed's proposals do not depend on the other seeds in its batch (one Ray task per seed)
+    small = replace(TINY, methods=("vanilla", "search_gan", "cond_pull"), n_maps=2)
     local = run_benchmark(small, out=tmp_path / "local", prior=prior, progress=False)
     ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
     try:
