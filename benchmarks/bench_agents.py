@@ -1,26 +1,35 @@
-"""Speed of the SB3 agents against a bare loop over SB3's own machinery.
+"""Speed of the SB3 agents against a tight loop over the same SB3 machinery.
 
-Baseline: a bare loop over ``DummyVecEnv([Monitor(env)])`` with a numpy Q update (truncation
-bootstrapped as the agent does), the same exploration schedule, and SB3's per-step callback calls
-(``update_locals(locals())``, ``on_step()``). Then ``QLearning.learn`` and ``GANQLearning.learn``
-with the pair update on every step (warm-up 0, thesis-sized discriminator). Runs are interleaved
-(bare, QLearning, GAN) ``--repeats`` times in one process; the script prints each run, the median
-and the best steps/s, and the ratios to the bare loop (targets: QLearning >= 0.85 of the bare loop,
-best of 3; GANQLearning pair >= 3,000 steps/s).
+Baseline, written out below (:func:`tight_loop`): the same ``DummyVecEnv([Monitor(env)])`` that
+``learn`` wraps the env in, a scalar Python TD update on a table of Python lists, an epsilon-greedy
+choice per step with Python's ``random`` (the same linear epsilon schedule), the action passed as
+a numpy array (the VecEnv API), and a no-op callback's ``update_locals(locals())`` and ``on_step()``
+each step (what ``learn(callback=None)`` calls). No numpy call per step but the env's own.
 
-    python benchmarks/bench_agents.py [--timesteps 30000] [--repeats 3]
+Then ``QLearning.learn`` (defaults, ``log_interval=None``) and ``GANQLearning.learn`` with the pair
+update on every step (warm-up 0, the shipped prior's discriminator). Runs are interleaved (tight,
+QLearning, GAN) ``--repeats`` times in one process; the script prints each run, the medians, the
+ratio of the medians, the median of the per-repeat ratios, and the machine's load average before
+and after. Steps/s are over the process's CPU time (``time.process_time``), so time the process
+spends waiting for a core on a shared machine is not counted; the figures are still only comparable
+within one run: quote ratios. Targets: ``QLearning.learn`` >= 0.9 of the tight loop; ``GANQLearning``
+pair >= 3,000 steps/s.
+
+    OMP_NUM_THREADS=1 python benchmarks/bench_agents.py [--timesteps 20000] [--repeats 11]
 """
 
 from __future__ import annotations
 
 import argparse
+import os
+import random
 import statistics
 import time
 from types import SimpleNamespace
 
 import gymnasium as gym
 import numpy as np
-from stable_baselines3.common.callbacks import CallbackList
+from stable_baselines3.common.callbacks import ConvertCallback
 from stable_baselines3.common.logger import configure
 from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.utils import LinearSchedule
@@ -28,6 +37,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv
 
 import gan_transfer  # noqa: F401  (registers the env)
 from gan_transfer import GANQLearning, QLearning
+from gan_transfer.presets import TUNED_Q
 from gan_transfer.prior import PolicyGAN, load_prior
 
 ENV_KWARGS = dict(map_seed=3, reward="sparse")
@@ -37,46 +47,45 @@ def make_env() -> gym.Env:
     return gym.make("RandomisedFrozenLake-v0", **ENV_KWARGS)
 
 
-def bare_loop(total: int, seed: int) -> float:
-    """The baseline; returns steps/s."""
+def tight_loop(total: int, seed: int) -> float:
+    """The baseline (QLearning's defaults, in plain Python); returns steps/s."""
     venv = DummyVecEnv([lambda: Monitor(make_env())])
     venv.seed(seed)
-    n_states, n_actions = venv.observation_space.n, venv.action_space.n
-    q = np.zeros((n_states, n_actions))
-    rng = np.random.default_rng(seed)
-    schedule = LinearSchedule(1.0, 0.05, 0.5)
-    lr, gamma = 0.1, 0.99
+    n_states, n_actions = int(venv.observation_space.n), int(venv.action_space.n)
+    q = [[0.0] * n_actions for _ in range(n_states)]
+    rng = random.Random(seed)
+    schedule = LinearSchedule(TUNED_Q["exploration_initial_eps"], TUNED_Q["exploration_final_eps"],
+                              TUNED_Q["exploration_fraction"])
+    lr, gamma = TUNED_Q["learning_rate"], TUNED_Q["gamma"]
     owner = SimpleNamespace(num_timesteps=0, get_env=lambda: venv, logger=configure(None, [""]))
-    callback = CallbackList([])
+    callback = ConvertCallback(None)  # what learn(callback=None) runs
     callback.init_callback(owner)  # type: ignore[arg-type]
-    start = time.perf_counter()
+    start = time.process_time()
     callback.on_training_start(locals(), globals())
     obs = venv.reset()
     while owner.num_timesteps < total:
         eps = schedule(1.0 - owner.num_timesteps / total)
-        actions = np.argmax(q[obs], axis=1)
-        explore = rng.random(1) < eps
-        if explore.any():
-            actions[explore] = rng.integers(n_actions, size=int(explore.sum()))
-        new_obs, rewards, dones, infos = venv.step(actions)
+        s = int(obs[0])
+        row = q[s]
+        a = rng.randrange(n_actions) if rng.random() < eps else row.index(max(row))
+        new_obs, rewards, dones, infos = venv.step(np.array([a]))
         owner.num_timesteps += 1
-        s, a, r = obs[0], actions[0], float(rewards[0])
         if dones[0]:
-            nxt, boot = infos[0]["terminal_observation"], float(infos[0].get("TimeLimit.truncated", False))
+            nxt, boot = int(infos[0]["terminal_observation"]), float(infos[0].get("TimeLimit.truncated", False))
         else:
-            nxt, boot = new_obs[0], 1.0
-        q[s, a] += lr * (r + gamma * q[nxt].max() * boot - q[s, a])
+            nxt, boot = int(new_obs[0]), 1.0
+        row[a] += lr * (float(rewards[0]) + gamma * max(q[nxt]) * boot - row[a])
         obs = new_obs
         callback.update_locals(locals())
         if not callback.on_step():
             break
-    return total / (time.perf_counter() - start)
+    return total / (time.process_time() - start)
 
 
 def timed_learn(model: QLearning, total: int) -> float:
-    start = time.perf_counter()
+    start = time.process_time()
     model.learn(total, log_interval=None)
-    return total / (time.perf_counter() - start)
+    return total / (time.process_time() - start)
 
 
 def thesis_sized_prior() -> tuple[PolicyGAN, str]:
@@ -89,30 +98,34 @@ def thesis_sized_prior() -> tuple[PolicyGAN, str]:
         return prior, "thesis architecture, random weights (default prior not shipped)"
 
 
+def load() -> str:
+    return "load average " + " ".join(f"{x:.2f}" for x in os.getloadavg())
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--timesteps", type=int, default=30_000)
-    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--timesteps", type=int, default=20_000)
+    parser.add_argument("--repeats", type=int, default=11)
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()
     prior, prior_label = thesis_sized_prior()
-    print(f"prior: {prior_label}; discriminator hidden {prior.discriminator_hidden}")
-    runs: dict[str, list[float]] = {"bare": [], "qlearning": [], "gan_pair": []}
+    print(f"prior: {prior_label}; discriminator hidden {prior.discriminator_hidden}; "
+          f"OMP_NUM_THREADS={os.environ.get('OMP_NUM_THREADS', 'unset')}; {load()}")
+    runs: dict[str, list[float]] = {"tight": [], "qlearning": [], "gan_pair": []}
     for rep in range(args.repeats):
-        runs["bare"].append(bare_loop(args.timesteps, args.seed + rep))
+        runs["tight"].append(tight_loop(args.timesteps, args.seed + rep))
         runs["qlearning"].append(timed_learn(QLearning(make_env(), seed=args.seed + rep), args.timesteps))
         gan = GANQLearning(make_env(), prior=prior, prior_update="pair", prior_warmup_episodes=0, seed=args.seed + rep)
         runs["gan_pair"].append(timed_learn(gan, args.timesteps // 3))
         print(f"run {rep}: " + ", ".join(f"{k} {v[-1]:,.0f} steps/s" for k, v in runs.items()))
-    best = {k: max(v) for k, v in runs.items()}
     median = {k: statistics.median(v) for k, v in runs.items()}
     for name in runs:
-        print(
-            f"{name:10s} median {median[name]:9,.0f}  best {best[name]:9,.0f} steps/s   "
-            f"ratio to bare: median {median[name] / median['bare']:.3f}, best {best[name] / best['bare']:.3f}"
-        )
-    print(f"QLearning/bare (best of {args.repeats}): {best['qlearning'] / best['bare']:.3f} (target >= 0.85)")
-    print(f"GANQLearning pair: {best['gan_pair']:,.0f} steps/s (target >= 3,000)")
+        ratio = median[name] / median["tight"]
+        print(f"{name:10s} median {median[name]:9,.0f} steps/s   ratio to the tight loop {ratio:.3f}")
+    paired = statistics.median(q / t for q, t in zip(runs["qlearning"], runs["tight"]))
+    print(f"QLearning.learn / tight loop: {median['qlearning'] / median['tight']:.3f} (ratio of the medians of "
+          f"{args.repeats}), {paired:.3f} (median of the per-repeat ratios); target >= 0.9")
+    print(f"GANQLearning pair: {median['gan_pair']:,.0f} steps/s (target >= 3,000); {load()}")
 
 
 if __name__ == "__main__":

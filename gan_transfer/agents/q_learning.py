@@ -1,9 +1,12 @@
 """``QLearning``: tabular Q-learning as a Stable-Baselines3 algorithm, with the thesis's L2 baseline.
 
-The step loop works on numpy only (the table is the numpy view of the policy's buffer) and calls
-the update rules of :mod:`gan_transfer.updates`, so it runs at the speed of SB3's own env and
-callback machinery. The L2 baseline (thesis chapter 6) pulls the table toward a fixed target, by
-default the mean training table stored in a prior, after each TD step.
+The step loop works on the numpy table (the view of the policy's buffer) one Python float at a time
+and calls the update rules of :mod:`gan_transfer.updates`, so it runs at the speed of SB3's own env
+and callback machinery. The L2 baseline (thesis chapter 6) pulls the table toward a fixed target, by
+default the mean training table stored in a prior, after each TD step
+(:class:`~gan_transfer.agents.prior_terms.L2Pull`). The defaults are
+:data:`gan_transfer.presets.TUNED_Q`; :meth:`QLearning.thesis_preset` gives
+:data:`~gan_transfer.presets.THESIS_Q`.
 
 An agent saves to a zip of plain JSON and safetensors (:mod:`gan_transfer.agents.serialization`):
 ``load`` checks the whole file before allocating anything and never unpickles; SB3's own pickled
@@ -17,7 +20,7 @@ import io
 import pathlib
 import sys
 import time
-from collections.abc import Callable, Iterable
+from collections.abc import Iterable
 from typing import Any, ClassVar, TypeVar
 
 import numpy as np
@@ -32,6 +35,7 @@ from torch import nn
 
 from gan_transfer.agents import serialization as ser
 from gan_transfer.agents.policies import QTablePolicy, check_discrete_spaces
+from gan_transfer.agents.prior_terms import L2Pull, StepTerm
 from gan_transfer.hyperparameters import (
     check_epsilon,
     check_fraction,
@@ -40,20 +44,18 @@ from gan_transfer.hyperparameters import (
     check_learning_rate,
     check_nonnegative,
 )
-from gan_transfer.updates import apply_prior_step, check_prior_update, l2_gradient, td_target, td_update
+from gan_transfer.presets import THESIS_L2_BETA, THESIS_Q, TUNED_Q, as_kwargs
+from gan_transfer.updates import (
+    bootstrap_weight,
+    check_prior_update,
+    explores,
+    failure_penalty,
+    td_target,
+    td_update,
+)
 from gan_transfer.version import __version__
 
 SelfQLearning = TypeVar("SelfQLearning", bound="QLearning")
-
-#: The thesis author's settings *(author's code)*; not the default (they solve the classic map poorly).
-THESIS_SETTINGS: dict[str, Any] = {
-    "learning_rate": 0.8,
-    "gamma": 0.95,
-    "exploration_initial_eps": 0.1,
-    "exploration_final_eps": 0.1,
-    "exploration_fraction": 1.0,
-    "failure_penalty": 0.01,
-}
 
 
 class TensorStore(nn.Module):
@@ -95,6 +97,12 @@ def _check_table(table: Any, shape: tuple[int, int], what: str) -> np.ndarray:
     return values
 
 
+def check_env_given(name: str, env: Any, init_setup_model: bool) -> None:
+    """An agent built for use needs an env; only SB3's ``load`` builds one without (``_init_setup_model=False``)."""
+    if init_setup_model and env is None:
+        raise ValueError(f"{name} needs an env (env=None is only for SB3's load)")
+
+
 def resolve_prior(prior: Any) -> Any:
     """A :class:`~gan_transfer.prior.PolicyGAN` from a path, ``"default"`` or a ``PolicyGAN``."""
     from gan_transfer.prior import PolicyGAN, load_prior
@@ -130,9 +138,9 @@ class QLearning(BaseAlgorithm):
     Tabular Q-learning (one shared table for every env of a VecEnv).
 
     The defaults work for a user who changes nothing: a DQN-like schedule (learning rate 0.1,
-    discount 0.99, epsilon from 1 to 0.05 over the first half of training) solves the classic
-    FrozenLake map within 100k timesteps. ``QLearning(env, **QLearning.thesis_preset())`` gives the
-    thesis author's settings instead.
+    discount 0.99, epsilon from 1 to 0.05 over the first half of training;
+    :data:`gan_transfer.presets.TUNED_Q`) solves the classic FrozenLake map within 100k timesteps.
+    ``QLearning(env, **QLearning.thesis_preset())`` gives the thesis author's settings instead.
 
     :param env: the environment (a Discrete-observation, Discrete-action env, a VecEnv, or an id).
     :param policy: ``"QTablePolicy"`` (a keyword, so that SB3's ``load`` can pass it).
@@ -148,14 +156,15 @@ class QLearning(BaseAlgorithm):
         ended (terminated or truncated) without a positive reward *(author's code: 0.01)*; 0 is off.
     :param l2_target: the L2 baseline's target: ``None`` (off), a table, a prior path, ``"default"``
         or a ``PolicyGAN`` (its ``mean_table``, the mean training table).
-    :param l2_beta: the L2 step size (the thesis's 0.5).
+    :param l2_beta: the L2 step size (the thesis's 0.5, :data:`gan_transfer.presets.THESIS_L2_BETA`).
     :param l2_mode: ``"whole"`` table, the visited ``"pair"`` (s, a), or the visited ``"row"`` s.
     :param stats_window_size: episodes averaged in ``rollout/ep_rew_mean`` and ``rollout/success_rate``.
     :param tensorboard_log: TensorBoard log folder (``None``: no TensorBoard).
     :param verbose: 0 silent, 1 training logs on stdout.
     :param seed: seed of the agent's generators (exploration) and of the env.
     :param device: accepted for SB3 compatibility; the table always stays on the CPU.
-    :param _init_setup_model: build the table now (``False`` only for SB3's ``load``).
+    :param _init_setup_model: build the table now (``False`` for SB3's ``load``, and for a subclass that
+        calls ``_setup_model`` at the end of its own ``__init__``, as SB3's algorithms do).
     """
 
     policy_aliases: ClassVar[dict[str, type[QTablePolicy]]] = {"QTablePolicy": QTablePolicy}
@@ -165,15 +174,15 @@ class QLearning(BaseAlgorithm):
         self,
         env: GymEnv | str | None,
         policy: str | type[QTablePolicy] = "QTablePolicy",
-        learning_rate: float | Schedule = 0.1,
-        gamma: float = 0.99,
-        exploration_initial_eps: float = 1.0,
-        exploration_final_eps: float = 0.05,
-        exploration_fraction: float = 0.5,
+        learning_rate: float | Schedule = TUNED_Q["learning_rate"],
+        gamma: float = TUNED_Q["gamma"],
+        exploration_initial_eps: float = TUNED_Q["exploration_initial_eps"],
+        exploration_final_eps: float = TUNED_Q["exploration_final_eps"],
+        exploration_fraction: float = TUNED_Q["exploration_fraction"],
         q_init: str | np.ndarray = "zeros",
-        failure_penalty: float = 0.0,
+        failure_penalty: float = TUNED_Q["failure_penalty"],
         l2_target: Any = None,
-        l2_beta: float = 0.5,
+        l2_beta: float = THESIS_L2_BETA,
         l2_mode: str = "pair",
         stats_window_size: int = 100,
         tensorboard_log: str | None = None,
@@ -191,8 +200,7 @@ class QLearning(BaseAlgorithm):
         l2_beta = check_nonnegative(l2_beta, "l2_beta")
         stats_window_size = check_int(stats_window_size, "stats_window_size", 1)
         check_prior_update(l2_mode)
-        if _init_setup_model and env is None:
-            raise ValueError(f"{type(self).__name__} needs an env (env=None is only for SB3's load)")
+        check_env_given(type(self).__name__, env, _init_setup_model)
         if isinstance(q_init, str) and q_init != "zeros":
             raise ValueError(f"q_init is {q_init!r}; expected 'zeros' or a table")
         super().__init__(
@@ -228,8 +236,11 @@ class QLearning(BaseAlgorithm):
         #: episodes seen over the agent's whole life (warm-ups count these; never reset by ``learn``)
         self._episodes_seen = 0
         self._rng_state: dict | None = None
+        if not isinstance(q_init, str):
+            self._q_init_table = _check_table(q_init, self._table_shape("q_init"), "q_init")
+        if l2_target is not None:
+            self._queue_l2_target(l2_target)
         if _init_setup_model:
-            self._init_tensors(q_init, l2_target)
             self._setup_model()
 
     @staticmethod
@@ -241,19 +252,20 @@ class QLearning(BaseAlgorithm):
 
         :return: a fresh dict of keyword arguments.
         """
-        return dict(THESIS_SETTINGS)
+        return as_kwargs(THESIS_Q)
 
     # ----------------------------------------------------------------- set-up and storage
 
-    def _init_tensors(self, q_init: str | np.ndarray, l2_target: Any) -> None:
-        """Validate the initial table and the L2 target and queue the tensors to store (not on ``load``)."""
-        shape = (int(self.observation_space.n), int(self.action_space.n))
-        if not isinstance(q_init, str):
-            self._q_init_table = _check_table(q_init, shape, "q_init")
-        if l2_target is not None:
-            target = self._resolve_l2_target(l2_target, shape)
-            self._add_tensor("l2_target", th.from_numpy(target))
-            self.l2_enabled = True
+    def _table_shape(self, what: str) -> tuple[int, int]:
+        if self.observation_space is None:
+            raise ValueError(f"{what} needs an env (its spaces give the table's shape)")
+        return int(self.observation_space.n), int(self.action_space.n)
+
+    def _queue_l2_target(self, l2_target: Any) -> None:
+        """Check the L2 baseline's target, queue it as a stored tensor and switch the baseline on."""
+        target = self._resolve_l2_target(l2_target, self._table_shape("l2_target"))
+        self._add_tensor("l2_target", th.from_numpy(target))
+        self.l2_enabled = True
 
     def _resolve_l2_target(self, l2_target: Any, shape: tuple[int, int]) -> np.ndarray:
         if isinstance(l2_target, np.ndarray) or isinstance(l2_target, (list, tuple)):
@@ -368,6 +380,8 @@ class QLearning(BaseAlgorithm):
             if "__init__" in vars(klass):
                 names |= set(inspect.signature(klass.__init__).parameters)
         renamed = {"_stats_window_size": "stats_window_size"}
+        # q_init is saved as how the table started ("zeros" or "table"); the table itself is the saved Q-table
+        names.discard("q_init")
         return {attr: renamed.get(attr, attr) for attr in cls._saved_attributes() if renamed.get(attr, attr) in names}
 
     def save(
@@ -704,18 +718,14 @@ class QLearning(BaseAlgorithm):
 
     # ----------------------------------------------------------------- training
 
-    def _step_term(self) -> Callable[[int, int], None] | None:
-        """The extra update applied after each TD step (``None``: vanilla Q-learning)."""
+    def _step_terms(self) -> list[StepTerm]:
+        """The terms applied after each TD step, in order, built from the current settings when ``learn`` starts.
+
+        :return: the L2 pull when the baseline is on (and its step is not 0), else nothing.
+        """
         if not self.l2_enabled or self.l2_beta == 0.0:
-            return None
-        q3 = self.q_table[None]
-        target3 = self._l2_target[None]
-        beta, mode = self.l2_beta, self.l2_mode
-
-        def l2_step(s: int, a: int) -> None:
-            apply_prior_step(q3, l2_gradient(q3, target3), np.array([s]), np.array([a]), beta, mode)
-
-        return l2_step
+            return []
+        return [L2Pull(self.q_table, self._l2_target, self.l2_beta, self.l2_mode)]
 
     def _before_training(self, total_timesteps: int) -> None:
         """Hook run once per ``learn`` before the step loop (the GAN agent's global search)."""
@@ -763,52 +773,66 @@ class QLearning(BaseAlgorithm):
         return self
 
     def _collect(self, callback: BaseCallback, total_timesteps: int, log_interval: int | None) -> None:
-        """The step loop: act, step the env, TD update (+ the extra term), SB3's callback protocol.
+        """The step loop: act, step the env, TD update (+ the step terms), SB3's callback protocol.
 
         Kept small on purpose: ``callback.update_locals(locals())`` copies every local at every step.
+        Per transition it works on Python numbers (the VecEnv's arrays as lists, a row of the table as a
+        list, one entry through a memoryview of its buffer), which costs less than numpy's scalar
+        indexing. The random action is drawn only when the agent explores, so with one env the agent
+        draws what ``rng.random(1)`` and ``rng.integers(n, size=1)`` drew before.
         """
-        env, q, rng = self.env, self.q_table, self._rng
-        n_envs, n_actions, eps_box = env.num_envs, q.shape[1], self.policy.exploration_box
-        gamma, penalty, term = self.gamma, self.failure_penalty, self._step_term()
-        lr_schedule, eps_schedule = self.lr_schedule, self.exploration_schedule
+        env, q, rng, terms = self.env, self.q_table, self._rng, tuple(self._step_terms())
+        rows, table, n_actions, eps_box = list(q), memoryview(q), q.shape[1], self.policy.exploration_box
+        gamma, penalty, n_envs = self.gamma, self.failure_penalty, env.num_envs
+        constant_lr = None if callable(self.learning_rate) else float(self.learning_rate)
         obs = self._last_obs
+        states = obs.tolist()
         while self.num_timesteps < total_timesteps:
             self._current_progress_remaining = progress = 1.0 - self.num_timesteps / total_timesteps
-            eps_box[0] = eps = eps_schedule(progress)
-            actions = np.argmax(q[obs], axis=1)  # first index among ties
-            explore = rng.random(n_envs) < eps
-            if explore.any():
-                actions[explore] = rng.integers(n_actions, size=int(explore.sum()))
+            eps_box[0] = eps = self.exploration_schedule(progress)
+            chosen = []
+            for s in states:
+                if explores(rng.random(), eps):
+                    chosen.append(int(rng.integers(n_actions)))
+                else:
+                    row = rows[s].tolist()
+                    chosen.append(row.index(max(row)))  # the first index among ties, as np.argmax
+            actions = np.array(chosen)
             new_obs, rewards, dones, infos = env.step(actions)
             self.num_timesteps += n_envs
-            lr = lr_schedule(progress)
-            for i in range(n_envs):
-                s, a = obs[i], actions[i]
-                if dones[i]:
+            lr = self.lr_schedule(progress) if constant_lr is None else constant_lr
+            next_states, ended, paid = new_obs.tolist(), dones.tolist(), rewards.tolist()
+            for i, s in enumerate(states):
+                a, r = chosen[i], paid[i]
+                if ended[i]:
                     # truncation (time limit) bootstraps from the real last state; termination does not
-                    nxt, boot = infos[i]["terminal_observation"], float(infos[i].get("TimeLimit.truncated", False))
+                    nxt = int(infos[i]["terminal_observation"])
+                    terminated = not infos[i].get("TimeLimit.truncated", False)
                 else:
-                    nxt, boot = new_obs[i], 1.0
-                q[s, a] = td_update(q[s, a], td_target(rewards[i], q[nxt].max(), gamma, boot), lr)
-                if penalty and dones[i] and rewards[i] <= 0.0:
-                    q[s, a] -= penalty
-                if term is not None:
-                    term(s, a)
-            obs = new_obs
+                    nxt, terminated = next_states[i], False
+                target = td_target(r, max(rows[nxt].tolist()), gamma, bootstrap_weight(terminated))
+                value = td_update(table[s, a], target, lr)
+                if penalty and ended[i]:
+                    value = failure_penalty(value, penalty, True, r > 0.0)
+                table[s, a] = value
+                for term in terms:
+                    term.step(s, a, self._episodes_seen, progress)
+            obs, states = new_obs, next_states
             callback.update_locals(locals())
             if not callback.on_step():
-                if dones.any():
+                if True in ended:
                     self._end_episodes(infos, dones, log_interval)
                 break
-            if dones.any():
+            if True in ended:
                 self._end_episodes(infos, dones, log_interval)
+        table.release()
         self._last_obs = obs
         self.exploration_rate = eps_box[0]
 
     def _end_episodes(self, infos: list[dict], dones: np.ndarray, log_interval: int | None) -> None:
         # Monitor's episode record and the success flag only appear at an episode's end
         self._update_info_buffer(infos, dones)
-        self._count_episodes(int(dones.sum()), log_interval)
+        self._count_episodes(int(np.count_nonzero(dones)), log_interval)
 
     def _count_episodes(self, n_done: int, log_interval: int | None) -> None:
         for _ in range(n_done):

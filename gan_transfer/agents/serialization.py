@@ -200,6 +200,26 @@ class PlainDict(Codec):
         return value
 
 
+class Record(Codec):
+    """A dataclass of plain fields (the state of one part of an agent), each field checked by its own codec.
+
+    :param cls: the dataclass; built from the decoded fields by keyword.
+    :param fields: field name -> codec; the JSON object must have exactly these keys.
+    """
+
+    def __init__(self, cls: type, fields: dict[str, Codec]) -> None:
+        self.cls, self.fields = cls, dict(fields)
+
+    def encode(self, value: Any, name: str) -> dict[str, Any]:
+        return {key: codec.encode(getattr(value, key), f"{name}.{key}") for key, codec in self.fields.items()}
+
+    def decode(self, value: Any, name: str) -> Any:
+        if not isinstance(value, dict) or set(value) != set(self.fields):
+            raise ValueError(f"attribute {name!r} is {_short(value)}; expected a JSON object with exactly the "
+                             f"fields {sorted(self.fields)}")
+        return self.cls(**{key: codec.decode(value[key], f"{name}.{key}") for key, codec in self.fields.items()})
+
+
 class EpisodeInfos(Codec):
     """SB3's ``ep_info_buffer``: a deque of Monitor records ``{"r": return, "l": length, "t": time}``."""
 
