@@ -13,7 +13,8 @@ from __future__ import annotations
 import importlib.resources
 import os
 import time
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -70,6 +71,32 @@ DEFAULT_NAME = "policy_gan_4x4"
 DEFAULT_BATCH_SIZE = 256
 #: Sampling and scoring are chunked so memory stays bounded for any ``n``.
 _CHUNK = 16_384
+
+
+def _flushes_subnormals() -> bool:
+    """Whether the CPU now flushes subnormal floats to zero (``torch.set_flush_denormal`` has no getter)."""
+    return float(torch.full((1,), 2.0**-130) * 1.0) == 0.0
+
+
+@contextmanager
+def flush_subnormals(device: torch.device | str = "cpu") -> Iterator[None]:
+    """Flush subnormal floats to zero on the CPU inside the block; the previous setting is restored after.
+
+    A saturated discriminator's backward pass carries subnormal float32 values (below ``2**-126``, about
+    1.2e-38), which x86 CPUs handle in microcode: the batched gradient of 765 tables took 7.0 ms on
+    the trained prior against 3.6 ms for fresh weights, and 4.2 ms with flush-to-zero. Flushing changes
+    only those tiny values (to 0) and the last digits of the sums they enter; the gradient's large
+    entries are unchanged. A no-op on other devices, on CPUs without the mode, and when it is on already.
+
+    :param device: the device the computation runs on.
+    """
+    if torch.device(device).type != "cpu" or _flushes_subnormals() or not torch.set_flush_denormal(True):
+        yield
+        return
+    try:
+        yield
+    finally:
+        torch.set_flush_denormal(False)
 
 
 def _check_loss(loss: str) -> str:
@@ -447,15 +474,20 @@ class PolicyGAN(TablePrior):
     def grad_torch(self, q: torch.Tensor, loss: str = "squared") -> torch.Tensor:
         """``dL/dQ`` by autograd for a tensor of tables in Q scale (no validation: the fast path).
 
+        On the CPU subnormal floats are flushed to zero during the call (:func:`flush_subnormals`): a
+        saturated discriminator's backward pass is otherwise about twice as slow; entries below
+        ``2**-126`` come out as 0.
+
         :param q: ``[..., n_states, 4]`` tensor on the prior's device.
         :param loss: ``"squared"``: ``L = (1 - D)^2`` (the author's code); ``"linear"``: ``L = 1 - D``.
         :return: float32 tensor of ``q``'s shape, in Q scale (the chain rule through the scaling included).
         """
         _check_loss(loss)
         q = q.detach().to(torch.float32).requires_grad_(True)
-        d = torch.sigmoid(self.logit_torch(q))
-        loss_value = (1.0 - d).square() if loss == "squared" else 1.0 - d
-        (g,) = torch.autograd.grad(loss_value.sum(), q)
+        with flush_subnormals(q.device):
+            d = torch.sigmoid(self.logit_torch(q))
+            loss_value = (1.0 - d).square() if loss == "squared" else 1.0 - d
+            (g,) = torch.autograd.grad(loss_value.sum(), q)
         return g
 
     def grad(self, q: np.ndarray, loss: str = "squared") -> np.ndarray:
