@@ -448,7 +448,8 @@ def _cmd_train_conditional_prior(args: argparse.Namespace) -> int:
         f"--generator-hidden {' '.join(map(str, args.generator_hidden))} "
         f"--discriminator-hidden {' '.join(map(str, args.discriminator_hidden))} --z-dim {args.z_dim} "
         f"--threads {args.threads} --out {args.out}" + (f" --name {args.name}" if args.name else "")
-    )
+    ) + (f" --selection-record {args.selection_record}" if args.selection_record else "")
+    selection = _selection_fields(args, ds) if args.selection_record else {}
     prior = ConditionalPolicyGAN(size=ds.size, generator_hidden=args.generator_hidden,
                                  discriminator_hidden=args.discriminator_hidden, z_dim=args.z_dim,
                                  l1_weight=args.l1_weight, device=args.device)
@@ -456,6 +457,7 @@ def _cmd_train_conditional_prior(args: argparse.Namespace) -> int:
               masks_per_map=args.masks_per_map, learning_rate=args.learning_rate, progress_bar=not args.quiet,
               command=command)
     prior.dataset_info["command"] = _dataset_command(ds.config, args.dataset)
+    prior.training_info.update(selection)
     tensor_path, meta_path = prior.save(stem)
     final = prior.training_info["final"]
     seconds = prior.training_info["seconds"]
@@ -486,7 +488,114 @@ def _setup_train_conditional_prior(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--device", default="cpu", help="torch device")
     p.add_argument("--overwrite", action="store_true", help="replace an existing checkpoint")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--selection-record", default=None, metavar="RECORD",
+                   help="the tune record whose winner this trains (a path relative to the repository root): checked "
+                        "against these arguments and the dataset, then named in the prior's JSON with its sha256")
     p.set_defaults(func=_cmd_train_conditional_prior)
+
+
+def _selection_fields(args: argparse.Namespace, ds: Any) -> dict[str, str]:
+    """``--selection-record``: the record's name and sha256, once this command is checked to train its winner."""
+    from gan_transfer.benchmark.tune import PriorTraining, selection_fields
+    from gan_transfer.prior.base import data_sha256
+
+    if args.threads is None:
+        raise ValueError("--selection-record needs --threads: the record's priors were trained with a fixed number "
+                         "of torch threads")
+    training = PriorTraining(epochs=args.epochs, batch_size=args.batch_size, seed=args.seed,
+                             learning_rate=args.learning_rate, val_fraction=args.val_fraction,
+                             masks_per_map=args.masks_per_map, generator_hidden=tuple(args.generator_hidden),
+                             discriminator_hidden=tuple(args.discriminator_hidden), z_dim=args.z_dim,
+                             threads=args.threads)
+    return selection_fields(args.selection_record, args.l1_weight, training,
+                            data_sha256(ds.q_tables, [str(i) for i in ds.map_ids]))
+
+
+def _tune_command(args: argparse.Namespace) -> str:
+    """The ``gan-transfer tune`` command line of these arguments (the grid as parsed), as the record keeps it."""
+    import json
+    import shlex
+
+    from gan_transfer.benchmark.tune import parse_grid
+
+    grid = json.dumps(parse_grid(args.grid), separators=(",", ":"))
+    parts = ["gan-transfer tune", f"--dataset {args.dataset}", f"--grid {shlex.quote(grid)}",
+             f"--timesteps {args.timesteps}", f"--eval-every {args.eval_every}", f"--seeds {args.seeds}"]
+    for flag, value in (("--n-maps", args.n_maps), ("--work", args.work), ("--record", args.record),
+                        ("--name", args.name), ("--note", args.note)):
+        if value is not None:
+            parts.append(f"{flag} {shlex.quote(str(value))}")
+    parts += [f"--epochs {args.epochs}", f"--batch-size {args.batch_size}", f"--seed {args.seed}",
+              f"--learning-rate {args.learning_rate}", f"--val-fraction {args.val_fraction}",
+              f"--masks-per-map {args.masks_per_map}",
+              f"--generator-hidden {' '.join(map(str, args.generator_hidden))}",
+              f"--discriminator-hidden {' '.join(map(str, args.discriminator_hidden))}", f"--z-dim {args.z_dim}",
+              f"--threads {args.threads}"]
+    return " ".join(parts)
+
+
+def _cmd_tune(args: argparse.Namespace) -> int:
+    from gan_transfer.benchmark.tune import PriorTraining, format_record, run_tune
+    from gan_transfer.dataset import load_dataset
+
+    training = PriorTraining(epochs=args.epochs, batch_size=args.batch_size, seed=args.seed,
+                             learning_rate=args.learning_rate, val_fraction=args.val_fraction,
+                             masks_per_map=args.masks_per_map, generator_hidden=tuple(args.generator_hidden),
+                             discriminator_hidden=tuple(args.discriminator_hidden), z_dim=args.z_dim,
+                             threads=args.threads)
+    command = _tune_command(args)  # a bad --grid is refused before the dataset is read
+    ds = load_dataset(args.dataset)
+    result = run_tune(ds, grid=args.grid, training=training, timesteps=args.timesteps, eval_every=args.eval_every,
+                      seeds=args.seeds, n_maps=args.n_maps, work=args.work, record=args.record, name=args.name,
+                      command=command, dataset_command=_dataset_command(ds.config, args.dataset), note=args.note,
+                      progress=not args.quiet)
+    rec = result.record
+    budget = rec["budget"]
+    print(f"tune: {len(rec['settings'])} settings x {budget['n_maps']} validation maps x {len(budget['seeds'])} "
+          f"seeds x {budget['timesteps']:,} timesteps ({len(result.computed)} runs computed, {len(result.reused)} "
+          f"reused; {len(result.trained)} priors trained)")
+    print(format_record(rec))
+    print(f"\nwinner   {result.winner.name} (* above; shipped: {rec['winner']['shipped']})")
+    print(f"rule     {rec['rule']}")
+    print(f"record   {result.path}" + (f" (curves {result.curves})" if result.curves else ""))
+    print(f"remake   {rec['winner']['remake_command']}")
+    return 0
+
+
+def _setup_tune(sub: argparse._SubParsersAction) -> None:
+    from gan_transfer.benchmark.tune import PriorTraining
+
+    d = PriorTraining()
+    p = sub.add_parser("tune", help="search the conditional prior's and cond_pull's settings on validation maps; "
+                                    "write the search to a record")
+    p.add_argument("--dataset", required=True, help="dataset folder the priors train on (gan-transfer dataset --out)")
+    p.add_argument("--grid", default=None,
+                   help="JSON object (or a file holding one) of value lists for l1_weight, proposal_beta, "
+                        "requery_every, requery_samples; a key left out takes the shipped value (default "
+                        '{"l1_weight": [100, 1000], "proposal_beta": [0.05, 0.1, 0.2], "requery_every": [10], '
+                        '"requery_samples": [8]})')
+    p.add_argument("--timesteps", type=int, default=20_000, help="budget T of every run (regret over 0-T)")
+    p.add_argument("--eval-every", type=int, default=1000, help="timesteps between exact evaluations")
+    p.add_argument("--seeds", type=int, default=2, help="seeds per setting")
+    p.add_argument("--n-maps", type=int, default=None,
+                   help="a fixed random subset of the validation maps (default all)")
+    p.add_argument("--work", default=None, help="folder of the priors and runs, reused on a rerun (default "
+                                                "runs/tune/<name>)")
+    p.add_argument("--record", default=None, help="the record's JSON file (default <work>/<name>_selection.json)")
+    p.add_argument("--name", default=None, help="the prior's checkpoint stem (default conditional_<n>x<n>)")
+    p.add_argument("--note", default=None, help="a note recorded with the budget (e.g. why it was reduced)")
+    p.add_argument("--epochs", type=int, default=d.epochs, help="the priors' training (the shipped command's)")
+    p.add_argument("--batch-size", type=int, default=d.batch_size)
+    p.add_argument("--seed", type=int, default=d.seed, help="seed of every prior (the same for all)")
+    p.add_argument("--learning-rate", type=float, default=d.learning_rate)
+    p.add_argument("--val-fraction", type=float, default=d.val_fraction, help="train maps held out: the search's maps")
+    p.add_argument("--masks-per-map", type=int, default=d.masks_per_map)
+    p.add_argument("--generator-hidden", type=int, nargs="+", default=list(d.generator_hidden))
+    p.add_argument("--discriminator-hidden", type=int, nargs="+", default=list(d.discriminator_hidden))
+    p.add_argument("--z-dim", type=int, default=d.z_dim)
+    p.add_argument("--threads", type=int, default=d.threads, help="torch CPU threads while training")
+    p.add_argument("--quiet", action="store_true", help="no progress bars")
+    p.set_defaults(func=_cmd_tune)
 
 
 def _cmd_train_mixture_prior(args: argparse.Namespace) -> int:
@@ -534,7 +643,7 @@ def _setup_train_mixture_prior(sub: argparse._SubParsersAction) -> None:
 
 SUBCOMMANDS: list[SubcommandSetup] = [_setup_info, _setup_dataset, _setup_train_prior, _setup_verify_prior,
                                       _setup_benchmark, _setup_demo, _setup_train_conditional_prior,
-                                      _setup_train_mixture_prior]
+                                      _setup_train_mixture_prior, _setup_tune]
 
 
 def build_parser() -> argparse.ArgumentParser:

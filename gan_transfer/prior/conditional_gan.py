@@ -190,6 +190,27 @@ def _consistent(codes: np.ndarray, truth: np.ndarray) -> np.ndarray:
     return np.all(~known | (codes == truth), axis=-1)
 
 
+def _check_selection_record(training: dict[str, Any], source: str) -> None:
+    """A remade prior's ``training.selection_record`` (a path relative to the repository root, at most 1,000
+    characters, no ``..``) and ``training.selection_record_sha256`` (64 hex digits): both or neither."""
+    keys = ("selection_record", "selection_record_sha256")
+    present = [k for k in keys if training.get(k) is not None]
+    if not present:
+        return
+    if len(present) == 1:
+        missing = next(k for k in keys if k not in present)
+        raise ValueError(f"{source}: field 'training.{missing}' is missing (a selection record is named with its "
+                         "sha256)")
+    path, digest = training["selection_record"], training["selection_record_sha256"]
+    if (not isinstance(path, str) or not path or len(path) > 1000 or path.startswith(("/", "\\"))
+            or ".." in path.replace("\\", "/").split("/")):
+        raise ValueError(f"{source}: field 'training.selection_record' is {path!r:.80}; expected a relative path "
+                         "of a file in the repository")
+    if not isinstance(digest, str) or len(digest) != 64 or any(c not in "0123456789abcdef" for c in digest):
+        raise ValueError(f"{source}: field 'training.selection_record_sha256' is {digest!r:.80}; expected 64 "
+                         "lower-case hex digits")
+
+
 class ConditionalPolicyGAN(TablePrior):
     """A GAN over Q-tables conditioned on tile knowledge ``[n_states, 4]`` (frozen, hole, goal, unknown).
 
@@ -661,6 +682,7 @@ class ConditionalPolicyGAN(TablePrior):
                 raise ValueError(f"{source}: tensor {name!r} contains NaN or infinite values")
         dataset_info = optional_dict(metadata, "dataset", source)
         training_info = optional_dict(metadata, "training", source)
+        _check_selection_record(training_info, source)
         untrained = optional_bool(metadata, "untrained", source)
         prior = cls(**fields, device=device)
         for net, prefix in ((prior.generator, "generator."), (prior.discriminator, "discriminator.")):
