@@ -292,3 +292,21 @@ def test_the_loader_checks_the_record_fields(search: Search, tmp_path: Path, fie
 
 def test_grid_keys_are_the_record_settings_fields() -> None:
     assert GRID_KEYS == tuple(f for f in Setting.__dataclass_fields__)
+
+
+def test_the_shipped_record_searched_the_shipped_prior() -> None:
+    """The record in the repository: on the shipped prior's validation maps, its l1_weight 1000 prior is the
+    shipped prior (same tensors), and its winner follows its rule."""
+    stem = default_conditional_path()
+    rec = read_record(stem.with_name(f"{stem.name}_selection.json"))
+    meta = json.loads(checkpoint_paths(stem)[1].read_text())
+    prior = load_conditional_prior("conditional")
+    for key in ("data_sha256", "val_ids_sha256", "test_ids_sha256"):
+        assert rec["dataset"][key] == meta["dataset"][key]
+    assert rec["maps"]["ids"] == sorted(prior.val_map_ids) and len(rec["maps"]["ids"]) == 306
+    assert not set(rec["maps"]["ids"]) & set(prior.test_map_ids)
+    assert rec["priors"]["l1w1000"]["tensors_sha256"] == meta["tensors_sha256"]
+    assert rec["training"] == PriorTraining().as_dict() and rec["budget"]["timesteps"] == 20_000
+    means = [np.mean([r["regret"] for r in s["runs"]]) for s in rec["settings"]]
+    assert rec["winner"]["name"] == rec["settings"][int(np.argmin(means))]["name"]
+    assert [s["name"] for s in rec["settings"] if s["shipped"]] == ["l1w1000_beta0p1_every10_best8"]

@@ -455,7 +455,10 @@ def run_tune(
         raise ValueError(f"timesteps ({timesteps}) must be a multiple of eval_every ({eval_every})")
     from_path = isinstance(dataset, (str, os.PathLike))
     ds = load_dataset(dataset) if from_path else dataset
-    dataset_path = Path(dataset).as_posix() if from_path else Path(ds.path).as_posix()
+    where = dataset if from_path else getattr(ds, "path", None)
+    if where is None:
+        raise ValueError("the dataset has no folder (its path is recorded in the priors' commands); save it first")
+    dataset_path = Path(where).as_posix()
     name = name or f"conditional_{ds.size}x{ds.size}"
     if not name or Path(name).name != name:
         raise ValueError(f"name {name!r} must be a file name (no folder part)")
