@@ -164,6 +164,29 @@ def test_one_env_explores_with_one_uniform_then_one_uniform_action():
     assert agent._rng.bit_generator.state == rng.bit_generator.state  # nothing else drew from it
 
 
+class Peek(BaseCallback):
+    """Records, at every step, a local of ``learn`` and the step loop's transition."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.seen: list[tuple] = []
+
+    def _on_step(self) -> bool:
+        loc = self.locals
+        self.seen.append((loc["tb_log_name"], loc["total_timesteps"], int(loc["actions"][0]), int(loc["new_obs"][0]),
+                          bool(loc["dones"][0]), float(loc["rewards"][0])))
+        return True
+
+
+def test_callbacks_see_learns_and_the_step_loops_locals_at_every_step():
+    alone, listed, other = Peek(), Peek(), Peek()
+    QLearning(make_env(), seed=3).learn(400, callback=alone, tb_log_name="run_a")
+    QLearning(make_env(), seed=3).learn(400, callback=[listed, other], tb_log_name="run_a")
+    assert len(alone.seen) == 400 and alone.seen == listed.seen == other.seen  # top-level and child callbacks
+    assert {s[:2] for s in alone.seen} == {("run_a", 400)}
+    assert len({s[2:4] for s in alone.seen}) > 10  # the values move with the steps
+
+
 def test_a_table_started_by_hand_saves_and_loads(tmp_path):
     table = np.random.default_rng(0).uniform(0, 1, (16, 4))
     agent = QLearning(make_env(), q_init=table, seed=0)

@@ -97,6 +97,20 @@ def _check_table(table: Any, shape: tuple[int, int], what: str) -> np.ndarray:
     return values
 
 
+def _share_locals(callback: BaseCallback, frame_locals: dict[str, Any]) -> None:
+    """Make a step loop's own locals dict the callback's, with the locals it got at training start merged in.
+
+    SB3's algorithms pass ``learn``'s locals to ``on_training_start`` and the step loop's to
+    ``update_locals`` at every step, which copies every entry into the former (about 4 % of a tabular
+    step). With the loop's own dict as ``callback.locals`` (CPython refreshes it in place at each
+    ``locals()`` call), ``update_locals(locals())`` is an update of a dict with itself: free. The
+    callback sees the same names and values. Child callbacks (of a ``CallbackList``) keep their dicts.
+    """
+    for name, value in callback.locals.items():
+        frame_locals.setdefault(name, value)
+    callback.locals = frame_locals
+
+
 def check_env_given(name: str, env: Any, init_setup_model: bool) -> None:
     """An agent built for use needs an env; only SB3's ``load`` builds one without (``_init_setup_model=False``)."""
     if init_setup_model and env is None:
@@ -775,18 +789,21 @@ class QLearning(BaseAlgorithm):
     def _collect(self, callback: BaseCallback, total_timesteps: int, log_interval: int | None) -> None:
         """The step loop: act, step the env, TD update (+ the step terms), SB3's callback protocol.
 
-        Kept small on purpose: ``callback.update_locals(locals())`` copies every local at every step.
-        Per transition it works on Python numbers (the VecEnv's arrays as lists, a row of the table as a
-        list, one entry through a memoryview of its buffer), which costs less than numpy's scalar
-        indexing. The random action is drawn only when the agent explores, so with one env the agent
-        draws what ``rng.random(1)`` and ``rng.integers(n, size=1)`` drew before.
+        Kept small on purpose: ``callback.update_locals(locals())`` refreshes every local at every step
+        (in place: :func:`_share_locals`). Per transition it works on Python numbers (the VecEnv's
+        arrays as lists, a row of the table as a list, one entry through a memoryview of its buffer),
+        which costs less than numpy's scalar indexing. The random action is drawn only when the agent
+        explores, so with one env the agent draws what ``rng.random(1)`` and ``rng.integers(n, size=1)``
+        drew before.
         """
-        env, q, rng, terms = self.env, self.q_table, self._rng, tuple(self._step_terms())
-        rows, table, n_actions, eps_box = list(q), memoryview(q), q.shape[1], self.policy.exploration_box
+        env, rng, terms, eps_box = self.env, self._rng, tuple(self._step_terms()), self.policy.exploration_box
+        rows, table, n_actions = list(self.q_table), memoryview(self.q_table), self.q_table.shape[1]
         gamma, penalty, n_envs = self.gamma, self.failure_penalty, env.num_envs
-        constant_lr = None if callable(self.learning_rate) else float(self.learning_rate)
+        lr = None if callable(self.learning_rate) else float(self.learning_rate)  # None: read the schedule
+        lr_schedule = self.lr_schedule if lr is None else None
         obs = self._last_obs
         states = obs.tolist()
+        _share_locals(callback, locals())
         while self.num_timesteps < total_timesteps:
             self._current_progress_remaining = progress = 1.0 - self.num_timesteps / total_timesteps
             eps_box[0] = eps = self.exploration_schedule(progress)
@@ -800,7 +817,8 @@ class QLearning(BaseAlgorithm):
             actions = np.array(chosen)
             new_obs, rewards, dones, infos = env.step(actions)
             self.num_timesteps += n_envs
-            lr = self.lr_schedule(progress) if constant_lr is None else constant_lr
+            if lr_schedule is not None:
+                lr = lr_schedule(progress)
             next_states, ended, paid = new_obs.tolist(), dones.tolist(), rewards.tolist()
             for i, s in enumerate(states):
                 a, r = chosen[i], paid[i]
