@@ -285,7 +285,11 @@ class GANQLearning(QLearning):
 
     def _step_terms(self) -> list[StepTerm]:
         """After each TD step, in order: the L2 pull (if on), learning that the state is frozen and the pull
-        toward the proposal (conditional prior), the discriminator term (if on)."""
+        toward the proposal (conditional prior), the discriminator term (if on).
+
+        The discriminator term is also kept as ``self._term``, so that a query during ``learn`` hands it
+        the newly conditioned discriminator.
+        """
         terms = super()._step_terms()
         if self._query is not None:
             terms.append(self._query)
