@@ -66,11 +66,14 @@ THESIS_PRIOR_TERM: MappingProxyType[str, Any] = MappingProxyType({
 })
 
 #: The conditional prior's method (``cond_pull``): re-query every 10 episodes, best of 8 samples by
-#: the conditional discriminator, start from the proposal, pull the whole table toward it at 0.1.
+#: the conditional discriminator, start from the proposal, pull the whole table toward it at 0.05.
+#: The pull's step and the prior's l1_weight were chosen on validation maps by ``gan-transfer tune``
+#: (gan_transfer/prior/pretrained/conditional_4x4_selection.json; 0.05, 0.1 and 0.2 were within noise
+#: of each other there, and the record's rule takes the lowest mean regret).
 CONDITIONAL: MappingProxyType[str, Any] = MappingProxyType({
     "requery_every": 10,
     "requery_samples": 8,
-    "proposal_beta": 0.1,
+    "proposal_beta": 0.05,
     "proposal_mode": "whole",
     "proposal_init": True,
 })

@@ -310,3 +310,20 @@ def test_the_shipped_record_searched_the_shipped_prior() -> None:
     means = [np.mean([r["regret"] for r in s["runs"]]) for s in rec["settings"]]
     assert rec["winner"]["name"] == rec["settings"][int(np.argmin(means))]["name"]
     assert [s["name"] for s in rec["settings"] if s["shipped"]] == ["l1w1000_beta0p1_every10_best8"]
+
+
+def test_the_shipped_prior_and_presets_follow_the_record() -> None:
+    """The shipped conditional prior names its selection record, and cond_pull's settings are its winner."""
+    import hashlib
+
+    from gan_transfer import presets
+
+    stem = default_conditional_path()
+    record_path = stem.with_name(f"{stem.name}_selection.json")
+    rec = read_record(record_path)
+    meta = json.loads(checkpoint_paths(stem)[1].read_text())
+    assert meta["training"]["selection_record"].endswith(record_path.name)
+    assert meta["training"]["selection_record_sha256"] == hashlib.sha256(record_path.read_bytes()).hexdigest()
+    assert meta["l1_weight"] == rec["winner"]["l1_weight"]
+    for key in ("proposal_beta", "requery_every", "requery_samples"):
+        assert presets.CONDITIONAL[key] == rec["winner"][key]
