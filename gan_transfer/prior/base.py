@@ -11,7 +11,7 @@ from typing import Any
 import numpy as np
 
 from gan_transfer.envs.model import N_ACTIONS
-from gan_transfer.prior.checkpoint import ids_sha256, save_checkpoint
+from gan_transfer.prior.checkpoint import TensorLayout, ids_sha256, save_checkpoint
 
 
 def _jsonable(value: Any) -> Any:
@@ -50,6 +50,21 @@ class TablePrior:
     _label = "prior"
     #: file stem that :meth:`save` writes inside a folder: ``<prefix>_<n>x<n>``
     _stem_prefix = "prior"
+
+    @classmethod
+    def tensor_layout(cls, metadata: Any, source: str = "prior metadata") -> TensorLayout:
+        """The tensors a checkpoint with this metadata must hold, from its checked fields (nothing is built).
+
+        Each prior class supplies ``_fields`` (the metadata's checked fields) and ``_layout`` (the
+        tensors those fields imply).
+
+        :param metadata: the checkpoint's parsed JSON.
+        :param source: the file, named in every error.
+        :return: the layout :func:`~gan_transfer.prior.checkpoint.check_layout` compares a file's header with.
+        :raises ValueError: naming the file and the first field that is missing, mistyped, out of range or
+            declares a prior over the caps of :mod:`gan_transfer.prior.limits`.
+        """
+        return cls._layout(cls._fields(metadata, source))
 
     def save(self, path: str | os.PathLike) -> tuple[Path, Path]:
         """Write ``<stem>.safetensors`` and ``<stem>.json``.

@@ -597,18 +597,6 @@ class PolicyGAN(TablePrior):
         return TensorLayout(specs, ("train_map_ids", "test_map_ids"), n_states)
 
     @classmethod
-    def tensor_layout(cls, metadata: Any, source: str = "prior metadata") -> TensorLayout:
-        """The tensors a checkpoint with this metadata must hold, from its checked fields (nothing is built).
-
-        :param metadata: the checkpoint's parsed JSON.
-        :param source: the file, named in every error.
-        :return: the layout :func:`~gan_transfer.prior.checkpoint.check_layout` compares a file's header with.
-        :raises ValueError: naming the file and the first field that is missing, mistyped, out of range or
-            declares a network over :data:`~gan_transfer.prior.limits.MAX_NETWORK_PARAMS`.
-        """
-        return cls._layout(cls._fields(metadata, source))
-
-    @classmethod
     def from_tensors(
         cls,
         tensors: dict[str, torch.Tensor],
