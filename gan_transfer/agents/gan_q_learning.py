@@ -181,7 +181,7 @@ class GANQLearning(QLearning):
         # SB3's load path (_init_setup_model=False) loads no prior: it comes from the zip's tensors
         loaded = None
         if _init_setup_model:
-            from gan_transfer.prior.conditional_gan import load_any_prior
+            from gan_transfer.prior.registry import load_any_prior
 
             loaded = load_any_prior(prior)
         conditional = bool(getattr(loaded, "conditional", False))

@@ -45,7 +45,7 @@ def load_slot(value: Any, slot: str, expected: str | None = None, device: str | 
     :return: the prior.
     :raises ValueError: the checkpoint cannot be loaded, or holds another kind of prior.
     """
-    from gan_transfer.prior.conditional_gan import load_any_prior
+    from gan_transfer.prior.registry import load_any_prior
 
     given_object = not isinstance(value, (str, os.PathLike))
     prior = load_any_prior(value) if given_object or device is None else load_any_prior(value, device=device)

@@ -1,4 +1,4 @@
-"""The Policy GAN prior: networks, training, safe checkpoints, and the shipped 4x4 default."""
+"""The priors (Policy GAN, conditional GAN, Gaussian mixture): one contract, safe checkpoints, one loader."""
 
 from gan_transfer.prior.policy_gan import (
     LOSSES,
@@ -8,5 +8,7 @@ from gan_transfer.prior.policy_gan import (
     default_prior_path,
     load_prior,
 )
+from gan_transfer.prior.registry import load_any_prior, prior_loaders
 
-__all__ = ["LOSSES", "NumpyDiscriminator", "PolicyGAN", "check_disjoint", "default_prior_path", "load_prior"]
+__all__ = ["LOSSES", "NumpyDiscriminator", "PolicyGAN", "check_disjoint", "default_prior_path", "load_any_prior",
+           "load_prior", "prior_loaders"]

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import abc
 import hashlib
 import os
 from collections.abc import Sequence
@@ -39,14 +40,69 @@ def data_sha256(q_tables: np.ndarray, map_ids: Sequence[str] | None) -> str:
     return h.hexdigest()
 
 
-class TablePrior:
-    """Base of the priors (GAN, conditional GAN, Gaussian mixture): size checks, table validation, train data.
+class TablePrior(abc.ABC):
+    """The contract every prior over Q-tables keeps (GAN, conditional GAN, Gaussian mixture), with the
+    size checks, table validation and train-data bookkeeping they share.
+
+    What the agents, the benchmark and the CLI may rely on:
+
+    - ``sample(n, seed)``: ``n`` tables ``[n, n_states, 4]`` in Q scale;
+    - ``score(q)``: how much the prior believes in tables ``[..., n_states, 4]``, in [0, 1];
+    - ``grad(q, loss)``: ``dL/dQ`` of that belief's loss, the shape of ``q`` (the prior terms' step);
+    - ``numpy_discriminator()``: the single-table score and gradient in numpy, for step loops;
+    - ``to_tensors()`` / ``metadata()`` and the classmethod ``from_tensors(tensors, metadata)``: the
+      checkpoint (safetensors + JSON), checked by ``tensor_layout(metadata)`` before allocation;
+    - ``conditional``: ``True`` for a prior conditioned on the agent's tile knowledge, whose
+      ``sample``, ``score``, ``grad`` and ``numpy_discriminator`` then also take ``knowledge=``
+      (tile codes; ``None`` is "nothing known") and which adds ``propose(knowledge, n, seed)``;
+    - ``mean_table``, ``size``, ``n_states``, ``train_map_ids``, ``test_map_ids``.
 
     Subclasses set ``size`` and ``n_states``; ``_label`` names the prior in error messages.
     """
 
     size: int
     n_states: int
+    #: conditioned on the agent's tile knowledge (a ``knowledge=`` argument to the methods below)
+    conditional: bool = False
+
+    @abc.abstractmethod
+    def sample(self, n: int, seed: int = 0) -> np.ndarray:
+        """``n`` tables ``[n, n_states, 4]`` drawn from the prior, in Q scale."""
+
+    @abc.abstractmethod
+    def score(self, q: np.ndarray) -> np.ndarray | float:
+        """The prior's belief in tables ``[..., n_states, 4]``, in [0, 1]."""
+
+    @abc.abstractmethod
+    def grad(self, q: np.ndarray, loss: str = "squared") -> np.ndarray:
+        """``dL/dQ`` of the belief's loss (``"squared"``: ``(1 - score)^2``), the shape of ``q``."""
+
+    @abc.abstractmethod
+    def numpy_discriminator(self) -> Any:
+        """An object with ``score(q)`` and ``grad(q, loss)`` for one table, in numpy (no torch per step)."""
+
+    @abc.abstractmethod
+    def metadata(self) -> dict[str, Any]:
+        """The checkpoint's JSON: format, architecture, sizes, Q scale, training data and command."""
+
+    @abc.abstractmethod
+    def to_tensors(self) -> dict[str, Any]:
+        """The checkpoint's tensors (weights, mean table, map ids), for safetensors."""
+
+    @classmethod
+    @abc.abstractmethod
+    def from_tensors(cls, tensors: dict[str, Any], metadata: dict[str, Any], *args: Any, **kwargs: Any) -> TablePrior:
+        """The prior rebuilt from :meth:`to_tensors` and :meth:`metadata` (checked before allocation)."""
+
+    @staticmethod
+    @abc.abstractmethod
+    def _fields(metadata: Any, source: str) -> dict[str, Any]:
+        """The metadata's fields, each typed and range-checked (a ``ValueError`` naming ``source``)."""
+
+    @staticmethod
+    @abc.abstractmethod
+    def _layout(fields: dict[str, Any]) -> TensorLayout:
+        """The tensors (names, dtypes, shapes) that checked fields imply."""
     _label = "prior"
     #: file stem that :meth:`save` writes inside a folder: ``<prefix>_<n>x<n>``
     _stem_prefix = "prior"

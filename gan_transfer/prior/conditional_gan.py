@@ -48,7 +48,6 @@ from gan_transfer.prior.checkpoint import (
     TensorLayout,
     check_format,
     check_layout,
-    checkpoint_format,
     checkpoint_paths,
     decode_ids,
     encode_ids,
@@ -722,56 +721,5 @@ def load_conditional_prior(
     return prior
 
 
-def prior_loaders() -> dict[str, Any]:
-    """The registry ``format -> loader``: which function opens a checkpoint whose JSON declares that format."""
-    from gan_transfer.prior import mixture, policy_gan
-
-    return {
-        policy_gan.FORMAT: policy_gan.load_prior,
-        FORMAT: load_conditional_prior,
-        mixture.FORMAT: mixture.load_mixture_prior,
-    }
-
-
-def load_any_prior(
-    path: str | os.PathLike | Any = "default", expected_n_states: int | None = None, device: str | torch.device = "cpu"
-) -> Any:
-    """A prior from a checkpoint, opened by the loader of the format its JSON declares, or a prior object as it is.
-
-    The JSON is read with a bounded size and nesting (:mod:`gan_transfer.jsonio`) to pick the loader;
-    the loader then checks every field and the tensor file's header before anything is allocated.
-
-    :param path: ``"default"`` (the shipped unconditional prior), ``"conditional"`` (the shipped
-        conditional one), a checkpoint stem or file (a mixture prior's too), a folder holding one
-        checkpoint, or a ``PolicyGAN`` / ``ConditionalPolicyGAN`` / ``MixturePrior``.
-    :return: a ``PolicyGAN``, a :class:`ConditionalPolicyGAN` or a ``MixturePrior``.
-    :raises ValueError: an unreadable JSON, an unknown format, or any check of the loader.
-    """
-    from gan_transfer.prior.mixture import MixturePrior
-    from gan_transfer.prior.policy_gan import PolicyGAN, load_prior
-
-    if isinstance(path, (PolicyGAN, ConditionalPolicyGAN, MixturePrior)):
-        prior = path
-    elif isinstance(path, str) and path == "conditional":
-        prior = load_conditional_prior(path, device=device)
-    elif isinstance(path, str) and path == "default":
-        prior = load_prior(path, device=device)
-    elif isinstance(path, (str, Path)):
-        stem = Path(path)
-        if stem.is_dir():
-            stem = find_checkpoint(stem)
-        if not checkpoint_paths(stem)[1].is_file():
-            return load_prior(stem, expected_n_states, device=device)  # names the missing file
-        fmt = checkpoint_format(stem)
-        loaders = prior_loaders()
-        if fmt not in loaders:
-            raise ValueError(
-                f"prior metadata {checkpoint_paths(stem)[1]}: field 'format' is {fmt!r}; "
-                f"known prior formats are {sorted(loaders)}"
-            )
-        prior = loaders[fmt](stem, device=device)
-    else:
-        raise ValueError(f"prior must be a path, 'default', 'conditional' or a prior object; got {type(path).__name__}")
-    if expected_n_states is not None:
-        prior.check_fits(expected_n_states)
-    return prior
+# the format registry moved to prior/registry.py; these names stay importable from here
+from gan_transfer.prior.registry import load_any_prior, prior_loaders  # noqa: E402, F401

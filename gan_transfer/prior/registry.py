@@ -1,0 +1,73 @@
+"""One registry from a checkpoint's declared format to the class that loads it, and one loader for any prior.
+
+The agents, the benchmark and the CLI open priors through :func:`load_any_prior`: the checkpoint's
+JSON (read with bounded size and nesting) names its format, and that format's loader checks every
+field and the tensor header before anything is allocated. The prior modules are imported inside
+the functions, so this module can be imported from any of them.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from gan_transfer.prior.base import TablePrior
+from gan_transfer.prior.checkpoint import checkpoint_format, checkpoint_paths, find_checkpoint
+
+
+def prior_loaders() -> dict[str, Any]:
+    """The registry ``format -> loader``: which function opens a checkpoint whose JSON declares that format."""
+    from gan_transfer.prior import conditional_gan, mixture, policy_gan
+
+    return {
+        policy_gan.FORMAT: policy_gan.load_prior,
+        conditional_gan.FORMAT: conditional_gan.load_conditional_prior,
+        mixture.FORMAT: mixture.load_mixture_prior,
+    }
+
+
+def load_any_prior(
+    path: str | os.PathLike | Any = "default", expected_n_states: int | None = None, device: str | torch.device = "cpu"
+) -> Any:
+    """A prior from a checkpoint, opened by the loader of the format its JSON declares, or a prior object as it is.
+
+    The JSON is read with a bounded size and nesting (:mod:`gan_transfer.jsonio`) to pick the loader;
+    the loader then checks every field and the tensor file's header before anything is allocated.
+
+    :param path: ``"default"`` (the shipped unconditional prior), ``"conditional"`` (the shipped
+        conditional one), a checkpoint stem or file (a mixture prior's too), a folder holding one
+        checkpoint, or a ``PolicyGAN`` / ``ConditionalPolicyGAN`` / ``MixturePrior``.
+    :return: a ``PolicyGAN``, a :class:`ConditionalPolicyGAN` or a ``MixturePrior``.
+    :raises ValueError: an unreadable JSON, an unknown format, or any check of the loader.
+    """
+    from gan_transfer.prior.conditional_gan import load_conditional_prior
+    from gan_transfer.prior.policy_gan import load_prior
+
+    if isinstance(path, TablePrior):
+        prior = path
+    elif isinstance(path, str) and path == "conditional":
+        prior = load_conditional_prior(path, device=device)
+    elif isinstance(path, str) and path == "default":
+        prior = load_prior(path, device=device)
+    elif isinstance(path, (str, Path)):
+        stem = Path(path)
+        if stem.is_dir():
+            stem = find_checkpoint(stem)
+        if not checkpoint_paths(stem)[1].is_file():
+            return load_prior(stem, expected_n_states, device=device)  # names the missing file
+        fmt = checkpoint_format(stem)
+        loaders = prior_loaders()
+        if fmt not in loaders:
+            raise ValueError(
+                f"prior metadata {checkpoint_paths(stem)[1]}: field 'format' is {fmt!r}; "
+                f"known prior formats are {sorted(loaders)}"
+            )
+        prior = loaders[fmt](stem, device=device)
+    else:
+        raise ValueError(f"prior must be a path, 'default', 'conditional' or a prior object; got {type(path).__name__}")
+    if expected_n_states is not None:
+        prior.check_fits(expected_n_states)
+    return prior
