@@ -801,8 +801,7 @@ class QLearning(BaseAlgorithm):
         gamma, penalty, n_envs = self.gamma, self.failure_penalty, env.num_envs
         lr = None if callable(self.learning_rate) else float(self.learning_rate)  # None: read the schedule
         lr_schedule = self.lr_schedule if lr is None else None
-        obs = self._last_obs
-        states = obs.tolist()
+        states = self._last_obs.tolist()
         _share_locals(callback, locals())
         while self.num_timesteps < total_timesteps:
             self._current_progress_remaining = progress = 1.0 - self.num_timesteps / total_timesteps
@@ -828,14 +827,14 @@ class QLearning(BaseAlgorithm):
                     terminated = not infos[i].get("TimeLimit.truncated", False)
                 else:
                     nxt, terminated = next_states[i], False
-                target = td_target(r, max(rows[nxt].tolist()), gamma, bootstrap_weight(terminated))
-                value = td_update(table[s, a], target, lr)
+                value = td_update(table[s, a], td_target(r, max(rows[nxt].tolist()), gamma,
+                                                         bootstrap_weight(terminated)), lr)
                 if penalty and ended[i]:
                     value = failure_penalty(value, penalty, True, r > 0.0)
                 table[s, a] = value
                 for term in terms:
                     term.step(s, a, self._episodes_seen, progress)
-            obs, states = new_obs, next_states
+            states = next_states
             callback.update_locals(locals())
             if not callback.on_step():
                 if True in ended:
@@ -844,7 +843,7 @@ class QLearning(BaseAlgorithm):
             if True in ended:
                 self._end_episodes(infos, dones, log_interval)
         table.release()
-        self._last_obs = obs
+        self._last_obs = new_obs
         self.exploration_rate = eps_box[0]
 
     def _end_episodes(self, infos: list[dict], dones: np.ndarray, log_interval: int | None) -> None:
