@@ -4,7 +4,10 @@ Baseline, written out below (:func:`tight_loop`): the same ``DummyVecEnv([Monito
 ``learn`` wraps the env in, a scalar Python TD update on a table of Python lists, an epsilon-greedy
 choice per step with Python's ``random`` (the same linear epsilon schedule), the action passed as
 a numpy array (the VecEnv API), and a no-op callback's ``update_locals(locals())`` and ``on_step()``
-each step (what ``learn(callback=None)`` calls). No numpy call per step but the env's own.
+each step (what ``learn(callback=None)`` calls). No numpy call per step but the env's own. Here the
+callback got the loop's own locals at ``on_training_start``, so ``update_locals`` refreshes that dict
+in place; ``learn`` does the same (``q_learning._share_locals``) instead of copying every local into
+``learn``'s dict, as SB3's algorithms do.
 
 Then ``QLearning.learn`` (defaults, ``log_interval=None``) and ``GANQLearning.learn`` with the pair
 update on every step (warm-up 0, the shipped prior's discriminator). Runs are interleaved (tight,
