@@ -277,8 +277,10 @@ def _tuning(ctx: _Context) -> str:
         text += (f" The conditional rows use the conditional prior's preset (re-query every {cond['requery_every']} "
                  f"episodes, best of {cond['requery_samples']} samples, start from the proposal and pull the "
                  f"{cond['proposal_mode']} table toward it at {cond['proposal_beta']}; its gradient "
-                 f"{grad['prior_update']}, {grad['prior_beta']}, bounded {grad['prior_max_step']}); how those were "
-                 "chosen is not on record in this repository.")
+                 f"{grad['prior_update']}, {grad['prior_beta']}, bounded {grad['prior_max_step']}). The pull's step "
+                 "and the shipped prior's l1_weight were chosen on validation maps by `gan-transfer tune` "
+                 "(gan_transfer/prior/pretrained/conditional_4x4_selection.json); the re-query interval, the "
+                 "number of samples and the gradient's settings were not searched.")
     return text + "\n"
 
 
