@@ -17,8 +17,8 @@ from __future__ import annotations
 import numpy as np
 
 PRIOR_UPDATES = ("whole", "pair", "row")
-#: The thesis author's extra penalty on the last step of an episode without reward.
-THESIS_FAILURE_PENALTY = 0.01
+#: The thesis author's extra penalty on the last step of an episode without reward (defined in presets).
+from gan_transfer.presets import THESIS_FAILURE_PENALTY  # noqa: E402, F401
 
 
 def td_target(reward, next_max, gamma, bootstrap):

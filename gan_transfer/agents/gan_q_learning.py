@@ -393,14 +393,15 @@ class GANQLearning(QLearning):
         super()._on_tensors_loaded()
         # the stored tensors are the prior: rebuild it from them (after load, or new parameters)
         from gan_transfer.prior import PolicyGAN
-        from gan_transfer.prior.conditional_gan import FORMAT as CONDITIONAL_FORMAT
-        from gan_transfer.prior.conditional_gan import ConditionalPolicyGAN
-        from gan_transfer.prior.mixture import FORMAT as MIXTURE_FORMAT
-        from gan_transfer.prior.mixture import MixturePrior
+        from gan_transfer.prior.registry import prior_classes
 
         tensors = {k: v.clone() for k, v in self.extra_tensors.as_dict(_PRIOR_PREFIX).items()}
         fmt = self._prior_metadata.get("format")
-        cls = {CONDITIONAL_FORMAT: ConditionalPolicyGAN, MIXTURE_FORMAT: MixturePrior}.get(fmt, PolicyGAN)
+        classes = prior_classes()
+        if fmt is not None and fmt not in classes:
+            raise ValueError(f"the agent's prior has format {fmt!r}; known prior formats are {sorted(classes)}")
+        # without a format field the unconditional GAN's own checks name what is missing
+        cls = classes.get(fmt, PolicyGAN)
         prior = cls.from_tensors(tensors, self._prior_metadata, source="the agent's prior (metadata and prior tensors)")
         self._attach_prior(prior)
 

@@ -29,6 +29,18 @@ def prior_loaders() -> dict[str, Any]:
     }
 
 
+def prior_classes() -> dict[str, type[TablePrior]]:
+    """The registry ``format -> class``: which prior class rebuilds tensors and metadata of that format
+    (``from_tensors``, e.g. a prior stored inside an agent's zip)."""
+    from gan_transfer.prior import conditional_gan, mixture, policy_gan
+
+    return {
+        policy_gan.FORMAT: policy_gan.PolicyGAN,
+        conditional_gan.FORMAT: conditional_gan.ConditionalPolicyGAN,
+        mixture.FORMAT: mixture.MixturePrior,
+    }
+
+
 def load_any_prior(
     path: str | os.PathLike | Any = "default", expected_n_states: int | None = None, device: str | torch.device = "cpu"
 ) -> Any:
