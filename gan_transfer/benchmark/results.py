@@ -8,6 +8,7 @@ figures, knowledge, re-queries, ...).
 
 from __future__ import annotations
 
+import warnings
 import zipfile
 from collections.abc import Sequence
 from pathlib import Path
@@ -67,6 +68,29 @@ def read_result(path: Path) -> dict[str, np.ndarray]:
         raise ValueError(f"result file {str(path)!r} is damaged: arrays of the wrong shape "
                          f"({bad or scalars or ['map_ids']})")
     return arrays
+
+
+def reusable_result(path: Path, config_hash: str, what: str) -> dict[str, np.ndarray] | None:
+    """A finished result to reuse on a rerun, or ``None`` when it must be computed.
+
+    :param path: the result file.
+    :param config_hash: the configuration hash the result must carry.
+    :param what: what differs when the hash does not match, for the error (``"method settings"``).
+    :return: its arrays; ``None`` when the file is missing, or damaged (named in a warning: a file cut
+        short by a crash, or damaged on disk, is recomputed, never reused).
+    :raises ValueError: the file holds a result of another configuration (never silently mixed).
+    """
+    if not path.exists():
+        return None
+    try:
+        stored = read_result(path)
+    except ValueError as err:
+        warnings.warn(f"{err}; recomputing it", RuntimeWarning, stacklevel=3)
+        return None
+    if str(stored["config_hash"]) != config_hash:
+        raise ValueError(f"{path} was made with another configuration (maps, prior, budget or {what}); use "
+                         "another output folder or delete it")
+    return stored
 
 
 def load_results(out: str | Path, methods: Sequence[str], seeds: Sequence[int], ids: Sequence[str]) -> dict[str, dict]:

@@ -17,7 +17,6 @@ import hashlib
 import json
 import os
 import time
-import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
@@ -25,7 +24,7 @@ from typing import Any
 
 from gan_transfer.benchmark.methods import JobConfig, run_method
 from gan_transfer.benchmark.priors import SLOT_KINDS, check_held_out, held_out_maps, load_slot, prior_id, prior_kind
-from gan_transfer.benchmark.results import RESULT_FORMAT, load_results, read_result, result_path, write_result
+from gan_transfer.benchmark.results import RESULT_FORMAT, load_results, result_path, reusable_result, write_result
 from gan_transfer.benchmark.specs import (
     EXTRA_PRIOR_ROW,
     METHOD_SPECS,
@@ -180,21 +179,10 @@ def _plan(rows: Sequence[MethodSpec], out: Path, seeds: Sequence[int], cfg: JobC
         chash = config_hash(spec, cfg, ids, prior_ids.get(spec.prior))
         missing = []
         for s in seeds:
-            path = result_path(out, spec.name, s)
-            if not path.exists():
+            if reusable_result(result_path(out, spec.name, s), chash, "method settings") is None:
                 missing.append(s)
-                continue
-            try:
-                stored = read_result(path)
-            except ValueError as err:
-                # a file cut short by a crash of an older version, or damaged on disk: recompute it
-                warnings.warn(f"{err}; recomputing it", RuntimeWarning, stacklevel=3)
-                missing.append(s)
-                continue
-            if str(stored["config_hash"]) != chash:
-                raise ValueError(f"{path} was made with another configuration (maps, prior, budget or "
-                                 "method settings); use another --out folder or delete it")
-            reused.append((spec.name, s))
+            else:
+                reused.append((spec.name, s))
         if missing:
             todo.append((spec, missing, chash))
     return todo, reused

@@ -47,7 +47,7 @@ from gan_transfer import presets
 from gan_transfer.benchmark.methods import JobConfig, run_method
 from gan_transfer.benchmark.metrics import bootstrap_difference, bootstrap_mean, cumulative_regret
 from gan_transfer.benchmark.priors import check_held_out, prior_id
-from gan_transfer.benchmark.results import read_result, result_path, write_result
+from gan_transfer.benchmark.results import read_result, result_path, reusable_result, write_result
 from gan_transfer.benchmark.runner import config_hash
 from gan_transfer.benchmark.specs import METHOD_SPECS, PRESETS, MethodSpec
 from gan_transfer.envs.maps import as_map
@@ -376,20 +376,11 @@ def _runs(setting: Setting, prior: Any, maps: list, ids: list[str], seeds: list[
     done: dict[int, dict[str, np.ndarray]] = {}
     missing = []
     for s in seeds:
-        path = result_path(work, spec.name, s)
-        if not path.exists():
+        stored = reusable_result(result_path(work, spec.name, s), chash, "setting")
+        if stored is None:
             missing.append(s)
-            continue
-        try:
-            stored = read_result(path)
-        except ValueError as err:  # cut short by a crash, or damaged: recompute it
-            warnings.warn(f"{err}; recomputing it", RuntimeWarning, stacklevel=3)
-            missing.append(s)
-            continue
-        if str(stored["config_hash"]) != chash:
-            raise ValueError(f"{path} was made with another configuration (maps, prior, budget or setting); use "
-                             "another work folder or delete it")
-        done[s] = stored
+        else:
+            done[s] = stored
     if missing:
         (work / "runs").mkdir(parents=True, exist_ok=True)
         for s, arrays in run_method(spec, maps, missing, cfg, prior, progress=progress).items():
