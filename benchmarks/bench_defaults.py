@@ -86,10 +86,11 @@ def main(argv: list[str] | None = None) -> None:
     pairs = [(m, s) for m in parse_range(args.map_seeds) for s in parse_range(args.seeds)]
     reused: list[dict[str, Any]] = []
     if args.baseline is not None:
-        reused = [r for r in json.loads(args.baseline.read_text())["runs"] if r["algo"] == "QLearning"]
+        baseline = json.loads(args.baseline.read_text())
+        reused = [r for r in baseline["runs"] if r["algo"] == "QLearning"]
         if sorted((r["map_seed"], r["seed"]) for r in reused) != sorted(pairs):
             raise SystemExit(f"{args.baseline} holds QLearning runs of other maps or seeds")
-        if json.loads(args.baseline.read_text())["args"]["timesteps"] != str(args.timesteps):
+        if baseline["args"]["timesteps"] != str(args.timesteps):
             raise SystemExit(f"{args.baseline} was run with another --timesteps")
     jobs = [] if reused else [("QLearning", m, s, args.timesteps, {}) for m, s in pairs]
     if not args.skip_gan:

@@ -16,9 +16,10 @@ from __future__ import annotations
 
 import numpy as np
 
+# the thesis author's failure penalty is a preset; re-exported here beside the rule that uses it
+from gan_transfer.presets import THESIS_FAILURE_PENALTY  # noqa: F401
+
 PRIOR_UPDATES = ("whole", "pair", "row")
-#: The thesis author's extra penalty on the last step of an episode without reward (defined in presets).
-from gan_transfer.presets import THESIS_FAILURE_PENALTY  # noqa: E402, F401
 
 
 def td_target(reward, next_max, gamma, bootstrap):

@@ -42,12 +42,7 @@ def make_env(**kwargs) -> gym.Env:
     return gym.make("RandomisedFrozenLake-v0", **kwargs)
 
 
-@pytest.fixture(scope="module", autouse=True)
-def one_thread():
-    previous = th.get_num_threads()
-    th.set_num_threads(1)
-    yield
-    th.set_num_threads(previous)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 @pytest.fixture(scope="module")

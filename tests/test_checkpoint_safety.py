@@ -31,12 +31,7 @@ SMALL_GAN = dict(size=3, generator_hidden=(8, 6), discriminator_hidden=(8,), z_d
 SMALL_COND = dict(size=3, generator_hidden=(8,), discriminator_hidden=(6, 4), z_dim=4)
 
 
-@pytest.fixture(scope="module", autouse=True)
-def one_thread():
-    previous = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(previous)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 def _save(kind: str, stem: Path) -> Path:

@@ -29,13 +29,7 @@ def _tables(n: int, rng: np.random.Generator) -> np.ndarray:
     return np.clip(pattern + 0.05 * rng.standard_normal((n, S, 4)), 0.0, 0.99)
 
 
-@pytest.fixture(scope="module", autouse=True)
-def one_thread():
-    """Tiny networks: one thread is faster, and two threads on a busy 2-core machine are far slower."""
-    previous = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(previous)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 @pytest.fixture(scope="module")
