@@ -8,6 +8,7 @@ interpreter measures that refusing the bombs leaves its peak memory (``ru_maxrss
 
 from __future__ import annotations
 
+import hashlib
 import io
 import json
 import shutil
@@ -44,10 +45,22 @@ def _members(folder: Path) -> dict[str, bytes]:
         return {i.filename: zf.read(i) for i in zf.infolist()}
 
 
-def _write(folder: Path, members: dict[str, bytes]) -> None:
+def _write(folder: Path, members: dict[str, bytes], resign: bool = True) -> None:
+    """Write a crafted ``dataset.npz``; ``resign``: record its sha256 in ``dataset.json`` (if any), so that the
+    checks behind the hash are reached."""
     with zipfile.ZipFile(folder / "dataset.npz", "w", compression=zipfile.ZIP_DEFLATED) as zf:
         for name, data in members.items():
             zf.writestr(name, data)
+    if resign:
+        _resign(folder)
+
+
+def _resign(folder: Path) -> None:
+    meta_path = folder / "dataset.json"
+    if meta_path.exists():
+        meta = json.loads(meta_path.read_text())
+        meta["data_sha256"] = hashlib.sha256((folder / "dataset.npz").read_bytes()).hexdigest()
+        meta_path.write_text(json.dumps(meta))
 
 
 def _npy(array: np.ndarray, allow_pickle: bool = False) -> bytes:
@@ -227,6 +240,9 @@ def test_truncated_missing_and_foreign_files_are_refused(reference: Path, tmp_pa
         with pytest.raises(ValueError, match="dataset.npz"):
             load_dataset(folder)
     (folder / "dataset.npz").write_bytes(b"not a zip at all")
+    with pytest.raises(ValueError, match="does not match dataset.json's data_sha256"):
+        load_dataset(folder)
+    _resign(folder)
     with pytest.raises(ValueError, match="not an .npz archive"):
         load_dataset(folder)
     members = _members(reference)
@@ -265,4 +281,4 @@ def test_real_datasets_still_load(reference: Path, tmp_path: Path) -> None:
     sampled = build_dataset(tmp_path / "sampled", size=3, n_maps=20, solver="value-iteration", workers=1,
                             progress=False)  # fmt: skip
     assert load_dataset(tmp_path / "sampled").map_ids == sampled.map_ids
-    assert MAX_LOAD_BYTES == 1 << 32
+    assert MAX_LOAD_BYTES == 1 << 31

@@ -51,6 +51,7 @@ from gan_transfer.distributed import EXECUTORS as EXECUTORS  # the dataset's exe
 from gan_transfer.distributed import check_ray_address, init_ray, resolve_executor
 from gan_transfer.envs.maps import map_id
 from gan_transfer.envs.model import default_max_steps, optimal_value
+from gan_transfer.locking import lock_folder
 from gan_transfer.outputs import check_output_dir, write_text_atomic
 from gan_transfer.prior.grid_conditional import fit_size
 
@@ -115,7 +116,7 @@ def cached_runs(spec: MethodSpec, maps: Sequence[Sequence[str]], ids: Sequence[s
     done: dict[int, dict[str, np.ndarray]] = {}
     missing = []
     for s in seeds:
-        stored = reusable_result(result_path(work, spec.name, s), chash, what)
+        stored = reusable_result(result_path(work, spec.name, s), chash, what, ids, cfg.max_steps)
         if stored is None:
             missing.append(s)
         else:
@@ -124,7 +125,7 @@ def cached_runs(spec: MethodSpec, maps: Sequence[Sequence[str]], ids: Sequence[s
         (work / "runs").mkdir(parents=True, exist_ok=True)
         for s, arrays in run_method(spec, maps, missing, cfg, prior, progress=progress).items():
             write_result(result_path(work, spec.name, s), chash, pid or "", ids, cfg.grid, arrays)
-            done[s] = read_result(result_path(work, spec.name, s))
+            done[s] = read_result(result_path(work, spec.name, s), cfg.max_steps)
     return {s: done[s] for s in seeds}, missing
 
 
@@ -248,7 +249,7 @@ def _plan(rows: Sequence[MethodSpec], out: Path, seeds: Sequence[int], cfg: JobC
         chash = config_hash(spec, cfg, ids, prior_ids.get(spec.prior))
         missing = []
         for s in seeds:
-            if reusable_result(result_path(out, spec.name, s), chash, "method settings") is None:
+            if reusable_result(result_path(out, spec.name, s), chash, "method settings", ids, cfg.max_steps) is None:
                 missing.append(s)
             else:
                 reused.append((spec.name, s))
@@ -395,35 +396,37 @@ def run_benchmark(
     rows = resolve_rows(preset.methods, extra_priors)
     preset = replace(preset, methods=tuple(r.name for r in rows))
     executor, device, out = _check_call(executor, address, torch_threads, device, out, preset)
-    t0 = time.perf_counter()
-    given = {"gan": prior, "mixture": mixture_prior, "conditional": conditional_prior, **dict(extra_priors or {})}
-    priors = fill_slots(rows, given, device) if maps is None or any(r.uses_prior for r in rows) else {}
-    if preset.map_size is not None:  # an any-size prior answers for the preset's side
-        priors = {slot: fit_size(p, preset.map_size ** 2) for slot, p in priors.items()}
-    maps = pick_maps(priors, preset) if maps is None else given_maps(priors, maps)
-    ids = [map_id(m) for m in maps]
-    priors = {slot: fit_size(p, len(ids[0])) for slot, p in priors.items()}
-    cfg = JobConfig(preset.timesteps, preset.eval_every, tuple(preset.search_ns), preset.search_episodes,
-                    preset.search_exact_max, preset.hybrid_n, preset.hybrid_exact_n,
-                    max_steps=int(max_steps) if max_steps is not None else default_max_steps(len(maps[0])))
-    prior_ids = {slot: prior_id(p) for slot, p in priors.items()}
-    seed_list = list(range(preset.seeds))
-    todo, reused = _plan(rows, out, seed_list, cfg, ids, prior_ids)
-    (out / "runs").mkdir(parents=True, exist_ok=True)
-    computed: list[tuple[str, int]] = []
+    with lock_folder(out, "benchmark results folder"):  # one writer per folder: a second process fails here
+        t0 = time.perf_counter()
+        given = {"gan": prior, "mixture": mixture_prior, "conditional": conditional_prior, **dict(extra_priors or {})}
+        priors = fill_slots(rows, given, device) if maps is None or any(r.uses_prior for r in rows) else {}
+        if preset.map_size is not None:  # an any-size prior answers for the preset's side
+            priors = {slot: fit_size(p, preset.map_size ** 2) for slot, p in priors.items()}
+        maps = pick_maps(priors, preset) if maps is None else given_maps(priors, maps)
+        ids = [map_id(m) for m in maps]
+        priors = {slot: fit_size(p, len(ids[0])) for slot, p in priors.items()}
+        cfg = JobConfig(preset.timesteps, preset.eval_every, tuple(preset.search_ns), preset.search_episodes,
+                        preset.search_exact_max, preset.hybrid_n, preset.hybrid_exact_n,
+                        max_steps=int(max_steps) if max_steps is not None else default_max_steps(len(maps[0])))
+        prior_ids = {slot: prior_id(p) for slot, p in priors.items()}
+        seed_list = list(range(preset.seeds))
+        todo, reused = _plan(rows, out, seed_list, cfg, ids, prior_ids)
+        (out / "runs").mkdir(parents=True, exist_ok=True)
+        computed: list[tuple[str, int]] = []
 
-    def save(spec: MethodSpec, chash: str, per_seed: dict[int, dict[str, Any]]) -> None:
-        for s, arrays in per_seed.items():
-            write_result(result_path(out, spec.name, s), chash, prior_ids.get(spec.prior, ""), ids, cfg.grid, arrays)
-            computed.append((spec.name, s))
+        def save(spec: MethodSpec, chash: str, per_seed: dict[int, dict[str, Any]]) -> None:
+            for s, arrays in per_seed.items():
+                write_result(result_path(out, spec.name, s), chash, prior_ids.get(spec.prior, ""), ids, cfg.grid,
+                             arrays)
+                computed.append((spec.name, s))
 
-    _execute(todo, maps, cfg, priors, save, executor, address, progress, torch_threads)
-    result = BenchmarkResult(out=out, report=out / "report.md", csv=out / "curves.csv", plots=[],
-                             summary=out / "summary.csv", seconds=0.0, computed=computed, reused=reused,
-                             specs=list(rows), prior_ids=prior_ids)
-    _finish(result, preset, cfg, rows, priors, given, maps, executor, address, report)
-    result.seconds = time.perf_counter() - t0
-    return result
+        _execute(todo, maps, cfg, priors, save, executor, address, progress, torch_threads)
+        result = BenchmarkResult(out=out, report=out / "report.md", csv=out / "curves.csv", plots=[],
+                                 summary=out / "summary.csv", seconds=0.0, computed=computed, reused=reused,
+                                 specs=list(rows), prior_ids=prior_ids)
+        _finish(result, preset, cfg, rows, priors, given, maps, executor, address, report)
+        result.seconds = time.perf_counter() - t0
+        return result
 
 
 def _finish(result: BenchmarkResult, preset: Preset, cfg: JobConfig, rows: Sequence[MethodSpec],
@@ -438,7 +441,7 @@ def _finish(result: BenchmarkResult, preset: Preset, cfg: JobConfig, rows: Seque
     if report:
         from gan_transfer.benchmark.report import write_report
 
-        data = load_results(out, preset.methods, range(preset.seeds), ids)
+        data = load_results(out, preset.methods, range(preset.seeds), ids, cfg.max_steps)
         opt = {"sparse": optimal_value(maps, "sparse", cfg.max_steps),
                "inverse_steps": optimal_value(maps, "inverse_steps", cfg.max_steps)}
         write_report(result, data, opt, preset, ids, config)

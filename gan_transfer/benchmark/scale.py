@@ -38,6 +38,7 @@ from gan_transfer.benchmark.runner import BenchmarkResult, run_benchmark
 from gan_transfer.benchmark.specs import EXTRA_PRIOR_ROW, SCALE_METHODS, Preset
 from gan_transfer.envs.map_sets import SEED_STARTS, map_set
 from gan_transfer.envs.maps import Map, map_id
+from gan_transfer.locking import lock_folder
 from gan_transfer.outputs import check_output_dir, write_text_atomic
 
 
@@ -98,6 +99,8 @@ PRIOR_4X4_ROW = f"{EXTRA_PRIOR_ROW}_{PRIOR_4X4_SLOT}"
 PRIOR_4X4 = "conditional_4x4"
 #: the file that marks a size as complete, and says what it ran
 SIZE_RECORD = "size.json"
+#: seconds a run waits for another process to finish writing the root report (each size is locked apart)
+REPORT_LOCK_WAIT = 120.0
 SIZE_FORMAT = "gan_transfer.scale_size"
 
 
@@ -289,7 +292,8 @@ def run_scale(
     if report:
         from gan_transfer.benchmark.scale_report import write_scale_report
 
-        result.report, result.plots, result.summary = write_scale_report(out)
+        with lock_folder(out, "scale results folder", wait=REPORT_LOCK_WAIT):  # the root report only, while written
+            result.report, result.plots, result.summary = write_scale_report(out)
     result.seconds = time.perf_counter() - t0
     return result
 
@@ -308,18 +312,20 @@ def _run_size(plan: SizePlan, out: Path, methods: Sequence[str] | None, any_size
                     eval_every=plan.eval_every, methods=base_rows, map_size=plan.size,
                     success_at=20_000 if plan.timesteps >= 20_000 else None)
     folder = size_folder(out, plan.size)
-    t0 = time.perf_counter()
-    res = run_benchmark(preset, out=folder, executor=executor, methods=base_rows, progress=progress, report=report,
-                        torch_threads=torch_threads, device=device, address=address, conditional_prior=any_size,
-                        extra_priors=extra, maps=maps, max_steps=plan.max_steps)
-    record = {
-        "format": SIZE_FORMAT, "plan": asdict(plan), "max_steps": plan.max_steps, "rows": [s.name for s in res.specs],
-        "map_ids": [map_id(m) for m in maps], "maps": source,
-        "priors": {name: prior_id(p) for name, p in checked.items()},
-        "seconds_this_call": round(time.perf_counter() - t0, 1),
-        "computed": len(res.computed), "reused": len(res.reused),
-    }
-    write_text_atomic(folder / SIZE_RECORD, json.dumps(record, indent=1) + "\n")
+    with lock_folder(folder, f"scale results folder size_{plan.size}/"):  # this size only, while written
+        t0 = time.perf_counter()
+        res = run_benchmark(preset, out=folder, executor=executor, methods=base_rows, progress=progress, report=report,
+                            torch_threads=torch_threads, device=device, address=address, conditional_prior=any_size,
+                            extra_priors=extra, maps=maps, max_steps=plan.max_steps)
+        record = {
+            "format": SIZE_FORMAT, "plan": asdict(plan), "max_steps": plan.max_steps,
+            "rows": [s.name for s in res.specs],
+            "map_ids": [map_id(m) for m in maps], "maps": source,
+            "priors": {name: prior_id(p) for name, p in checked.items()},
+            "seconds_this_call": round(time.perf_counter() - t0, 1),
+            "computed": len(res.computed), "reused": len(res.reused),
+        }
+        write_text_atomic(folder / SIZE_RECORD, json.dumps(record, indent=1) + "\n")
     return res
 
 

@@ -5,7 +5,14 @@ Each finished chunk is written atomically to a work folder inside the output fol
 after a crash or Ctrl-C skips it; the data file ``dataset.npz`` and its description
 ``dataset.json`` appear only when every chunk is done. The data file is byte-for-byte the same
 whatever the executor, the worker count or the chunk size (fixed zip timestamps), so its SHA-256
-identifies the data. Loading never unpickles.
+identifies the data; :func:`load_dataset` verifies it against ``dataset.json``. Loading never unpickles.
+
+One process builds into a folder at a time (:func:`gan_transfer.locking.lock_folder`: a second one
+fails at once, naming the first). A chunk found on a rerun is read as untrusted input: its arrays'
+dtypes and shapes, its maps, finite tables and values, and its exact greedy and optimal values
+(recomputed from its tables) are checked before it is merged; one that fails is named in a warning
+and computed again. Every file is written atomically; a failed write (a full disk) leaves no
+temporary file behind.
 """
 
 from __future__ import annotations
@@ -17,6 +24,7 @@ import os
 import shutil
 import tempfile
 import time
+import warnings
 import zipfile
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
@@ -40,6 +48,8 @@ from gan_transfer.envs.model import (
 )
 from gan_transfer.hyperparameters import check_fraction, check_range
 from gan_transfer.jsonio import parse_json, read_json
+from gan_transfer.locking import lock_folder
+from gan_transfer.outputs import atomic_write
 from gan_transfer.version import __version__
 
 #: Version of the file layout below; :func:`load_dataset` refuses others.
@@ -318,36 +328,26 @@ def _worker_init() -> None:
 # ----------------------------------------------------------------------------- files
 
 
-def _fsync_replace(tmp: Path, final: Path) -> None:
-    with open(tmp, "rb") as f:
-        os.fsync(f.fileno())
-    os.replace(tmp, final)
-
-
 def write_npz(path: Path, arrays: dict[str, np.ndarray]) -> None:
-    """Write arrays as an ``.npz`` atomically (temp file + rename), with fixed zip timestamps so that
-    the same arrays always give the same bytes. Object arrays are refused."""
-    path = Path(path)
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    with zipfile.ZipFile(tmp, "w", compression=zipfile.ZIP_DEFLATED) as zf:
-        for name, value in arrays.items():
-            info = zipfile.ZipInfo(f"{name}.npy", date_time=_FIXED_ZIP_TIME)
-            info.compress_type = zipfile.ZIP_DEFLATED
-            buffer = io.BytesIO()
-            np.lib.format.write_array(buffer, np.asanyarray(value), allow_pickle=False)
-            zf.writestr(info, buffer.getvalue())
-    _fsync_replace(tmp, path)
+    """Write arrays as an ``.npz`` atomically (:func:`gan_transfer.outputs.atomic_write`: a failed write leaves
+    the old file or none, and no temporary file), with fixed zip timestamps so that the same arrays always
+    give the same bytes. Object arrays are refused."""
+
+    def fill(fh: Any) -> None:
+        with zipfile.ZipFile(fh, "w", compression=zipfile.ZIP_DEFLATED) as zf:
+            for name, value in arrays.items():
+                info = zipfile.ZipInfo(f"{name}.npy", date_time=_FIXED_ZIP_TIME)
+                info.compress_type = zipfile.ZIP_DEFLATED
+                buffer = io.BytesIO()
+                np.lib.format.write_array(buffer, np.asanyarray(value), allow_pickle=False)
+                zf.writestr(info, buffer.getvalue())
+
+    atomic_write(path, fill)
 
 
 def _write_json(path: Path, payload: dict[str, Any]) -> None:
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    tmp.write_text(json.dumps(payload, indent=2, sort_keys=True) + "\n")
-    _fsync_replace(tmp, path)
-
-
-def _read_npz(path: Path) -> dict[str, np.ndarray]:
-    with np.load(path, allow_pickle=False) as data:
-        return {name: data[name] for name in data.files}
+    data = (json.dumps(payload, indent=2, sort_keys=True) + "\n").encode()
+    atomic_write(path, lambda fh: fh.write(data))
 
 
 def _sha256(path: Path) -> str:
@@ -364,15 +364,76 @@ def _config_key(config: dict[str, Any], map_ids: Sequence[str], chunk_size: int)
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
-def _load_chunk(path: Path, expected_ids: Sequence[str]) -> dict[str, np.ndarray] | None:
-    """A finished chunk, or None if it is missing or is not the chunk expected."""
+def _chunk_layout(config: dict[str, Any], n: int) -> dict[str, tuple[np.dtype, tuple[int, ...]]]:
+    """The dtype and shape of every array of a chunk of ``n`` maps."""
+    n_states = int(config["size"]) ** 2
+    f8, i8 = np.dtype(np.float64), np.dtype(np.int64)
+    layout = {"map_ids": (np.dtype(f"<U{n_states}"), (n,)), "q_tables": (f8, (n, n_states, 4)),
+              "train_scores": (f8, (n,)), "timesteps": (i8, (n,))}
+    for reward in REWARDS:
+        layout[f"greedy_value_{reward}"] = (f8, (n,))
+        layout[f"optimal_value_{reward}"] = (f8, (n,))
+    return layout
+
+
+def check_chunk(chunk: dict[str, np.ndarray], config: dict[str, Any], source: str, exact: bool = True) -> None:
+    """Refuse a chunk whose values a build cannot produce: non-finite tables or scores, negative step counts,
+    values outside ``[0, 1]``, a greedy value above its map's optimum, and (``exact``) greedy or optimal values
+    that differ from the ones its tables and maps give exactly.
+
+    :param chunk: the arrays of one chunk (dtypes and shapes already checked).
+    :param config: the dataset's configuration.
+    :param source: the file, named in the error.
+    :param exact: recompute the exact values (an edited table or value is found; costs one evaluation).
+    :raises ValueError: naming the file and the array.
+    """
+    if not np.isfinite(chunk["q_tables"]).all():
+        raise ValueError(f"{source}: q_tables hold NaN or infinite values")
+    scores = chunk["train_scores"]
+    if config["solver"] == "q-learning" and not np.isfinite(scores).all():
+        raise ValueError(f"{source}: train_scores hold NaN or infinite values")
+    if config["solver"] != "q-learning" and not np.isnan(scores).all():
+        raise ValueError(f"{source}: train_scores must be NaN for value iteration (no training episodes)")
+    if np.any(chunk["timesteps"] < 0):
+        raise ValueError(f"{source}: timesteps hold negative counts")
+    for reward in REWARDS:
+        greedy, best = chunk[f"greedy_value_{reward}"], chunk[f"optimal_value_{reward}"]
+        if not (np.isfinite(greedy).all() and np.isfinite(best).all()):
+            raise ValueError(f"{source}: the {reward} values hold NaN or infinite values")
+        if np.any(best < 0) or np.any(best > 1 + 1e-9) or np.any(greedy < 0) or np.any(greedy > best + 1e-9):
+            raise ValueError(f"{source}: the {reward} values lie outside [0, the map's optimum]")
+    if exact:
+        ids = [str(m) for m in chunk["map_ids"].tolist()]
+        model = build_model(ids)
+        for reward in REWARDS:
+            greedy = evaluate_greedy(model, chunk["q_tables"], reward=reward, max_steps=config["max_steps"])
+            best = optimal_value(model, reward=reward, max_steps=config["max_steps"])
+            if not (np.allclose(greedy, chunk[f"greedy_value_{reward}"], rtol=0, atol=1e-9)
+                    and np.allclose(best, chunk[f"optimal_value_{reward}"], rtol=0, atol=1e-9)):
+                raise ValueError(f"{source}: the stored {reward} values are not those of its tables and maps")
+
+
+def _load_chunk(path: Path, expected_ids: Sequence[str], config: dict[str, Any]) -> dict[str, np.ndarray] | None:
+    """A finished chunk, checked as untrusted input (:func:`check_chunk`), or None if it is missing; a chunk
+    that is damaged, edited or of other maps is named in a warning and None is returned (it is computed again)."""
     if not path.exists():
         return None
+    source = f"dataset chunk {str(path)!r}"
     try:
-        chunk = _read_npz(path)
-    except (OSError, ValueError, zipfile.BadZipFile):
-        return None
-    if set(chunk) != set(_CHUNK_FIELDS) or chunk["map_ids"].tolist() != list(expected_ids):
+        with NpzReader(path) as npz:
+            if npz.names != set(_CHUNK_FIELDS):
+                raise ValueError(f"{source} holds arrays {sorted(npz.names)}, expected {sorted(_CHUNK_FIELDS)}")
+            for name, (dtype, shape) in _chunk_layout(config, len(expected_ids)).items():
+                head = npz.header(name)
+                if head.dtype != dtype or head.shape != shape:
+                    raise ValueError(f"{source}: array {name!r} is {head.dtype.str} {list(head.shape)}; a chunk of "
+                                     f"{len(expected_ids)} maps has {dtype.str} {list(shape)}")
+            chunk = {name: npz.read(name) for name in _CHUNK_FIELDS}
+        if chunk["map_ids"].tolist() != list(expected_ids):
+            raise ValueError(f"{source} holds other maps than its place in this build")
+        check_chunk(chunk, config, source)
+    except ValueError as err:
+        warnings.warn(f"{err}; computing it again", RuntimeWarning, stacklevel=3)
         return None
     return chunk
 
@@ -504,7 +565,23 @@ def build_dataset(
         raise ValueError("address is a Ray cluster address; pass executor='ray' with it")
     out = Path(out_dir)
     _check_out_dir(out)
+    with lock_folder(out, "dataset folder"):  # one builder per folder: a second process fails here, naming this one
+        return _build_locked(out, config, workers, executor, address, chunk_size, progress, overwrite, started)
+
+
+def _remove_stale_temporaries(folder: Path) -> None:
+    """Temporary files a killed build left in ``folder`` (only a lock holder calls this: no writer is running)."""
+    for pattern in (".*.tmp", ".*.tmp-*"):
+        for stale in folder.glob(pattern):
+            if stale.is_file():
+                stale.unlink(missing_ok=True)
+
+
+def _build_locked(out: Path, config: dict[str, Any], workers: int | None, executor: str, address: str | None,
+                  chunk_size: int, progress: bool, overwrite: bool, started: float) -> Dataset:
+    """:func:`build_dataset`'s work, with the folder locked and every setting checked."""
     meta_path, data_path = out / META_FILE, out / DATA_FILE
+    _remove_stale_temporaries(out)
     if meta_path.exists() and data_path.exists() and not overwrite:
         existing = read_json(meta_path, "dataset metadata")
         if existing.get("config") == config:
@@ -518,10 +595,16 @@ def build_dataset(
     workers_used = workers or os.cpu_count() or 1
     work = out / f".work-{_config_key(config, map_ids, chunk_size)}"
     work.mkdir(exist_ok=True)
+    _remove_stale_temporaries(work)
     chunks = [map_ids[lo : lo + chunk_size] for lo in range(0, len(map_ids), chunk_size)]
     chunk_path: Callable[[int], Path] = lambda i: work / f"chunk_{i:06d}.npz"  # noqa: E731
-    resumed = [i for i, ids in enumerate(chunks) if _load_chunk(chunk_path(i), ids) is not None]
-    jobs = [(i, ids) for i, ids in enumerate(chunks) if i not in set(resumed)]
+    parts: dict[int, dict[str, np.ndarray]] = {}
+    for i, ids in enumerate(chunks):
+        chunk = _load_chunk(chunk_path(i), ids, config)  # checked before it is merged; a bad one is redone
+        if chunk is not None:
+            parts[i] = chunk
+    resumed = sorted(parts)
+    jobs = [(i, ids) for i, ids in enumerate(chunks) if i not in parts]
 
     compute_started = time.perf_counter()
     if executor == "ray":
@@ -535,14 +618,13 @@ def build_dataset(
     done_maps = sum(len(chunks[i]) for i in resumed)
     with tqdm(total=len(map_ids), initial=done_maps, unit="map", disable=not progress, desc="dataset") as bar:
         for index, chunk in results:
+            check_chunk(chunk, config, f"chunk {index} just computed", exact=False)  # NaN never reaches the data
             write_npz(chunk_path(index), chunk)
+            parts[index] = chunk
             bar.update(len(chunks[index]))
     compute_s = time.perf_counter() - compute_started
 
-    parts = [_load_chunk(chunk_path(i), ids) for i, ids in enumerate(chunks)]
-    if any(part is None for part in parts):
-        raise RuntimeError(f"a chunk in {str(work)!r} is missing or damaged after the run; rerun to redo it")
-    arrays = {name: np.concatenate([part[name] for part in parts]) for name in _CHUNK_FIELDS}
+    arrays = {name: np.concatenate([parts[i][name] for i in range(len(chunks))]) for name in _CHUNK_FIELDS}
     train_maps, test_maps = split_maps(maps, config["test_fraction"], config["split_seed"])
     row = {m: i for i, m in enumerate(map_ids)}
     arrays["train_idx"] = np.sort(np.array([row["".join(m)] for m in train_maps], dtype=np.int64))
@@ -579,8 +661,9 @@ def build_dataset(
 
 #: largest map side a dataset file may declare (the priors' cap: 64 x 64 = 4,096 states)
 MAX_LOAD_MAP_SIZE = 64
-#: most bytes of arrays a dataset file may declare (refused before any is allocated)
-MAX_LOAD_BYTES = 1 << 32
+#: most bytes of arrays a dataset file may declare (refused before any is allocated): 2 GiB, so that a load
+#: stays under 4 GiB of resident memory (for example 2.2 M maps of 5 x 5, or 1 M maps of 8 x 8)
+MAX_LOAD_BYTES = 1 << 31
 #: longest ``config_json`` accepted, in characters
 _MAX_CONFIG_CHARS = 1 << 18
 
@@ -678,16 +761,34 @@ def _read_checked(npz: NpzReader, source: str, meta: dict[str, Any]) -> tuple[di
         raise ValueError(f"{source}: train_idx and test_idx share rows")
     if any(len(m) != n_states for m in arrays["map_ids"].tolist()):
         raise ValueError(f"{source}: map_ids must all have {n_states} tiles")
+    if config.get("solver") not in SOLVERS:
+        raise ValueError(f"{source}: config field 'solver' is {config.get('solver')!r}; expected one of {SOLVERS}")
+    check_chunk({k: arrays[k] for k in _CHUNK_FIELDS}, config, source, exact=False)
     return arrays, config
+
+
+def _check_sha256(data_path: Path, meta: dict[str, Any], meta_path: Path) -> None:
+    """The data file's SHA-256 against the one ``dataset.json`` records (read in blocks: bounded memory)."""
+    recorded = meta.get("data_sha256")
+    if not isinstance(recorded, str) or len(recorded) != 64:
+        raise ValueError(f"{meta_path}: field 'data_sha256' is {str(recorded)[:80]!r}; expected a SHA-256 hex digest")
+    size = data_path.stat().st_size
+    if size > MAX_LOAD_BYTES:
+        raise ValueError(f"{data_path} is {size:,} bytes, over the {MAX_LOAD_BYTES:,}-byte cap")
+    if _sha256(data_path) != recorded.lower():
+        raise ValueError(f"{data_path} does not match {meta_path.name}'s data_sha256: the data file is damaged, "
+                         "edited or belongs to another dataset")
 
 
 def load_dataset(path: str | os.PathLike) -> Dataset:
     """Load a dataset from its folder (or its ``dataset.npz`` / ``dataset.json``), checked before allocating.
 
     Nothing is unpickled (object arrays are refused); ``dataset.json`` and the stored config are read
-    with a bounded size and nesting (:mod:`gan_transfer.jsonio`); every array's ``.npy`` header is
-    compared with the dtype and shape the stored config implies (map size, map count, split) before
-    its data is read, and the whole declared data is capped at :data:`MAX_LOAD_BYTES`.
+    with a bounded size and nesting (:mod:`gan_transfer.jsonio`); the data file's SHA-256 must be the
+    one ``dataset.json`` records; every array's ``.npy`` header is compared with the dtype and shape
+    the stored config implies (map size, map count, split) before its data is read, the whole
+    declared data is capped at :data:`MAX_LOAD_BYTES` (and its compression ratio bounded), and the
+    values must be ones a build produces (finite tables, values in ``[0, optimum]``).
 
     :param path: the folder :func:`build_dataset` wrote, or one of its two files.
     :return: the :class:`Dataset`.
@@ -701,7 +802,9 @@ def load_dataset(path: str | os.PathLike) -> Dataset:
     if not data_path.exists():
         raise FileNotFoundError(f"no dataset at {str(path)!r}: {str(data_path)!r} does not exist")
     meta = read_json(meta_path, "dataset description") if meta_path.exists() else None
-    with NpzReader(data_path) as npz:
+    if meta is not None:
+        _check_sha256(data_path, meta, meta_path)
+    with NpzReader(data_path, max_bytes=MAX_LOAD_BYTES) as npz:
         arrays, config = _read_checked(npz, str(data_path), meta or {})
     map_ids = [str(m) for m in arrays["map_ids"].tolist()]
     return Dataset(

@@ -4,8 +4,13 @@ An ``.npz`` is a zip of ``.npy`` members; each member starts with a small header
 order) and then the raw data. :class:`NpzReader` reads a member's header alone, so the caller can
 compare the declared dtype and shape with what it expects before a byte of data is allocated, and it
 checks that the header's data size is exactly the member's size in the zip directory (a header that
-declares a huge array in a tiny member is refused). Object arrays, the only ones that need pickle,
-are refused: nothing is ever unpickled.
+declares a huge array in a tiny member is refused). Before any member is opened, the zip directory
+alone bounds the archive: its file size, the sum of its members' declared (decompressed) sizes, and,
+past :data:`RATIO_FREE_BYTES`, the ratio of that sum to the compressed bytes (a zip bomb of zeros
+compresses about 1,000 to 1; the package's own files stay far below :data:`MAX_RATIO`). Only stored
+and deflated, unencrypted members are read, and a member never yields more than its declared size
+(``zipfile`` stops there), so the declared sizes bound every allocation. Object arrays, the only
+ones that need pickle, are refused: nothing is ever unpickled.
 """
 
 from __future__ import annotations
@@ -24,6 +29,13 @@ from numpy.lib import format as npy_format
 MAX_MEMBERS = 256
 #: longest ``.npy`` header accepted (numpy's own default)
 MAX_NPY_HEADER_BYTES = 10_000
+#: default cap on an archive's file size and on its members' declared sizes together (1 GiB)
+MAX_ARCHIVE_BYTES = 1 << 30
+#: largest ratio of declared to compressed bytes accepted, once the declared bytes pass RATIO_FREE_BYTES
+MAX_RATIO = 200
+#: archives declaring at most this many bytes are not ratio-checked (a small constant array compresses 1,000:1)
+RATIO_FREE_BYTES = 64 << 20
+_READABLE = (zipfile.ZIP_STORED, zipfile.ZIP_DEFLATED)
 
 
 @dataclass(frozen=True)
@@ -46,21 +58,59 @@ class NpzReader:
     """An ``.npz`` opened for checked reads; use as a context manager.
 
     :param path: the archive.
-    :raises ValueError: the file is not a zip archive, or lists more than :data:`MAX_MEMBERS` members.
+    :param max_bytes: the largest file, and the most bytes its members may declare together.
+    :param max_ratio: the largest ratio of declared to compressed bytes (past :data:`RATIO_FREE_BYTES`).
+    :raises ValueError: naming the file: not a zip archive, more than :data:`MAX_MEMBERS` members, a member
+        that is not an ``.npy``, is listed twice, encrypted or compressed other than by deflate, or declared
+        sizes over the caps.
     """
 
-    def __init__(self, path: str | os.PathLike) -> None:
+    def __init__(
+        self, path: str | os.PathLike, max_bytes: int = MAX_ARCHIVE_BYTES, max_ratio: float = MAX_RATIO
+    ) -> None:
         self.path = Path(path)
         try:
+            size = self.path.stat().st_size
+        except OSError as err:
+            raise ValueError(f"{self.path} cannot be read: {err.strerror or err}") from None
+        if size > max_bytes:
+            raise ValueError(f"{self.path} is {size:,} bytes, over the {max_bytes:,}-byte cap")
+        try:
             self._zip = zipfile.ZipFile(self.path)
-        except (zipfile.BadZipFile, OSError) as err:
+        except (zipfile.BadZipFile, OSError, ValueError, EOFError) as err:
             raise ValueError(f"{self.path} is not an .npz archive: {err}") from None
+        try:
+            self._members = self._check_directory(max_bytes, max_ratio)
+        except BaseException:
+            self._zip.close()
+            raise
+        self._headers: dict[str, NpyHeader] = {}
+
+    def _check_directory(self, max_bytes: int, max_ratio: float) -> dict[str, zipfile.ZipInfo]:
+        """The ``.npy`` members by array name, after the zip directory's counts and sizes are checked."""
         infos = self._zip.infolist()
         if len(infos) > MAX_MEMBERS:
-            self._zip.close()
             raise ValueError(f"{self.path} lists {len(infos)} members, over the limit of {MAX_MEMBERS}")
-        self._members = {i.filename[: -len(".npy")]: i for i in infos if i.filename.endswith(".npy")}
-        self._headers: dict[str, NpyHeader] = {}
+        members: dict[str, zipfile.ZipInfo] = {}
+        for info in infos:
+            if not info.filename.endswith(".npy"):
+                raise ValueError(f"{self.path} holds member {info.filename[:80]!r}, which is not an .npy array")
+            name = info.filename[: -len(".npy")]
+            if name in members:
+                raise ValueError(f"{self.path} lists member {info.filename[:80]!r} twice")
+            if info.flag_bits & 0x1 or info.compress_type not in _READABLE:
+                raise ValueError(f"{self.path}: member {info.filename[:80]!r} is encrypted or not deflated")
+            members[name] = info
+        declared = sum(i.file_size for i in infos)
+        packed = sum(i.compress_size for i in infos)
+        if declared > max_bytes:
+            raise ValueError(f"{self.path} declares {declared:,} bytes of arrays, over the {max_bytes:,}-byte cap")
+        if declared > RATIO_FREE_BYTES and declared > max_ratio * max(packed, 1):
+            raise ValueError(
+                f"{self.path} declares {declared:,} bytes in {packed:,} compressed bytes (ratio "
+                f"{declared / max(packed, 1):,.0f}, over {max_ratio:g}): a zip bomb, never decompressed"
+            )
+        return members
 
     def __enter__(self) -> NpzReader:
         return self

@@ -1,0 +1,110 @@
+"""One writer per folder: a second process fails at once naming the holder; a killed holder leaves no stale lock."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from gan_transfer.locking import LOCK_FILE, FolderLockedError, acquire_folder, holds_folder, lock_folder, release_folder
+
+_HOLD = r"""
+import sys, time
+from gan_transfer.locking import acquire_folder
+acquire_folder(sys.argv[1], "test folder")
+print("locked", flush=True)
+time.sleep(60)
+"""
+
+
+@pytest.fixture
+def holder(tmp_path: Path):
+    """Another process that holds ``tmp_path / "out"``'s lock until it is killed."""
+    folder = tmp_path / "out"
+    proc = subprocess.Popen([sys.executable, "-c", _HOLD, str(folder), "--marker-arg"], stdout=subprocess.PIPE,
+                            text=True)  # fmt: skip
+    try:
+        assert proc.stdout is not None and proc.stdout.readline().strip() == "locked"
+        yield folder, proc
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        proc.wait(timeout=30)
+
+
+def _snapshot(folder: Path) -> dict[str, bytes]:
+    return {str(p.relative_to(folder)): p.read_bytes() for p in sorted(folder.rglob("*")) if p.is_file()}
+
+
+def test_a_second_process_fails_at_once_naming_the_holder(holder) -> None:
+    folder, proc = holder
+    start = time.monotonic()
+    with pytest.raises(FolderLockedError, match=rf"being written by process {proc.pid} \(.*--marker-arg\)"):
+        acquire_folder(folder, "results folder")
+    assert time.monotonic() - start < 1.0
+    assert not holds_folder(folder)
+
+
+def test_a_killed_holder_leaves_no_stale_lock(holder) -> None:
+    folder, proc = holder
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait(timeout=30)
+    assert (folder / LOCK_FILE).exists()  # the file stays, the lock went with the process
+    with lock_folder(folder, "results folder") as path:
+        assert path == folder and holds_folder(folder)
+        assert (folder / LOCK_FILE).read_text().split()[0] == str(os.getpid())
+    assert not holds_folder(folder)
+
+
+def test_the_lock_is_reentrant_within_a_process_and_waits_when_asked(holder, tmp_path: Path) -> None:
+    mine = tmp_path / "mine"
+    with lock_folder(mine):
+        with lock_folder(mine):  # the scale preset locks size_<n>/ and then runs the benchmark into it
+            assert holds_folder(mine)
+        assert holds_folder(mine)
+    assert not holds_folder(mine)
+    release_folder(mine)  # releasing what is not held is harmless
+    folder, proc = holder
+    start = time.monotonic()
+    with pytest.raises(FolderLockedError):
+        acquire_folder(folder, wait=0.3)
+    assert 0.25 < time.monotonic() - start < 5.0
+
+
+def test_a_second_dataset_build_fails_at_once_and_writes_nothing(holder) -> None:
+    from gan_transfer.dataset import build_dataset
+
+    folder, proc = holder
+    before = _snapshot(folder)
+    start = time.monotonic()
+    with pytest.raises(FolderLockedError, match=f"dataset folder .* process {proc.pid}"):
+        build_dataset(folder, size=3, solver="value-iteration", workers=1, progress=False)
+    assert time.monotonic() - start < 3.0
+    assert _snapshot(folder) == before
+
+
+def test_a_second_benchmark_fails_at_once_and_writes_nothing(holder) -> None:
+    from gan_transfer.benchmark import run_benchmark
+
+    folder, proc = holder
+    before = _snapshot(folder)
+    start = time.monotonic()
+    with pytest.raises(FolderLockedError, match=f"benchmark results folder .* process {proc.pid}"):
+        run_benchmark("quick", out=folder, methods=("vanilla",), n_maps=2, seeds=1, timesteps=1000, progress=False)
+    assert time.monotonic() - start < 3.0
+    assert _snapshot(folder) == before
+
+
+def test_the_cli_reports_a_locked_folder_as_an_error_line(holder, capsys) -> None:
+    from gan_transfer.cli import main
+
+    folder, proc = holder
+    rc = main(["dataset", "--size", "3", "--solver", "value-iteration", "--workers", "1", "--quiet",
+               "--out", str(folder)])  # fmt: skip
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and "error:" in err[-1] and f"process {proc.pid}" in err[-1]
