@@ -6,7 +6,14 @@ this process cannot write) with a ``ValueError`` naming the path, so that a long
 its last line. Writability is proved the only reliable way, by creating and removing a probe file in
 the nearest folder that exists; nothing is created otherwise. :func:`atomic_write` writes a file as a
 temporary file in the same folder and renames it, so a kill leaves the old file or the new one, never
-part of one. This module needs nothing but the standard library.
+part of one, and a failed write (a full disk, an error while filling it) leaves no temporary file.
+
+Every file the package writes is written this way (records, reports, CSVs, plots, run files, dataset
+chunks and files, checkpoints, agent zips), with three exceptions: TensorBoard's
+event files (written by TensorBoard's own writer, appended while training runs), a file object the
+caller passes (``save(fh)``: the caller owns it), and a folder's lock file
+(:mod:`gan_transfer.locking`: the lock belongs to the file's inode, which a rename would replace).
+This module needs nothing but the standard library.
 """
 
 from __future__ import annotations
@@ -99,7 +106,22 @@ def atomic_write(path: str | os.PathLike, write: Callable[[BinaryIO], None]) -> 
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
+    _fsync_folder(path.parent)
     return path
+
+
+def _fsync_folder(folder: Path) -> None:
+    """Flush a folder's entries (the rename) to disk, where the system allows opening a folder."""
+    try:
+        fd = os.open(folder, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
 
 
 def write_text_atomic(path: str | os.PathLike, text: str) -> Path:

@@ -20,7 +20,6 @@ import json
 import math
 import os
 import struct
-import tempfile
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -33,6 +32,7 @@ from safetensors.torch import load as load_safetensors_bytes
 from safetensors.torch import save as save_safetensors_bytes
 
 from gan_transfer.jsonio import parse_json, read_json
+from gan_transfer.outputs import atomic_write
 from gan_transfer.prior.limits import MAX_MAP_ID_BYTES
 
 TENSORS_SUFFIX = ".safetensors"
@@ -230,11 +230,25 @@ def encode_ids(ids: Iterable[str]) -> torch.Tensor:
     return torch.from_numpy(codes.copy())
 
 
-def decode_ids(codes: torch.Tensor) -> list[str]:
-    """Inverse of :func:`encode_ids`."""
+#: the bytes a stored map id may hold: the tiles ``S``, ``F``, ``H``, ``G``
+_TILE_BYTES = np.frombuffer(b"SFHG", dtype=np.uint8)
+
+
+def decode_ids(codes: torch.Tensor, source: str = "map ids tensor") -> list[str]:
+    """Inverse of :func:`encode_ids`, every byte checked to be a tile letter first.
+
+    :param codes: ``uint8 [n, len]``.
+    :param source: the file and tensor, named in the error.
+    :raises ValueError: a byte that is not ``S``, ``F``, ``H`` or ``G`` (a non-ASCII byte included).
+    """
     if codes.dtype != torch.uint8 or codes.ndim != 2:
-        raise ValueError(f"map ids tensor must be uint8 [n, len], got {codes.dtype} {tuple(codes.shape)}")
+        raise ValueError(f"{source}: map ids must be uint8 [n, len], got {codes.dtype} {tuple(codes.shape)}")
     arr = codes.numpy()
+    bad = ~np.isin(arr, _TILE_BYTES)
+    if bad.any():
+        row = int(np.argwhere(bad)[0][0])
+        raise ValueError(f"{source}: map id {row} holds bytes that are not tiles S, F, H or G "
+                         f"({bytes(arr[row][:16])!r}...)")
     return [bytes(row).decode("ascii") for row in arr]
 
 
@@ -251,15 +265,8 @@ def checkpoint_paths(path: str | os.PathLike) -> tuple[Path, Path]:
 
 
 def _atomic_write(path: Path, data: bytes) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-        os.chmod(tmp, 0o644)  # mkstemp makes 0600; a checkpoint is meant to be shared and shipped
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    """The package's one atomic writer (:func:`gan_transfer.outputs.atomic_write`): flushed, renamed, no temp left."""
+    atomic_write(path, lambda fh: fh.write(data))
 
 
 def save_checkpoint(tensors: dict[str, torch.Tensor], metadata: dict, path: str | os.PathLike) -> tuple[Path, Path]:

@@ -59,6 +59,7 @@ from gan_transfer.prior.conditional_base import ConditionalTablePrior
 from gan_transfer.prior.limits import (
     MAX_NETWORK_PARAMS,
     check_params,
+    constant_field,
     float_field,
     int_field,
     mlp_params,
@@ -66,6 +67,7 @@ from gan_transfer.prior.limits import (
     optional_dict,
     q_range_field,
     size_field,
+    text_fields,
     widths_field,
 )
 from gan_transfer.prior.policy_gan import NumpyDiscriminator
@@ -569,6 +571,10 @@ class ConditionalPolicyGAN(ConditionalTablePrior):
         parameter counts capped (:mod:`gan_transfer.prior.limits`), before anything is built."""
         check_format(metadata, FORMAT, FORMAT_VERSION, "conditional Policy GAN", source)
         size, n_states = size_field(metadata, source)
+        constant_field(metadata, "conditional", source, True)
+        constant_field(metadata, "knowledge_codes", source, list(TILE_CODES))
+        text_fields(metadata, source, "package_version", "q_scale.mapping", "architecture.generator_input",
+                    "architecture.discriminator_input")
         fields = {
             "size": size,
             "generator_hidden": widths_field(metadata, "architecture.generator_hidden", source),
@@ -628,7 +634,8 @@ class ConditionalPolicyGAN(ConditionalTablePrior):
             net.load_state_dict({k[len(prefix) :]: v for k, v in tensors.items() if k.startswith(prefix)}, strict=True)
         prior.mean_table = tensors["mean_table"].numpy().astype(np.float64, copy=True)
         for key in ("train_map_ids", "val_map_ids", "test_map_ids"):
-            setattr(prior, key, decode_ids(tensors[key]) if key in tensors and tensors[key].numel() else [])
+            setattr(prior, key, decode_ids(tensors[key], f"{source}: tensor {key!r}")
+                    if key in tensors and tensors[key].numel() else [])
         prior.dataset_info = dataset_info
         prior.training_info = training_info
         prior.untrained = untrained

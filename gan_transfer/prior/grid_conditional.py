@@ -71,11 +71,14 @@ from gan_transfer.prior.limits import (
     MAX_MAP_ID_BYTES,
     MAX_MAP_SIZE,
     check_params,
+    constant_field,
     float_field,
     get_field,
     int_field,
     optional_bool,
     optional_dict,
+    q_range_field,
+    text_fields,
     widths_field,
 )
 from gan_transfer.version import __version__
@@ -495,6 +498,15 @@ class GridConditionalGAN(ConditionalTablePrior):
     def _fields(metadata: Any, source: str) -> dict[str, Any]:
         """The constructor's arguments and the map-id counts from checkpoint metadata, each checked."""
         check_format(metadata, FORMAT, FORMAT_VERSION, "any-size conditional Policy GAN", source)
+        for field, value in (("conditional", True), ("any_size", True), ("knowledge_codes", list(TILE_CODES)),
+                             ("n_actions", N_ACTIONS)):
+            constant_field(metadata, field, source, value)
+        if "q_scale" in metadata:  # the scale is fixed (sparse-reward values lie in [0, 1]); a stored one must say so
+            q_range = q_range_field(metadata, source)
+            if q_range != (0.0, 1.0):
+                raise ValueError(f"{source}: field 'q_scale' is {list(q_range)}; this format's scale is [0.0, 1.0]")
+        text_fields(metadata, source, "package_version", "q_scale.mapping", "architecture.generator",
+                    "architecture.discriminator")
         fields: dict[str, Any] = {
             "belief_hidden": widths_field(metadata, "architecture.belief_hidden", source),
             "discriminator_hidden": widths_field(metadata, "architecture.discriminator_hidden", source),
@@ -575,7 +587,8 @@ class GridConditionalGAN(ConditionalTablePrior):
         for net, prefix in ((prior.belief, "belief."), (prior.planner, "planner."),
                             (prior.discriminator, "discriminator.")):
             net.load_state_dict({k[len(prefix) :]: v for k, v in tensors.items() if k.startswith(prefix)}, strict=True)
-        prior.map_ids = {g: {n: decode_ids(tensors[f"{g}_map_ids_{n}"]) for n in counts[g]} for g in ID_GROUPS}
+        prior.map_ids = {g: {n: decode_ids(tensors[f"{g}_map_ids_{n}"], f"{source}: tensor '{g}_map_ids_{n}'")
+                             for n in counts[g]} for g in ID_GROUPS}
         prior.dataset_info = optional_dict(metadata, "dataset", source)
         prior.training_info = optional_dict(metadata, "training", source)
         prior.untrained = optional_bool(metadata, "untrained", source)

@@ -29,6 +29,8 @@ MAX_HIDDEN_LAYERS = 32
 MAX_MIXTURE_PARAMS = 50_000_000
 #: most bytes one stored tensor of map ids may hold (65,536 ids of 64 x 64 maps; 16 M of 4 x 4 maps)
 MAX_MAP_ID_BYTES = 1 << 28
+#: longest free-text field (a description, the package version) a checkpoint may hold
+MAX_TEXT_CHARS = 4096
 
 
 def _where(source: str, field: str) -> str:
@@ -126,6 +128,45 @@ def q_range_field(meta: dict[str, Any], source: str) -> tuple[float, float]:
     if not high > low:
         raise ValueError(f"{_where(source, 'q_scale')} has low {low} >= high {high}")
     return low, high
+
+
+def _same(value: Any, expected: Any) -> bool:
+    """Equal and of the same JSON type (``true`` is not ``1``, ``"0"`` is not ``0``), lists element by element."""
+    if isinstance(expected, list):
+        return isinstance(value, list) and len(value) == len(expected) and all(map(_same, value, expected))
+    if isinstance(expected, bool) or isinstance(value, bool):
+        return isinstance(value, bool) and isinstance(expected, bool) and value == expected
+    if isinstance(expected, (int, float)) and not isinstance(expected, bool):
+        return isinstance(value, (int, float)) and value == expected
+    return type(value) is type(expected) and value == expected
+
+
+def constant_field(meta: dict[str, Any], field: str, source: str, expected: Any) -> None:
+    """A field the format fixes (``conditional: true``, ``covariance_type: "full"``): absent, or exactly ``expected``.
+
+    :raises ValueError: the field holds anything else.
+    """
+    try:
+        value = get_field(meta, field, source)
+    except ValueError:
+        return
+    if not _same(value, expected):
+        raise ValueError(f"{_where(source, field)} is {_short(value)}; this format has {expected!r}")
+
+
+def text_fields(meta: dict[str, Any], source: str, *fields: str) -> None:
+    """Free-text fields (descriptions, the package version): absent, or strings of at most :data:`MAX_TEXT_CHARS`.
+
+    :raises ValueError: naming the first field that is not a short string.
+    """
+    for field in fields:
+        try:
+            value = get_field(meta, field, source)
+        except ValueError:
+            continue
+        if not isinstance(value, str) or len(value) > MAX_TEXT_CHARS:
+            raise ValueError(f"{_where(source, field)} is {_short(value)}; expected a string of at most "
+                             f"{MAX_TEXT_CHARS} characters")
 
 
 def optional_dict(meta: dict[str, Any], field: str, source: str) -> dict[str, Any]:

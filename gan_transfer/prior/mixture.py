@@ -50,11 +50,13 @@ from gan_transfer.prior.device import resolve_device
 from gan_transfer.prior.limits import (
     MAX_MIXTURE_PARAMS,
     check_params,
+    constant_field,
     float_field,
     int_field,
     optional_bool,
     optional_dict,
     size_field,
+    text_fields,
 )
 from gan_transfer.prior.networks import N_ACTIONS
 from gan_transfer.prior.policy_gan import check_disjoint
@@ -399,6 +401,10 @@ class MixturePrior(TablePrior):
         array is allocated."""
         check_format(metadata, FORMAT, FORMAT_VERSION, "mixture prior", source)
         size, n_states = size_field(metadata, source)
+        constant_field(metadata, "architecture.covariance_type", source, "full")
+        constant_field(metadata, "q_scale.low", source, None)
+        constant_field(metadata, "q_scale.high", source, None)
+        text_fields(metadata, source, "package_version", "q_scale.mapping", "architecture.precision_cholesky")
         k = int_field(metadata, "architecture.n_components", source, 1, MAX_MIXTURE_PARAMS)
         dim = n_states * N_ACTIONS
         check_params(k * (1 + dim + dim * dim), "architecture.n_components", source, MAX_MIXTURE_PARAMS, "mixture")
@@ -458,7 +464,8 @@ class MixturePrior(TablePrior):
         prior.calibration = calibration
         prior.mean_table = tensors["mean_table"].numpy().copy()
         for key in ("train_map_ids", "test_map_ids"):
-            setattr(prior, key, decode_ids(tensors[key]) if key in tensors and tensors[key].numel() else [])
+            setattr(prior, key, decode_ids(tensors[key], f"{source}: tensor {key!r}")
+                    if key in tensors and tensors[key].numel() else [])
         prior.dataset_info = dataset_info
         prior._check_recorded_ids()
         prior.training_info = training_info

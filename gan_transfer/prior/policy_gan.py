@@ -45,6 +45,7 @@ from gan_transfer.prior.limits import (
     optional_dict,
     q_range_field,
     size_field,
+    text_fields,
     widths_field,
 )
 from gan_transfer.prior.networks import (
@@ -551,6 +552,7 @@ class PolicyGAN(TablePrior):
         both networks' parameter counts capped (:mod:`gan_transfer.prior.limits`), before anything is built."""
         check_format(metadata, FORMAT, FORMAT_VERSION, "Policy GAN", source)
         size, n_states = size_field(metadata, source)
+        text_fields(metadata, source, "package_version", "q_scale.mapping", "architecture.bn_momentum_convention")
         fields = {
             "size": size,
             "generator_hidden": widths_field(metadata, "architecture.generator_hidden", source),
@@ -623,7 +625,8 @@ class PolicyGAN(TablePrior):
             net.load_state_dict({k[len(prefix) :]: v for k, v in tensors.items() if k.startswith(prefix)}, strict=True)
         prior.mean_table = tensors["mean_table"].numpy().astype(np.float64, copy=True)
         for key in ("train_map_ids", "test_map_ids"):
-            setattr(prior, key, decode_ids(tensors[key]) if key in tensors and tensors[key].numel() else [])
+            setattr(prior, key, decode_ids(tensors[key], f"{source}: tensor {key!r}")
+                    if key in tensors and tensors[key].numel() else [])
         prior.dataset_info = dataset_info
         prior._check_recorded_ids()
         prior.training_info = training_info
