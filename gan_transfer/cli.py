@@ -1,7 +1,10 @@
 """The ``gan-transfer`` console script: one command with subcommands.
 
-Every subcommand checks its output path before any work, and every bad input (an argument, a file,
-an address) ends as ``gan-transfer <command>: error: <message>`` with exit status 2 and no traceback.
+Every subcommand checks its arguments (their types and bounds, as argparse parses them:
+:mod:`gan_transfer.argtypes`) and its output paths before any work, and every bad input (an argument,
+a file, an address) ends as argparse's usage line and ``gan-transfer <command>: error: <message>``,
+exit status 2, no traceback. Building the parser imports neither torch nor the benchmark's machinery,
+so ``--help`` is quick; each command imports what it needs when it runs.
 """
 
 from __future__ import annotations
@@ -18,8 +21,11 @@ from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
+from gan_transfer import argtypes as at
 from gan_transfer.distributed import EXECUTORS
 from gan_transfer.outputs import check_output_dir, check_output_file
+from gan_transfer.prior import defaults as prior_defaults
+from gan_transfer.version import __version__
 
 #: the shipped 4x4-only conditional prior's name (gan_transfer.prior.registry.CONDITIONAL_4X4), the default of the
 #: ``cond_`` rows
@@ -32,6 +38,35 @@ USER_ERRORS: tuple[type[BaseException], ...] = (ValueError, OSError, ImportError
                                                 zipfile.BadZipFile, EOFError)
 #: ANSI escape sequences (colours, cursor moves), dropped when the output is not a terminal
 _ANSI = re.compile(r"\x1b\[[0-9;?]*[ -/]*[@-~]")
+
+# upper bounds of the options (the process stays well under 4 GiB of memory at any of them)
+#: epochs or EM iterations
+MAX_EPOCHS = 1_000_000
+#: timesteps of one run (time, not memory: the curves hold one point per evaluation)
+MAX_TIMESTEPS = 1_000_000_000
+#: evaluation points of one run (timesteps / eval-every)
+MAX_EVALUATIONS = 100_000
+#: seeds of a benchmark or a search
+MAX_SEEDS = 1_000
+#: maps of a benchmark or a search
+MAX_BENCH_MAPS = 100_000
+#: a network's hidden width, its noise size, a GAN's batch (activations of batch x width floats stay small)
+MAX_WIDTH = 4_096
+MAX_BATCH = 4_096
+#: generated and random tables of verify-prior, and (with the test maps) the entries of its value tables
+MAX_SAMPLES = 100_000
+MAX_VERIFY_VALUES = 1 << 25
+#: mixture components (a mixture's precisions are also capped by gan_transfer.prior.limits for the map size)
+MAX_COMPONENTS = 10_000
+#: states over all maps of a dataset (its tables: 4 float64 values per state)
+MAX_DATASET_STATES = 1 << 24
+#: simulated knowledge masks per map (the conditional prior's training set)
+MAX_MASKS_PER_MAP = 1_024
+#: an L1 or regularisation weight
+MAX_WEIGHT = 1e6
+#: tune-baselines' validation maps per size and seeds per candidate (gan_transfer.benchmark.tune_q.N_MAPS, SEEDS;
+#: a test ties them: that module imports the benchmark's machinery, which --help must not)
+TUNE_BASELINES_N_MAPS, TUNE_BASELINES_SEEDS = 10, 2
 
 
 def use_colour(stream: Any = None) -> bool:
@@ -56,13 +91,48 @@ def _executor_arg(value: str) -> str:
     return value
 
 
+def _network_arguments(p: argparse.ArgumentParser, generator: Sequence[int], discriminator: Sequence[int],
+                       z_dim: int) -> None:
+    """``--generator-hidden``, ``--discriminator-hidden`` and ``--z-dim`` of a GAN prior, with these defaults."""
+    p.add_argument("--generator-hidden", type=at.positive_int(MAX_WIDTH), nargs="+", default=list(generator),
+                   metavar="WIDTH", help="the generator's hidden layer widths")
+    p.add_argument("--discriminator-hidden", type=at.positive_int(MAX_WIDTH), nargs="+", default=list(discriminator),
+                   metavar="WIDTH", help="the discriminator's hidden layer widths")
+    p.add_argument("--z-dim", type=at.positive_int(MAX_WIDTH), default=z_dim, help="size of the generator's noise")
+
+
+def _check_network(args: argparse.Namespace, n_states: int, conditional: bool) -> None:
+    """Refuse a GAN whose layers or parameters exceed the checkpoint caps (:mod:`gan_transfer.prior.limits`),
+    before it is built: the caps every saved prior must meet."""
+    from gan_transfer.prior.limits import MAX_HIDDEN_LAYERS, MAX_NETWORK_PARAMS, mlp_params
+
+    s4 = 4 * n_states
+    g_in, d_in = (args.z_dim + s4, 2 * s4) if conditional else (args.z_dim, s4)
+    for flag, widths, chain in (
+        ("--generator-hidden", args.generator_hidden, [g_in, *args.generator_hidden, s4]),
+        ("--discriminator-hidden", args.discriminator_hidden, [d_in, *args.discriminator_hidden, 1]),
+    ):
+        if len(widths) > MAX_HIDDEN_LAYERS:
+            raise ValueError(f"{flag} gives {len(widths)} layers; at most {MAX_HIDDEN_LAYERS}")
+        if mlp_params(chain) > MAX_NETWORK_PARAMS:
+            raise ValueError(f"{flag} {' '.join(map(str, widths))} (with --z-dim {args.z_dim} on {n_states}-state "
+                             f"maps) makes {mlp_params(chain):,} parameters; at most {MAX_NETWORK_PARAMS:,}")
+
+
+def _check_checkpoint(paths: Sequence[Path], overwrite: bool) -> None:
+    """The files a command will write (named by the function its save uses): writable, and new unless
+    ``--overwrite``."""
+    for path in paths:
+        if path.exists() and not overwrite:
+            raise ValueError(f"--out: {str(path)!r} exists; pass --overwrite to replace it")
+        check_output_file(path, "--out")
+
+
 def _cmd_info(args: argparse.Namespace) -> int:
     import gymnasium as gym
 
     import gan_transfer
 
-    if args.map_seed < 0:
-        raise ValueError(f"--map-seed is {args.map_seed}; expected a non-negative integer")
     # the example map first: a bad --size is refused before anything is printed
     env = gym.make(gan_transfer.ENV_ID, size=args.size, map_seed=args.map_seed, render_mode="ansi")
     env.reset(seed=0)
@@ -78,13 +148,26 @@ def _cmd_info(args: argparse.Namespace) -> int:
     print(f"env          {spec.id} -> {spec.entry_point} (step limit 25 per side: {env.spec.max_episode_steps} here)")
     print(f"map          {env.unwrapped.map_id} (size {args.size}, map_seed {args.map_seed})")
     print(plain(env.render()))  # the start is highlighted in colour on a terminal only
+    _print_shipped_priors()
     return 0
 
 
+def _print_shipped_priors() -> None:
+    """The shipped priors: the name that opens each, its map sizes, its files and what it is for."""
+    from gan_transfer.prior.registry import shipped_priors
+
+    print("shipped priors (prior=NAME in GANQLearning, --prior/--conditional-prior NAME on the command line):")
+    for entry in shipped_priors():
+        print(f"  {entry['name']:<16} {entry['sizes']:<28} {entry['kib']:>6,} KiB  sha256 {entry['sha256'][:12]}  "
+              f"{entry['file']}")
+        print(f"  {'':<16} {entry['purpose']}")
+
+
 def _setup_info(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("info", help="print versions and the registered environment")
-    p.add_argument("--size", type=int, default=4, help="size of the example map shown")
-    p.add_argument("--map-seed", type=int, default=0, help="seed of the example map shown")
+    p = sub.add_parser("info", help="print versions, the registered environment, an example map and the shipped "
+                                    "priors")
+    p.add_argument("--size", type=at.map_size(), default=4, help="side of the example map shown")
+    p.add_argument("--map-seed", type=at.seed(), default=0, help="seed of the example map shown")
     p.set_defaults(func=_cmd_info)
 
 
@@ -93,6 +176,10 @@ def _cmd_dataset(args: argparse.Namespace) -> int:
     from gan_transfer.jsonio import read_json
 
     out = check_output_dir(args.out, "--out")
+    n_states = args.size * args.size
+    if args.n_maps is not None and args.n_maps * n_states > MAX_DATASET_STATES:
+        raise ValueError(f"--n-maps {args.n_maps:,} maps of --size {args.size} hold {args.n_maps * n_states:,} states; "
+                         f"at most {MAX_DATASET_STATES:,} fit in memory")
     if resolve_executor(args.executor, args.address) == "ray":
         check_ray_address(args.address)  # a dead cluster fails now, not after the maps are drawn
     if (out / "dataset.json").is_file():  # a damaged description is named here, not met deep in the build
@@ -140,32 +227,49 @@ def _cmd_dataset(args: argparse.Namespace) -> int:
 
 def _setup_dataset(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("dataset", help="solve every map (Q-learning or value iteration) and save the policy dataset")
-    p.add_argument("--out", required=True, help="output folder (dataset.npz + dataset.json)")
-    p.add_argument("--size", type=int, default=4, help="map side")
-    p.add_argument("--solver", choices=("q-learning", "value-iteration"), default="q-learning")
-    p.add_argument("--episodes", type=int, default=10_000, help="training episodes per run")
-    p.add_argument("--timesteps", type=int, default=None, help="a budget of steps per run instead of episodes")
-    p.add_argument("--restarts", type=int, default=6, help="runs per map; the best by training score is kept")
-    p.add_argument("--reward", choices=("sparse", "inverse_steps"), default="sparse")
-    p.add_argument("--learning-rate", type=float, default=0.8)
-    p.add_argument("--gamma", type=float, default=0.95, help="discount (both solvers)")
-    p.add_argument("--epsilon", type=float, default=0.1)
-    p.add_argument("--max-steps", type=int, default=None, help="step limit (default 100; 200 from 8x8 up)")
+    p.add_argument("--out", required=True, help="output folder (dataset.npz + dataset.json); a rerun of the same "
+                                                "configuration resumes it")
+    p.add_argument("--size", type=at.map_size(), default=4,
+                   help="map side (every valid map of it, or --n-maps sampled ones)")
+    p.add_argument("--solver", choices=("q-learning", "value-iteration"), default="q-learning",
+                   help="how each map's table is made: the thesis's Q-learning runs, or exact value iteration")
+    p.add_argument("--episodes", type=at.positive_int(10_000_000), default=10_000,
+                   help="Q-learning: training episodes per run")
+    p.add_argument("--timesteps", type=at.positive_int(MAX_TIMESTEPS), default=None,
+                   help="Q-learning: a budget of steps per run instead of --episodes (default: none, use --episodes)")
+    p.add_argument("--restarts", type=at.positive_int(1_000), default=6,
+                   help="Q-learning: runs per map; the best by training score is kept")
+    p.add_argument("--reward", choices=("sparse", "inverse_steps"), default="sparse",
+                   help="reward of the runs: 1 at the goal (sparse), or 2(size-1)/t on reaching it in t steps "
+                        "(inverse_steps)")
+    p.add_argument("--learning-rate", type=at.finite_float(0.0, 1.0, low_open=True), default=0.8,
+                   help="Q-learning: the TD step size")
+    p.add_argument("--gamma", type=at.finite_float(0.0, 1.0, low_open=True), default=0.95,
+                   help="discount (both solvers)")
+    p.add_argument("--epsilon", type=at.fraction(), default=0.1, help="Q-learning: exploration probability")
+    p.add_argument("--max-steps", type=at.positive_int(100_000), default=None,
+                   help="step limit of an episode (default: 100; 200 from 8x8 up)")
     p.add_argument("--no-failure-penalty", action="store_true", help="drop the author's -0.01 on failed episodes")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--split-seed", type=int, default=0)
-    p.add_argument("--test-fraction", type=float, default=0.2)
-    p.add_argument("--n-maps", type=int, default=None, help="sample this many distinct maps instead of all")
-    p.add_argument("--p", type=float, default=0.8, help="frozen-tile probability of sampled maps")
-    p.add_argument("--schedule", choices=("thesis", "fixed"), default="thesis", help="generate_map schedule")
-    p.add_argument("--map-seed", type=int, default=None, help="seed of sampled maps (default: --seed)")
-    p.add_argument("--workers", type=int, default=None, help="parallel workers (default: every CPU)")
+    p.add_argument("--seed", type=at.seed(), default=0, help="seed of the runs (each map's stream comes from it)")
+    p.add_argument("--split-seed", type=at.seed(), default=0, help="seed of the train/test split of the maps")
+    p.add_argument("--test-fraction", type=at.finite_float(0.0, 1.0, low_open=True), default=0.2,
+                   help="share of the maps held out as test maps")
+    p.add_argument("--n-maps", type=at.positive_int(10_000_000), default=None,
+                   help="sample this many distinct maps (default: every valid map, 4x4 and smaller only)")
+    p.add_argument("--p", type=at.finite_float(0.0, 1.0, low_open=True), default=0.8,
+                   help="frozen-tile probability of sampled maps")
+    p.add_argument("--schedule", choices=("thesis", "fixed"), default="thesis",
+                   help="generate_map schedule of sampled maps: thesis (p grows 5 %% after each invalid draw) or fixed")
+    p.add_argument("--map-seed", type=at.seed(), default=None, help="seed of sampled maps (default: --seed)")
+    p.add_argument("--workers", type=at.positive_int(at.MAX_THREADS), default=None,
+                   help="parallel workers (default: every CPU)")
     p.add_argument("--executor", type=_executor_arg, choices=EXECUTORS, default="process",
                    help="process: a pool of processes on this machine; ray: Ray tasks (a cluster with --address)")
     p.add_argument("--address", default=None,
                    help="Ray cluster address HOST:PORT or ray://HOST:PORT (with --executor ray; default RAY_ADDRESS, "
                         "else a local Ray); one that does not answer fails within a minute")
-    p.add_argument("--chunk-size", type=int, default=128, help="maps per unit of work and per resumable chunk")
+    p.add_argument("--chunk-size", type=at.positive_int(100_000), default=128,
+                   help="maps per unit of work and per resumable chunk")
     p.add_argument("--overwrite", action="store_true", help="replace a dataset of another configuration")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_dataset)
@@ -194,18 +298,18 @@ def _cmd_train_prior(args: argparse.Namespace) -> int:
     from gan_transfer.dataset import load_dataset
     from gan_transfer.prior import PolicyGAN
     from gan_transfer.prior.checkpoint import checkpoint_paths
+    from gan_transfer.prior.device import resolve_device
 
     out = check_output_dir(args.out, "--out")
     if not args.no_tensorboard:
         check_output_dir(out / "tensorboard", "the TensorBoard folder")
+    resolve_device(args.device)
     if args.threads is not None:
-        if args.threads < 1:
-            raise ValueError(f"--threads is {args.threads}; expected at least 1")
         torch.set_num_threads(args.threads)
     ds = load_dataset(args.dataset)
+    _check_network(args, ds.size * ds.size, conditional=False)
     stem = out / f"policy_gan_{ds.size}x{ds.size}"
-    if not args.overwrite and any(p.exists() for p in checkpoint_paths(stem)):
-        raise FileExistsError(f"{stem}.safetensors/.json exist; pass --overwrite to replace them")
+    _check_checkpoint(checkpoint_paths(stem), args.overwrite)
     q_range = "auto" if args.q_range == "auto" else (-1.0, 1.0)
     prior = PolicyGAN(
         size=ds.size,
@@ -238,22 +342,21 @@ def _cmd_train_prior(args: argparse.Namespace) -> int:
 
 
 def _setup_train_prior(sub: argparse._SubParsersAction) -> None:
-    from gan_transfer.prior.networks import DISCRIMINATOR_HIDDEN, GENERATOR_HIDDEN, Z_DIM
-    from gan_transfer.prior.policy_gan import DEFAULT_BATCH_SIZE
-
+    d = prior_defaults
     p = sub.add_parser("train-prior", help="train the Policy GAN prior on a dataset's train split")
     p.add_argument("--dataset", required=True, help="dataset folder (gan-transfer dataset --out)")
     p.add_argument("--out", required=True, help="output folder (policy_gan_<n>x<n>.safetensors/.json, tensorboard/)")
-    p.add_argument("--epochs", type=int, default=1000)
-    p.add_argument("--batch-size", type=int, default=DEFAULT_BATCH_SIZE)
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--epochs", type=at.positive_int(MAX_EPOCHS), default=1000, help="passes over the train tables")
+    p.add_argument("--batch-size", type=at.positive_int(MAX_BATCH), default=d.POLICY_GAN_BATCH_SIZE,
+                   help="real tables per optimiser step")
+    p.add_argument("--seed", type=at.seed(), default=0, help="seed of the weights, the batches and the noise")
     p.add_argument("--q-range", choices=("identity", "auto"), default="identity",
                    help="Q values fed as they are (thesis), or scaled from the train tables' range")
-    p.add_argument("--generator-hidden", type=int, nargs="+", default=list(GENERATOR_HIDDEN))
-    p.add_argument("--discriminator-hidden", type=int, nargs="+", default=list(DISCRIMINATOR_HIDDEN))
-    p.add_argument("--z-dim", type=int, default=Z_DIM)
-    p.add_argument("--threads", type=int, default=1, help="torch CPU threads (1 is robust on a shared machine)")
-    p.add_argument("--device", default="cpu", help="torch device: cpu, cuda, cuda:<i> or auto (a GPU when present)")
+    _network_arguments(p, d.POLICY_GAN_GENERATOR_HIDDEN, d.POLICY_GAN_DISCRIMINATOR_HIDDEN, d.POLICY_GAN_Z_DIM)
+    p.add_argument("--threads", type=at.positive_int(at.MAX_THREADS), default=1,
+                   help="torch CPU threads (1 is robust on a shared machine)")
+    p.add_argument("--device", type=at.device(), default="cpu",
+                   help="torch device: cpu, cuda, cuda:<i> or auto (a GPU when present)")
     p.add_argument("--no-tensorboard", action="store_true", help="no TensorBoard scalars")
     p.add_argument("--overwrite", action="store_true", help="replace an existing checkpoint in --out")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -270,10 +373,16 @@ def _cmd_verify_prior(args: argparse.Namespace) -> int:
 
     if args.json:
         check_output_file(args.json, "--json")
+        if Path(args.json).exists() and not args.overwrite:
+            raise ValueError(f"--json: {args.json!r} exists; pass --overwrite to replace it")
     ds = load_dataset(args.dataset)
+    values = len(ds.test_idx) * args.samples
+    if values > MAX_VERIFY_VALUES:
+        raise ValueError(f"--samples {args.samples:,} on {len(ds.test_idx):,} test maps makes {values:,} exact values "
+                         f"per kind of table; at most {MAX_VERIFY_VALUES:,} (use fewer --samples)")
     prior = load_prior(args.prior, expected_n_states=ds.size * ds.size)
-    result = verify_dataset(prior, ds, n_samples=args.samples, seed=args.seed)
     print(f"prior {args.prior} on dataset {args.dataset} (solver {ds.config.get('solver')})")
+    result = verify_dataset(prior, ds, n_samples=args.samples, seed=args.seed, progress=not args.quiet)
     print(format_report(result))
     if args.json:
         write_text_atomic(args.json, json.dumps(result.as_dict(), indent=2) + "\n")
@@ -282,11 +391,16 @@ def _cmd_verify_prior(args: argparse.Namespace) -> int:
 
 def _setup_verify_prior(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("verify-prior", help="the thesis's checks of a prior beside ours, exactly evaluated")
-    p.add_argument("--prior", default="default", help="checkpoint (stem, file or folder), or 'default'")
+    p.add_argument("--prior", type=at.non_empty("path"), default="default",
+                   help="a Policy GAN checkpoint (stem, file or folder), or 'default' (the shipped 4x4 one)")
     p.add_argument("--dataset", required=True, help="dataset folder whose test split the checks use")
-    p.add_argument("--samples", type=int, default=1000, help="generated and random tables each")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--json", default=None, help="also write the figures to this JSON file")
+    p.add_argument("--samples", type=at.positive_int(MAX_SAMPLES), default=1000,
+                   help="generated and uniform random tables, each")
+    p.add_argument("--seed", type=at.seed(), default=0,
+                   help="seed of the samples, the random tables and the half-trained runs")
+    p.add_argument("--json", default=None, help="also write the figures to this JSON file (default: none)")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing --json file")
+    p.add_argument("--quiet", action="store_true", help="no progress lines")
     p.set_defaults(func=_cmd_verify_prior)
 
 
@@ -319,7 +433,7 @@ def _extra_priors(items: Sequence[str] | None) -> dict[str, str] | None:
 def _cmd_cross_check(args: argparse.Namespace) -> int:
     from gan_transfer.benchmark.crosscheck import TOLERANCE, format_checks, run_cross_check
 
-    methods = args.methods.split(",") if args.methods else ["vanilla", "vanilla_tuned"]
+    methods = list(args.methods) if args.methods else ["vanilla", "vanilla_tuned"]
     checks, ran = run_cross_check(methods, n_maps=args.cross_check, seeds=args.seeds or 3,
                                   timesteps=args.timesteps or 20_000, prior=args.prior,
                                   conditional_prior=args.conditional_prior or CONDITIONAL_4X4,
@@ -337,19 +451,6 @@ def _cmd_cross_check(args: argparse.Namespace) -> int:
     return 0
 
 
-def _sizes(value: str | None) -> tuple[int, ...] | None:
-    """``--sizes 4,6,8``: map sizes, as integers."""
-    if value is None:
-        return None
-    try:
-        sizes = tuple(int(v) for v in value.split(",") if v.strip())
-    except ValueError:
-        raise ValueError(f"--sizes is {value!r}; expected comma-separated integers such as 4,6,8") from None
-    if not sizes:
-        raise ValueError("--sizes is empty; give at least one map size")
-    return sizes
-
-
 def _cmd_scale(args: argparse.Namespace) -> int:
     from gan_transfer.benchmark.scale import PRIOR_4X4, run_scale
     from gan_transfer.benchmark.scale_report import psrl_lines, target_lines
@@ -358,8 +459,8 @@ def _cmd_scale(args: argparse.Namespace) -> int:
                         ("--cross-check", args.cross_check or None)):
         if value is not None:
             raise ValueError(f"{flag} does not apply to --preset scale (its rows and priors are fixed per size)")
-    methods = args.methods.split(",") if args.methods else None
-    result = run_scale(args.out or "runs/benchmark/scale", sizes=_sizes(args.sizes), seeds=args.seeds,
+    methods = list(args.methods) if args.methods else None
+    result = run_scale(args.out or "runs/benchmark/scale", sizes=args.sizes, seeds=args.seeds,
                        n_maps=args.n_maps, timesteps=args.timesteps, eval_every=args.eval_every, methods=methods,
                        conditional_prior=args.conditional_prior or "conditional",
                        prior_4x4=args.prior_4x4 or PRIOR_4X4,
@@ -378,16 +479,17 @@ def _cmd_scale(args: argparse.Namespace) -> int:
 def _cmd_benchmark(args: argparse.Namespace) -> int:
     from gan_transfer.benchmark import run_benchmark
 
-    for flag, value in (("--torch-threads", args.torch_threads), ("--cross-check", args.cross_check)):
-        if value < (1 if flag == "--torch-threads" else 0):
-            raise ValueError(f"{flag} is {value}; expected at least {1 if flag == '--torch-threads' else 0}")
+    if args.timesteps is not None and args.eval_every is not None \
+            and args.timesteps // args.eval_every > MAX_EVALUATIONS:
+        raise ValueError(f"--timesteps {args.timesteps:,} / --eval-every {args.eval_every:,} makes "
+                         f"{args.timesteps // args.eval_every:,} evaluations per run; at most {MAX_EVALUATIONS:,}")
     if args.preset == "scale":
         return _cmd_scale(args)
     if args.sizes is not None or args.prior_4x4 is not None:
         raise ValueError("--sizes and --prior-4x4 apply to --preset scale only")
     if args.cross_check:
         return _cmd_cross_check(args)
-    methods = args.methods.split(",") if args.methods else None
+    methods = list(args.methods) if args.methods else None
     result = run_benchmark(args.preset, out=args.out, prior=args.prior, executor=args.executor, methods=methods,
                            seeds=args.seeds, n_maps=args.n_maps, timesteps=args.timesteps, eval_every=args.eval_every,
                            progress=not args.quiet, torch_threads=args.torch_threads,
@@ -408,8 +510,9 @@ def _setup_benchmark(sub: argparse._SubParsersAction) -> None:
                         "beside both vanillas: 100 maps x 5 seeds x 50k steps), scale (the tuned baselines, PSRL, "
                         "the yardstick and cond_pull on 4x4 to 12x12 maps and a 16x16 smoke row, one folder per size "
                         "in --out, default runs/benchmark/scale, and a report against map size)")
-    p.add_argument("--sizes", default=None, help="--preset scale: comma-separated map sizes (default 4,6,8,10,12,16)")
-    p.add_argument("--prior-4x4", default=None,
+    p.add_argument("--sizes", type=at.int_list(2, at.MAX_MAP_SIZE), default=None,
+                   help="--preset scale: comma-separated map sizes (default 4,6,8,10,12,16)")
+    p.add_argument("--prior-4x4", type=at.non_empty("path"), default=None,
                    help="--preset scale: the 4x4-only conditional prior of the 4x4 comparison (default the shipped "
                         "one); its test maps are the 4x4 maps")
     p.add_argument("--executor", type=_executor_arg, choices=EXECUTORS, default="process",
@@ -418,29 +521,36 @@ def _setup_benchmark(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--address", default=None,
                    help="Ray cluster address HOST:PORT or ray://HOST:PORT (with --executor ray; default RAY_ADDRESS, "
                         "else a local Ray); one that does not answer fails within a minute")
-    p.add_argument("--out", default=None, help="results folder (default runs/benchmark/<preset>); reruns resume")
-    p.add_argument("--prior", default="default",
+    p.add_argument("--out", type=at.non_empty("path"), default=None,
+                   help="results folder (default runs/benchmark/<preset>); reruns resume")
+    p.add_argument("--prior", type=at.non_empty("path"), default="default",
                    help="the unconditional GAN of the l2_/disc_/search_/hybrid rows: a checkpoint (stem, file or "
                         "folder), or 'default'")
-    p.add_argument("--conditional-prior", default=None,
+    p.add_argument("--conditional-prior", type=at.non_empty("path"), default=None,
                    help="the experience-conditioned prior of the cond_ rows: a checkpoint, 'conditional_4x4' (the "
-                        "shipped 4x4-only prior, the default) or 'conditional' (the shipped any-size prior, the "
-                        "default of --preset scale)")
-    p.add_argument("--mixture-prior", default=None,
-                   help="a Gaussian-mixture prior checkpoint (train-mixture-prior): adds its rows to the preset's")
+                        "shipped 4x4-only prior) or 'conditional' (the shipped any-size prior); default: "
+                        "conditional_4x4, and conditional with --preset scale")
+    p.add_argument("--mixture-prior", type=at.non_empty("path"), default=None,
+                   help="a Gaussian-mixture prior checkpoint (train-mixture-prior): adds its rows to the preset's "
+                        "(default: none)")
     p.add_argument("--extra-prior", action="append", default=None, metavar="NAME=PATH",
-                   help="also run cond_pull with this conditional prior, as the row cond_pull_NAME (repeatable)")
-    p.add_argument("--methods", default=None, help=f"comma-separated rows, any mix of: {', '.join(METHOD_SPECS)}")
-    p.add_argument("--seeds", type=int, default=None,
-                   help="override the preset's number of seeds (scale: every size's)")
-    p.add_argument("--n-maps", type=int, default=None,
-                   help="override the preset's number of test maps (scale: every size's)")
-    p.add_argument("--timesteps", type=int, default=None, help="override the preset's budget per run")
-    p.add_argument("--eval-every", type=int, default=None, help="override the preset's evaluation interval")
-    p.add_argument("--torch-threads", type=int, default=1, help="torch threads for the priors' batched calls")
-    p.add_argument("--device", default=None,
+                   help="also run cond_pull with this conditional prior, as the row cond_pull_NAME (repeatable; "
+                        "default: none)")
+    p.add_argument("--methods", type=at.name_list("methods"), default=None,
+                   help=f"comma-separated rows (default: the preset's), any mix of: {', '.join(METHOD_SPECS)}")
+    p.add_argument("--seeds", type=at.positive_int(MAX_SEEDS), default=None,
+                   help="override the preset's number of seeds (scale: every size's; default: the preset's)")
+    p.add_argument("--n-maps", type=at.positive_int(MAX_BENCH_MAPS), default=None,
+                   help="override the preset's number of test maps (scale: every size's; default: the preset's)")
+    p.add_argument("--timesteps", type=at.positive_int(MAX_TIMESTEPS), default=None,
+                   help="override the preset's budget per run (default: the preset's)")
+    p.add_argument("--eval-every", type=at.positive_int(MAX_TIMESTEPS), default=None,
+                   help="override the preset's evaluation interval (default: the preset's)")
+    p.add_argument("--torch-threads", type=at.positive_int(at.MAX_THREADS), default=1,
+                   help="torch threads for the priors' batched calls")
+    p.add_argument("--device", type=at.device(), default=None,
                    help="torch device of the priors' batched calls: cpu, cuda, cuda:<i> or auto (default cpu)")
-    p.add_argument("--cross-check", type=int, default=0, metavar="N",
+    p.add_argument("--cross-check", type=at.non_negative_int(MAX_BENCH_MAPS), default=0, metavar="N",
                    help="instead: run every --methods row (default vanilla,vanilla_tuned) with the SB3 agent and the "
                         "lockstep engine on N held-out maps x --seeds (default 3) x --timesteps (default 20000); "
                         "exit 1 when a row's paired difference of final success has a 95 %% interval that excludes 0 "
@@ -455,8 +565,6 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     from gan_transfer.benchmark.priors import held_out_maps, load_slot
 
     out = args.out
-    if args.tb_timesteps < 1:
-        raise ValueError(f"--tb-timesteps is {args.tb_timesteps}; expected at least 1")
     for folder in (out, f"{out}/tensorboard"):
         check_output_dir(folder, "--out" if folder == out else "the demo's folder")
     # beyond the thesis: the experience-conditioned prior and the model-based yardstick, as two more rows
@@ -475,8 +583,10 @@ def _cmd_demo(args: argparse.Namespace) -> int:
 
 def _setup_demo(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("demo", help="the quick benchmark with the shipped priors, plus a TensorBoard example run")
-    p.add_argument("--out", default="runs/demo", help="results folder")
-    p.add_argument("--tb-timesteps", type=int, default=20_000, help="timesteps of the TensorBoard example run")
+    p.add_argument("--out", type=at.non_empty("path"), default="runs/demo",
+                   help="results folder (a rerun resumes it)")
+    p.add_argument("--tb-timesteps", type=at.positive_int(MAX_TIMESTEPS), default=20_000,
+                   help="timesteps of the TensorBoard example run")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     p.set_defaults(func=_cmd_demo)
 
@@ -487,18 +597,19 @@ def _cmd_train_conditional_prior(args: argparse.Namespace) -> int:
     from gan_transfer.dataset import load_dataset
     from gan_transfer.prior.checkpoint import checkpoint_paths
     from gan_transfer.prior.conditional_gan import ConditionalPolicyGAN
+    from gan_transfer.prior.device import resolve_device
 
     check_output_dir(args.out, "--out")
-    if args.name is not None and (not args.name or Path(args.name).name != args.name):
-        raise ValueError(f"--name {args.name!r} must be a file name (no folder part)")
+    if args.selection_record is not None and args.threads is None:
+        raise ValueError("--selection-record needs --threads: the record's priors were trained with a fixed number "
+                         "of torch threads")
+    resolve_device(args.device)
     if args.threads is not None:
-        if args.threads < 1:
-            raise ValueError(f"--threads is {args.threads}; expected at least 1")
         torch.set_num_threads(args.threads)
     ds = load_dataset(args.dataset)
+    _check_network(args, ds.size * ds.size, conditional=True)
     stem = Path(args.out) / f"{args.name or f'conditional_{ds.size}x{ds.size}'}"
-    if not args.overwrite and any(p.exists() for p in checkpoint_paths(stem)):
-        raise FileExistsError(f"{stem}.safetensors/.json exist; pass --overwrite to replace them")
+    _check_checkpoint(checkpoint_paths(stem), args.overwrite)
     command = (
         f"gan-transfer train-conditional-prior --dataset {args.dataset} --epochs {args.epochs} "
         f"--batch-size {args.batch_size} --seed {args.seed} --l1-weight {args.l1_weight} "
@@ -540,31 +651,44 @@ def _setup_train_any_size_prior(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=_cmd_train_any_size_prior)
 
 
-def _setup_train_conditional_prior(sub: argparse._SubParsersAction) -> None:
-    from gan_transfer.prior.conditional_gan import DISCRIMINATOR_HIDDEN, GENERATOR_HIDDEN, Z_DIM
+def _conditional_training_arguments(p: argparse.ArgumentParser, l1_weight: float | None, threads: int | None) -> None:
+    """The 4x4 conditional prior's training options (``train-conditional-prior`` and ``tune``), with the
+    shipped prior's command as defaults."""
+    d = prior_defaults
+    p.add_argument("--epochs", type=at.positive_int(MAX_EPOCHS), default=d.CONDITIONAL_TRAINING["epochs"],
+                   help="passes over the fitted maps")
+    p.add_argument("--batch-size", type=at.positive_int(MAX_BATCH), default=d.CONDITIONAL_TRAINING["batch_size"],
+                   help="real (table, knowledge) pairs per optimiser step")
+    p.add_argument("--seed", type=at.seed(), default=d.CONDITIONAL_TRAINING["seed"],
+                   help="seed of the weights, the validation split, the masks and the noise")
+    if l1_weight is not None:
+        p.add_argument("--l1-weight", type=at.finite_float(0.0, MAX_WEIGHT), default=l1_weight,
+                       help="weight of the generator's L1 term")
+    p.add_argument("--learning-rate", type=at.positive_float(1.0), default=d.CONDITIONAL_TRAINING["learning_rate"],
+                   help="Adam step size of both networks")
+    p.add_argument("--val-fraction", type=at.finite_float(0.0, 0.9), default=d.CONDITIONAL_TRAINING["val_fraction"],
+                   help="share of the train maps held out as validation maps")
+    p.add_argument("--masks-per-map", type=at.positive_int(MAX_MASKS_PER_MAP),
+                   default=d.CONDITIONAL_TRAINING["masks_per_map"], help="simulated exploration masks per map")
+    _network_arguments(p, d.CONDITIONAL_GENERATOR_HIDDEN, d.CONDITIONAL_DISCRIMINATOR_HIDDEN, d.CONDITIONAL_Z_DIM)
+    p.add_argument("--threads", type=at.positive_int(at.MAX_THREADS), default=threads,
+                   help="torch CPU threads while training" + ("" if threads is not None else " (default: torch's)"))
 
+
+def _setup_train_conditional_prior(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("train-conditional-prior",
                        help="train the experience-conditioned prior on a dataset's train split (minus validation maps)")
     p.add_argument("--dataset", required=True, help="dataset folder (gan-transfer dataset --out)")
     p.add_argument("--out", required=True, help="output folder")
-    p.add_argument("--name", default=None, help="checkpoint stem (default conditional_<n>x<n>)")
-    p.add_argument("--epochs", type=int, default=300)
-    p.add_argument("--batch-size", type=int, default=256)
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--l1-weight", type=float, default=100.0, help="weight of the generator's L1 term")
-    p.add_argument("--learning-rate", type=float, default=1e-3, help="Adam step size of both networks")
-    p.add_argument("--val-fraction", type=float, default=0.1, help="train maps held out for validation")
-    p.add_argument("--masks-per-map", type=int, default=16, help="simulated exploration masks per map")
-    p.add_argument("--generator-hidden", type=int, nargs="+", default=list(GENERATOR_HIDDEN))
-    p.add_argument("--discriminator-hidden", type=int, nargs="+", default=list(DISCRIMINATOR_HIDDEN))
-    p.add_argument("--z-dim", type=int, default=Z_DIM)
-    p.add_argument("--threads", type=int, default=None, help="torch CPU threads (default: torch's)")
-    p.add_argument("--device", default="cpu", help="torch device")
+    p.add_argument("--name", type=at.file_name(), default=None, help="checkpoint stem (default conditional_<n>x<n>)")
+    _conditional_training_arguments(p, l1_weight=100.0, threads=None)
+    p.add_argument("--device", type=at.device(), default="cpu", help="torch device: cpu, cuda, cuda:<i> or auto")
     p.add_argument("--overwrite", action="store_true", help="replace an existing checkpoint")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--selection-record", default=None, metavar="RECORD",
                    help="the tune record whose winner this trains (a path relative to the repository root): checked "
-                        "against these arguments and the dataset, then named in the prior's JSON with its sha256")
+                        "against these arguments and the dataset, then named in the prior's JSON with its sha256 "
+                        "(default: none)")
     p.set_defaults(func=_cmd_train_conditional_prior)
 
 
@@ -573,9 +697,6 @@ def _selection_fields(args: argparse.Namespace, ds: Any) -> dict[str, str]:
     from gan_transfer.benchmark.tune import PriorTraining, selection_fields
     from gan_transfer.prior.base import data_sha256
 
-    if args.threads is None:
-        raise ValueError("--selection-record needs --threads: the record's priors were trained with a fixed number "
-                         "of torch threads")
     training = PriorTraining(epochs=args.epochs, batch_size=args.batch_size, seed=args.seed,
                              learning_rate=args.learning_rate, val_fraction=args.val_fraction,
                              masks_per_map=args.masks_per_map, generator_hidden=tuple(args.generator_hidden),
@@ -637,9 +758,6 @@ def _cmd_tune(args: argparse.Namespace) -> int:
 
 
 def _setup_tune(sub: argparse._SubParsersAction) -> None:
-    from gan_transfer.benchmark.tune import PriorTraining
-
-    d = PriorTraining()
     p = sub.add_parser("tune", help="search the conditional prior's and cond_pull's settings on validation maps; "
                                     "write the search to a record")
     p.add_argument("--dataset", required=True, help="dataset folder the priors train on (gan-transfer dataset --out)")
@@ -648,26 +766,22 @@ def _setup_tune(sub: argparse._SubParsersAction) -> None:
                         "requery_every, requery_samples; a key left out takes the shipped value (default "
                         '{"l1_weight": [100, 1000], "proposal_beta": [0.05, 0.1, 0.2], "requery_every": [10], '
                         '"requery_samples": [8]})')
-    p.add_argument("--timesteps", type=int, default=20_000, help="budget T of every run (regret over 0-T)")
-    p.add_argument("--eval-every", type=int, default=1000, help="timesteps between exact evaluations")
-    p.add_argument("--seeds", type=int, default=2, help="seeds per setting")
-    p.add_argument("--n-maps", type=int, default=None,
+    p.add_argument("--timesteps", type=at.positive_int(MAX_TIMESTEPS), default=20_000,
+                   help="budget T of every run (regret over 0-T)")
+    p.add_argument("--eval-every", type=at.positive_int(MAX_TIMESTEPS), default=1000,
+                   help="timesteps between exact evaluations")
+    p.add_argument("--seeds", type=at.positive_int(MAX_SEEDS), default=2, help="seeds per setting")
+    p.add_argument("--n-maps", type=at.positive_int(MAX_BENCH_MAPS), default=None,
                    help="a fixed random subset of the validation maps (default all)")
     p.add_argument("--work", default=None, help="folder of the priors and runs, reused on a rerun (default "
                                                 "runs/tune/<name>)")
     p.add_argument("--record", default=None, help="the record's JSON file (default <work>/<name>_selection.json)")
-    p.add_argument("--name", default=None, help="the prior's checkpoint stem (default conditional_<n>x<n>)")
-    p.add_argument("--note", default=None, help="a note recorded with the budget (e.g. why it was reduced)")
-    p.add_argument("--epochs", type=int, default=d.epochs, help="the priors' training (the shipped command's)")
-    p.add_argument("--batch-size", type=int, default=d.batch_size)
-    p.add_argument("--seed", type=int, default=d.seed, help="seed of every prior (the same for all)")
-    p.add_argument("--learning-rate", type=float, default=d.learning_rate)
-    p.add_argument("--val-fraction", type=float, default=d.val_fraction, help="train maps held out: the search's maps")
-    p.add_argument("--masks-per-map", type=int, default=d.masks_per_map)
-    p.add_argument("--generator-hidden", type=int, nargs="+", default=list(d.generator_hidden))
-    p.add_argument("--discriminator-hidden", type=int, nargs="+", default=list(d.discriminator_hidden))
-    p.add_argument("--z-dim", type=int, default=d.z_dim)
-    p.add_argument("--threads", type=int, default=d.threads, help="torch CPU threads while training")
+    p.add_argument("--name", type=at.file_name(), default=None,
+                   help="the prior's checkpoint stem (default conditional_<n>x<n>)")
+    p.add_argument("--note", default=None, help="a note recorded with the budget, e.g. why it was reduced "
+                                                "(default: none)")
+    # the priors' training: the shipped prior's command (its l1 weight is the grid's)
+    _conditional_training_arguments(p, l1_weight=None, threads=1)
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     p.set_defaults(func=_cmd_tune)
 
@@ -676,11 +790,16 @@ def _cmd_tune_baselines(args: argparse.Namespace) -> int:
     from gan_transfer.benchmark.scale import DEFAULT_SIZES
     from gan_transfer.benchmark.tune_q import format_search, run_tune_q, tune_command
 
-    sizes = _sizes(args.sizes)
+    sizes = args.sizes
     command = tune_command(sizes or DEFAULT_SIZES, args.budget, args.n_maps, args.seeds, args.grid, args.work,
                            args.record)
+    prior_4x4 = None
+    if args.prior_4x4 is not None:
+        from gan_transfer.benchmark.priors import load_slot
+
+        prior_4x4 = load_slot(args.prior_4x4, "--prior-4x4", "conditional")
     result = run_tune_q(sizes, budget=args.budget, eval_every=args.eval_every, n_maps=args.n_maps, seeds=args.seeds,
-                        grid=args.grid, work=args.work, record=args.record, prior_4x4=args.prior_4x4,
+                        grid=args.grid, work=args.work, record=args.record, prior_4x4=prior_4x4,
                         command=command, progress=not args.quiet)
     for search in result.searches:
         print(format_search(search) + "\n")
@@ -691,28 +810,29 @@ def _cmd_tune_baselines(args: argparse.Namespace) -> int:
 
 
 def _setup_tune_baselines(sub: argparse._SubParsersAction) -> None:
-    from gan_transfer.benchmark.tune_q import N_MAPS, SEEDS
-
     p = sub.add_parser("tune-baselines",
                        help="search the prior-free baselines (Q-learning, optimistic, UCB) for each map size and "
                             "budget on validation maps; write the search to the record the *_sized rows read")
-    p.add_argument("--sizes", default=None, help="comma-separated map sizes (default the scale preset's: "
-                                                 "4,6,8,10,12,16)")
-    p.add_argument("--budget", type=int, default=None,
+    p.add_argument("--sizes", type=at.int_list(2, at.MAX_MAP_SIZE), default=None,
+                   help="comma-separated map sizes (default the scale preset's: 4,6,8,10,12,16)")
+    p.add_argument("--budget", type=at.positive_int(MAX_TIMESTEPS), default=None,
                    help="timesteps of every run (default each size's budget in the scale preset)")
-    p.add_argument("--eval-every", type=int, default=None, help="timesteps between exact evaluations "
-                                                                "(default the scale preset's for the size)")
-    p.add_argument("--n-maps", type=int, default=N_MAPS, help="validation maps per size")
-    p.add_argument("--seeds", type=int, default=SEEDS, help="seeds per candidate")
+    p.add_argument("--eval-every", type=at.positive_int(MAX_TIMESTEPS), default=None,
+                   help="timesteps between exact evaluations (default the scale preset's for the size)")
+    p.add_argument("--n-maps", type=at.positive_int(MAX_BENCH_MAPS), default=TUNE_BASELINES_N_MAPS,
+                   help="validation maps per size")
+    p.add_argument("--seeds", type=at.positive_int(MAX_SEEDS), default=TUNE_BASELINES_SEEDS,
+                   help="seeds per candidate")
     p.add_argument("--grid", default=None,
                    help='JSON {family: {setting: [values]}} replacing families of the default grid, e.g. '
-                        '\'{"ucb": {"ucb_bonus": [0.1, 0.3]}}\'')
+                        '\'{"ucb": {"ucb_bonus": [0.1, 0.3]}}\' (default: none, the default grid as it is)')
     p.add_argument("--work", default=None, help="folder of the runs, reused on a rerun (default runs/tune_baselines)")
     p.add_argument("--record", default=None,
                    help="the record (default gan_transfer/benchmark/tuned_baselines.json, the one the rows read); "
                         "its searches of other sizes and budgets are kept")
-    p.add_argument("--prior-4x4", default=None,
-                   help="the 4x4-only conditional prior whose validation maps the 4x4 search uses (default shipped)")
+    p.add_argument("--prior-4x4", type=at.non_empty("path"), default=None,
+                   help="the 4x4-only conditional prior whose validation maps the 4x4 search uses: a checkpoint "
+                        "(default: the shipped conditional_4x4)")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     p.set_defaults(func=_cmd_tune_baselines)
 
@@ -720,15 +840,19 @@ def _setup_tune_baselines(sub: argparse._SubParsersAction) -> None:
 def _cmd_train_mixture_prior(args: argparse.Namespace) -> int:
     from gan_transfer.dataset import load_dataset
     from gan_transfer.prior.checkpoint import checkpoint_paths
+    from gan_transfer.prior.limits import MAX_MIXTURE_PARAMS
     from gan_transfer.prior.mixture import MixturePrior
 
     check_output_dir(args.out, "--out")
-    if args.components < 1:
-        raise ValueError(f"--components is {args.components}; expected at least 1")
     ds = load_dataset(args.dataset)
+    dim = 4 * ds.size * ds.size
+    if args.components * (1 + dim + dim * dim) > MAX_MIXTURE_PARAMS:
+        most = MAX_MIXTURE_PARAMS // (1 + dim + dim * dim)
+        raise ValueError(f"--components {args.components:,} on {ds.size}x{ds.size} maps makes "
+                         f"{args.components * (1 + dim + dim * dim):,} parameters; at most {most:,} components fit "
+                         f"the {MAX_MIXTURE_PARAMS:,}-parameter cap")
     stem = Path(args.out) / f"mixture_{ds.size}x{ds.size}"
-    if not args.overwrite and any(p.exists() for p in checkpoint_paths(stem)):
-        raise FileExistsError(f"{stem}.safetensors/.json exist; pass --overwrite to replace them")
+    _check_checkpoint(checkpoint_paths(stem), args.overwrite)
     command = (f"gan-transfer train-mixture-prior --dataset {args.dataset} --components {args.components} "
                f"--seed {args.seed} --reg-covar {args.reg_covar} --max-iter {args.max_iter} --n-init {args.n_init} "
                f"--out {args.out}")
@@ -744,18 +868,16 @@ def _cmd_train_mixture_prior(args: argparse.Namespace) -> int:
 
 
 def _setup_train_mixture_prior(sub: argparse._SubParsersAction) -> None:
-    from gan_transfer.prior.mixture import DEFAULT_REG_COVAR
-
     p = sub.add_parser("train-mixture-prior",
                        help="fit the Gaussian-mixture prior (the non-adversarial baseline) on a dataset's train split")
     p.add_argument("--dataset", required=True, help="dataset folder (gan-transfer dataset --out)")
     p.add_argument("--out", required=True, help="output folder (mixture_<n>x<n>.safetensors/.json)")
-    p.add_argument("--components", type=int, default=8, help="Gaussians in the mixture")
-    p.add_argument("--seed", type=int, default=0, help="seed of the k-means initialisation")
-    p.add_argument("--reg-covar", type=float, default=DEFAULT_REG_COVAR,
+    p.add_argument("--components", type=at.positive_int(MAX_COMPONENTS), default=8, help="Gaussians in the mixture")
+    p.add_argument("--seed", type=at.seed(), default=0, help="seed of the k-means initialisation")
+    p.add_argument("--reg-covar", type=at.positive_float(MAX_WEIGHT), default=prior_defaults.MIXTURE_REG_COVAR,
                    help="variance added to every covariance's diagonal (Q scale)")
-    p.add_argument("--max-iter", type=int, default=200, help="EM iterations at most")
-    p.add_argument("--n-init", type=int, default=1, help="EM runs from different starts (best kept)")
+    p.add_argument("--max-iter", type=at.positive_int(MAX_EPOCHS), default=200, help="EM iterations at most")
+    p.add_argument("--n-init", type=at.positive_int(1_000), default=1, help="EM runs from different starts (best kept)")
     p.add_argument("--overwrite", action="store_true", help="replace an existing checkpoint in --out")
     p.set_defaults(func=_cmd_train_mixture_prior)
 
@@ -767,10 +889,33 @@ SUBCOMMANDS: list[SubcommandSetup] = [_setup_info, _setup_dataset, _setup_train_
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="gan-transfer", description="Transfer learning in RL with GAN priors.")
-    sub = parser.add_subparsers(dest="command", required=True)
+    """The ``gan-transfer`` parser with every subcommand. Building it imports neither torch nor the benchmark's
+    machinery (each command imports what it needs when it runs), so ``--help`` is quick. Every option's help
+    shows its default (:class:`~gan_transfer.argtypes.DefaultsHelpFormatter`); a subcommand's description is its
+    one-line summary."""
+    parser = argparse.ArgumentParser(
+        prog="gan-transfer", formatter_class=at.DefaultsHelpFormatter,
+        description="Transfer learning in RL with GAN priors: datasets of solved maps, priors trained on them, "
+                    "agents that learn with them, and a benchmark.",
+        epilog="Run 'gan-transfer <command> --help' for a command's options and their defaults.")
+    parser.add_argument("--version", action="version", version=f"gan-transfer {__version__}",
+                        help="print the package version and exit")
+    sub = parser.add_subparsers(dest="command", metavar="<command>")
     for setup in SUBCOMMANDS:
         setup(sub)
+    for summary in sub._choices_actions:
+        command = sub.choices[summary.dest]
+        command.formatter_class = at.DefaultsHelpFormatter
+        if not command.description and summary.help:
+            command.description = summary.help[:1].upper() + summary.help[1:] + "."
+    return parser
+
+
+def _subparser(parser: argparse.ArgumentParser, command: str) -> argparse.ArgumentParser:
+    """The parser of one subcommand (its usage line heads the command's error messages)."""
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            return action.choices[command]
     return parser
 
 
@@ -802,10 +947,21 @@ def _warnings_as_lines(command: str) -> Iterator[None]:
 def main(argv: Sequence[str] | None = None) -> int:
     """Run ``gan-transfer`` with ``argv`` (default ``sys.argv[1:]``).
 
+    No arguments print the help. A bad input prints the command's usage line and one
+    ``gan-transfer <command>: error: <message>`` line on stderr. argparse's own exits (``--help``,
+    ``--version``, a bad argument) are returned as the status, not raised.
+
     :param argv: the arguments after the program name.
     :return: the exit status: 0, 2 for a bad input (argument, file, address), 130 when interrupted.
     """
-    args = build_parser().parse_args(argv)
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as done:  # --help, --version (0) or a bad argument (2: argparse printed usage and error)
+        return done.code if isinstance(done.code, int) else 2
+    if args.command is None:  # no subcommand: what the command can do
+        parser.print_help()
+        return 0
     with _warnings_as_lines(args.command):
         try:
             return int(args.func(args) or 0)
@@ -817,7 +973,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             with contextlib.suppress(OSError):
                 os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
             return 1
-        except USER_ERRORS as err:
+        except USER_ERRORS as err:  # as argparse reports a bad argument: the usage, then one line
+            _subparser(parser, args.command).print_usage(sys.stderr)
             print(f"gan-transfer {args.command}: error: {_message(err)}", file=sys.stderr)
             return 2
 

@@ -39,7 +39,11 @@ TINY_BENCH = ["--methods", "vanilla,vanilla_tuned", "--n-maps", "2", "--seeds", 
 
 
 def run_main(capsys: pytest.CaptureFixture, *argv: str) -> tuple[int, str, str]:
-    rc = main([str(a) for a in argv])
+    """``main(argv)`` in this process: its exit status (argparse's SystemExit for a bad argument), stdout, stderr."""
+    try:
+        rc = main([str(a) for a in argv])
+    except SystemExit as exit_info:
+        rc = exit_info.code
     captured = capsys.readouterr()
     return rc, captured.out, captured.err
 
@@ -209,8 +213,10 @@ def test_benchmark_out_that_is_a_file_in_a_subprocess(tmp_path):
     blocker.write_text("x")
     proc = run_subprocess("benchmark", "--out", blocker, "--quiet")
     assert proc.returncode == 2 and "Traceback" not in proc.stderr
-    assert proc.stderr.strip() == f"gan-transfer benchmark: error: benchmark results folder {str(blocker)!r} exists " \
-                                  "and is not a folder"
+    lines = proc.stderr.strip().splitlines()
+    assert lines[0].startswith("usage: gan-transfer benchmark ") and all(line.startswith(" ") for line in lines[1:-1])
+    assert lines[-1] == f"gan-transfer benchmark: error: benchmark results folder {str(blocker)!r} exists " \
+                        "and is not a folder"
 
 
 # ----------------------------------------------------------------------------- executors and Ray
@@ -246,9 +252,7 @@ def test_both_commands_take_executor_and_address(command, tmp_path, capsys):
     assert rc == 2 and "pass executor 'ray'" in err
     rc, _, err = run_main(capsys, *base, "--executor", "ray", "--address", "nohost")
     assert rc == 2 and "not HOST:PORT" in err
-    with pytest.raises(SystemExit) as exit_info:
-        main([*map(str, base), "--executor", "threads"])
-    assert exit_info.value.code == 2
+    assert main([*map(str, base), "--executor", "threads"]) == 2  # argparse's exit, returned
     assert "invalid choice: 'threads'" in capsys.readouterr().err
 
 
@@ -348,7 +352,8 @@ def test_deeply_nested_prior_metadata_is_refused(prior_stem, tmp_path, capsys):
         shutil.copy(prior_stem.with_suffix(suffix), tmp_path / f"nested{suffix}")
     (tmp_path / "nested.json").write_text('{"a": ' * 100_000 + "1" + "}" * 100_000)
     rc, _, err = run_main(capsys, "benchmark", "--prior", tmp_path / "nested", "--out", tmp_path / "o", *TINY_BENCH)
-    assert rc == 2 and "nest" in err and err.startswith("gan-transfer benchmark: error:")
+    assert rc == 2 and "nest" in err and err.startswith("usage: gan-transfer benchmark ")
+    assert err.strip().splitlines()[-1].startswith("gan-transfer benchmark: error:")
 
 
 # ----------------------------------------------------------------------------- every bad input: rc 2, one line

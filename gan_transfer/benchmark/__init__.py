@@ -5,10 +5,38 @@ methods=[...])`` does what ``gan-transfer benchmark`` does: the rows (:mod:`gan_
 run on the lockstep engine (:mod:`gan_transfer.benchmark.runner`), one raw file per row and seed
 (:mod:`gan_transfer.benchmark.results`), then the report (:mod:`gan_transfer.benchmark.report`).
 :func:`~gan_transfer.benchmark.crosscheck.cross_check` ties the engine to the SB3 agents row by row.
+
+The names below are exported lazily (module ``__getattr__``), so reading the rows' specs (as the command
+line's parser does) does not import torch.
 """
 
-from gan_transfer.benchmark.crosscheck import cross_check
-from gan_transfer.benchmark.runner import BenchmarkResult, run_benchmark
-from gan_transfer.benchmark.specs import METHOD_SPECS, PRESETS, MethodSpec, Preset
+from __future__ import annotations
+
+import importlib
+from typing import Any
+
+#: exported name -> the module that defines it
+_EXPORTS = {
+    "cross_check": "gan_transfer.benchmark.crosscheck",
+    "BenchmarkResult": "gan_transfer.benchmark.runner",
+    "run_benchmark": "gan_transfer.benchmark.runner",
+    "METHOD_SPECS": "gan_transfer.benchmark.specs",
+    "PRESETS": "gan_transfer.benchmark.specs",
+    "MethodSpec": "gan_transfer.benchmark.specs",
+    "Preset": "gan_transfer.benchmark.specs",
+}
+
+
+def __getattr__(name: str) -> Any:
+    if name in _EXPORTS:
+        value = getattr(importlib.import_module(_EXPORTS[name]), name)
+        globals()[name] = value  # later look-ups skip this function
+        return value
+    raise AttributeError(f"module 'gan_transfer.benchmark' has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted({*globals(), *_EXPORTS})
+
 
 __all__ = ["METHOD_SPECS", "PRESETS", "BenchmarkResult", "MethodSpec", "Preset", "cross_check", "run_benchmark"]

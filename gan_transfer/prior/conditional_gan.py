@@ -56,6 +56,11 @@ from gan_transfer.prior.checkpoint import (
     tensor_specs,
 )
 from gan_transfer.prior.conditional_base import ConditionalTablePrior
+from gan_transfer.prior.defaults import (
+    CONDITIONAL_DISCRIMINATOR_HIDDEN,
+    CONDITIONAL_GENERATOR_HIDDEN,
+    CONDITIONAL_Z_DIM,
+)
 from gan_transfer.prior.limits import (
     MAX_NETWORK_PARAMS,
     check_params,
@@ -77,9 +82,9 @@ FORMAT = "gan_transfer.conditional_policy_gan"
 FORMAT_VERSION = 1
 N_ACTIONS = 4
 CONDITIONAL_NAME = "conditional_4x4"
-GENERATOR_HIDDEN = (256, 256)
-DISCRIMINATOR_HIDDEN = (256, 256)
-Z_DIM = 32
+GENERATOR_HIDDEN = CONDITIONAL_GENERATOR_HIDDEN
+DISCRIMINATOR_HIDDEN = CONDITIONAL_DISCRIMINATOR_HIDDEN
+Z_DIM = CONDITIONAL_Z_DIM
 LEAKY_SLOPE = 0.2
 #: Share of training masks drawn at random (each tile revealed with a random probability); the rest
 #: come from simulated exploration.

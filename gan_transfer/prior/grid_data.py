@@ -28,9 +28,10 @@ from gan_transfer.envs.maps import Map, as_map, map_id
 from gan_transfer.envs.model import build_model, evaluate_greedy, optimal_q_tables, optimal_value
 from gan_transfer.prior.checkpoint import ids_sha256
 from gan_transfer.prior.conditional_gan import simulate_knowledge, true_codes
+from gan_transfer.prior.defaults import ANY_SIZE_TRAIN_SIZES
 
 #: The training sizes of the shipped prior: 4x4 (the enumerated train split) and generated 5x5 to 8x8.
-TRAIN_SIZES = (4, 5, 6, 7, 8)
+TRAIN_SIZES = ANY_SIZE_TRAIN_SIZES
 #: The simulated explorations' longest budget on a 4x4 map; it grows with the map's area.
 EXPLORE_TIMESTEPS_4X4 = 5000
 

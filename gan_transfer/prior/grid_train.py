@@ -16,11 +16,26 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from gan_transfer.prior.grid_data import TRAIN_SIZES
+from gan_transfer import argtypes
+from gan_transfer.prior.defaults import ANY_SIZE_TRAIN_SIZES as TRAIN_SIZES
 
 #: The shipped prior's settings (the l1 weight chosen on validation maps: see its selection record).
 SHIPPED = {"sizes": TRAIN_SIZES, "n_maps": 1500, "masks_per_map": 8, "steps": 6000, "batch_size": 64,
            "l1_weight": 1000.0, "seed": 0, "max_seconds": 1080.0}
+#: upper bounds of the options, with what they keep small: the training set holds, per map cell, its
+#: optimal table (float64 while built, float32 kept) and one int8 code per simulated mask
+MAX_N_MAPS = 100_000
+MAX_MASKS_PER_MAP = 1024
+MAX_TRAIN_SIZE = 32
+MAX_STEPS = 10_000_000
+MAX_BATCH_SIZE = 65_536
+MAX_L1_WEIGHT = 1e6
+#: a week: a longer budget is a typo
+MAX_SECONDS = 7 * 24 * 3600.0
+#: cells (maps x states, over every size) of the training set: about 48 bytes each (~800 MB)
+MAX_CELLS = 1 << 24
+#: mask codes (cells x masks per map): one byte each (~256 MB)
+MAX_MASK_CELLS = 1 << 28
 
 
 def train_grid_prior(
@@ -36,10 +51,13 @@ def train_grid_prior(
     device: str = "cpu",
     command: str | None = None,
     progress_bar: bool = False,
+    overwrite: bool = False,
 ) -> tuple[Any, dict[str, Any]]:
     """Build the training set, fit the prior and save it at ``out`` (a checkpoint stem).
 
-    :param out: the checkpoint stem (``<out>.safetensors`` and ``<out>.json``); refused if it exists.
+    :param out: the checkpoint stem (``<out>.safetensors`` and ``<out>.json``, named by
+        :func:`~gan_transfer.prior.checkpoint.checkpoint_paths`: ``DIR/any.v1`` is ``DIR/any.v1.safetensors``);
+        refused if either file exists, unless ``overwrite``.
     :param sizes: training map sides.
     :param n_maps: maps per generated size.
     :param masks_per_map: simulated knowledge masks per map.
@@ -51,14 +69,14 @@ def train_grid_prior(
     :param device: torch device of the training.
     :param command: the command line, recorded.
     :param progress_bar: show tqdm bars.
+    :param overwrite: replace an existing checkpoint at ``out``.
     :return: ``(prior, timings)``; timings in seconds: ``build`` (with its per-size parts) and ``train``.
     """
-    out = Path(out)
-    for path in (out.with_suffix(".safetensors"), out.with_suffix(".json")):
-        if path.exists():
-            raise ValueError(f"{path} exists; choose another --out (a prior is never overwritten)")
-    if not out.parent.is_dir():
-        raise ValueError(f"the folder {out.parent} does not exist")
+    check_settings(sizes, n_maps, masks_per_map)
+    paths = check_out(out, overwrite)
+    from gan_transfer.prior.device import resolve_device
+
+    resolve_device(device)  # a CUDA device this machine lacks is refused before the training set is built
     from gan_transfer.prior.grid_conditional import GridConditionalGAN
     from gan_transfer.prior.grid_data import build_training_set
 
@@ -71,56 +89,107 @@ def train_grid_prior(
               progress_bar=progress_bar)
     train = time.perf_counter() - t0
     prior.training_info["build_seconds"] = round(build, 2)
-    prior.save(out)
+    written = prior.save(out)
+    assert tuple(written) == paths, (written, paths)  # the names checked are the names written
     timings = {"build": round(build, 2), "train": round(train, 2),
                "build_by_size": {n: c["seconds"] for n, c in data.config["sizes"].items()}}
     return prior, timings
 
 
+def check_settings(sizes: Sequence[int], n_maps: int, masks_per_map: int) -> None:
+    """Refuse a training set too large for memory, before anything is built.
+
+    :param sizes: training map sides.
+    :param n_maps: maps per generated size.
+    :param masks_per_map: simulated knowledge masks per map.
+    :raises ValueError: naming the options and the bound.
+    """
+    cells = int(n_maps) * sum(int(n) * int(n) for n in sizes)
+    if cells > MAX_CELLS:
+        raise ValueError(f"--n-maps {n_maps} over --sizes {','.join(map(str, sizes))} makes {cells:,} map cells; "
+                         f"at most {MAX_CELLS:,} fit in memory")
+    if cells * int(masks_per_map) > MAX_MASK_CELLS:
+        raise ValueError(f"--masks-per-map {masks_per_map} with --n-maps {n_maps} over --sizes "
+                         f"{','.join(map(str, sizes))} makes {cells * int(masks_per_map):,} mask codes; at most "
+                         f"{MAX_MASK_CELLS:,} fit in memory")
+
+
+def check_out(out: str | Path, overwrite: bool = False) -> tuple[Path, Path]:
+    """The two files a prior saved at ``out`` will be, checked to be writable and, unless ``overwrite``, new.
+
+    The names come from :func:`~gan_transfer.prior.checkpoint.checkpoint_paths`, the function the save uses.
+
+    :param out: the checkpoint stem.
+    :param overwrite: allow replacing existing files.
+    :return: ``(tensor file, metadata file)``.
+    :raises ValueError: a file exists (without ``overwrite``) or cannot be written.
+    """
+    from gan_transfer.outputs import check_output_file
+    from gan_transfer.prior.checkpoint import checkpoint_paths
+
+    paths = checkpoint_paths(out)
+    for path in paths:
+        if path.exists() and not overwrite:
+            raise ValueError(f"--out: {str(path)!r} exists; choose another --out or pass --overwrite to replace it")
+        check_output_file(path, "--out")
+    return paths
+
+
 def add_arguments(p: argparse.ArgumentParser) -> None:
     """The options of ``python -m gan_transfer.prior.grid_train`` and ``gan-transfer train-any-size-prior``."""
-    p.add_argument("--out", required=True, help="checkpoint stem to write (never overwritten)")
-    p.add_argument("--sizes", default=",".join(map(str, SHIPPED["sizes"])), help="training map sides, e.g. 4,5,6,7,8")
-    p.add_argument("--n-maps", type=int, default=SHIPPED["n_maps"], help="maps per generated size")
-    p.add_argument("--masks-per-map", type=int, default=SHIPPED["masks_per_map"])
-    p.add_argument("--steps", type=int, default=SHIPPED["steps"])
-    p.add_argument("--batch-size", type=int, default=SHIPPED["batch_size"])
-    p.add_argument("--l1-weight", type=float, default=SHIPPED["l1_weight"])
-    p.add_argument("--seed", type=int, default=SHIPPED["seed"])
-    p.add_argument("--max-seconds", type=float, default=SHIPPED["max_seconds"], help="stop training after this long")
-    p.add_argument("--device", default="cpu", help="torch device of the training (cpu, cuda)")
-    p.add_argument("--torch-threads", type=int, default=None)
+    p.add_argument("--out", required=True, type=argtypes.non_empty("path"),
+                   help="checkpoint stem to write: <out>.safetensors and <out>.json (refused if either exists, "
+                        "unless --overwrite)")
+    p.add_argument("--sizes", type=argtypes.int_list(2, MAX_TRAIN_SIZE), default=SHIPPED["sizes"],
+                   help="training map sides, comma-separated (4 takes the 4x4 conditional prior's fitted maps)")
+    p.add_argument("--n-maps", type=argtypes.bounded_int(2, MAX_N_MAPS), default=SHIPPED["n_maps"],
+                   help="maps per generated size")
+    p.add_argument("--masks-per-map", type=argtypes.positive_int(MAX_MASKS_PER_MAP), default=SHIPPED["masks_per_map"],
+                   help="simulated knowledge masks (partial explorations) per map")
+    p.add_argument("--steps", type=argtypes.positive_int(MAX_STEPS), default=SHIPPED["steps"],
+                   help="optimiser steps")
+    p.add_argument("--batch-size", type=argtypes.positive_int(MAX_BATCH_SIZE), default=SHIPPED["batch_size"],
+                   help="maps per optimiser step")
+    p.add_argument("--l1-weight", type=argtypes.finite_float(0.0, MAX_L1_WEIGHT), default=SHIPPED["l1_weight"],
+                   help="weight of the generator's L1 term against the true tables")
+    p.add_argument("--seed", type=argtypes.seed(), default=SHIPPED["seed"],
+                   help="seed of the masks, the weights and the noise")
+    p.add_argument("--max-seconds", type=argtypes.positive_float(MAX_SECONDS), default=SHIPPED["max_seconds"],
+                   help="stop training after this many seconds (the steps done so far are kept)")
+    p.add_argument("--device", type=argtypes.device(), default="cpu",
+                   help="torch device of the training: cpu, cuda, cuda:<i> or auto")
+    p.add_argument("--torch-threads", type=argtypes.positive_int(argtypes.MAX_THREADS), default=None,
+                   help="torch CPU threads (default: torch's own choice)")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing checkpoint at --out")
 
 
 def command_line(args: argparse.Namespace, program: str) -> str:
     """The full command that ``args`` stand for (every option spelt out), as the checkpoint records it."""
-    parts = [program, "--out", shlex.quote(str(args.out)), "--sizes", args.sizes, "--n-maps", str(args.n_maps),
-             "--masks-per-map", str(args.masks_per_map), "--steps", str(args.steps), "--batch-size",
-             str(args.batch_size), "--l1-weight", f"{args.l1_weight:g}", "--seed", str(args.seed), "--max-seconds",
-             f"{args.max_seconds:g}", "--device", args.device]
+    parts = [program, "--out", shlex.quote(str(args.out)), "--sizes", ",".join(map(str, args.sizes)), "--n-maps",
+             str(args.n_maps), "--masks-per-map", str(args.masks_per_map), "--steps", str(args.steps),
+             "--batch-size", str(args.batch_size), "--l1-weight", f"{args.l1_weight:g}", "--seed", str(args.seed),
+             "--max-seconds", f"{args.max_seconds:g}", "--device", args.device]
     if args.torch_threads:
         parts += ["--torch-threads", str(args.torch_threads)]
     return " ".join(parts)
 
 
 def run(args: argparse.Namespace, command: str) -> int:
-    """Train and save the prior the parsed ``args`` describe; print the timings. Returns the exit status."""
+    """Train and save the prior the parsed ``args`` describe; print the timings. Returns the exit status.
+
+    Every check (the settings' size, the output files, the device) comes before the training set is built.
+
+    :raises ValueError: a check failed (the caller prints it as a usage error).
+    """
+    check_settings(args.sizes, args.n_maps, args.masks_per_map)
+    check_out(args.out, args.overwrite)
     import torch
 
-    try:
-        sizes = tuple(int(s) for s in args.sizes.split(","))
-    except ValueError:
-        print(f"error: --sizes is {args.sizes!r}; expected comma-separated integers", file=sys.stderr)
-        return 2
     if args.torch_threads:
         torch.set_num_threads(args.torch_threads)
-    try:
-        prior, timings = train_grid_prior(args.out, sizes, args.n_maps, args.masks_per_map, args.steps,
-                                          args.batch_size, args.l1_weight, args.seed, args.max_seconds, args.device,
-                                          command, progress_bar=sys.stderr.isatty())
-    except ValueError as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
+    prior, timings = train_grid_prior(args.out, args.sizes, args.n_maps, args.masks_per_map, args.steps,
+                                      args.batch_size, args.l1_weight, args.seed, args.max_seconds, args.device,
+                                      command, progress_bar=sys.stderr.isatty(), overwrite=args.overwrite)
     print(f"training set built in {timings['build']:.1f} s; prior trained in {timings['train']:.1f} s "
           f"({prior.training_info['steps']} steps, {torch.get_num_threads()} torch threads); saved {args.out}")
     for n, secs in timings["build_by_size"].items():
@@ -128,12 +197,26 @@ def run(args: argparse.Namespace, command: str) -> int:
     return 0
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """The command line: ``python -m gan_transfer.prior.grid_train --out PATH [--steps N] ...``."""
-    p = argparse.ArgumentParser(prog="python -m gan_transfer.prior.grid_train", description=__doc__.splitlines()[0])
+def build_parser(prog: str = "python -m gan_transfer.prior.grid_train") -> argparse.ArgumentParser:
+    """The parser of ``python -m gan_transfer.prior.grid_train`` (defaults shown in ``--help``)."""
+    p = argparse.ArgumentParser(prog=prog, description=__doc__.splitlines()[0],
+                                formatter_class=argtypes.DefaultsHelpFormatter)
     add_arguments(p)
+    return p
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """The command line: ``python -m gan_transfer.prior.grid_train --out PATH [--steps N] ...``.
+
+    A bad argument or a refused check ends as the usage line and one error line, exit status 2.
+    """
+    p = build_parser()
     args = p.parse_args(argv)
-    return run(args, command_line(args, "python -m gan_transfer.prior.grid_train"))
+    try:
+        return run(args, command_line(args, "python -m gan_transfer.prior.grid_train"))
+    except (ValueError, OSError) as err:
+        p.error(str(err))  # exits 2
+        raise  # not reached: error() exits
 
 
 if __name__ == "__main__":

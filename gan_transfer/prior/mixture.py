@@ -46,6 +46,7 @@ from gan_transfer.prior.checkpoint import (
     load_checkpoint,
     tensor_specs,
 )
+from gan_transfer.prior.defaults import MIXTURE_REG_COVAR
 from gan_transfer.prior.device import resolve_device
 from gan_transfer.prior.limits import (
     MAX_MIXTURE_PARAMS,
@@ -68,7 +69,7 @@ MIXTURE_LOSSES = ("squared", "linear", "nll")
 #: Variance added to every covariance's diagonal, in Q scale (a standard deviation of about 0.03).
 #: Entries that never change across the train tables (terminal states' rows stay 0) would otherwise
 #: get variances near 0 and a gradient of order ``1 / variance`` there.
-DEFAULT_REG_COVAR = 1e-3
+DEFAULT_REG_COVAR = MIXTURE_REG_COVAR
 #: Quantile of the train tables' log-density that scores 0.5.
 CALIBRATION_QUANTILE = 0.05
 _LOG_2PI = float(np.log(2.0 * np.pi))

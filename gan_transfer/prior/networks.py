@@ -14,10 +14,12 @@ from collections.abc import Sequence
 import torch
 from torch import nn
 
+from gan_transfer.prior.defaults import POLICY_GAN_DISCRIMINATOR_HIDDEN, POLICY_GAN_GENERATOR_HIDDEN, POLICY_GAN_Z_DIM
+
 N_ACTIONS = 4
-GENERATOR_HIDDEN = (256, 512, 1024)
-DISCRIMINATOR_HIDDEN = (512, 256)
-Z_DIM = 100
+GENERATOR_HIDDEN = POLICY_GAN_GENERATOR_HIDDEN
+DISCRIMINATOR_HIDDEN = POLICY_GAN_DISCRIMINATOR_HIDDEN
+Z_DIM = POLICY_GAN_Z_DIM
 #: PyTorch momentum (the weight of the new batch): Keras's ``momentum=0.8`` is ``1 - 0.8``.
 BN_MOMENTUM = 0.2
 #: Keras's BatchNormalization epsilon, kept so the layer matches the thesis's.

@@ -34,6 +34,7 @@ from gan_transfer.prior.checkpoint import (
     load_checkpoint,
     tensor_specs,
 )
+from gan_transfer.prior.defaults import POLICY_GAN_BATCH_SIZE
 from gan_transfer.prior.device import resolve_device
 from gan_transfer.prior.limits import (
     MAX_NETWORK_PARAMS,
@@ -69,7 +70,7 @@ DEFAULT_NAME = "policy_gan_4x4"
 #: per epoch with one torch thread, up to 6x with two); above 256 an epoch gets no faster while the
 #: number of Adam steps keeps shrinking. The shipped prior (batch 256) matches the prototype's batch-64
 #: quality (mean D on test tables 0.88 vs 0.85; 69 % vs 70 % of samples reach 80 % of an optimum).
-DEFAULT_BATCH_SIZE = 256
+DEFAULT_BATCH_SIZE = POLICY_GAN_BATCH_SIZE
 #: Sampling and scoring are chunked so memory stays bounded for any ``n``.
 _CHUNK = 16_384
 

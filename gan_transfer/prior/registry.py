@@ -19,6 +19,44 @@ from gan_transfer.prior.checkpoint import checkpoint_format, checkpoint_paths, f
 
 #: The name that opens the shipped 4x4-only conditional prior (``"conditional"`` opens the any-size one).
 CONDITIONAL_4X4 = "conditional_4x4"
+#: What each shipped prior is for, by the name that opens it (``load_any_prior(name)``, ``prior=name``).
+SHIPPED_PURPOSES = {
+    "default": "the thesis's unconditional Policy GAN (4x4): the l2_/disc_/search_/hybrid rows, "
+               "GANQLearning(prior='default')",
+    "conditional": "the recommended experience-conditioned prior for any n x n map: GANQLearning(prior="
+                   "'conditional'), the cond_any row",
+    CONDITIONAL_4X4: "the experience-conditioned prior of 4x4 maps only: GANQLearning(prior='conditional_4x4'), "
+                     "the cond_pull row",
+}
+
+
+def shipped_priors() -> list[dict[str, Any]]:
+    """The shipped priors, read from their JSON files (no tensor is loaded).
+
+    :return: one dict per prior: ``name`` (what opens it), ``file`` (the checkpoint stem's name), ``format``,
+        ``sizes`` (the map sizes it serves, in words), ``kib`` (the tensor file's size), ``sha256`` (of the
+        tensor file) and ``purpose``.
+    """
+    from gan_transfer.jsonio import read_json
+    from gan_transfer.prior.conditional_gan import CONDITIONAL_NAME
+    from gan_transfer.prior.grid_conditional import GRID_NAME
+    from gan_transfer.prior.policy_gan import DEFAULT_NAME, default_prior_path
+
+    folder = default_prior_path().parent
+    entries = []
+    for name, stem in (("default", DEFAULT_NAME), ("conditional", GRID_NAME), (CONDITIONAL_4X4, CONDITIONAL_NAME)):
+        tensors, meta_path = checkpoint_paths(folder / stem)
+        meta = read_json(meta_path, "shipped prior metadata")
+        if meta.get("any_size"):
+            trained = sorted(int(n) for n in meta.get("dataset", {}).get("n_train_by_size", {}))
+            sizes = f"any n x n (trained {trained[0]}x{trained[0]}-{trained[-1]}x{trained[-1]})" if trained \
+                else "any n x n"
+        else:
+            sizes = f"{meta['size']}x{meta['size']} only"
+        entries.append({"name": name, "file": stem, "format": meta.get("format"), "sizes": sizes,
+                        "kib": round(tensors.stat().st_size / 1024), "sha256": str(meta.get("tensors_sha256", "")),
+                        "purpose": SHIPPED_PURPOSES[name]})
+    return entries
 
 
 def prior_loaders() -> dict[str, Any]:

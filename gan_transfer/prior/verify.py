@@ -11,7 +11,9 @@ control, and the mean over test maps of the best of the 1,000 tables. Every valu
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import sys
+import time
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -34,6 +36,17 @@ SOLVE_FRACTION = 0.8
 HALF_TRAINED_SEED_OFFSET = 10_000
 #: Tables per ``evaluate_greedy`` cross call: bounds memory to ~``n_maps x chunk`` values.
 _EVAL_CHUNK = 250
+
+
+def stage_printer(stream: Any = None) -> Callable[[str], None]:
+    """A progress reporter: ``report("what starts now")`` prints ``verify-prior [  4.2 s] what starts now``
+    (seconds since the reporter was made) to ``stream`` (default ``sys.stderr``), flushed at once."""
+    t0 = time.perf_counter()
+
+    def report(stage: str) -> None:
+        print(f"verify-prior [{time.perf_counter() - t0:6.1f} s] {stage}", file=stream or sys.stderr, flush=True)
+
+    return report
 
 
 def uniform_tables(n: int, n_states: int, seed: int) -> np.ndarray:
@@ -101,6 +114,7 @@ def verify_prior(
     half_trained_episodes: int = 5000,
     q_learning_config: dict[str, Any] | None = None,
     reward: str = "sparse",
+    progress: Callable[[str], None] | None = None,
 ) -> VerifyResult:
     """Run the thesis's checks and ours.
 
@@ -119,14 +133,18 @@ def verify_prior(
     :param q_learning_config: keyword arguments of ``train_q_learning`` for the half-trained tables
         (the dataset's learning rate, discount, reward ...).
     :param reward: the reward the values are computed under (``"sparse"``: success probability).
+    :param progress: called with the name of each stage as it starts (see :func:`stage_printer`); ``None``: silent.
     :return: a :class:`VerifyResult`.
     """
+    say = progress or (lambda stage: None)
     test_maps = [str(m) for m in test_maps]
     test_tables = np.asarray(test_tables, dtype=np.float64)
     if test_tables.shape != (len(test_maps), prior.n_states, 4):
         expected = (len(test_maps), prior.n_states, 4)
         raise ValueError(f"test tables have shape {test_tables.shape}; expected {expected}")
     check_disjoint(prior, test_maps)
+    if q_learning_values is None or optimum is None:
+        say(f"exact values of the {len(test_maps)} test maps' tables and optima")
     if q_learning_values is None:
         q_learning_values = evaluate_greedy(test_maps, test_tables, reward=reward)
     if optimum is None:
@@ -138,13 +156,19 @@ def verify_prior(
         config = dict(q_learning_config or {})
         # an offset seed: seed 0 would replay the first 5,000 episodes of the dataset's own run 0
         config.update(episodes=int(half_trained_episodes), restarts=1, seed=HALF_TRAINED_SEED_OFFSET + int(seed))
+        say(f"half-trained tables: Q-learning, {int(half_trained_episodes):,} episodes on each of the "
+            f"{len(test_maps)} test maps")
         half_trained_tables = train_q_learning(test_maps, **config).q_tables
+    say(f"sampling {n_samples:,} generated and {n_samples:,} uniform random tables")
     generated = prior.sample(n_samples, seed=seed)
     random = uniform_tables(n_samples, prior.n_states, seed=seed + 1)
+    say(f"exact success of every generated table on every test map ({n_samples * len(test_maps):,} values)")
     gen_values = cross_values(test_maps, generated, reward)
+    say(f"exact success of every random table on every test map ({n_samples * len(test_maps):,} values)")
     rnd_values = cross_values(test_maps, random, reward)
+    say("discriminator scores")
     nonzero = q_learning_values > 0
-    return VerifyResult(
+    result = VerifyResult(
         n_test_maps=len(test_maps),
         n_samples=int(n_samples),
         d_train=float(prior.score(train_tables).mean()) if train_tables is not None else float("nan"),
@@ -170,10 +194,16 @@ def verify_prior(
             "mean_random": float(rnd_values.mean()),
         },
     )
+    say("done")
+    return result
 
 
-def verify_dataset(prior: PolicyGAN, dataset: Any, n_samples: int = 1000, seed: int = 0) -> VerifyResult:
-    """:func:`verify_prior` on a ``Dataset``'s test split, with its stored exact values and Q-learning config."""
+def verify_dataset(prior: PolicyGAN, dataset: Any, n_samples: int = 1000, seed: int = 0,
+                   progress: bool | Callable[[str], None] = False) -> VerifyResult:
+    """:func:`verify_prior` on a ``Dataset``'s test split, with its stored exact values and Q-learning config.
+
+    :param progress: ``True``: each stage printed to stderr as it starts (:func:`stage_printer`); or a callable.
+    """
     ids = [str(i) for i in dataset.map_ids]
     test_idx, train_idx = np.asarray(dataset.test_idx), np.asarray(dataset.train_idx)
     config = dict(getattr(dataset, "config", {}) or {})
@@ -193,13 +223,19 @@ def verify_dataset(prior: PolicyGAN, dataset: Any, n_samples: int = 1000, seed: 
         seed=seed,
         q_learning_config=q_config,
         reward=reward,
+        progress=stage_printer() if progress is True else (progress or None),
     )
     result.extra["tables"] = str(config.get("solver", "q-learning"))
     return result
 
 
 def format_report(result: VerifyResult) -> str:
-    """The figures as a table: the thesis's checks beside ours, then the meaningful versions."""
+    """The figures as a table: the thesis's checks beside ours, then the meaningful versions.
+
+    The note that the thesis's "solve" count is degenerate, and the counts restricted to maps whose
+    table scores above 0, are printed only when some test map's table has greedy success 0 (otherwise
+    the restricted counts equal the thesis's and the note does not apply).
+    """
     r, n, x = result, result.n_samples, result.extra
     src = x.get("tables", "Q-learning")  # what made the test tables: the dataset's solver
 
@@ -226,11 +262,18 @@ def format_report(result: VerifyResult) -> str:
             str(THESIS["solve_q_learning_random"]),
             str(r.solve_q_learning_random),
         ),
-        f"  (degenerate: {r.q_learning_zero_maps} of {r.n_test_maps} test maps have a {src} table with greedy "
-        "success 0, which every table 'reaches')",
-        "meaningful versions (no thesis figure):",
-        row(f"generated reaching 80% of {src}, maps scoring > 0", "", str(r.solve_q_learning_nonzero_generated)),
-        row(f"random reaching 80% of {src}, maps scoring > 0", "", str(r.solve_q_learning_nonzero_random)),
+    ]
+    if r.q_learning_zero_maps:
+        lines += [
+            f"  (degenerate: {r.q_learning_zero_maps} of {r.n_test_maps} test maps have a {src} table with greedy "
+            "success 0, which every table 'reaches')",
+            "meaningful versions (no thesis figure):",
+            row(f"generated reaching 80% of {src}, maps scoring > 0", "", str(r.solve_q_learning_nonzero_generated)),
+            row(f"random reaching 80% of {src}, maps scoring > 0", "", str(r.solve_q_learning_nonzero_random)),
+        ]
+    else:
+        lines.append("meaningful versions (no thesis figure):")
+    lines += [
         row("mean D on train tables", "", f"{r.d_train:.3f}"),
         row("mean D on generated tables", "", f"{r.d_generated:.3f}"),
         row(
