@@ -27,7 +27,9 @@ setup(
     package_data={PRETRAINED: ["*.json", "*.safetensors", "README.md"], "gan_transfer.benchmark": ["*.json"]},
     python_requires=">=3.10",
     install_requires=[
-        "gymnasium[toy-text]>=1.0",
+        # 1.3: toy-text's renderer is pygame-ce, as minigrid's (pip must never mix pygame with pygame-ce)
+        "gymnasium[toy-text]>=1.3",
+        "minigrid==3.3.0",  # pinned: the MiniGrid families' layout sets are its generator's draws
         "stable-baselines3>=2.3",
         "torch>=2.3",
         "numpy>=1.24",

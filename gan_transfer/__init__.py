@@ -1,6 +1,7 @@
 """gan_transfer: transfer learning in RL with generative adversarial networks (FrozenLake).
 
-Importing the package registers ``RandomisedFrozenLake-v0`` with gymnasium.
+Importing the package registers ``RandomisedFrozenLake-v0`` and the task families' ids
+(``gan_transfer/LavaCrossingS9N2-v0``, ...) with gymnasium.
 """
 
 import gymnasium as gym
@@ -19,6 +20,11 @@ if ENV_ID not in gym.registry:
         max_episode_steps=None,
         additional_wrappers=(WrapperSpec("SizedTimeLimit", "gan_transfer.envs.step_limit:SizedTimeLimit", {}),),
     )
+
+# the task families' ids (gan_transfer/LavaCrossingS9N2-v0, ...), by entry-point strings: MiniGrid is not imported
+from gan_transfer.families.registration import register_envs as _register_family_envs  # noqa: E402
+
+_register_family_envs()
 
 #: Exported lazily (module ``__getattr__``), so ``import gan_transfer`` stays light: it only registers the env.
 _LAZY_AGENTS = ("QLearning", "GANQLearning")

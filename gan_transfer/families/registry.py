@@ -13,10 +13,12 @@ from types import MappingProxyType
 from typing import Any
 
 from gan_transfer.families.base import TaskFamily
+from gan_transfer.families.minigrid import MINIGRID_IDS
 
 #: name -> (entry point ``module:callable``, keyword arguments)
 FAMILIES: MappingProxyType[str, tuple[str, dict[str, Any]]] = MappingProxyType({
     "FrozenLake": ("gan_transfer.families.frozen_lake:FrozenLakeFamily", {}),
+    **{name: ("gan_transfer.families.minigrid:MiniGridFamily", {"name": name}) for name in MINIGRID_IDS},
 })
 
 

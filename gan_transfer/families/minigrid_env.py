@@ -1,0 +1,96 @@
+"""The tabular view of a MiniGrid env: one pinned layout, a ``Discrete`` state, the three movement actions."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from gan_transfer.families.minigrid import MINIGRID_IDS, N_DIRECTIONS, read_layout, state_of
+
+
+class MiniGridTask(gym.Wrapper):
+    """
+    ## Description
+    A MiniGrid env (``env.unwrapped`` is MiniGrid's own, as with MiniGrid's wrappers) seen as a tabular task:
+    the layout is pinned (MiniGrid draws a new one at every unseeded reset; this wrapper reseeds MiniGrid with
+    ``layout_seed`` at each reset), so an agent learns one task, e.g. with Stable-Baselines3.
+
+    ## Action Space
+    ``Discrete(3)``: 0 turn left, 1 turn right, 2 forward (MiniGrid's first three actions).
+
+    ## Observation Space
+    ``Discrete(size * size * 4)``: ``(y * size + x) * 4 + direction`` of the agent (directions 0 east, 1 south,
+    2 west, 3 north).
+
+    ## Starting State
+    Cell ``(1, 1)`` facing east, as MiniGrid's generator places the agent.
+
+    ## Rewards
+    MiniGrid's: ``1 - 0.9 * step_count / max_steps`` on reaching the goal, 0 otherwise.
+
+    ## Episode End
+    Termination on entering lava or the goal; truncation at MiniGrid's ``max_steps`` (``4 * size**2``), by
+    MiniGrid's env itself (the registration adds no ``TimeLimit``).
+
+    ## Arguments
+    - ``env``: a MiniGrid env (from ``gym.make("MiniGrid-...")``).
+    - ``layout_seed``: the seed whose layout is pinned (``None``: one drawn from fresh entropy, then pinned).
+
+    ``reset(seed=...)`` does not change the layout; the dynamics are deterministic. ``info`` carries
+    ``"layout_id"`` (the rows of :func:`~gan_transfer.families.minigrid.read_layout` joined), ``"layout_seed"``
+    and, after a step, ``"is_success"``.
+
+    ## Version History
+    - v0: initial version.
+    """
+
+    def __init__(self, env: gym.Env, layout_seed: int | None = None) -> None:
+        super().__init__(env)
+        if layout_seed is None:
+            layout_seed = int(np.random.SeedSequence().entropy % (2**31))
+        if isinstance(layout_seed, bool) or not isinstance(layout_seed, (int, np.integer)) or layout_seed < 0:
+            raise ValueError(f"layout_seed is {layout_seed!r}; expected a non-negative integer")
+        self.layout_seed = int(layout_seed)
+        base = env.unwrapped
+        if base.width != base.height:
+            raise ValueError(f"MiniGridTask needs a square grid; got {base.width}x{base.height}")
+        self.size = int(base.width)
+        self.observation_space = gym.spaces.Discrete(self.size * self.size * N_DIRECTIONS)
+        self.action_space = gym.spaces.Discrete(3)
+        self.layout_id: str | None = None
+
+    def _state(self) -> int:
+        base = self.env.unwrapped
+        return state_of(base.agent_pos[0], base.agent_pos[1], base.agent_dir, self.size)
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[int, dict]:
+        if seed is not None:
+            self.action_space.seed(seed)
+        self.env.reset(seed=self.layout_seed, options=options)
+        self.layout_id = "".join(read_layout(self.env.unwrapped))
+        return self._state(), {"layout_id": self.layout_id, "layout_seed": self.layout_seed}
+
+    def step(self, action: int) -> tuple[int, float, bool, bool, dict]:
+        if not self.action_space.contains(action):
+            raise ValueError(f"action {action!r} is not one of 0 (left), 1 (right), 2 (forward)")
+        _, reward, terminated, truncated, info = self.env.step(int(action))
+        info = {**info, "layout_id": self.layout_id, "layout_seed": self.layout_seed,
+                "is_success": bool(terminated and reward > 0)}
+        return self._state(), float(reward), bool(terminated), bool(truncated), info
+
+
+def make_minigrid_task(family: str, layout_seed: int | None = None, render_mode: str | None = None) -> MiniGridTask:
+    """The entry point of the registered ids ``gan_transfer/<family>-v0``.
+
+    :param family: a key of :data:`~gan_transfer.families.minigrid.MINIGRID_IDS`.
+    :param layout_seed: the seed of the pinned layout.
+    :param render_mode: MiniGrid's render mode.
+    """
+    if family not in MINIGRID_IDS:
+        raise ValueError(f"unknown MiniGrid family {family!r}; expected one of {sorted(MINIGRID_IDS)}")
+    import minigrid  # noqa: F401  (registers MiniGrid's ids)
+
+    # MiniGrid's bare env: the outer gym.make adds the order enforcing and the env checker once
+    return MiniGridTask(gym.make(MINIGRID_IDS[family][0], render_mode=render_mode).unwrapped, layout_seed)
