@@ -431,23 +431,31 @@ def _extra_priors(items: Sequence[str] | None) -> dict[str, str] | None:
 
 
 def _cmd_cross_check(args: argparse.Namespace) -> int:
-    from gan_transfer.benchmark.crosscheck import TOLERANCE, format_checks, run_cross_check
+    from gan_transfer.benchmark.crosscheck import MIN_PAIRED_RUNS, TOLERANCE, format_checks, run_cross_check
 
     methods = list(args.methods) if args.methods else ["vanilla", "vanilla_tuned"]
     checks, ran = run_cross_check(methods, n_maps=args.cross_check, seeds=args.seeds or 3,
                                   timesteps=args.timesteps or 20_000, prior=args.prior,
                                   conditional_prior=args.conditional_prior or CONDITIONAL_4X4,
+                                  any_size_prior=args.any_size_prior or "conditional",
                                   mixture_prior=args.mixture_prior,
                                   extra_priors=_extra_priors(args.extra_prior), device=args.device, preset=args.preset)
     print(f"cross-check: {len(ran['maps'])} held-out maps x {len(ran['seeds'])} seeds x {ran['timesteps']:,} "
           "timesteps; final exact success of the SB3 agent and of the lockstep engine, configured from the same "
           "row (means over maps x seeds), and their paired difference with its 95 % bootstrap interval")
     print(format_checks(checks))
+    undecided = [c.method for c in checks if not c.decided]
+    if undecided:  # a verdict from a handful of runs is noise: none is given, and that is not a failure
+        print(f"\nno verdict for {', '.join(undecided)}: {checks[0].n_runs} paired runs, fewer than the "
+              f"{MIN_PAIRED_RUNS} a verdict needs (use --cross-check N and --seeds S with N x S >= {MIN_PAIRED_RUNS})")
+        if len(undecided) == len(checks):
+            return 0
     failed = [c.method for c in checks if not c.passed]
     if failed:
         print(f"\nFAILED for {', '.join(failed)}: the interval excludes 0 and the difference exceeds {TOLERANCE}")
         return 1
-    print(f"\nevery row agrees (no interval that excludes 0 with a difference above {TOLERANCE})")
+    print(f"\nevery row {'with a verdict ' if undecided else ''}agrees (no interval that excludes 0 with a "
+          f"difference above {TOLERANCE})")
     return 0
 
 
@@ -462,10 +470,11 @@ def _cmd_scale(args: argparse.Namespace) -> int:
     methods = list(args.methods) if args.methods else None
     result = run_scale(args.out or "runs/benchmark/scale", sizes=args.sizes, seeds=args.seeds,
                        n_maps=args.n_maps, timesteps=args.timesteps, eval_every=args.eval_every, methods=methods,
-                       conditional_prior=args.conditional_prior or "conditional",
-                       prior_4x4=args.prior_4x4 or PRIOR_4X4,
+                       any_size_prior=args.any_size_prior or "conditional",
+                       conditional_prior=args.conditional_prior or args.prior_4x4 or PRIOR_4X4,
                        executor=args.executor, address=args.address, device=args.device,
-                       torch_threads=args.torch_threads, progress=not args.quiet)
+                       torch_threads=args.torch_threads, progress=not args.quiet, tuned_record=args.tuned_record,
+                       publish=args.publish)
     print("\n".join(target_lines(result.summary["targets"])).replace("**", ""))
     print("\n".join(psrl_lines(result.summary["psrl_gap"])).replace("**", ""))
     for n, res in result.sizes.items():
@@ -473,7 +482,18 @@ def _cmd_scale(args: argparse.Namespace) -> int:
     print(f"\nreport   {result.report}")
     print(f"plots    {', '.join(str(p) for p in result.plots)}")
     print(f"time     {result.seconds:.0f} s")
+    _print_comparison(result.out, args.compare)
     return 0
+
+
+def _print_comparison(out: Any, published: str | None) -> None:
+    """``--compare PUBLISHED``: this run's figures beside the published ones (also in ``<out>/compare.txt``)."""
+    if published is None:
+        return
+    from gan_transfer.benchmark.compare import write_comparison
+
+    text, path = write_comparison(out, published)
+    print(f"\n{text}\n\ncompare  {path}")
 
 
 def _cmd_benchmark(args: argparse.Namespace) -> int:
@@ -487,6 +507,8 @@ def _cmd_benchmark(args: argparse.Namespace) -> int:
         return _cmd_scale(args)
     if args.sizes is not None or args.prior_4x4 is not None:
         raise ValueError("--sizes and --prior-4x4 apply to --preset scale only")
+    if args.cross_check and (args.compare is not None or args.publish):
+        raise ValueError("--compare and --publish do not apply to --cross-check (it writes no results folder)")
     if args.cross_check:
         return _cmd_cross_check(args)
     methods = list(args.methods) if args.methods else None
@@ -495,8 +517,11 @@ def _cmd_benchmark(args: argparse.Namespace) -> int:
                            progress=not args.quiet, torch_threads=args.torch_threads,
                            mixture_prior=args.mixture_prior, device=args.device, address=args.address,
                            conditional_prior=args.conditional_prior or CONDITIONAL_4X4,
-                           extra_priors=_extra_priors(args.extra_prior))
+                           any_size_prior=args.any_size_prior or "conditional",
+                           extra_priors=_extra_priors(args.extra_prior), tuned_record=args.tuned_record,
+                           publish=args.publish)
     _print_benchmark(result)
+    _print_comparison(result.out, args.compare)
     return 0
 
 
@@ -508,13 +533,13 @@ def _setup_benchmark(sub: argparse._SubParsersAction) -> None:
                    help="quick (minutes), standard (under an hour on 2 cores), thesis (765 maps, 500k steps), "
                         "8x8 (needs an 8x8 --prior), conditional (the conditional prior's rows and the yardstick "
                         "beside both vanillas: 100 maps x 5 seeds x 50k steps), scale (the tuned baselines, PSRL, "
-                        "the yardstick and cond_pull on 4x4 to 12x12 maps and a 16x16 smoke row, one folder per size "
-                        "in --out, default runs/benchmark/scale, and a report against map size)")
+                        "the yardstick and cond_any on 4x4 to 12x12 maps and a 16x16 smoke row, one folder per size "
+                        "in --out, default runs/benchmark/scale, and a report against map size); default quick")
     p.add_argument("--sizes", type=at.int_list(2, at.MAX_MAP_SIZE), default=None,
                    help="--preset scale: comma-separated map sizes (default 4,6,8,10,12,16)")
     p.add_argument("--prior-4x4", type=at.non_empty("path"), default=None,
-                   help="--preset scale: the 4x4-only conditional prior of the 4x4 comparison (default the shipped "
-                        "one); its test maps are the 4x4 maps")
+                   help="--preset scale: the older name of --conditional-prior there (the 4x4-only prior of the 4x4 "
+                        "comparison, whose test maps are the 4x4 maps; default the shipped one)")
     p.add_argument("--executor", type=_executor_arg, choices=EXECUTORS, default="process",
                    help="process: the jobs run in this process; ray: one Ray task per method x seed "
                         "(a cluster with --address); 'local' is the deprecated name of 'process'")
@@ -527,9 +552,23 @@ def _setup_benchmark(sub: argparse._SubParsersAction) -> None:
                    help="the unconditional GAN of the l2_/disc_/search_/hybrid rows: a checkpoint (stem, file or "
                         "folder), or 'default'")
     p.add_argument("--conditional-prior", type=at.non_empty("path"), default=None,
-                   help="the experience-conditioned prior of the cond_ rows: a checkpoint, 'conditional_4x4' (the "
-                        "shipped 4x4-only prior) or 'conditional' (the shipped any-size prior); default: "
-                        "conditional_4x4, and conditional with --preset scale")
+                   help="the experience-conditioned prior of every cond_ row but cond_any, in every preset (scale: "
+                        "of its 4x4 comparison): a checkpoint or a shipped prior's name (default 'conditional_4x4', "
+                        "the shipped 4x4-only prior)")
+    p.add_argument("--any-size-prior", type=at.non_empty("path"), default=None,
+                   help="the any-size experience-conditioned prior of the row cond_any, in every preset: a checkpoint "
+                        "or a shipped prior's name (default 'conditional', the shipped any-size prior that "
+                        "GANQLearning(env, prior='conditional') loads)")
+    p.add_argument("--tuned-record", type=at.non_empty("path"), default=None,
+                   help="the tuned-baselines record the *_sized rows read, e.g. one tune-baselines wrote under runs/ "
+                        "(default: the shipped gan_transfer/benchmark/tuned_baselines.json)")
+    p.add_argument("--compare", type=at.non_empty("path"), default=None, metavar="PUBLISHED",
+                   help="after the run, print its figures beside those of this published results folder (e.g. "
+                        "benchmarks/results/scale) with their difference, also written to <out>/compare.txt "
+                        "(default: no comparison)")
+    p.add_argument("--publish", action="store_true",
+                   help="allow --out inside benchmarks/results/ or the package (maintainers replacing published "
+                        "results; default: refused)")
     p.add_argument("--mixture-prior", type=at.non_empty("path"), default=None,
                    help="a Gaussian-mixture prior checkpoint (train-mixture-prior): adds its rows to the preset's "
                         "(default: none)")
@@ -554,30 +593,17 @@ def _setup_benchmark(sub: argparse._SubParsersAction) -> None:
                    help="instead: run every --methods row (default vanilla,vanilla_tuned) with the SB3 agent and the "
                         "lockstep engine on N held-out maps x --seeds (default 3) x --timesteps (default 20000); "
                         "exit 1 when a row's paired difference of final success has a 95 %% interval that excludes 0 "
-                        "and exceeds 0.05")
+                        "and exceeds 0.05; no verdict (exit 0) below 10 paired runs (N x seeds); default 0: off")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     p.set_defaults(func=_cmd_benchmark)
 
 
 def _cmd_demo(args: argparse.Namespace) -> int:
-    from gan_transfer.benchmark import PRESETS, run_benchmark
-    from gan_transfer.benchmark.demo import tensorboard_example
-    from gan_transfer.benchmark.priors import held_out_maps, load_slot
+    from gan_transfer.benchmark.demo import DEMO_METHODS, demo_text, run_demo
 
-    out = args.out
-    for folder in (out, f"{out}/tensorboard"):
-        check_output_dir(folder, "--out" if folder == out else "the demo's folder")
-    # beyond the thesis: the experience-conditioned prior and the model-based yardstick, as two more rows
-    methods = (*PRESETS["quick"].methods, "model_based", "cond_pull")
-    print(f"gan-transfer demo: the quick benchmark with the shipped priors (and {', '.join(methods[-2:])}), "
-          f"results in {out}")
-    result = run_benchmark("quick", out=out, prior="default", methods=methods, progress=not args.quiet)
-    prior = load_slot("default", "gan", "unconditional")
-    rows = held_out_maps(prior, 1)[0]
-    tb = tensorboard_example(prior, rows, f"{out}/tensorboard", timesteps=args.tb_timesteps)
-    _print_benchmark(result)
-    print(f"tensorboard  {tb} (GANQLearning, pair update, on held-out map {''.join(rows)}): "
-          f"tensorboard --logdir {out}/tensorboard")
+    print(f"gan-transfer demo: the quick benchmark ({', '.join(DEMO_METHODS)}) with the shipped priors, then one "
+          f"GANQLearning(env, prior='conditional') run with TensorBoard; results in {args.out}")
+    print(demo_text(run_demo(args.out, args.tb_timesteps, progress=not args.quiet, publish=args.publish)))
     return 0
 
 
@@ -587,6 +613,8 @@ def _setup_demo(sub: argparse._SubParsersAction) -> None:
                    help="results folder (a rerun resumes it)")
     p.add_argument("--tb-timesteps", type=at.positive_int(MAX_TIMESTEPS), default=20_000,
                    help="timesteps of the TensorBoard example run")
+    p.add_argument("--publish", action="store_true",
+                   help="allow --out inside benchmarks/results/ or the package (default: refused)")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     p.set_defaults(func=_cmd_demo)
 
@@ -743,7 +771,7 @@ def _cmd_tune(args: argparse.Namespace) -> int:
     result = run_tune(ds, grid=args.grid, training=training, timesteps=args.timesteps, eval_every=args.eval_every,
                       seeds=args.seeds, n_maps=args.n_maps, work=args.work, record=args.record, name=args.name,
                       command=command, dataset_command=_dataset_command(ds.config, args.dataset), note=args.note,
-                      progress=not args.quiet)
+                      progress=not args.quiet, publish=args.publish)
     rec = result.record
     budget = rec["budget"]
     print(f"tune: {len(rec['settings'])} settings x {budget['n_maps']} validation maps x {len(budget['seeds'])} "
@@ -782,6 +810,9 @@ def _setup_tune(sub: argparse._SubParsersAction) -> None:
                                                 "(default: none)")
     # the priors' training: the shipped prior's command (its l1 weight is the grid's)
     _conditional_training_arguments(p, l1_weight=None, threads=1)
+    p.add_argument("--publish", action="store_true",
+                   help="allow --work or --record inside benchmarks/results/ or the package, e.g. the shipped "
+                        "prior's selection record (maintainers; default: refused)")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     p.set_defaults(func=_cmd_tune)
 
@@ -800,7 +831,7 @@ def _cmd_tune_baselines(args: argparse.Namespace) -> int:
         prior_4x4 = load_slot(args.prior_4x4, "--prior-4x4", "conditional")
     result = run_tune_q(sizes, budget=args.budget, eval_every=args.eval_every, n_maps=args.n_maps, seeds=args.seeds,
                         grid=args.grid, work=args.work, record=args.record, prior_4x4=prior_4x4,
-                        command=command, progress=not args.quiet)
+                        command=command, progress=not args.quiet, publish=args.publish)
     for search in result.searches:
         print(format_search(search) + "\n")
     print(f"tune-baselines: {len(result.computed)} runs computed, {len(result.reused)} reused (* = chosen)")
@@ -812,7 +843,8 @@ def _cmd_tune_baselines(args: argparse.Namespace) -> int:
 def _setup_tune_baselines(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("tune-baselines",
                        help="search the prior-free baselines (Q-learning, optimistic, UCB) for each map size and "
-                            "budget on validation maps; write the search to the record the *_sized rows read")
+                            "budget on validation maps; write the search to a record the *_sized rows can read "
+                            "(benchmark --tuned-record)")
     p.add_argument("--sizes", type=at.int_list(2, at.MAX_MAP_SIZE), default=None,
                    help="comma-separated map sizes (default the scale preset's: 4,6,8,10,12,16)")
     p.add_argument("--budget", type=at.positive_int(MAX_TIMESTEPS), default=None,
@@ -828,8 +860,12 @@ def _setup_tune_baselines(sub: argparse._SubParsersAction) -> None:
                         '\'{"ucb": {"ucb_bonus": [0.1, 0.3]}}\' (default: none, the default grid as it is)')
     p.add_argument("--work", default=None, help="folder of the runs, reused on a rerun (default runs/tune_baselines)")
     p.add_argument("--record", default=None,
-                   help="the record (default gan_transfer/benchmark/tuned_baselines.json, the one the rows read); "
-                        "its searches of other sizes and budgets are kept")
+                   help="the record (default <work>/tuned_baselines.json; run the *_sized rows from it with "
+                        "benchmark --tuned-record); its searches of other sizes and budgets are kept. The shipped "
+                        "gan_transfer/benchmark/tuned_baselines.json needs --publish")
+    p.add_argument("--publish", action="store_true",
+                   help="allow --work or --record inside benchmarks/results/ or the package (maintainers replacing "
+                        "the shipped record; default: refused)")
     p.add_argument("--prior-4x4", type=at.non_empty("path"), default=None,
                    help="the 4x4-only conditional prior whose validation maps the 4x4 search uses: a checkpoint "
                         "(default: the shipped conditional_4x4)")

@@ -46,15 +46,31 @@ def tuned_record(monkeypatch):
     monkeypatch.setattr(tuned, "tuned_settings", _fake_tuned)
 
 
-@pytest.mark.parametrize("folder", ["conditional", "standard"])
+SCALE_FOLDERS = sorted(f"scale/{p.name}" for p in (RESULTS / "scale").glob("size_*") if (p / "config.json").is_file())
+
+
+@pytest.mark.parametrize("folder", ["conditional", "standard", *SCALE_FOLDERS])
 def test_published_rows_keep_their_config_hashes(folder):
-    """New spec fields stay out of the hash at their defaults: the published result files stay reusable."""
+    """New spec fields (and the any-size prior's own slot) stay out of the hash: the published result files stay
+    reusable, in the scale results too."""
     config = json.loads((RESULTS / folder / "config.json").read_text())
     cfg = JobConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in config["job"].items()})
+    extra = {slot: None for slot in config["priors"] if slot not in ("gan", "mixture", "conditional", "any_size")}
+    specs = {s.name: s for s in resolve_rows(list(config["rows"]), extra, require_reference=False)}
     for name, row in config["rows"].items():
         with np.load(RESULTS / folder / "runs" / f"{name}__seed0.npz", allow_pickle=False) as z:
             ids = [str(i) for i in z["map_ids"]]
-        assert config_hash(METHOD_SPECS[name], cfg, ids, row["prior_id"]) == row["config_hash"], name
+        assert config_hash(specs[name], cfg, ids, row["prior_id"]) == row["config_hash"], name
+
+
+def test_the_scale_results_are_covered():
+    assert len(SCALE_FOLDERS) >= 5 and "scale/size_8" in SCALE_FOLDERS
+
+
+def test_cond_any_has_the_any_size_slot_and_cond_pull_the_4x4_one():
+    assert METHOD_SPECS["cond_any"].prior == "any_size"
+    assert all(METHOD_SPECS[n].prior == "conditional" for n in ("cond_pull", "cond_grad", "cond_proposal"))
+    assert spec_settings(METHOD_SPECS["cond_any"], presentation=False)["prior"] == "conditional"  # the hashed name
 
 
 def test_the_rows_groups_and_scale_list():
@@ -129,8 +145,8 @@ def test_the_rows_run_on_the_engine_with_the_rules_they_name(tuned_record):
 def test_the_sb3_agent_of_a_sized_row_gets_every_setting(tuned_record):
     import inspect
 
-    plumbing = {"self", "env", "policy", "stats_window_size", "tensorboard_log", "verbose", "seed", "device",
-                "_init_setup_model"}
+    plumbing = {"self", "env", "policy", "stats_window_size", "tensorboard_log", "eval_freq", "verbose", "seed",
+                "device", "_init_setup_model"}
     names = set(inspect.signature(QLearning.__init__).parameters) - plumbing
     for row, exploration, q_init in (("vanilla_sized", "epsilon", "zeros"), ("optimistic_sized", "epsilon", 1.0),
                                      ("ucb_sized", "ucb", 1.0)):

@@ -1,6 +1,7 @@
 """The benchmark runner: every file, reproducible CSVs, resumability, refusals, and agreement with SB3."""
 
 import csv
+import json
 from dataclasses import replace
 
 import numpy as np
@@ -54,7 +55,7 @@ def test_tiny_benchmark_writes_every_file_and_is_reproducible(prior, tmp_path):
     assert len(list((a.out / "runs").glob("*.npz"))) == len(TINY.methods) * 2
     text = a.report.read_text()
     for heading in ("Which methods beat vanilla", "Thesis claims", "Table 7.1", "Table 7.2", "Table 7.3",
-                    "Table 7.4", "nothing was tuned"):
+                    "Table 7.4", "**Settings** (no test map was used to choose anything)"):
         assert heading in text
     b = run_benchmark(TINY, out=tmp_path / "b", prior=prior, progress=False)
     assert a.csv.read_bytes() == b.csv.read_bytes()
@@ -226,7 +227,15 @@ def test_demo_runs_its_rows_through_the_one_runner(tmp_path, monkeypatch, capsys
     monkeypatch.setattr(benchmark, "run_benchmark", small)
     assert main(["demo", "--out", str(tmp_path), "--tb-timesteps", "200", "--quiet"]) == 0
     out = capsys.readouterr().out
-    assert calls == [("quick", (*PRESETS["quick"].methods, "model_based", "cond_pull"))]
-    assert "cond_pull" in out and "tensorboard --logdir" in out
-    assert (tmp_path / "runs" / "cond_pull__seed0.npz").is_file() and (tmp_path / "report.md").is_file()
+    assert calls == [("quick", (*PRESETS["quick"].methods, "cond_any", "model_based"))]
+    # what the docs say it prints: two tables (the thesis's methods; what the README recommends), then where
+    # the report, plots and the TensorBoard run of GANQLearning(env, prior="conditional") went
+    assert "The thesis's methods and their controls:" in out and "What the README recommends" in out
+    recommended = out.split("What the README recommends", 1)[1].split("report   ", 1)[0]
+    assert all(row in recommended for row in ("vanilla_tuned", "disc_pair", "cond_any", "model_based"))
+    assert "tensorboard --logdir" in out and "prior=\"conditional\"" in out and "nan" not in out
+    assert (tmp_path / "runs" / "cond_any__seed0.npz").is_file() and (tmp_path / "report.md").is_file()
     assert any((tmp_path / "tensorboard").rglob("events.out.tfevents.*"))
+    config = json.loads((tmp_path / "config.json").read_text())
+    assert config["rows"]["cond_any"]["prior"] == "any_size"
+    assert config["priors"]["any_size"]["given"] == "conditional"

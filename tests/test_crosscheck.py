@@ -7,7 +7,7 @@ import inspect
 import numpy as np
 import pytest
 
-from gan_transfer.benchmark.crosscheck import TOLERANCE, CrossCheck, agent_settings
+from gan_transfer.benchmark.crosscheck import MIN_PAIRED_RUNS, TOLERANCE, CrossCheck, agent_settings
 from gan_transfer.benchmark.methods import JobConfig
 from gan_transfer.benchmark.metrics import Interval
 from gan_transfer.benchmark.specs import METHOD_SPECS, Q_SETTINGS
@@ -15,7 +15,7 @@ from gan_transfer.cli import main
 
 CFG = JobConfig(2000, 2000, (1, 10), 3, 10, 5, 10)
 # SB3 plumbing, not a setting of the method
-PLUMBING = {"self", "env", "policy", "stats_window_size", "tensorboard_log", "verbose", "seed", "device",
+PLUMBING = {"self", "env", "policy", "stats_window_size", "tensorboard_log", "eval_freq", "verbose", "seed", "device",
             "_init_setup_model", "kwargs"}
 NO_AGENT = ("search_gan", "search_uniform", "model_based", "cond_proposal", "disc_pair_k10", "hybrid_uniform",
             "hybrid_exact_uniform", "search_mixture", "psrl")
@@ -59,17 +59,25 @@ def test_every_agent_setting_comes_from_the_spec(priors):
 
 
 def test_a_row_fails_only_when_the_interval_excludes_zero_and_the_difference_is_large():
-    def check(value, low, high):
-        return CrossCheck("m", np.zeros((1, 1)), np.zeros((1, 1)), Interval(value, low, high)).passed
+    def check(value, low, high):  # 5 maps x 2 seeds: enough paired runs for a verdict
+        return CrossCheck("m", np.zeros((5, 2)), np.zeros((5, 2)), Interval(value, low, high)).passed
 
     assert check(0.01, 0.005, 0.02)  # excludes 0, but small
     assert check(0.2, -0.1, 0.5)  # large, but 0 is inside
     assert not check(TOLERANCE + 0.01, TOLERANCE, 0.1) and not check(-0.2, -0.3, -0.1)
 
 
+def test_below_the_minimum_of_paired_runs_there_is_no_verdict(capsys):
+    few = CrossCheck("m", np.zeros((2, 1)), np.zeros((2, 1)), Interval(0.2, 0.1, 0.3))  # would "disagree"
+    assert MIN_PAIRED_RUNS >= 10 and not few.decided and few.passed and few.verdict.startswith("no verdict (2 paired")
+    rc = main(["benchmark", "--cross-check", "2", "--methods", "vanilla_tuned", "--seeds", "1", "--timesteps", "1000"])
+    out = capsys.readouterr().out
+    assert rc == 0 and "no verdict (2 paired runs" in out and "DISAGREE" not in out and "nan" not in out
+
+
 @pytest.mark.slow
 def test_sb3_agents_and_engine_agree_for_disc_pair_and_cond_pull(capsys):
-    rc = main(["benchmark", "--cross-check", "2", "--methods", "disc_pair,cond_pull", "--seeds", "3", "--timesteps",
+    rc = main(["benchmark", "--cross-check", "2", "--methods", "disc_pair,cond_pull", "--seeds", "5", "--timesteps",
                "2000"])
     out = capsys.readouterr().out
     assert rc == 0, out
@@ -87,7 +95,7 @@ def test_a_broken_engine_fails_the_cross_check(monkeypatch, capsys):
 
     # the engine's prior terms (the pull toward the proposal among them) step the wrong way; the agent's do not
     monkeypatch.setattr(components, "apply_prior_step", sign_flipped)
-    rc = main(["benchmark", "--cross-check", "2", "--methods", "cond_pull", "--seeds", "3", "--timesteps", "2000"])
+    rc = main(["benchmark", "--cross-check", "2", "--methods", "cond_pull", "--seeds", "5", "--timesteps", "2000"])
     out = capsys.readouterr().out
     assert rc == 1 and "DISAGREE" in out and "FAILED for cond_pull" in out
 

@@ -12,7 +12,8 @@ import numpy as np
 import pytest
 from matplotlib.figure import Figure
 
-from gan_transfer.benchmark import report
+from gan_transfer.benchmark import metrics, report
+from gan_transfer.benchmark.figures import MIN_FONT_PT, legends_over_data, small_texts
 from gan_transfer.benchmark.plotstyle import curve_styles
 from gan_transfer.benchmark.specs import GROUPS, METHOD_SPECS
 from gan_transfer.envs import all_valid_maps, map_id
@@ -66,6 +67,43 @@ def check_figure(fig: Figure) -> None:
         lines = method_lines(ax)
         keys = [line_key(ln) for ln in lines]
         assert len(set(keys)) == len(keys), f"two curves share a style in {ax.get_title()!r}: {keys}"
+    # readable at the PNG's own resolution, and no legend over the curves
+    assert small_texts(fig) == [], f"text under {MIN_FONT_PT} pt: {small_texts(fig)}"
+    assert legends_over_data(fig) == [], "a legend covers the data"
+
+
+def band_extent(ax) -> tuple[float, float]:
+    """The lowest and highest point of every band (fill_between) of an axes."""
+    ys = [p.vertices[:, 1] for c in ax.collections for p in c.get_paths() if len(p.vertices)]
+    ys = np.concatenate(ys) if ys else np.array([0.5])
+    ys = ys[np.isfinite(ys)]
+    return float(ys.min()), float(ys.max())
+
+
+def test_bands_are_bootstrap_intervals_of_the_mean_within_the_possible_range(tmp_path,
+                                                                             saved_figures: list[Figure]) -> None:
+    rng = np.random.default_rng(0)
+    # success near 0 and near 1 with a wide spread over runs: a t-interval over seeds left [0, 1]
+    low = np.clip(rng.normal(0.02, 0.2, size=(6, 3, len(GRID))), 0, 1)
+    high = np.clip(rng.normal(0.98, 0.2, size=(6, 3, len(GRID))), 0, 1)
+    data = {"vanilla": {"grid": GRID, "success": low, "shaped": low, "online": low},
+            "vanilla_tuned": {"grid": GRID, "success": high, "shaped": high, "online": high}}
+    report.write_plots(tmp_path, data, np.ones(6), "tiny", {})
+    for fig in saved_figures:
+        check_figure(fig)
+        for ax in fig.axes:
+            if ax.get_visible():
+                lo, hi = band_extent(ax)
+                assert -1e-9 <= lo and hi <= 1 + 1e-9, (ax.get_title(), lo, hi)
+    mean, lo, hi = metrics.bootstrap_band(low, n_boot=200, bounds=(0.0, 1.0))
+    assert np.all(lo <= mean) and np.all(mean <= hi) and lo.min() >= 0
+    # too few runs for an interval: no band at all, and the title says so
+    few = {k: {**v, "success": v["success"][:1, :2], "shaped": v["shaped"][:1, :2], "online": v["online"][:1, :2]}
+           for k, v in data.items()}
+    saved_figures.clear()
+    report.write_plots(tmp_path, few, np.ones(1), "tiny", {})
+    assert all(not ax.collections for fig in saved_figures for ax in fig.axes)
+    assert "no band: fewer than 5 runs" in saved_figures[0]._suptitle.get_text()
 
 
 def test_every_method_has_its_own_style() -> None:

@@ -33,7 +33,7 @@ from gan_transfer.envs.maps import map_id
 pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 # the 4x4-only prior in both slots: the tests do not depend on the any-size checkpoint
-TINY = dict(seeds=1, n_maps=2, timesteps=1000, eval_every=500, progress=False, conditional_prior=PRIOR_4X4)
+TINY = dict(seeds=1, n_maps=2, timesteps=1000, eval_every=500, progress=False, any_size_prior=PRIOR_4X4)
 ROWS_5 = ("vanilla_tuned", "model_based")
 
 
@@ -124,8 +124,8 @@ def test_run_scale_refuses_a_4x4_map_the_any_size_prior_trained_on(tmp_path: Pat
     held_out = scale_maps(4, 2, leaky, only_4x4)[0]
     leaky.train_map_ids = sorted([*leaky.train_map_ids, map_id(held_out[0])])
     with pytest.raises(ValueError, match="refusing to run"):
-        run_scale(tmp_path / "out", sizes=(4,), methods=ROWS_5, **{**TINY, "conditional_prior": leaky},
-                  prior_4x4=only_4x4)
+        run_scale(tmp_path / "out", sizes=(4,), methods=ROWS_5, **{**TINY, "any_size_prior": leaky},
+                  conditional_prior=only_4x4)
     assert not (tmp_path / "out" / "size_4" / "runs").exists()  # refused before any work
 
 
@@ -160,7 +160,7 @@ def test_the_cli_runs_the_scale_preset_and_refuses_its_flags_elsewhere(tmp_path:
     from gan_transfer.cli import main
 
     args = ["benchmark", "--preset", "scale", "--sizes", "5", "--methods", ",".join(ROWS_5), "--seeds", "1",
-            "--n-maps", "2", "--timesteps", "1000", "--eval-every", "500", "--conditional-prior", PRIOR_4X4,
+            "--n-maps", "2", "--timesteps", "1000", "--eval-every", "500", "--any-size-prior", PRIOR_4X4,
             "--out", str(tmp_path / "cli"), "--quiet"]
     assert main(args) == 0
     out = capsys.readouterr().out
@@ -169,7 +169,7 @@ def test_the_cli_runs_the_scale_preset_and_refuses_its_flags_elsewhere(tmp_path:
     assert main(["benchmark", "--preset", "quick", "--sizes", "4"]) == 2
     assert "--sizes and --prior-4x4 apply to --preset scale only" in capsys.readouterr().err
     assert main([*args[:4], "4,x"]) == 2
-    assert "--sizes is '4,x'" in capsys.readouterr().err
+    assert "argument --sizes" in capsys.readouterr().err
 
 
 needs_rows = pytest.mark.skipif(not all(r in METHOD_SPECS for r in SCALE_ROWS),

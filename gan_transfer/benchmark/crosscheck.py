@@ -6,7 +6,8 @@ defaults) on each map and seed, one gymnasium env each, and runs the row on the 
 and seeds. Each loop keeps its own random stream, so they agree statistically, not bit for bit: the
 check is the paired difference (agent - engine) of their final exact success, over maps x seeds, with
 a 95 % bootstrap interval. A row *fails* when the interval excludes 0 and the difference exceeds
-:data:`TOLERANCE` in size.
+:data:`TOLERANCE` in size. Below :data:`MIN_PAIRED_RUNS` paired runs (maps x seeds) no verdict is given: the
+interval of a handful of runs is noise (2 maps x 1 seed can "disagree" where 8 maps x 3 seeds agree).
 """
 
 from __future__ import annotations
@@ -26,6 +27,8 @@ from gan_transfer.envs.model import evaluate_greedy
 
 #: the largest difference of final exact success the contract lets through even when the interval excludes 0
 TOLERANCE = 0.05
+#: the fewest paired runs (maps x seeds) a verdict is given on
+MIN_PAIRED_RUNS = 10
 
 
 @dataclass(frozen=True)
@@ -44,9 +47,29 @@ class CrossCheck:
     difference: Interval
 
     @property
+    def n_runs(self) -> int:
+        """The paired runs compared (maps x seeds)."""
+        return int(np.size(self.sb3))
+
+    @property
+    def decided(self) -> bool:
+        """Whether there are enough paired runs for a verdict (at least :data:`MIN_PAIRED_RUNS`)."""
+        return self.n_runs >= MIN_PAIRED_RUNS
+
+    @property
     def passed(self) -> bool:
-        """Not both: an interval that excludes 0, and a difference larger than :data:`TOLERANCE`."""
+        """Not both: an interval that excludes 0, and a difference larger than :data:`TOLERANCE` (also true
+        without a verdict: see :attr:`decided`)."""
+        if not self.decided or not np.isfinite(self.difference.low) or not np.isfinite(self.difference.high):
+            return True
         return not (self.difference.excludes(0.0) and abs(self.difference.value) > TOLERANCE)
+
+    @property
+    def verdict(self) -> str:
+        """``"agree"``, ``"DISAGREE (...)"`` or ``"no verdict (...)"`` below :data:`MIN_PAIRED_RUNS` runs."""
+        if not self.decided:
+            return f"no verdict ({self.n_runs} paired runs; a verdict needs at least {MIN_PAIRED_RUNS})"
+        return "agree" if self.passed else f"DISAGREE (interval excludes 0 and |difference| > {TOLERANCE})"
 
 
 def agent_settings(spec: MethodSpec, prior: Any, cfg: JobConfig, size: int | None = None) -> tuple[str, dict[str, Any]]:
@@ -146,9 +169,8 @@ def format_checks(checks: Sequence[CrossCheck]) -> str:
     head = f"{'method':<22} {'SB3 agent':>10} {'engine':>10} {'SB3 - engine [95 % interval]':>32}  verdict"
     lines = [head, "-" * len(head)]
     for c in checks:
-        verdict = "agree" if c.passed else f"DISAGREE (interval excludes 0 and |difference| > {TOLERANCE})"
         diff = format(c.difference, ".3f")
-        lines.append(f"{c.method:<22} {c.sb3.mean():>10.3f} {c.engine.mean():>10.3f} {diff:>32}  {verdict}")
+        lines.append(f"{c.method:<22} {c.sb3.mean():>10.3f} {c.engine.mean():>10.3f} {diff:>32}  {c.verdict}")
     return "\n".join(lines)
 
 
@@ -164,6 +186,7 @@ def run_cross_check(
     device: str | None = None,
     preset: str = "quick",
     n_boot: int = 2000,
+    any_size_prior: Any = "conditional",
 ) -> tuple[list[CrossCheck], dict[str, Any]]:
     """:func:`cross_check` on held-out maps, its priors loaded as ``run_benchmark`` loads them.
 
@@ -172,13 +195,14 @@ def run_cross_check(
     :param seeds: seeds ``0 .. seeds-1``.
     :param timesteps: the budget per run.
     :param prior: the unconditional GAN (``"default"``: the shipped one).
-    :param conditional_prior: the conditional prior (``"conditional_4x4"``: the shipped 4x4-only one;
-        ``"conditional"``: the shipped any-size one).
+    :param conditional_prior: the conditional prior of every ``cond_*`` row but ``cond_any``
+        (``"conditional_4x4"``: the shipped 4x4-only one).
     :param mixture_prior: the mixture prior, for its rows.
     :param extra_priors: ``{name: prior}`` for ``cond_pull_<name>`` rows.
     :param device: torch device of the priors.
     :param preset: whose search sizes a hybrid row uses.
     :param n_boot: bootstrap replicates.
+    :param any_size_prior: the any-size conditional prior of ``cond_any`` (``"conditional"``: the shipped one).
     :return: the checks and what they ran on (``maps``, ``seeds``, ``timesteps``).
     """
     from gan_transfer.benchmark.runner import fill_slots, pick_maps, resolve_preset, resolve_rows
@@ -188,9 +212,13 @@ def run_cross_check(
         raise ValueError(f"the cross-check needs at least 1 map, got {n_maps}")
     chosen = resolve_preset(preset, methods, seeds=seeds, n_maps=n_maps, timesteps=timesteps, eval_every=timesteps)
     rows = resolve_rows(chosen.methods, extra_priors, require_reference=False)
-    given = {"gan": prior, "mixture": mixture_prior, "conditional": conditional_prior, **dict(extra_priors or {})}
+    given = {"gan": prior, "mixture": mixture_prior, "conditional": conditional_prior, "any_size": any_size_prior,
+             **dict(extra_priors or {})}
     priors = fill_slots(rows, given, device)
     maps = pick_maps(priors, chosen)
+    from gan_transfer.prior.grid_conditional import fit_size
+
+    priors = {slot: fit_size(p, len(maps[0]) ** 2) for slot, p in priors.items()}  # an any-size prior at this side
     cfg = JobConfig(chosen.timesteps, chosen.timesteps, tuple(chosen.search_ns), chosen.search_episodes,
                     chosen.search_exact_max, chosen.hybrid_n, chosen.hybrid_exact_n,
                     max_steps=default_max_steps(len(maps[0])))

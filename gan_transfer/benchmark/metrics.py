@@ -18,6 +18,9 @@ import numpy as np
 
 #: Areas are reported per this many timesteps.
 AREA_UNIT = 1000.0
+#: the fewest runs (maps x seeds) the reports give a bootstrap interval for: with fewer, a percentile interval
+#: is little more than the range of the runs, so it is reported as ``n/a (<n> runs)``
+MIN_INTERVAL_RUNS = 5
 
 
 def _check_grid(t: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -134,18 +137,36 @@ def time_to_threshold(t: np.ndarray, y: np.ndarray, threshold: float) -> tuple[n
 
 @dataclass(frozen=True)
 class Interval:
-    """A point estimate with a percentile bootstrap interval."""
+    """A point estimate with a percentile bootstrap interval.
+
+    :param value: the estimate (NaN where it is undefined, e.g. a ratio to a mean of 0).
+    :param low: the interval's lower end (NaN where it was not computed).
+    :param high: its upper end.
+    :param reason: why the interval, or the value, could not be computed (``None``: both were); printed
+        instead of NaN.
+    """
 
     value: float
     low: float
     high: float
+    reason: str | None = None
+
+    @property
+    def computed(self) -> bool:
+        """Whether the value and both ends are finite numbers."""
+        return self.reason is None and bool(np.isfinite([self.value, self.low, self.high]).all())
 
     def excludes(self, x: float = 0.0) -> bool:
-        """Whether ``x`` lies outside the interval."""
-        return not (self.low <= x <= self.high)
+        """Whether ``x`` lies outside the interval (``False`` when there is none)."""
+        return self.computed and not (self.low <= x <= self.high)
 
     def __format__(self, spec: str) -> str:
         spec = spec or ".3f"
+        why = self.reason or "undefined"
+        if not np.isfinite(self.value):
+            return f"n/a ({why})"
+        if not self.computed:
+            return f"{self.value:{spec}} [n/a ({why})]"
         return f"{self.value:{spec}} [{self.low:{spec}}, {self.high:{spec}}]"
 
 
@@ -175,12 +196,14 @@ def resampled_means(x: np.ndarray, wm: np.ndarray, ws: np.ndarray) -> np.ndarray
 
 
 def _interval(point: float, reps: np.ndarray, level: float) -> Interval:
+    nan = float("nan")
+    if not np.isfinite(point):  # e.g. a ratio to a reference whose mean is 0
+        return Interval(nan, nan, nan, "undefined")
+    bad = int(np.count_nonzero(~np.isfinite(reps)))
+    if bad:  # e.g. a ratio to a reference that is 0 in some resamples: the interval is unbounded
+        return Interval(float(point), nan, nan, f"undefined in {bad} of {reps.size} resamples")
     alpha = (1.0 - level) / 2.0
-    finite = reps[~np.isnan(reps)]
-    if finite.size == 0:  # e.g. a ratio to a baseline that is zero in every replicate
-        return Interval(float(point), float("nan"), float("nan"))
-    with np.errstate(invalid="ignore"):
-        lo, hi = np.quantile(finite, [alpha, 1.0 - alpha])
+    lo, hi = np.quantile(reps, [alpha, 1.0 - alpha])
     return Interval(float(point), float(lo), float(hi))
 
 
@@ -190,6 +213,7 @@ def bootstrap_statistic(
     n_boot: int = 2000,
     level: float = 0.95,
     rng: np.random.Generator | int = 0,
+    min_runs: int = 1,
 ) -> Interval:
     """Percentile interval of ``statistic(mean_1, mean_2, ...)``, where ``mean_i`` is the mean of
     ``arrays[i] [n_maps, n_seeds, ...]`` over maps x seeds, resampled jointly (paired).
@@ -199,7 +223,9 @@ def bootstrap_statistic(
     :param n_boot: replicates.
     :param level: coverage of the interval.
     :param rng: generator or seed of the resampling.
-    :return: the statistic on the full data, with its interval.
+    :param min_runs: below this many runs (maps x seeds) no interval is computed: the result says so in its
+        ``reason`` (the reports use :data:`MIN_INTERVAL_RUNS`).
+    :return: the statistic on the full data, with its interval (or the reason it has none).
     """
     if not arrays:
         raise ValueError("no arrays to bootstrap")
@@ -212,8 +238,14 @@ def bootstrap_statistic(
     if not 0.0 < level < 1.0:
         raise ValueError(f"level is {level}; expected a value in (0, 1)")
     rng = np.random.default_rng(rng)
-    wm, ws = bootstrap_weights(shape[0], shape[1], int(n_boot), rng)
     point = statistic(*[np.asarray(a, dtype=np.float64).mean(axis=(0, 1))[None] for a in arrays])[0]
+    n_runs = int(shape[0]) * int(shape[1])
+    if n_runs < int(min_runs):
+        nan = float("nan")
+        if not np.isfinite(point):
+            return Interval(nan, nan, nan, "undefined")
+        return Interval(float(point), nan, nan, f"{n_runs} run{'s' if n_runs != 1 else ''}")
+    wm, ws = bootstrap_weights(shape[0], shape[1], int(n_boot), rng)
     reps = statistic(*[resampled_means(a, wm, ws) for a in arrays])
     return _interval(float(point), np.asarray(reps, dtype=np.float64), level)
 
@@ -229,9 +261,15 @@ def bootstrap_difference(x: np.ndarray, x_baseline: np.ndarray, **kwargs) -> Int
 
 
 def bootstrap_ratio(x: np.ndarray, x_baseline: np.ndarray, **kwargs) -> Interval:
-    """Ratio of means ``mean(x) / mean(x_baseline)`` (paired) with its interval (NaN/inf where the baseline is 0)."""
+    """Ratio of means ``mean(x) / mean(x_baseline)`` (paired) with its interval (none, with the reason, where the
+    baseline's mean is 0 in the data or in some resamples)."""
     with np.errstate(divide="ignore", invalid="ignore"):
-        return bootstrap_statistic([x, x_baseline], lambda a, b: a / b, **kwargs)
+        iv = bootstrap_statistic([x, x_baseline], lambda a, b: a / b, **kwargs)
+    if not np.isfinite(iv.value) and float(np.mean(x_baseline)) == 0.0:
+        return Interval(iv.value, iv.low, iv.high, "the reference's mean is 0")
+    if iv.reason is not None and iv.reason.startswith("undefined in"):
+        return Interval(iv.value, iv.low, iv.high, iv.reason.replace("undefined", "the reference is 0", 1))
+    return iv
 
 
 def bootstrap_threshold_time(
@@ -247,6 +285,35 @@ def bootstrap_threshold_time(
     times, censored = time_to_threshold(t, np.asarray(curves, dtype=np.float64).mean(axis=(0, 1)), threshold)
     interval = bootstrap_statistic([curves], lambda m: time_to_threshold(t, m, threshold)[0], **kwargs)
     return interval, bool(censored)
+
+
+def bootstrap_band(curves: np.ndarray, n_boot: int = 1000, level: float = 0.95, rng: np.random.Generator | int = 0,
+                   bounds: tuple[float, float] | None = None, min_runs: int = MIN_INTERVAL_RUNS
+                   ) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
+    """The mean curve over maps x seeds and, at every grid point, the percentile bootstrap interval of that mean
+    (maps and seeds resampled, as every other interval), clipped to ``bounds``.
+
+    :param curves: ``[n_maps, n_seeds, T]``.
+    :param n_boot: replicates.
+    :param level: coverage.
+    :param rng: generator or seed of the resampling.
+    :param bounds: the range the curve can take (e.g. ``(0, 1)`` for a success probability); ``None``: unclipped.
+    :param min_runs: below this many runs (maps x seeds) no band: ``(mean, None, None)``.
+    :return: ``(mean [T], low [T], high [T])``.
+    """
+    y = np.asarray(curves, dtype=np.float64)
+    if y.ndim != 3:
+        raise ValueError(f"curves must be [n_maps, n_seeds, T], got shape {y.shape}")
+    mean = y.mean(axis=(0, 1))
+    if y.shape[0] * y.shape[1] < int(min_runs):
+        return mean, None, None
+    wm, ws = bootstrap_weights(y.shape[0], y.shape[1], int(n_boot), np.random.default_rng(rng))
+    reps = resampled_means(y, wm, ws)  # [B, T]
+    alpha = (1.0 - level) / 2.0
+    lo, hi = np.quantile(reps, [alpha, 1.0 - alpha], axis=0)
+    if bounds is not None:
+        lo, hi = np.clip(lo, *bounds), np.clip(hi, *bounds)
+    return mean, lo, hi
 
 
 def seed_band(curves: np.ndarray, level: float = 0.95) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

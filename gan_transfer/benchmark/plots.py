@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 
+from gan_transfer.benchmark import figures
 from gan_transfer.benchmark import metrics as mt
 from gan_transfer.benchmark.plotstyle import curve_styles
 from gan_transfer.benchmark.specs import GROUPS, METHOD_SPECS, REFERENCES, MethodSpec
@@ -57,6 +58,32 @@ def curve_groups(data: Mapping[str, Any], specs: Mapping[str, MethodSpec]) -> li
 
 def _plot(path: Path, data: dict, specs: Mapping[str, MethodSpec], key: str, ylabel: str, opt: np.ndarray | None,
           groups: list[tuple[str, list[str]]], title: str) -> None:
+    fig = curve_figure(data, specs, key, ylabel, opt, groups, title)
+    figures.save_figure(fig, path, dpi=CURVE_DPI)
+
+
+#: resolution of the curve plots and of the global-search plot
+CURVE_DPI = 90
+#: the range each plotted quantity can take (a band is clipped to it): success and its fraction of the optimum are
+#: probabilities, the shaped return is in [0, 1]; the online reward may be a failure penalty below 0
+BOUNDS = {"success": (0.0, 1.0), "shaped": (0.0, 1.0), "online": (-1.0, 1.0)}
+
+
+def curve_figure(data: dict, specs: Mapping[str, MethodSpec], key: str, ylabel: str, opt: np.ndarray | None,
+                 groups: list[tuple[str, list[str]]], title: str, n_boot: int = 1000) -> Any:
+    """One curve plot as a matplotlib figure: a panel per group, the mean over maps x seeds of every row with
+    its 95 % bootstrap band (clipped to the quantity's range), legends to the right of the data.
+
+    :param data: ``{method: {"grid", key: [M, S, T]}}``.
+    :param specs: the rows' specs.
+    :param key: ``"success"``, ``"shaped"`` or ``"online"``.
+    :param ylabel: the y axis.
+    :param opt: each map's optimum to divide by (``None``: the raw value).
+    :param groups: :func:`curve_groups`' panels.
+    :param title: the figure's title.
+    :param n_boot: bootstrap replicates of the bands.
+    :return: the figure (not yet saved).
+    """
     import matplotlib
 
     matplotlib.use("Agg")
@@ -65,45 +92,55 @@ def _plot(path: Path, data: dict, specs: Mapping[str, MethodSpec], key: str, yla
     # styles follow the registry's order, so a row looks the same in every panel and plot
     order = [*METHOD_SPECS, *[n for n in data if n not in METHOD_SPECS]]
     styles = curve_styles(order, max(len(d["grid"]) for d in data.values()))
-    cols = 2
+    cols = 1 if len(groups) <= 2 else 2
     n_rows = (len(groups) + cols - 1) // cols
-    # constrained layout leaves room for the figure's title above the panels' own
-    fig, axes = plt.subplots(n_rows, cols, figsize=(7.0 * cols, 4.6 * n_rows + 0.4), squeeze=False,
+    # constrained layout leaves room for the figure's title and for the legends beside the panels
+    fig, axes = plt.subplots(n_rows, cols, figsize=(11.5 * cols, 4.4 * n_rows + 0.6), squeeze=False,
                              layout="constrained")
     for ax in axes.flat[len(groups):]:
         ax.set_visible(False)
+    bounds = (0.0, 1.0) if opt is not None else BOUNDS.get(key)
     for ax, (panel, names) in zip(axes.flat, groups):
         for name in names:
             if name not in data or np.isnan(data[name][key]).all():
-                continue
+                continue  # a row without this curve (global search has no online reward)
             y = data[name][key]
             if opt is not None:
                 y = y / opt[:, None, None]
-            mean, lo, hi = mt.seed_band(y)
+            mean, lo, hi = mt.bootstrap_band(y, n_boot=n_boot, bounds=bounds)
             grid = data[name]["grid"] / 1000
             label = specs[name].label + (" (yardstick, not a competitor)" if specs[name].yardstick else "")
             ax.plot(grid, mean, label=label, **styles[name])
-            ax.fill_between(grid, lo, hi, color=styles[name]["color"], alpha=0.12, linewidth=0)
+            if lo is not None:
+                ax.fill_between(grid, lo, hi, color=styles[name]["color"], alpha=0.12, linewidth=0)
         if key in ("success", "online") and opt is None:
             ax.axhline(THRESHOLD, color="grey", ls=(0, (1, 3)), lw=1, label="thesis threshold 0.32", zorder=1)
-        ax.set_title(panel)
+        ax.set_title(figures.wrap_label(panel, 70), fontsize=10)
         ax.set_xlabel("timesteps (thousands)")
         ax.set_ylabel(ylabel)
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=7, loc="best", framealpha=0.6)
-    fig.suptitle(title)
-    fig.savefig(path, dpi=72)
-    plt.close(fig)
+        figures.legend_outside(ax)
+    fig.suptitle(figures.wrap_label(title, 150), fontsize=11)
+    return fig
 
 
 def _plot_search(path: Path, curves: dict[str, tuple[Sequence[int], np.ndarray, np.ndarray]], title: str) -> None:
-    """:param curves: ``{label: (N values, mean success scored by rollouts, mean success scored exactly)}``."""
+    figures.save_figure(search_figure(curves, title), path, dpi=CURVE_DPI)
+
+
+def search_figure(curves: dict[str, tuple[Sequence[int], np.ndarray, np.ndarray]], title: str) -> Any:
+    """The global-search plot as a figure (not yet saved).
+
+    :param curves: ``{label: (N values, mean success scored by rollouts, mean success scored exactly)}``.
+    :param title: its title.
+    :return: the figure.
+    """
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(6.5, 4.8))
+    fig, ax = plt.subplots(figsize=(9.5, 4.8), layout="constrained")
     for (lab, (ns, rollout, exact)), colour in zip(curves.items(), ("tab:blue", "tab:orange", "tab:green")):
         ax.plot(ns, rollout, "o-", color=colour, label=f"{lab}, scored by rollouts")
         ax.plot(ns, exact, "s--", color=colour, label=f"{lab}, scored exactly (not counted)")
@@ -113,10 +150,8 @@ def _plot_search(path: Path, curves: dict[str, tuple[Sequence[int], np.ndarray, 
     ax.set_ylabel("exact success of the chosen table")
     ax.set_title(title, fontsize=10)
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    figures.legend_outside(ax)
+    return fig
 
 
 def write_plots(out: Path, data: dict, opt: np.ndarray, preset_name: str,
@@ -134,8 +169,9 @@ def write_plots(out: Path, data: dict, opt: np.ndarray, preset_name: str,
     """
     specs = specs_of([*data, *search], specs)
     n_maps, n_seeds = next(iter(data.values()))["success"].shape[:2]
-    setting = (f"{preset_name} preset, {n_maps} maps x {n_seeds} seeds: mean over maps, "
-               "band = 95 % interval over seeds")
+    band = ("band = 95 % bootstrap interval of the mean over maps x seeds" if n_maps * n_seeds >= mt.MIN_INTERVAL_RUNS
+            else f"no band: fewer than {mt.MIN_INTERVAL_RUNS} runs")
+    setting = f"{preset_name} preset, {n_maps} maps x {n_seeds} seeds: mean over maps x seeds, {band}"
     groups = curve_groups(data, specs)
     plots = []
     for key, fname, ylabel, o, what in (
@@ -175,7 +211,7 @@ def _read_curves(raw: Path) -> tuple[list[str], dict[str, dict[str, np.ndarray]]
         for r in mine:
             at = (m_of[r["map_id"]], s_of[int(r["seed"])], t_of[int(r["timestep"])])
             for k, col in (("success", "success"), ("shaped", "shaped_return"), ("online", "online_reward")):
-                d[k][at] = float(r[col])
+                d[k][at] = float(r[col]) if r[col] not in ("", "nan") else np.nan  # empty: no such value
         data[name] = {"grid": grid, **d}
     return ids, data
 

@@ -19,7 +19,10 @@ import numpy as np
 from gan_transfer.envs.maps import all_valid_maps, as_map, map_id, split_maps
 
 #: what each built-in slot must hold
-SLOT_KINDS = {"gan": "unconditional", "mixture": "mixture", "conditional": "conditional"}
+SLOT_KINDS = {"gan": "unconditional", "mixture": "mixture", "conditional": "conditional", "any_size": "conditional"}
+#: the command-line flag that fills each built-in slot (named in errors)
+SLOT_FLAGS = {"gan": "--prior", "mixture": "--mixture-prior", "conditional": "--conditional-prior",
+              "any_size": "--any-size-prior"}
 
 
 def prior_kind(prior: Any) -> str:
@@ -51,7 +54,7 @@ def load_slot(value: Any, slot: str, expected: str | None = None, device: str | 
     prior = load_any_prior(value) if given_object or device is None else load_any_prior(value, device=device)
     kind = prior_kind(prior)
     if expected is not None and kind != expected:
-        flag = {"gan": "--prior", "mixture": "--mixture-prior", "conditional": "--conditional-prior"}.get(slot, slot)
+        flag = SLOT_FLAGS.get(slot, slot)
         raise ValueError(f"the {slot!r} prior ({flag}) must be {_a(expected)} prior, but {value!r} is {_a(kind)} one")
     if given_object and device is not None and str(getattr(prior, "device", "cpu")) != str(device):
         if not hasattr(prior, "to"):

@@ -54,6 +54,7 @@ from gan_transfer.envs.model import default_max_steps, optimal_value
 from gan_transfer.locking import lock_folder
 from gan_transfer.outputs import check_output_dir, write_text_atomic
 from gan_transfer.prior.grid_conditional import fit_size
+from gan_transfer.publishing import check_publish
 
 
 @dataclass
@@ -182,6 +183,22 @@ def resolve_rows(names: Sequence[str], extra_priors: Mapping[str, Any] | None = 
     return [METHOD_SPECS[n] if n in METHOD_SPECS else variants[n] for n in names]
 
 
+def with_tuned_record(rows: Sequence[MethodSpec], record: str | os.PathLike | None) -> list[MethodSpec]:
+    """The rows, each ``q="sized"`` one reading its settings from ``record`` (``None``: the rows as they are).
+
+    :param rows: the rows.
+    :param record: a tuned-baselines record (``gan-transfer tune-baselines --record``); read and checked here.
+    :return: the rows.
+    :raises ValueError: the record cannot be read or is not a tuned-baselines record.
+    """
+    if record is None:
+        return list(rows)
+    from gan_transfer.benchmark.tuned import read_tuned_record
+
+    read_tuned_record(record)
+    return [replace(r, tuned_record=str(record)) if r.q == SIZED else r for r in rows]
+
+
 def fill_slots(rows: Sequence[MethodSpec], given: Mapping[str, Any], device: str | None) -> dict[str, Any]:
     """Load the prior of every slot the rows use (the GAN slot's too when no row uses a prior: it picks the maps).
 
@@ -208,7 +225,8 @@ def pick_maps(priors: Mapping[str, Any], preset: Preset) -> list[tuple[str, ...]
     :param preset: the preset (its ``n_maps`` and ``map_size``).
     :return: the maps.
     """
-    first = next(iter(priors.values()))
+    # an any-size prior's test maps are its training data's split: a prior for one size picks them when one is used
+    first = next((p for p in priors.values() if not getattr(p, "any_size", False)), next(iter(priors.values())))
     if preset.map_size is not None and first.size != preset.map_size:
         raise ValueError(f"preset {preset.name!r} is for {preset.map_size}x{preset.map_size} maps, but the prior is "
                          f"for {first.size}x{first.size}; pass --prior with a {preset.map_size}x{preset.map_size} one")
@@ -290,7 +308,7 @@ def _execute(todo, maps, cfg: JobConfig, priors: Mapping[str, Any], save, execut
 
 
 def _check_call(executor: str, address: str | None, torch_threads: int, device: str | None,
-                out: str | os.PathLike | None, preset: Preset) -> tuple[str, str | None, Path]:
+                out: str | os.PathLike | None, preset: Preset, publish: bool = False) -> tuple[str, str | None, Path]:
     executor = resolve_executor(executor, address, legacy_local=True)
     if isinstance(torch_threads, bool) or not isinstance(torch_threads, int) or torch_threads < 1:
         raise ValueError(f"torch_threads is {torch_threads}; expected at least 1")
@@ -299,6 +317,7 @@ def _check_call(executor: str, address: str | None, torch_threads: int, device: 
 
         device = resolve_device(device)
     out = Path(out) if out is not None else Path("runs") / "benchmark" / preset.name
+    check_publish(out, publish, "benchmark results folder")
     check_output_dir(out, "benchmark results folder")
     check_output_dir(out / "runs", "the results folder's runs/ folder")
     if executor == "ray":
@@ -351,6 +370,9 @@ def run_benchmark(
     extra_priors: Mapping[str, Any] | None = None,
     maps: Sequence[Sequence[str]] | None = None,
     max_steps: int | None = None,
+    any_size_prior: Any = "conditional",
+    tuned_record: str | os.PathLike | None = None,
+    publish: bool = False,
 ) -> BenchmarkResult:
     """Run (or resume) a benchmark and write its results folder.
 
@@ -379,26 +401,34 @@ def run_benchmark(
     :param address: Ray cluster address (``executor="ray"`` only; ``None``: an initialised Ray, else
         ``RAY_ADDRESS``, else a new local Ray). One that does not answer fails within a minute
         (:func:`gan_transfer.distributed.init_ray`).
-    :param conditional_prior: the experience-conditioned prior of the ``cond_*`` rows (``"conditional_4x4"``:
-        the shipped 4x4-only one, as every published ``cond_*`` result; ``"conditional"``: the shipped any-size
-        one), loaded only when such a row runs.
+    :param conditional_prior: the experience-conditioned prior of the ``conditional`` slot: every ``cond_*`` row
+        but ``cond_any`` (``"conditional_4x4"``: the shipped 4x4-only one, as every published ``cond_*`` result),
+        loaded only when such a row runs.
     :param extra_priors: ``{name: prior}``: ``cond_pull`` again with each of these conditional priors, as
         the row ``cond_pull_<name>``.
     :param maps: the held-out maps to run on instead of the first prior's test maps (e.g. a
         :func:`~gan_transfer.envs.map_sets.map_set`); every prior used is checked against them
         (:func:`given_maps`), and no prior is loaded to pick them.
     :param max_steps: the episode's step limit (``None``: ``default_max_steps`` of the maps' size).
+    :param any_size_prior: the any-size experience-conditioned prior of the ``any_size`` slot, the row ``cond_any``
+        (``"conditional"``: the shipped one, what ``GANQLearning(env, prior="conditional")`` loads), in every preset.
+    :param tuned_record: the tuned-baselines record the ``*_sized`` rows read (``None``: the shipped
+        ``gan_transfer/benchmark/tuned_baselines.json``), e.g. one ``gan-transfer tune-baselines`` wrote under
+        ``runs/``; checked before any work.
+    :param publish: allow ``out`` inside the published results or the package (:mod:`gan_transfer.publishing`);
+        refused otherwise.
     :return: a :class:`BenchmarkResult`.
     """
     preset = resolve_preset(preset, methods, seeds=seeds, n_maps=n_maps, timesteps=timesteps, eval_every=eval_every)
     if methods is None and mixture_prior is not None:
         preset = replace(preset, methods=tuple(dict.fromkeys((*preset.methods, *MIXTURE_METHODS))))
-    rows = resolve_rows(preset.methods, extra_priors)
+    rows = with_tuned_record(resolve_rows(preset.methods, extra_priors), tuned_record)
     preset = replace(preset, methods=tuple(r.name for r in rows))
-    executor, device, out = _check_call(executor, address, torch_threads, device, out, preset)
+    executor, device, out = _check_call(executor, address, torch_threads, device, out, preset, publish)
     with lock_folder(out, "benchmark results folder"):  # one writer per folder: a second process fails here
         t0 = time.perf_counter()
-        given = {"gan": prior, "mixture": mixture_prior, "conditional": conditional_prior, **dict(extra_priors or {})}
+        given = {"gan": prior, "mixture": mixture_prior, "conditional": conditional_prior, "any_size": any_size_prior,
+                 **dict(extra_priors or {})}
         priors = fill_slots(rows, given, device) if maps is None or any(r.uses_prior for r in rows) else {}
         if preset.map_size is not None:  # an any-size prior answers for the preset's side
             priors = {slot: fit_size(p, preset.map_size ** 2) for slot, p in priors.items()}

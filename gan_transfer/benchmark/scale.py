@@ -40,6 +40,7 @@ from gan_transfer.envs.map_sets import SEED_STARTS, map_set
 from gan_transfer.envs.maps import Map, map_id
 from gan_transfer.locking import lock_folder
 from gan_transfer.outputs import check_output_dir, write_text_atomic
+from gan_transfer.publishing import check_publish
 
 
 @dataclass(frozen=True)
@@ -163,12 +164,16 @@ def held_out_ids(prior: Any) -> set[str]:
     return {str(i) for i in (*getattr(prior, "train_map_ids", ()), *(getattr(prior, "val_map_ids", None) or ()))}
 
 
-def tuned_validation_ids(size: int) -> set[str]:
-    """The validation maps the tuned baselines of one size were chosen on (none without a record)."""
+def tuned_validation_ids(size: int, record: str | os.PathLike | None = None) -> set[str]:
+    """The validation maps the tuned baselines of one size were chosen on (none without a record).
+
+    :param size: the map side.
+    :param record: the tuned-baselines record (``None``: the shipped one).
+    """
     from gan_transfer.benchmark.tuned import read_tuned_record
 
     try:
-        rec = read_tuned_record()
+        rec = read_tuned_record(record)
     except ValueError:
         return set()
     return {str(i) for s in rec["searches"] if int(s["size"]) == int(size) for i in s["maps"]["map_ids"]}
@@ -249,14 +254,16 @@ def run_scale(
     timesteps: int | None = None,
     eval_every: int | None = None,
     methods: Sequence[str] | None = None,
-    conditional_prior: Any = "conditional",
-    prior_4x4: Any = PRIOR_4X4,
+    any_size_prior: Any = "conditional",
+    conditional_prior: Any = PRIOR_4X4,
     executor: str = "process",
     address: str | None = None,
     device: str | None = None,
     torch_threads: int = 1,
     progress: bool = True,
     report: bool = True,
+    tuned_record: str | os.PathLike | None = None,
+    publish: bool = False,
 ) -> ScaleResult:
     """Run (or resume) the ``scale`` benchmark: one benchmark per map size, then the cross-size report.
 
@@ -267,28 +274,36 @@ def run_scale(
     :param timesteps: override every size's budget (a tuned row then needs a search at that budget).
     :param eval_every: override every size's evaluation interval.
     :param methods: rows instead of :data:`SCALE_ROWS` (:data:`PRIOR_4X4_ROW` is added on 4x4 with ``cond_any``).
-    :param conditional_prior: the any-size conditional prior of ``cond_any`` (``"conditional"``: the shipped one).
-    :param prior_4x4: the 4x4-only conditional prior (its test maps are the 4x4 maps).
+    :param any_size_prior: the any-size conditional prior of ``cond_any`` (``"conditional"``: the shipped one).
+    :param conditional_prior: the 4x4-only conditional prior of the 4x4 comparison (its test maps are the 4x4
+        maps; ``"conditional_4x4"``: the shipped one), as the benchmark's ``conditional`` slot.
     :param executor: ``"process"`` or ``"ray"`` (see :func:`~gan_transfer.benchmark.runner.run_benchmark`).
     :param address: Ray cluster address.
     :param device: torch device of the priors' batched calls.
     :param torch_threads: torch threads per job.
     :param progress: progress bars.
     :param report: write each size's report and the cross-size report and plots.
+    :param tuned_record: the tuned-baselines record the ``*_sized`` rows read (``None``: the shipped one).
+    :param publish: allow ``out`` inside the published results (:mod:`gan_transfer.publishing`).
     :return: a :class:`ScaleResult`.
     """
     t0 = time.perf_counter()
+    check_publish(out, publish, "scale results folder")
     out = check_output_dir(out, "scale results folder")
     sizes = tuple(dict.fromkeys(DEFAULT_SIZES if sizes is None else sizes))
     if not sizes:
         raise ValueError("no sizes to run")
     plans = [size_plan(n, seeds, n_maps, timesteps, eval_every) for n in sizes]  # every bad size before any work
-    any_size = load_slot(conditional_prior, "conditional", "conditional", device)
-    only_4x4 = load_slot(prior_4x4, PRIOR_4X4_SLOT, "conditional", device) if 4 in sizes else None
+    if tuned_record is not None:
+        from gan_transfer.benchmark.tuned import read_tuned_record
+
+        read_tuned_record(tuned_record)  # a bad record before any work
+    any_size = load_slot(any_size_prior, "any_size", "conditional", device)
+    only_4x4 = load_slot(conditional_prior, PRIOR_4X4_SLOT, "conditional", device) if 4 in sizes else None
     result = ScaleResult(out=out)
     for plan in plans:
         result.sizes[plan.size] = _run_size(plan, out, methods, any_size, only_4x4, executor, address, device,
-                                            torch_threads, progress, report)
+                                            torch_threads, progress, report, tuned_record, publish)
     if report:
         from gan_transfer.benchmark.scale_report import write_scale_report
 
@@ -300,11 +315,11 @@ def run_scale(
 
 def _run_size(plan: SizePlan, out: Path, methods: Sequence[str] | None, any_size: Any, only_4x4: Any, executor: str,
               address: str | None, device: str | None, torch_threads: int, progress: bool,
-              report: bool) -> BenchmarkResult:
+              report: bool, tuned_record: str | os.PathLike | None = None, publish: bool = False) -> BenchmarkResult:
     """One size: its maps drawn and checked, the benchmark run into its folder, then its record written."""
     maps, source = scale_maps(plan.size, plan.n_maps, any_size, only_4x4)
-    checked = {"conditional": any_size, **({PRIOR_4X4_SLOT: only_4x4} if plan.size == 4 else {})}
-    check_scale_maps(maps, checked, tuned_validation_ids(plan.size))
+    checked = {"any_size": any_size, **({PRIOR_4X4_SLOT: only_4x4} if plan.size == 4 else {})}
+    check_scale_maps(maps, checked, tuned_validation_ids(plan.size, tuned_record))
     rows = size_rows(plan.size, methods)
     extra = {PRIOR_4X4_SLOT: only_4x4} if PRIOR_4X4_ROW in rows else None
     base_rows = tuple(r for r in rows if r != PRIOR_4X4_ROW)
@@ -315,12 +330,14 @@ def _run_size(plan: SizePlan, out: Path, methods: Sequence[str] | None, any_size
     with lock_folder(folder, f"scale results folder size_{plan.size}/"):  # this size only, while written
         t0 = time.perf_counter()
         res = run_benchmark(preset, out=folder, executor=executor, methods=base_rows, progress=progress, report=report,
-                            torch_threads=torch_threads, device=device, address=address, conditional_prior=any_size,
-                            extra_priors=extra, maps=maps, max_steps=plan.max_steps)
+                            torch_threads=torch_threads, device=device, address=address, any_size_prior=any_size,
+                            conditional_prior=only_4x4 if only_4x4 is not None else PRIOR_4X4, extra_priors=extra,
+                            maps=maps, max_steps=plan.max_steps, tuned_record=tuned_record, publish=publish)
         record = {
             "format": SIZE_FORMAT, "plan": asdict(plan), "max_steps": plan.max_steps,
             "rows": [s.name for s in res.specs],
             "map_ids": [map_id(m) for m in maps], "maps": source,
+            "tuned_record": None if tuned_record is None else str(tuned_record),
             "priors": {name: prior_id(p) for name, p in checked.items()},
             "seconds_this_call": round(time.perf_counter() - t0, 1),
             "computed": len(res.computed), "reused": len(res.reused),

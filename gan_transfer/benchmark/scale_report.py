@@ -17,6 +17,7 @@ maps favours the baseline, so a ratio against it is, if anything, conservative f
 from __future__ import annotations
 
 import csv
+import io
 import json
 import os
 from collections.abc import Mapping, Sequence
@@ -36,6 +37,7 @@ from gan_transfer.benchmark.scale import (
     TRANSFER_ROW,
     read_size_record,
 )
+from gan_transfer.benchmark.tables import is_na, md_table
 from gan_transfer.envs.model import optimal_value
 from gan_transfer.outputs import write_text_atomic
 
@@ -84,8 +86,18 @@ TARGETS = (
 )
 
 
-def _iv(iv: mt.Interval | None) -> dict[str, float] | None:
-    return None if iv is None else {"value": iv.value, "low": iv.low, "high": iv.high}
+def _iv(iv: mt.Interval | None) -> dict[str, Any] | None:
+    """An interval as JSON-able data: ``None`` for a missing end (never NaN), and why it is missing."""
+    if iv is None:
+        return None
+
+    def num(x: float) -> float | None:
+        return float(x) if np.isfinite(x) else None
+
+    out: dict[str, Any] = {"value": num(iv.value), "low": num(iv.low), "high": num(iv.high)}
+    if not iv.computed:
+        out["reason"] = iv.reason or "undefined"
+    return out
 
 
 def _size_data(folder: Path) -> tuple[dict[str, Any], dict[str, dict], np.ndarray]:
@@ -107,7 +119,7 @@ def summarise_size(rec: Mapping[str, Any], data: Mapping[str, dict], opt: np.nda
     :param n_boot: bootstrap replicates.
     :return: ``{"size", "plan", "budget", "points", "best_prior_free", "rows": {row: {...}}}``.
     """
-    kw = {"n_boot": n_boot, "rng": 0}
+    kw = {"n_boot": n_boot, "rng": 0, "min_runs": mt.MIN_INTERVAL_RUNS}
     budget = int(rec["plan"]["timesteps"])
     points = [t for t in FIXED_BUDGETS if t < budget] + [budget]
     per_run: dict[str, dict[str, np.ndarray]] = {}
@@ -135,7 +147,8 @@ def summarise_size(rec: Mapping[str, Any], data: Mapping[str, dict], opt: np.nda
         rows[name] = row
     return {"size": int(rec["plan"]["size"]), "plan": dict(rec["plan"]), "budget": budget, "points": points,
             "best_prior_free": best, "rows": rows, "n_maps": len(rec["map_ids"]), "maps": rec.get("maps", {}),
-            "max_steps": int(rec["max_steps"]), "optimum_mean": float(np.mean(opt))}
+            "max_steps": int(rec["max_steps"]), "optimum_mean": float(np.mean(opt)),
+            "tuned_record": rec.get("tuned_record")}
 
 
 def size_folders(out: str | os.PathLike) -> dict[int, Path]:
@@ -188,7 +201,7 @@ def assess_targets(sizes: Mapping[int, Mapping[str, Any]]) -> list[dict[str, Any
         row = None if s is None else s["rows"].get(TRANSFER_ROW)
         if row is not None:
             iv = row.get(f"regret_ratio/{t.reference}") if t.metric == "regret_ratio" else row.get(f"success@{t.at}")
-            if iv is not None:
+            if iv is not None and iv["value"] is not None:
                 met = iv["value"] <= t.threshold if t.at_most else iv["value"] >= t.threshold
                 entry.update(status="met" if met else "missed", value=iv, full=_full_plan(s))
                 if t.reference == "best_prior_free":
@@ -212,8 +225,16 @@ def psrl_gap(sizes: Mapping[int, Mapping[str, Any]]) -> list[dict[str, Any]]:
 
 
 # ------------------------------------------------------------------------------------------- the outputs
-def _fmt(iv: Mapping[str, float] | None, spec: str = ".3f") -> str:
-    return "n/a" if iv is None else f"{iv['value']:{spec}} [{iv['low']:{spec}}, {iv['high']:{spec}}]"
+def _fmt(iv: Mapping[str, Any] | None, spec: str = ".3f") -> str:
+    """``value [low, high]``; ``n/a (why)`` for what could not be computed; ``n/a`` where the row did not run."""
+    if iv is None:
+        return "n/a"
+    why = iv.get("reason") or "undefined"
+    if iv.get("value") is None:
+        return f"n/a ({why})"
+    if iv.get("low") is None or iv.get("high") is None or iv.get("reason"):
+        return f"{iv['value']:{spec}} [n/a ({why})]"
+    return f"{iv['value']:{spec}} [{iv['low']:{spec}}, {iv['high']:{spec}}]"
 
 
 def _k(t: int) -> str:
@@ -247,17 +268,23 @@ def psrl_lines(gap: Sequence[Mapping[str, Any]]) -> list[str]:
 
 
 def write_scale_csv(path: Path, summary: Mapping[str, Any]) -> None:
-    """One line per size x row x figure: value and 95 % interval."""
-    with open(path, "w", newline="") as fh:
-        w = csv.writer(fh)
-        w.writerow(["size", "row", "figure", "value", "low", "high", "budget", "n_maps", "seeds", "best_prior_free"])
-        for n, s in summary["sizes"].items():
-            for name, row in s["rows"].items():
-                for key, iv in row.items():
-                    if key == "seconds" or iv is None:
-                        continue
-                    w.writerow([n, name, key, f"{iv['value']:.6g}", f"{iv['low']:.6g}", f"{iv['high']:.6g}",
-                                s["budget"], s["n_maps"], s["plan"]["seeds"], s["best_prior_free"] or ""])
+    """One line per size x row x figure: value and 95 % interval (empty where not computed, with the reason in
+    ``note``), written atomically."""
+    def num(x: float | None) -> str:
+        return "" if x is None else f"{x:.6g}"
+
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(["size", "row", "figure", "value", "low", "high", "budget", "n_maps", "seeds", "best_prior_free",
+                "note"])
+    for n, s in summary["sizes"].items():
+        for name, row in s["rows"].items():
+            for key, iv in row.items():
+                if key == "seconds" or iv is None:
+                    continue
+                w.writerow([n, name, key, num(iv["value"]), num(iv["low"]), num(iv["high"]), s["budget"], s["n_maps"],
+                            s["plan"]["seeds"], s["best_prior_free"] or "", iv.get("reason", "")])
+    write_text_atomic(path, buf.getvalue())
 
 
 def _tuned_lines(sizes: Mapping[int, Mapping[str, Any]]) -> list[str]:
@@ -270,7 +297,7 @@ def _tuned_lines(sizes: Mapping[int, Mapping[str, Any]]) -> list[str]:
             if f"{fam}_sized" not in s["rows"]:
                 continue
             try:
-                st = tuned_settings(fam, n, s["budget"])
+                st = tuned_settings(fam, n, s["budget"], s.get("tuned_record"))
             except ValueError:
                 cells.append(f"{fam}: untuned")
                 continue
@@ -310,34 +337,31 @@ def scale_markdown(summary: Mapping[str, Any], plots: Sequence[Path] = ()) -> st
                    f"{s['optimum_mean']:.3f} | {s['best_prior_free'] or 'n/a'} | {s['maps'].get('source', '')} |")
     tuned = _tuned_lines(sizes)
     if tuned:
-        out += ["", "Tuned baselines (chosen on validation maps at each size's budget: "
-                    "gan_transfer/benchmark/tuned_baselines.json):", *tuned]
-    out += ["", "## Regret over 0-budget\n", "| row | " + " | ".join(f"{n}x{n} ({_k(s['budget'])})"
-                                                                  for n, s in sizes.items()) + " |",
-            "|---|" + "---|" * len(sizes)]
-    for r in rows:
-        out.append(f"| {r} | " + " | ".join(_fmt(s["rows"].get(r, {}).get("regret"), ".2f") for s in sizes.values())
-                   + " |")
+        records = sorted({s.get("tuned_record") or "gan_transfer/benchmark/tuned_baselines.json"
+                          for s in sizes.values()})
+        out += ["", f"Tuned baselines (chosen on validation maps at each size's budget: {', '.join(records)}):",
+                *tuned]
+    out += ["", "## Regret over 0-budget\n",
+            *md_table(["row", *(f"{n}x{n} ({_k(s['budget'])})" for n, s in sizes.items())],
+                      [[r, *(_fmt(s["rows"].get(r, {}).get("regret"), ".2f") for s in sizes.values())] for r in rows])]
     for ref in REFERENCE_ROWS:
-        if not any(s["rows"].get(r, {}).get(f"regret_ratio/{ref}") for s in sizes.values() for r in rows):
+        cells = [[r, *(_fmt(s["rows"].get(r, {}).get(f"regret_ratio/{ref}"), ".2f") for s in sizes.values())]
+                 for r in rows]
+        table = md_table(["row", *(f"{n}x{n}" for n in sizes)], [c for c in cells if any(not is_na(x)
+                                                                                          for x in c[1:])])
+        if not table:
             continue
         what = "the best prior-free baseline of the size" if ref == "best_prior_free" else ref
-        out += ["", f"### Regret / regret of {what}\n",
-                "| row | " + " | ".join(f"{n}x{n}" for n in sizes) + " |", "|---|" + "---|" * len(sizes)]
-        for r in rows:
-            cells = [_fmt(s["rows"].get(r, {}).get(f"regret_ratio/{ref}"), ".2f") for s in sizes.values()]
-            if any(c != "n/a" for c in cells):
-                out.append(f"| {r} | " + " | ".join(cells) + " |")
+        out += ["", f"### Regret / regret of {what}\n", *table]
     points = sorted({p for s in sizes.values() for p in s["points"]})
     out += ["", "## Success as a fraction of the optimum at fixed budgets\n"]
     for t in points:
         have = {n: s for n, s in sizes.items() if t in s["points"]}
-        out += [f"### at {_k(t)} timesteps\n", "| row | " + " | ".join(f"{n}x{n}" for n in have) + " |",
-                "|---|" + "---|" * len(have)]
-        for r in rows:
-            out.append(f"| {r} | " + " | ".join(_fmt(s["rows"].get(r, {}).get(f"success@{t}")) for s in have.values())
-                       + " |")
-        out.append("")
+        out += [f"### at {_k(t)} timesteps\n",
+                *md_table(["row", *(f"{n}x{n}" for n in have)],
+                          [[r, *(_fmt(s["rows"].get(r, {}).get(f"success@{t}")) for s in have.values())]
+                           for r in rows]),
+                ""]
     out += ["## Compute\n", "| row | " + " | ".join(f"{n}x{n}" for n in sizes) + " |", "|---|" + "---|" * len(sizes)]
     for r in rows:
         out.append(f"| {r} | " + " | ".join(f"{s['rows'][r]['seconds']:.1f} s" if r in s["rows"] else "-"

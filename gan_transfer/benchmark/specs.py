@@ -36,9 +36,13 @@ PLANNERS = ("discovered", "posterior")
 TERMS = ("l2", "grad")
 SOURCES = ("prior", "uniform")
 SCORINGS = ("rollout", "exact")
-#: the prior slots of the built-in rows: which argument of ``run_benchmark`` fills each
+#: the prior slots of the built-in rows: which argument of ``run_benchmark`` fills each (``conditional``: the
+#: 4x4-only experience-conditioned prior of the ``cond_pull`` family; ``any_size``: the any-size one of ``cond_any``)
 PRIOR_SLOTS: Mapping[str, str] = MappingProxyType(
-    {"gan": "prior", "mixture": "mixture_prior", "conditional": "conditional_prior"})
+    {"gan": "prior", "mixture": "mixture_prior", "conditional": "conditional_prior", "any_size": "any_size_prior"})
+#: the slot a row's configuration hash names: the any-size slot was the ``conditional`` slot when its first results
+#: were published, so it hashes under that name (the prior's content hash, also in the hash, tells the priors apart)
+HASHED_SLOTS: Mapping[str, str] = MappingProxyType({"any_size": "conditional"})
 #: every comparison of the report is against these rows, when they ran (the first is the reference)
 REFERENCES = ("vanilla", "vanilla_tuned", "vanilla_sized")
 
@@ -91,6 +95,9 @@ class MethodSpec:
     :param versus: the row this one is a control of, or an alternative to (the report pairs them).
     :param beats: ``((other row, claim), ...)``: the report tests that this row's AuC is above the other's.
     :param short: a short name for legends (global search's plot).
+    :param tuned_record: with ``q="sized"``, the tuned-baselines record its settings are read from (``None``: the
+        shipped one, :data:`gan_transfer.benchmark.tuned.RECORD`); the settings it resolves to, not the path, key
+        the configuration hash.
     """
 
     name: str
@@ -126,6 +133,7 @@ class MethodSpec:
     versus: str | None = None
     beats: tuple[tuple[str, str], ...] = ()
     short: str = ""
+    tuned_record: str | None = None
 
     def __post_init__(self) -> None:
         _check_spec(self)
@@ -176,6 +184,8 @@ def _check_spec(spec: MethodSpec) -> None:
 
 def _check_q_choice(spec: MethodSpec) -> None:
     """The settings side of a row: tuned family, overrides, exploration, planner."""
+    if spec.tuned_record is not None and spec.q != SIZED:
+        raise ValueError(f"method {spec.name!r}: a tuned_record is read only by a q={SIZED!r} row")
     if (spec.q == SIZED) != (spec.tuned_family is not None):
         raise ValueError(f"method {spec.name!r}: q={SIZED!r} needs a tuned_family (one of {TUNED_FAMILIES}), and "
                          "only it does")
@@ -209,7 +219,8 @@ def q_settings(spec: MethodSpec, size: int | None = None, timesteps: int | None 
             raise ValueError(f"method {spec.name!r}: its settings are tuned per map size and budget; give both")
         from gan_transfer.benchmark.tuned import tuned_settings
 
-        settings = {**presets.TUNED_Q, **tuned_settings(spec.tuned_family, int(size), int(timesteps))}
+        record = () if spec.tuned_record is None else (spec.tuned_record,)  # None: the shipped record
+        settings = {**presets.TUNED_Q, **tuned_settings(spec.tuned_family, int(size), int(timesteps), *record)}
     settings.update(dict(spec.q_overrides))
     return settings
 
@@ -319,7 +330,7 @@ def _conditional_rows() -> list[MethodSpec]:
         MethodSpec("cond_any", "any-size conditional prior: tuned Q-learning at epsilon "
                    f"{any_q['exploration_initial_eps']} from the proposal + pull toward it "
                    f"({any_size['proposal_mode']}, {any_size['proposal_beta']}), re-queried after new knowledge",
-                   prior="conditional", q="tuned", proposal=True, group="any_size", q_overrides=tuple(any_q.items()),
+                   prior="any_size", q="tuned", proposal=True, group="any_size", q_overrides=tuple(any_q.items()),
                    proposal_beta=any_size["proposal_beta"], proposal_mode=any_size["proposal_mode"],
                    proposal_init=any_size["proposal_init"], requery_every=any_size["requery_every"],
                    requery_samples=any_size["requery_samples"], requery_on_change=any_size["requery_on_change"]),
@@ -391,6 +402,8 @@ PRESENTATION_FIELDS = ("name", "label", "group", "control", "yardstick", "thesis
 #: fields added after results were published: left out of the configuration hash while at their default,
 #: so the earlier rows keep their hashes (and their stored results stay reusable)
 LATE_FIELDS = ("requery_on_change", "exploration", "q_overrides", "tuned_family", "planner")
+#: fields never in the configuration hash: what they select is (a record's path: the settings it resolves to)
+UNHASHED_FIELDS = ("tuned_record",)
 
 
 def spec_settings(spec: MethodSpec, presentation: bool = True, size: int | None = None,
@@ -407,8 +420,11 @@ def spec_settings(spec: MethodSpec, presentation: bool = True, size: int | None 
     out = {f.name: getattr(spec, f.name) for f in fields(spec)
            if presentation or f.name not in PRESENTATION_FIELDS}
     for f in fields(spec):
-        if f.name in LATE_FIELDS and not presentation and getattr(spec, f.name) == f.default:
+        if not presentation and (f.name in UNHASHED_FIELDS
+                                 or (f.name in LATE_FIELDS and getattr(spec, f.name) == f.default)):
             del out[f.name]
+    if not presentation and spec.prior is not None:
+        out["prior"] = HASHED_SLOTS.get(spec.prior, spec.prior)
     if "beats" in out:
         out["beats"] = [list(b) for b in spec.beats]
     if "q_overrides" in out:

@@ -397,6 +397,7 @@ def run_tune(
     dataset_command: str | None = None,
     note: str | None = None,
     progress: bool = False,
+    publish: bool = False,
 ) -> TuneResult:
     """Search the conditional prior's and ``cond_pull``'s settings on validation maps and write the record.
 
@@ -414,10 +415,18 @@ def run_tune(
     :param dataset_command: the command that made the dataset, recorded (and in the priors' JSON).
     :param note: free text recorded beside the budget (e.g. why it is smaller than the default).
     :param progress: progress bars.
+    :param publish: allow ``work`` or ``record`` inside the published results or the package (e.g. the shipped
+        prior's ``gan_transfer/prior/pretrained/conditional_4x4_selection.json``; :mod:`gan_transfer.publishing`);
+        refused otherwise, before any work.
     :return: a :class:`TuneResult`.
     """
     from gan_transfer.dataset import load_dataset
     from gan_transfer.dataset.build import default_max_steps
+    from gan_transfer.publishing import check_publish
+
+    for path, what in ((work, "the work folder (--work)"), (record, "the record (--record)")):
+        if path is not None:
+            check_publish(path, publish, what)
 
     grid_values = parse_grid(grid)
     settings = grid_settings(grid_values)

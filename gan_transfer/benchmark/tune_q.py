@@ -294,6 +294,10 @@ def tune_command(sizes: Sequence[int], budget: int | None, n_maps: int, seeds: i
     return " ".join(parts)
 
 
+#: the default work folder of ``tune-baselines``; its record is ``<work>/tuned_baselines.json``
+DEFAULT_WORK = Path("runs") / "tune_baselines"
+
+
 def run_tune_q(
     sizes: Sequence[int] | None = None,
     budget: int | None = None,
@@ -306,6 +310,7 @@ def run_tune_q(
     prior_4x4: Any = None,
     command: str | None = None,
     progress: bool = False,
+    publish: bool = False,
 ) -> TuneQResult:
     """Search the prior-free baselines of each size at its budget on validation maps; add the searches to the record.
 
@@ -316,15 +321,20 @@ def run_tune_q(
     :param seeds: seeds per candidate.
     :param grid: JSON text or a mapping ``{family: {setting: [values]}}`` replacing families of the default grid.
     :param work: folder of the runs, reused on a rerun (default ``runs/tune_baselines``).
-    :param record: the record (default :data:`~gan_transfer.benchmark.tuned.RECORD`, the package's); searches of
-        other (size, budget) already there are kept, those of the same are replaced.
+    :param record: the record (default ``<work>/tuned_baselines.json``; the package's own,
+        :data:`~gan_transfer.benchmark.tuned.RECORD`, which the ``*_sized`` rows read by default, only with
+        ``publish``); searches of other (size, budget) already there are kept, those of the same are replaced.
+        ``gan-transfer benchmark --tuned-record`` runs the rows from a record written here.
     :param prior_4x4: the 4x4-only conditional prior whose validation maps the 4x4 search uses (default: the
         shipped one).
     :param command: the command line recorded (default: :func:`tune_command` of these arguments).
     :param progress: progress bars.
+    :param publish: allow ``work`` or ``record`` inside the published results or the package
+        (:mod:`gan_transfer.publishing`); refused otherwise, before any work.
     :return: a :class:`TuneQResult`.
     """
     from gan_transfer.benchmark.scale import DEFAULT_SIZES, PRIOR_4X4, size_plan
+    from gan_transfer.publishing import check_publish
 
     sizes = tuple(dict.fromkeys(DEFAULT_SIZES if sizes is None else sizes))
     for name, v in (("n_maps", n_maps), ("seeds", seeds)):
@@ -332,8 +342,12 @@ def run_tune_q(
             raise ValueError(f"{name} is {v!r}; expected an integer >= 1")
     plans = [size_plan(n, timesteps=budget, eval_every=eval_every) for n in sizes]
     grids = {p.size: parse_grid(grid, p.size) for p in plans}  # a bad grid before any work
-    work = check_output_dir(work if work is not None else Path("runs") / "tune_baselines", "tune-baselines work folder")
-    record_path = check_output_file(record if record is not None else RECORD, "tune-baselines record")
+    work = Path(work) if work is not None else DEFAULT_WORK
+    record = Path(record) if record is not None else work / RECORD.name
+    check_publish(work, publish, "tune-baselines work folder (--work)")
+    check_publish(record, publish, "tune-baselines record (--record)")
+    work = check_output_dir(work, "tune-baselines work folder")
+    record_path = check_output_file(record, "tune-baselines record")
     previous = read_tuned_record(record_path) if record_path.is_file() else None
     if 4 in sizes and prior_4x4 is None:
         from gan_transfer.benchmark.priors import load_slot
