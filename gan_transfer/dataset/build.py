@@ -729,6 +729,10 @@ def _read_checked(npz: NpzReader, source: str, meta: dict[str, Any]) -> tuple[di
     missing = required - npz.names
     if missing:
         raise ValueError(f"{source} is not a gan_transfer dataset: missing {sorted(missing)}")
+    unexpected = npz.names - required
+    if unexpected:
+        raise ValueError(f"{source} holds unexpected arrays {sorted(unexpected)[:5]}: it is not a dataset this "
+                         "package wrote")
     head = npz.header("format_version")
     if head.dtype != np.int64 or head.shape != ():
         raise ValueError(f"{source}: format_version is {head.dtype.str} {list(head.shape)}; expected an int64 scalar")
@@ -761,6 +765,9 @@ def _read_checked(npz: NpzReader, source: str, meta: dict[str, Any]) -> tuple[di
         raise ValueError(f"{source}: train_idx and test_idx share rows")
     if any(len(m) != n_states for m in arrays["map_ids"].tolist()):
         raise ValueError(f"{source}: map_ids must all have {n_states} tiles")
+    bad = next((m for m in arrays["map_ids"].tolist() if set(m) - set("SFHG")), None)
+    if bad is not None:
+        raise ValueError(f"{source}: map id {bad[:64]!r} holds letters other than the tiles S, F, H, G")
     if config.get("solver") not in SOLVERS:
         raise ValueError(f"{source}: config field 'solver' is {config.get('solver')!r}; expected one of {SOLVERS}")
     check_chunk({k: arrays[k] for k in _CHUNK_FIELDS}, config, source, exact=False)
@@ -807,9 +814,13 @@ def load_dataset(path: str | os.PathLike) -> Dataset:
     with NpzReader(data_path, max_bytes=MAX_LOAD_BYTES) as npz:
         arrays, config = _read_checked(npz, str(data_path), meta or {})
     map_ids = [str(m) for m in arrays["map_ids"].tolist()]
+    try:
+        maps = [as_map(m) for m in map_ids]
+    except ValueError as err:
+        raise ValueError(f"{data_path}: map_ids hold a map that is not valid ({err})") from None
     return Dataset(
         map_ids=map_ids,
-        maps=[as_map(m) for m in map_ids],
+        maps=maps,
         q_tables=arrays["q_tables"],
         train_scores=arrays["train_scores"],
         greedy_value={r: arrays[f"greedy_value_{r}"] for r in REWARDS},

@@ -18,6 +18,7 @@ from __future__ import annotations
 import math
 import os
 import zipfile
+import zlib
 from dataclasses import dataclass
 from pathlib import Path
 from types import TracebackType
@@ -153,7 +154,7 @@ class NpzReader:
                 else:
                     raise ValueError(f".npy format version {version} is not read")
                 offset = f.tell()
-        except (ValueError, OSError, EOFError, zipfile.BadZipFile, SyntaxError) as err:
+        except (ValueError, OSError, EOFError, zipfile.BadZipFile, SyntaxError, zlib.error) as err:
             raise ValueError(f"{where} has a damaged .npy header: {err}") from None
         if dtype.hasobject:
             raise ValueError(f"{where} is an object array, which only pickle can read; it is never loaded")
@@ -178,5 +179,5 @@ class NpzReader:
         try:
             with self._zip.open(self._members[name]) as f:
                 return npy_format.read_array(f, allow_pickle=False, max_header_size=MAX_NPY_HEADER_BYTES)
-        except (ValueError, OSError, EOFError, zipfile.BadZipFile) as err:
+        except (ValueError, OSError, EOFError, zipfile.BadZipFile, zlib.error) as err:
             raise ValueError(f"{self.path}: array {name!r} is damaged: {err}") from None

@@ -342,7 +342,8 @@ def check_format(metadata: object, fmt: str, version: int, what: str, source: st
         raise ValueError(
             f"{source} is not a {what} checkpoint: field 'format' is {metadata.get('format')!r}, not {fmt!r}"
         )
-    if metadata.get("format_version") != version:
+    found = metadata.get("format_version")
+    if isinstance(found, bool) or not isinstance(found, int) or found != version:
         raise ValueError(
             f"{source}: {what} checkpoint format version {metadata.get('format_version')!r}; "
             f"this package reads version {version}"
