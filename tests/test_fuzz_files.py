@@ -361,8 +361,12 @@ def test_a_crafted_run_file_is_refused_named_and_never_reused(case: str, bench: 
     assert not Path(MARKER).exists()
 
 
+#: well-formed files of another row's layout: only the row's own layout tells them apart
+OTHER_LAYOUT = {"a model-based row's arrays": _set_array("known", lambda a: np.zeros((2, 3)))}
+
+
 @pytest.mark.parametrize("case", ["extra member junk", "success all NaN", "success all 1.0, above the optimum",
-                                  "ratio bomb of zeros", "missing episodes"])
+                                  "ratio bomb of zeros", "missing episodes", *OTHER_LAYOUT])
 def test_a_rerun_recomputes_the_crafted_run_file(case: str, bench: Path, tmp_path: Path) -> None:
     from gan_transfer.benchmark import run_benchmark
     from gan_transfer.benchmark.results import read_result
@@ -371,7 +375,7 @@ def test_a_rerun_recomputes_the_crafted_run_file(case: str, bench: Path, tmp_pat
     shutil.copytree(bench, folder)
     victim = folder / "runs" / "vanilla__seed1.npz"
     good = read_result(victim, MAX_STEPS_4X4)
-    RUN_CASES[case][0](victim)
+    (OTHER_LAYOUT[case] if case in OTHER_LAYOUT else RUN_CASES[case][0])(victim)
     with pytest.warns(RuntimeWarning, match=r"vanilla__seed1\.npz.*recomputing"):
         again = run_benchmark("quick", out=folder, methods=("vanilla",), n_maps=2, seeds=2, timesteps=1000,
                               eval_every=500, progress=False, report=True)  # fmt: skip

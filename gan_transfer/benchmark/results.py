@@ -20,6 +20,7 @@ import functools
 import warnings
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -53,6 +54,18 @@ MAX_SEARCH_SIZES = 1_000
 OPTIMUM_TOLERANCE = 1e-9
 _MAX_TEXT = 256  # characters of the hash and id strings
 _MAX_SIDE = 64
+
+
+def row_layout(spec: Any) -> str:
+    """The :data:`LAYOUTS` key of the files a row writes: from its kind and whether it re-queries a proposal.
+
+    :param spec: a :class:`~gan_transfer.benchmark.specs.MethodSpec` (its ``kind`` and ``proposal``).
+    """
+    if spec.kind == "search":
+        return "search"
+    if spec.proposal:
+        return "proposal"
+    return "model_based" if spec.kind == "model_based" else "learning"
 
 
 def result_path(out: str | Path, method: str, seed: int) -> Path:
@@ -213,7 +226,7 @@ def read_result(path: Path, max_steps: int | None = None) -> dict[str, np.ndarra
 
 
 def reusable_result(path: Path, config_hash: str, what: str, map_ids: Sequence[str] | None = None,
-                    max_steps: int | None = None) -> dict[str, np.ndarray] | None:
+                    max_steps: int | None = None, layout: str | None = None) -> dict[str, np.ndarray] | None:
     """A finished result to reuse on a rerun, or ``None`` when it must be computed.
 
     :param path: the result file.
@@ -221,6 +234,7 @@ def reusable_result(path: Path, config_hash: str, what: str, map_ids: Sequence[s
     :param what: what differs when the hash does not match, for the error (``"method settings"``).
     :param map_ids: the maps the result must hold, in order (``None``: not compared).
     :param max_steps: the run's step limit (bounds each map's success by its optimum).
+    :param layout: the :data:`LAYOUTS` key the row's files have (:func:`row_layout`; ``None``: any layout).
     :return: its arrays; ``None`` when the file is missing, or damaged, edited or crafted (named in a warning:
         such a file is recomputed, never reused).
     :raises ValueError: the file holds a result of another configuration (never silently mixed).
@@ -235,6 +249,11 @@ def reusable_result(path: Path, config_hash: str, what: str, map_ids: Sequence[s
     if str(stored["config_hash"]) != config_hash:
         raise ValueError(f"{path} was made with another configuration (maps, prior, budget or {what}); use "
                          "another output folder or delete it")
+    if layout is not None and frozenset(stored) != LAYOUTS[layout]:
+        extra, lacking = sorted(set(stored) - LAYOUTS[layout]), sorted(LAYOUTS[layout] - set(stored))
+        warnings.warn(f"result file {str(path)!r} is damaged: a {layout} row's file, it holds {extra or 'no'} extra "
+                      f"and lacks {lacking or 'no'} arrays; recomputing it", RuntimeWarning, stacklevel=3)
+        return None
     if map_ids is not None and [str(m) for m in stored["map_ids"].tolist()] != list(map_ids):
         warnings.warn(f"result file {str(path)!r} carries this configuration's hash but other maps; recomputing it",
                       RuntimeWarning, stacklevel=3)

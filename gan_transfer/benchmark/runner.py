@@ -32,6 +32,7 @@ from gan_transfer.benchmark.results import (
     read_result,
     result_path,
     reusable_result,
+    row_layout,
     write_result,
 )
 from gan_transfer.benchmark.specs import (
@@ -117,7 +118,7 @@ def cached_runs(spec: MethodSpec, maps: Sequence[Sequence[str]], ids: Sequence[s
     done: dict[int, dict[str, np.ndarray]] = {}
     missing = []
     for s in seeds:
-        stored = reusable_result(result_path(work, spec.name, s), chash, what, ids, cfg.max_steps)
+        stored = reusable_result(result_path(work, spec.name, s), chash, what, ids, cfg.max_steps, row_layout(spec))
         if stored is None:
             missing.append(s)
         else:
@@ -267,7 +268,8 @@ def _plan(rows: Sequence[MethodSpec], out: Path, seeds: Sequence[int], cfg: JobC
         chash = config_hash(spec, cfg, ids, prior_ids.get(spec.prior))
         missing = []
         for s in seeds:
-            if reusable_result(result_path(out, spec.name, s), chash, "method settings", ids, cfg.max_steps) is None:
+            if reusable_result(result_path(out, spec.name, s), chash, "method settings", ids, cfg.max_steps,
+                               row_layout(spec)) is None:
                 missing.append(s)
             else:
                 reused.append((spec.name, s))
