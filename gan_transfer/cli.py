@@ -138,11 +138,14 @@ def _cmd_info(args: argparse.Namespace) -> int:
     env.reset(seed=0)
     print(f"gan_transfer {gan_transfer.__version__}")
     print(f"python       {platform.python_version()}")
-    for name in ("gymnasium", "stable_baselines3", "torch", "numpy", "numba", "ray"):
+    from importlib.metadata import PackageNotFoundError, version
+
+    # the installed distributions' versions, read from their metadata (importing torch, numba or ray takes seconds)
+    for name, dist in (("gymnasium", "gymnasium"), ("stable_baselines3", "stable-baselines3"), ("torch", "torch"),
+                       ("numpy", "numpy"), ("numba", "numba"), ("ray", "ray")):
         try:
-            module = __import__(name)
-            print(f"{name:<12} {module.__version__}")
-        except ImportError:
+            print(f"{name:<12} {version(dist)}")
+        except PackageNotFoundError:
             print(f"{name:<12} not installed")
     spec = gym.spec(gan_transfer.ENV_ID)
     print(f"env          {spec.id} -> {spec.entry_point} (step limit 25 per side: {env.spec.max_episode_steps} here)")
