@@ -10,6 +10,10 @@ The family's symmetry is transposition (S and G lie on the diagonal and the slip
 its transpose have the same values with LEFT/UP and DOWN/RIGHT swapped). The sets deduplicated by it are new
 sets with new names: ``"train_sym"``, ``"validation_sym"``, ``"test_sym"`` (the seeds of the set without the
 suffix, each transposition class once). Sizes 2 and 3 have 2 and 27 maps up to transposition (4x4: 1,925): unsplit.
+
+A subclass that overrides :meth:`FrozenLakeFamily.generate` (a family of other maps on the same rules, as
+``examples/clustered_lake.py``) keeps the model, knowledge rule and env, and gets the generic sets of its own
+draws (seeds ``[SALT, size, start + i]``), no enumeration and no conditional sampler.
 """
 
 from __future__ import annotations
@@ -106,14 +110,20 @@ class FrozenLakeFamily(TaskFamily):
     def symmetries(self, layout: Layout) -> tuple[Layout, ...]:
         return (layout, transpose(layout))
 
+    def _own_generator(self) -> bool:
+        """Whether layouts come from this class's generator (a subclass with its own has other sets and counts)."""
+        return type(self).generate is FrozenLakeFamily.generate
+
     def n_layouts(self, size: int) -> int | None:
         size = self.check_size(size)
+        if not self._own_generator():
+            return super().n_layouts(size)
         return len(_classes(size)) if size <= COUNTED_UP_TO else None
 
     def all_layouts(self, size: int) -> list[Layout]:
         size = self.check_size(size)
-        if size > MAX_ENUMERATION_SIZE:
-            return super().all_layouts(size)  # raises: too many to list
+        if size > MAX_ENUMERATION_SIZE or not self._own_generator():
+            return super().all_layouts(size)
         return list(_classes(size)) if size <= COUNTED_UP_TO else [
             m for m in all_valid_maps(size) if layout_id(m) <= layout_id(transpose(m))]
 
@@ -126,7 +136,8 @@ class FrozenLakeFamily(TaskFamily):
         return [SALT, int(size), SEED_STARTS[name.removesuffix("_sym")] + int(index)]
 
     def layout_set(self, size: int, name: str, n: int, exclude=()) -> list[Layout]:
-        if name in PLAIN_SETS and (self.p, self.schedule) == (0.8, "thesis") and self.is_split(size):
+        if name in PLAIN_SETS and self._own_generator() and (self.p, self.schedule) == (0.8, "thesis") \
+                and self.is_split(size):
             # the published sets, as envs.map_sets names them
             return map_set(size, name, n, exclude=[layout_id(self.check_layout(x)) for x in exclude])
         return super().layout_set(size, name, n, exclude)
@@ -161,14 +172,18 @@ class FrozenLakeFamily(TaskFamily):
         kwargs.setdefault("max_episode_steps", self.max_steps(len(rows)))
         return gym.make(self.env_ids[0], desc=list(rows), reward=self.reward, is_slippery=self.is_slippery, **kwargs)
 
-    def conditional_sampler(self, size: int) -> ConditionalSampler:
+    def conditional_sampler(self, size: int) -> ConditionalSampler | None:
         """Posterior draws of maps: known tiles kept, unknown ones frozen with ``p``, redrawn until connected.
+
+        ``None`` for a subclass with its own generator (independent tiles are not its prior).
 
         Exact for ``schedule="fixed"`` (independent tiles conditioned on connectivity); for ``"thesis"`` it
         ignores the schedule's rise of ``p`` (see :mod:`gan_transfer.engine.posterior_sampling`). After
         :data:`MAX_TRIES` rejected draws a run gets its "unknown = frozen" map.
         """
         size = self.check_size(size)
+        if not self._own_generator():
+            return None
         n_cells, p = size * size, self.p
 
         def sample(codes: np.ndarray, rng: np.random.Generator) -> list[Layout]:
