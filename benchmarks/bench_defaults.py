@@ -128,7 +128,9 @@ def main(argv: list[str] | None = None) -> None:
         args.out.parent.mkdir(parents=True, exist_ok=True)
         text = json.dumps({"args": {k: str(v) for k, v in vars(args).items()}, "summary": summary,
                            "runs": records, "wall_seconds": wall}, indent=1, default=str)
-        args.out.write_text(text + "\n")
+        from gan_transfer.outputs import write_text_atomic
+
+        write_text_atomic(args.out, text + "\n")
 
 
 if __name__ == "__main__":

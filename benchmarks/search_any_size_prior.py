@@ -40,6 +40,7 @@ from gan_transfer.benchmark.tune_q import validation_maps
 from gan_transfer.envs.map_sets import map_set
 from gan_transfer.envs.maps import map_id
 from gan_transfer.envs.model import default_max_steps, optimal_value
+from gan_transfer.outputs import atomic_write, write_text_atomic
 from gan_transfer.prior.registry import load_any_prior
 
 SIZES = {4: 50_000, 6: 50_000, 8: 100_000}
@@ -88,8 +89,9 @@ def main(argv: list[str] | None = None) -> int:
                 took = time.perf_counter() - t0
                 success = np.stack([res[s]["success"] for s in SEEDS], axis=1)  # [M, S, T]
                 grid = cfg.grid
-                np.savez(path, success=success, grid=grid, maps=np.array([map_id(m) for m in maps[n]]),
-                         seconds=took)
+                arrays = {"success": success, "grid": grid, "maps": np.array([map_id(m) for m in maps[n]]),
+                          "seconds": np.array(took)}
+                atomic_write(path, lambda fh, a=arrays: np.savez(fh, **a))
             seconds[name] += took
             opt = optimal_value(maps[n], "sparse", default_max_steps(n))
             regret = cumulative_regret(grid, success, opt) * 1000.0 / budget  # [M, S], mean shortfall
@@ -123,7 +125,7 @@ def main(argv: list[str] | None = None) -> int:
         "command": "python benchmarks/search_any_size_prior.py " + " ".join(shlex.quote(a) for a in
                                                                              (argv or sys.argv[1:])),
     }
-    (out / "record.json").write_text(json.dumps(record, indent=2) + "\n")
+    write_text_atomic(out / "record.json", json.dumps(record, indent=2) + "\n")
     print(f"lowest {best}; chosen {winner}")
     return 0
 
