@@ -60,6 +60,8 @@ MAX_VERIFY_VALUES = 1 << 25
 MAX_COMPONENTS = 10_000
 #: states over all maps of a dataset (its tables: 4 float64 values per state)
 MAX_DATASET_STATES = 1 << 24
+#: how many valid maps each enumerable side has (gan_transfer.envs.maps.all_valid_maps; a test ties them)
+VALID_MAPS = {2: 3, 3: 51, 4: 3_828, 5: 1_225_194}
 #: simulated knowledge masks per map (the conditional prior's training set)
 MAX_MASKS_PER_MAP = 1_024
 #: an L1 or regularisation weight
@@ -183,6 +185,10 @@ def _cmd_dataset(args: argparse.Namespace) -> int:
     if args.n_maps is not None and args.n_maps * n_states > MAX_DATASET_STATES:
         raise ValueError(f"--n-maps {args.n_maps:,} maps of --size {args.size} hold {args.n_maps * n_states:,} states; "
                          f"at most {MAX_DATASET_STATES:,} fit in memory")
+    every = VALID_MAPS.get(args.size, 0)
+    if args.n_maps is None and every * n_states > MAX_DATASET_STATES:
+        raise ValueError(f"--size {args.size} without --n-maps takes all {every:,} valid maps, "
+                         f"{every * n_states:,} states; at most {MAX_DATASET_STATES:,} fit in memory: pass --n-maps")
     if resolve_executor(args.executor, args.address) == "ray":
         check_ray_address(args.address)  # a dead cluster fails now, not after the maps are drawn
     if (out / "dataset.json").is_file():  # a damaged description is named here, not met deep in the build

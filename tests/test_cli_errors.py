@@ -26,6 +26,7 @@ BAD = {
         (["--test-fraction", "1.5"], "--test-fraction"), (["--split-seed", "-1"], "--split-seed"),
         (["--learning-rate", "nan"], "--learning-rate"), (["--epsilon", "2"], "--epsilon"),
         (["--chunk-size", "0"], "--chunk-size"), (["--size", "64", "--n-maps", "10000"], "--n-maps"),
+        (["--size", "5"], "--n-maps"),
         (["--seed", "1e100"], "--seed"),
     ],
     "train-prior": [
@@ -143,6 +144,15 @@ def test_bad_argument_in_a_subprocess(argv, flag, tmp_path) -> None:
     assert proc.returncode == 2 and proc.stdout == ""
     assert_usage_error(proc.stderr, argv[0], flag)
     assert list(tmp_path.iterdir()) == []
+
+
+def test_the_valid_map_counts_are_the_enumerations() -> None:
+    from gan_transfer.cli import VALID_MAPS
+    from gan_transfer.envs.maps import MAX_ENUMERATION_SIZE, all_valid_maps
+
+    assert max(VALID_MAPS) == MAX_ENUMERATION_SIZE
+    for size in (2, 3, 4):  # 5x5 (2**25 candidate maps) takes minutes; its count is the documented 1,225,194
+        assert len(all_valid_maps(size)) == VALID_MAPS[size]
 
 
 def test_the_standalone_trainer_reports_errors_the_same_way(tmp_path) -> None:

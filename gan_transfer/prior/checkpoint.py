@@ -34,9 +34,8 @@ from safetensors.torch import save as save_safetensors_bytes
 from gan_transfer.jsonio import parse_json, read_json
 from gan_transfer.outputs import atomic_write
 from gan_transfer.prior.limits import MAX_MAP_ID_BYTES
+from gan_transfer.prior.paths import METADATA_SUFFIX, TENSORS_SUFFIX, checkpoint_paths  # noqa: F401 (re-exported)
 
-TENSORS_SUFFIX = ".safetensors"
-METADATA_SUFFIX = ".json"
 #: Larger metadata files are refused before parsing (a real one is a few kB).
 MAX_METADATA_BYTES = 1 << 20
 #: Larger tensor files are refused before reading (the 4x4 prior is under 4 MB).
@@ -250,18 +249,6 @@ def decode_ids(codes: torch.Tensor, source: str = "map ids tensor") -> list[str]
         raise ValueError(f"{source}: map id {row} holds bytes that are not tiles S, F, H or G "
                          f"({bytes(arr[row][:16])!r}...)")
     return [bytes(row).decode("ascii") for row in arr]
-
-
-def checkpoint_paths(path: str | os.PathLike) -> tuple[Path, Path]:
-    """The tensor and metadata files of a checkpoint named by its stem or by either file.
-
-    :param path: ``dir/name``, ``dir/name.safetensors`` or ``dir/name.json``.
-    :return: ``(dir/name.safetensors, dir/name.json)``.
-    """
-    path = Path(path)
-    if path.suffix in (TENSORS_SUFFIX, METADATA_SUFFIX):
-        path = path.with_suffix("")
-    return path.with_name(path.name + TENSORS_SUFFIX), path.with_name(path.name + METADATA_SUFFIX)
 
 
 def _atomic_write(path: Path, data: bytes) -> None:

@@ -125,7 +125,7 @@ def check_out(out: str | Path, overwrite: bool = False) -> tuple[Path, Path]:
     :raises ValueError: a file exists (without ``overwrite``) or cannot be written.
     """
     from gan_transfer.outputs import check_output_file
-    from gan_transfer.prior.checkpoint import checkpoint_paths
+    from gan_transfer.prior.paths import checkpoint_paths
 
     paths = checkpoint_paths(out)
     for path in paths:
