@@ -2,7 +2,9 @@
 
 - :func:`evaluate_greedy`: each Q-table's greedy policy (``np.argmax``, the first index among ties), its
   exact expected return and success probability within the step limit, by propagating probability mass over
-  (state, step); only the states that hold mass are visited, so a deterministic world costs one state a step.
+  (state, step); only the states that hold mass are visited, so a deterministic world costs one state a step,
+  and a policy whose mass comes back to a state it stood on alone, with the same mass and nothing earned in
+  between, stops there (the dynamics do not depend on the step: it would cycle without reward to the limit).
 - :func:`optimal_value`: the exact best expected return (or success probability) from the start within the
   step limit, by finite-horizon dynamic programming over (state, step): the optimum may depend on the step
   (and the reward may, through the model's ``step_scale``), so it bounds every stationary policy.
@@ -35,27 +37,40 @@ class GreedyValues:
 
 
 @numba.njit(cache=True)
-def _greedy_kernel(next_states, probs, rewards, terminal, success, start, scale, layouts, policies,
+def _greedy_kernel(next_states, probs, rewards, terminal, success, start, scale, layouts, tables, policies,
                    out_return, out_success):  # pragma: no cover - compiled
-    n_pairs, n_states = policies.shape
+    n_pairs, n_states = layouts.shape[0], policies.shape[1]
     n_out = next_states.shape[3]
     dist = np.zeros(n_states)
     new = np.zeros(n_states)
     active = np.empty(n_states, np.int64)
     new_active = np.empty(n_states, np.int64)
+    # the last time (pair, mass, unscaled reward and success so far) that all mass stood on one state
+    stamp_pair = np.full(n_states, -1, np.int64)
+    stamp_mass = np.zeros(n_states)
+    stamp_raw = np.zeros(n_states)
+    stamp_reached = np.zeros(n_states)
     for p in range(n_pairs):
-        lay = layouts[p]
+        lay, table = layouts[p], tables[p]
         dist[start[lay]] = 1.0
         active[0] = start[lay]
         n_active = 1
-        total, reached = 0.0, 0.0
+        total, raw, reached = 0.0, 0.0, 0.0
         for t in range(scale.shape[0]):
+            if n_active == 1:
+                s = active[0]
+                if stamp_pair[s] == p and stamp_mass[s] == dist[s] and stamp_raw[s] == raw \
+                        and stamp_reached[s] == reached:
+                    # the distribution is back where it was, and nothing was earned since: the dynamics do not
+                    # depend on the step, so it cycles without reward or success until the step limit
+                    break
+                stamp_pair[s], stamp_mass[s], stamp_raw[s], stamp_reached[s] = p, dist[s], raw, reached
             n_new = 0
             for i in range(n_active):
                 s = active[i]
                 mass = dist[s]
                 dist[s] = 0.0
-                a = policies[p, s]
+                a = policies[table, s]
                 for k in range(n_out):
                     q = probs[lay, s, a, k]
                     if q == 0.0:
@@ -65,6 +80,7 @@ def _greedy_kernel(next_states, probs, rewards, terminal, success, start, scale,
                         continue
                     s2 = next_states[lay, s, a, k]
                     total += m * rewards[lay, s, a, k] * scale[t]
+                    raw += m * abs(rewards[lay, s, a, k])
                     if success[lay, s2]:
                         reached += m
                     if not terminal[lay, s2]:
@@ -210,8 +226,8 @@ def evaluate_greedy(model: SparseModel, q_tables: np.ndarray, cross: bool = Fals
         layouts = pairs = np.arange(n_layouts)
         shape = (n_layouts,)
     returns, reached = np.empty(len(layouts)), np.empty(len(layouts))
-    _greedy_kernel(next_states, probs, rewards, terminal, success, start, scale, layouts,
-                   np.ascontiguousarray(policies[pairs]), returns, reached)
+    _greedy_kernel(next_states, probs, rewards, terminal, success, start, scale, layouts, pairs,
+                   np.ascontiguousarray(policies), returns, reached)
     return GreedyValues(returns.reshape(shape), reached.reshape(shape))
 
 

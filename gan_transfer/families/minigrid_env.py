@@ -69,7 +69,8 @@ class MiniGridTask(gym.Wrapper):
         if seed is not None:
             self.action_space.seed(seed)
         self.env.reset(seed=self.layout_seed, options=options)
-        self.layout_id = "".join(read_layout(self.env.unwrapped))
+        if self.layout_id is None:  # the same seed draws the same layout at every reset: read it once
+            self.layout_id = "".join(read_layout(self.env.unwrapped))
         return self._state(), {"layout_id": self.layout_id, "layout_seed": self.layout_seed}
 
     def step(self, action: int) -> tuple[int, float, bool, bool, dict]:

@@ -1,0 +1,95 @@
+"""Speed of the task-family layer on LavaCrossingS9N3: exact evaluation, the optimum, the model, the env.
+
+- exact greedy evaluation (:func:`gan_transfer.families.exact.evaluate_greedy`) of 1,000 tables on 1,000
+  distinct layouts of the test set: table i on layout i (each table greedy along a shortest path of its layout,
+  so every episode runs to the goal), and every table on every layout (``cross=True``, 1,000,000 pairs: most
+  tables meet lava or a wall of a layout not their own);
+- the exact optimum of the 1,000 layouts (finite-horizon dynamic programming, 324 steps);
+- building and checking their sparse model;
+- one wrapped MiniGrid env (``gym.make("gan_transfer/LavaCrossingS9N3-v0")``) stepping random actions, steps/s.
+
+Each figure is the median of ``--repeats`` timed calls after one untimed call (numba compiles there).
+
+    python benchmarks/bench_families.py [--layouts 1000] [--repeats 5]
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+from collections.abc import Callable
+
+import gymnasium as gym
+import numpy as np
+
+import gan_transfer  # noqa: F401  (registers the ids)
+from gan_transfer.families import exact
+from gan_transfer.families.crosscheck import steps_to_success
+from gan_transfer.families.registry import get_family
+
+FAMILY = "LavaCrossingS9N3"
+
+
+def timed(call: Callable[[], object], repeats: int) -> float:
+    """Median seconds of ``repeats`` calls, after one untimed call."""
+    call()
+    seconds = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        call()
+        seconds.append(time.perf_counter() - t0)
+    return statistics.median(seconds)
+
+
+def env_steps_per_second(seconds: float = 3.0, seed: int = 0) -> float:
+    """Random-action steps per second of one wrapped MiniGrid env (resets included)."""
+    env = gym.make(f"gan_transfer/{FAMILY}-v0", layout_seed=seed)
+    env.reset()
+    rng = np.random.default_rng(seed)
+    steps, t0 = 0, time.perf_counter()
+    while time.perf_counter() - t0 < seconds:
+        for _ in range(1000):
+            _, _, terminated, truncated, _ = env.step(int(rng.integers(3)))
+            if terminated or truncated:
+                env.reset()
+        steps += 1000
+    rate = steps / (time.perf_counter() - t0)
+    env.close()
+    return rate
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--layouts", type=int, default=1000, help="layouts and tables (default 1000)")
+    parser.add_argument("--repeats", type=int, default=5, help="timed calls per figure (default 5)")
+    args = parser.parse_args()
+    if args.layouts < 1 or args.repeats < 1:
+        parser.error("--layouts and --repeats must be at least 1")
+    family = get_family(FAMILY)
+    layouts = family.layout_set(9, "test", args.layouts)
+    model = family.exact_model(layouts)
+    q = np.empty((len(layouts), model.n_states, model.n_actions))
+    for i in range(len(layouts)):  # greedy along a shortest path to the goal
+        q[i] = -steps_to_success(model, i)[model.next_states[i, :, :, 0]]
+    values = exact.evaluate_greedy(model, q)
+    assert np.all(values.success == 1.0), "the shortest-path tables must reach the goal"
+    n = len(layouts)
+    rows = [
+        (f"exact greedy, {n} tables on their {n} layouts", timed(lambda: exact.evaluate_greedy(model, q),
+                                                                 args.repeats)),
+        (f"exact greedy, {n} tables x {n} layouts (cross)", timed(lambda: exact.evaluate_greedy(model, q, cross=True),
+                                                                  max(1, args.repeats // 2))),
+        (f"exact optimum of {n} layouts", timed(lambda: exact.optimal_value(model), max(1, args.repeats // 2))),
+        (f"sparse model of {n} layouts, built and checked", timed(lambda: family.exact_model(layouts), args.repeats)),
+    ]
+    print(f"{FAMILY}: {model.n_states} states, {model.n_actions} actions, {model.max_steps} steps; "
+          f"{n} distinct test layouts")
+    for label, seconds in rows:
+        print(f"  {label:<52} {seconds:8.3f} s")
+    print(f"  {'one wrapped MiniGrid env, random actions':<52} {env_steps_per_second():8.0f} steps/s")
+    print("  (the engine's run-steps/s on a family is not measured: the lockstep engine does not take a family yet)")
+
+
+if __name__ == "__main__":
+    main()
