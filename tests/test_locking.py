@@ -108,3 +108,49 @@ def test_the_cli_reports_a_locked_folder_as_an_error_line(holder, capsys) -> Non
                "--out", str(folder)])  # fmt: skip
     err = capsys.readouterr().err.strip().splitlines()
     assert rc == 2 and "error:" in err[-1] and f"process {proc.pid}" in err[-1]
+
+
+def test_a_search_that_would_compute_into_a_held_work_folder_fails_at_once(holder) -> None:
+    from gan_transfer.benchmark.methods import JobConfig
+    from gan_transfer.benchmark.runner import cached_runs
+    from gan_transfer.benchmark.specs import METHOD_SPECS
+
+    folder, proc = holder
+    maps = [("SFFF", "FHFH", "FFFH", "HFFG"), ("SFFF", "FFFF", "FFFF", "FFFG")]
+    cfg = JobConfig(1000, 500, (1,), 1, 1, 1, 1, max_steps=100)
+    before = _snapshot(folder)
+    with pytest.raises(FolderLockedError, match=f"search work folder .* process {proc.pid}"):
+        cached_runs(METHOD_SPECS["vanilla"], maps, ["".join(m) for m in maps], [0], cfg, None, None, folder, "setting")
+    assert _snapshot(folder) == before
+
+
+def test_the_scale_preset_locks_only_the_size_it_writes(tmp_path: Path, monkeypatch) -> None:
+    """size_6/ held by another process does not stop size_4/; the size's lock is held while it runs, the root not."""
+    import gan_transfer.benchmark.scale as scale
+    from gan_transfer.benchmark.runner import BenchmarkResult
+
+    out = tmp_path / "scale"
+    proc = subprocess.Popen([sys.executable, "-c", _HOLD, str(out / "size_6")], stdout=subprocess.PIPE, text=True)
+    try:
+        assert proc.stdout is not None and proc.stdout.readline().strip() == "locked"
+        maps = [("SFFF", "FHFH", "FFFH", "HFFG")]
+        seen = {}
+
+        def fake_benchmark(preset, out, **kwargs):
+            seen.update(size=holds_folder(out), root=holds_folder(out.parent))
+            return BenchmarkResult(out=out, report=out / "report.md", csv=out / "curves.csv", plots=[],
+                                   summary=out / "summary.csv", seconds=0.0)
+
+        monkeypatch.setattr(scale, "scale_maps", lambda *a, **k: (maps, {"how": "test"}))
+        monkeypatch.setattr(scale, "check_scale_maps", lambda *a, **k: None)
+        monkeypatch.setattr(scale, "prior_id", lambda p: "")
+        monkeypatch.setattr(scale, "run_benchmark", fake_benchmark)
+        plan = scale.size_plan(4)
+        scale._run_size(plan, out, None, None, None, "process", None, None, 1, False, False)
+        assert seen == {"size": True, "root": False}
+        assert (out / "size_4" / scale.SIZE_RECORD).is_file() and not holds_folder(out / "size_4")
+        with pytest.raises(FolderLockedError, match=f"size_6/.* process {proc.pid}"):
+            scale._run_size(scale.size_plan(6), out, None, None, None, "process", None, None, 1, False, False)
+    finally:
+        proc.kill()
+        proc.wait(timeout=30)

@@ -124,10 +124,11 @@ def cached_runs(spec: MethodSpec, maps: Sequence[Sequence[str]], ids: Sequence[s
         else:
             done[s] = stored
     if missing:
-        (work / "runs").mkdir(parents=True, exist_ok=True)
-        for s, arrays in run_method(spec, maps, missing, cfg, prior, progress=progress).items():
-            write_result(result_path(work, spec.name, s), chash, pid or "", ids, cfg.grid, arrays)
-            done[s] = read_result(result_path(work, spec.name, s), cfg.max_steps)
+        with lock_folder(work, "search work folder"):  # one writer: a second search computing here fails at once
+            (work / "runs").mkdir(parents=True, exist_ok=True)
+            for s, arrays in run_method(spec, maps, missing, cfg, prior, progress=progress).items():
+                write_result(result_path(work, spec.name, s), chash, pid or "", ids, cfg.grid, arrays)
+                done[s] = read_result(result_path(work, spec.name, s), cfg.max_steps)
     return {s: done[s] for s in seeds}, missing
 
 
