@@ -557,3 +557,33 @@ def test_the_stated_caps_admit_large_maps(tmp_path):
     model.save(tmp_path / "big.zip")
     assert QLearning.load(tmp_path / "big.zip").q_table.shape == (256, 4)
     assert ser.MAX_N_STATES >= 1000 * 1000 and ser.MAX_TENSOR_BYTES >= 512 * 2**20
+
+
+def test_load_takes_no_path_from_the_file(tmp_path, monkeypatch):
+    """A zip's tensorboard_log (absolute, or climbing out with ../) is ignored: only load's own argument counts."""
+    import json as _json
+    import zipfile as _zipfile
+
+    import gymnasium as _gym
+
+    from gan_transfer import QLearning as _QLearning
+
+    monkeypatch.chdir(tmp_path)
+    env = _gym.make("RandomisedFrozenLake-v0", desc=("SFFF", "FHFH", "FFFH", "HFFG"))
+    saved = tmp_path / "agent.zip"
+    _QLearning(env, seed=0).learn(100).save(saved)
+    with _zipfile.ZipFile(saved) as archive:
+        doc, blob = _json.loads(archive.read("agent.json")), archive.read("tensors.safetensors")
+    for i, chosen in enumerate([str(tmp_path / "elsewhere" / "abs"), "../../../escaped_tb"]):
+        doc["attributes"]["tensorboard_log"] = chosen
+        crafted = tmp_path / f"crafted{i}.zip"
+        with _zipfile.ZipFile(crafted, "w") as archive:
+            archive.writestr("agent.json", _json.dumps(doc))
+            archive.writestr("tensors.safetensors", blob)
+        model = _QLearning.load(crafted, env=env)
+        assert model.tensorboard_log is None
+        model.learn(300)
+        assert not (tmp_path / "elsewhere").exists() and not (tmp_path / "../../../escaped_tb").resolve().exists()
+    mine = tmp_path / "mine"
+    model = _QLearning.load(crafted, env=env, tensorboard_log=str(mine))
+    assert model.tensorboard_log == str(mine)

@@ -186,3 +186,135 @@ def test_engine_ranges():
         resolve_config(solver="value-iteration", gamma=1.0)
     with pytest.raises(ValueError, match="test_fraction is 1.0"):
         resolve_config(test_fraction=1.0)
+
+
+# ----------------------------------------------------------------------------- bounds on both sides
+
+from gan_transfer.hyperparameters import (  # noqa: E402
+    MAX_SEARCH_SAMPLES,
+    check_count,
+    check_failure_penalty,
+    check_prior_beta,
+    check_prior_max_step,
+    check_pull_step,
+    check_q_value,
+    check_sample_count,
+    check_setting,
+    check_ucb_bonus,
+    max_samples,
+)
+
+
+@pytest.mark.parametrize(("check", "value", "bound"), [
+    (lambda v: check_pull_step(v, "l2_beta"), 2.5, r"l2_beta is 2.5; expected a finite value in \[0, 1\]"),
+    (lambda v: check_pull_step(v, "proposal_beta"), 50, r"proposal_beta is 50.0; expected a finite value in \[0, 1\]"),
+    (lambda v: check_pull_step(v, "proposal_beta"), -0.1, r"\[0, 1\]"),
+    (check_failure_penalty, 1e300, r"failure_penalty is 1e\+300; expected a finite value in \[0, 1\]"),
+    (check_ucb_bonus, 1e3, r"ucb_bonus is 1000.0; expected a finite value in \[0, 100\]"),
+    (check_q_value, 1e7, r"q_init is 10000000.0; expected a finite value in \[-1e\+06, 1e\+06\]"),
+    (check_q_value, -math.inf, r"q_init is -inf"),
+    (check_prior_beta, 11, r"prior_beta is 11.0; expected a finite value in \[0, 10\]"),
+    (check_prior_max_step, 2, r"prior_max_step is 2.0; expected a finite value in \(0, 1\]"),
+    (check_prior_max_step, 0, r"\(0, 1\]"),
+])
+def test_every_setting_is_bounded_on_both_sides(check, value, bound):
+    with pytest.raises(ValueError, match=bound):
+        check(value)
+
+
+def test_counts_have_an_upper_bound_named_in_the_message():
+    with pytest.raises(ValueError, match=r"stats_window_size is 1(0){19}; expected an integer <= 1,000,000"):
+        QLearning(make_env(), stats_window_size=10**19)
+    with pytest.raises(ValueError, match=r"n_samples is 10000000; expected an integer <= 100,000 \(the upper bound\)"):
+        GANQLearning(make_env(), init="global_search", n_samples=10**7)
+    with pytest.raises(ValueError, match=r"requery_samples is 100000000; expected an integer <= 100,000"):
+        GANQLearning(make_env(), prior="conditional_4x4", requery_samples=10**8)
+    assert check_count(1e5, "total_timesteps", 1, 10**6) == 100_000
+    for bad in (1.5, "100", True, None, math.nan):
+        with pytest.raises(ValueError, match="total_timesteps is .*; expected an integer"):
+            check_count(bad, "total_timesteps", 1, 10**6)
+
+
+def test_the_samples_of_a_planning_prior_are_bounded_by_their_memory_at_the_map_size():
+    assert max_samples(16) == MAX_SEARCH_SAMPLES  # a 4x4 table costs little
+    assert max_samples(16, plans=True) > 50_000 and max_samples(256, plans=True) < 1000
+    assert max_samples(64 * 64, plans=True) < 8  # 64x64: about 600 MB a table (measured)
+    with pytest.raises(ValueError, match=r"requery_samples is 1000; with this prior at 256 states at most 814 tables"):
+        check_sample_count(1000, "requery_samples", 256, plans=True)
+    env16 = gym.make("RandomisedFrozenLake-v0", size=16, map_seed=0)
+    with pytest.raises(ValueError, match="requery_samples is 5000; with this prior at 256 states"):
+        GANQLearning(env16, prior="conditional", requery_samples=5000)
+
+
+def _preset_values():
+    from gan_transfer import presets
+
+    for name in dir(presets):
+        table = getattr(presets, name)
+        if name.isupper() and hasattr(table, "items"):
+            for key, value in table.items():
+                yield f"{name}.{key}", key, value
+
+
+@pytest.mark.parametrize(("where", "key", "value"), list(_preset_values()))
+def test_every_shipped_preset_stays_accepted(where, key, value):
+    if value is not None and not isinstance(value, (str, bool)):
+        check_setting(key, value, where)
+
+
+def test_the_thesis_presets_and_the_shipped_rows_stay_accepted():
+    from gan_transfer import presets
+    from gan_transfer.benchmark.specs import METHOD_SPECS
+
+    QLearning(make_env(), **QLearning.thesis_preset(), l2_target=np.zeros((16, 4)), l2_beta=presets.THESIS_L2_BETA)
+    GANQLearning(make_env(), **GANQLearning.thesis_preset())
+    for beta in presets.THESIS_PRIOR_BETA.values():
+        check_prior_beta(beta)
+    check_prior_max_step(presets.BOUNDED_PRIOR_STEP)
+    for spec in METHOD_SPECS.values():
+        check_prior_beta(spec.beta, f"{spec.name}.beta")
+        if spec.max_step is not None:
+            check_prior_max_step(spec.max_step, f"{spec.name}.max_step")
+        check_setting("proposal_beta", spec.proposal_beta, f"{spec.name}.proposal_beta")
+        check_sample_count(spec.requery_samples, f"{spec.name}.requery_samples")
+        for key, value in spec.q_overrides:
+            check_setting(key, value, f"{spec.name}.{key}")
+
+
+def test_every_grid_of_the_recorded_searches_stays_accepted():
+    import json
+    from pathlib import Path
+
+    from gan_transfer.benchmark import tune, tune_q
+
+    root = Path(__file__).resolve().parents[1]
+    pretrained = root / "gan_transfer" / "prior" / "pretrained"
+    records = sorted(pretrained.glob("*selection*.json"))
+    assert len(records) >= 2
+    checked = 0
+    for path in records:
+        rec = json.loads(path.read_text())
+        if "grid" in rec:  # gan-transfer tune's record
+            tune.parse_grid(rec["grid"])
+            checked += 1
+        for cand in rec.get("candidates", []):  # the any-size search's record
+            check_setting("proposal_beta", cand["proposal_beta"], f"{path.name}:{cand['name']}")
+            for key, value in cand["q_overrides"]:
+                check_setting(key, value, f"{path.name}:{cand['name']}")
+            checked += 1
+    for path in [root / "benchmarks" / "results" / "any_size_search" / "record.json"]:
+        for cand in json.loads(path.read_text())["candidates"]:
+            check_setting("proposal_beta", cand["proposal_beta"])
+            checked += 1
+    tuned = json.loads((root / "gan_transfer" / "benchmark" / "tuned_baselines.json").read_text())
+    for search in tuned["searches"]:
+        families = {fam: body["grid"] for fam, body in search["families"].items()}
+        tune_q.parse_grid(families, search["size"])
+        for body in search["families"].values():
+            for value in body["chosen"]["settings"].items():
+                check_setting(*value)
+        checked += 1
+    for path in sorted((root / "benchmarks" / "results" / "defaults_search").glob("*.json")):
+        for key, value in json.loads(path.read_text())["summary"].get("gan_kwargs", {}).items():
+            check_setting(key, value, f"{path.name}:{key}")
+    assert checked >= 20

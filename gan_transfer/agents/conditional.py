@@ -23,6 +23,7 @@ import torch as th
 
 from gan_transfer.agents import serialization as ser
 from gan_transfer.envs.knowledge import FROZEN, N_CODES, TILE_CODES, KnowledgeTracker
+from gan_transfer.hyperparameters import MAX_EPISODES, check_int, check_sample_count
 
 #: The tensors a conditional agent stores, by name: the current knowledge codes ``[n_states]`` (int8),
 #: the codes of the latest query ``[n_states]`` (int8) and the latest proposal ``[n_states, n_actions]``.
@@ -81,7 +82,9 @@ class ConditionalQuery:
     :param record: the counters.
     :param requery_on_change: skip a due query when nothing was learnt since the last one (the next
         one is due ``requery_every`` episodes later), as the benchmark's ``requery_on_change`` rows.
-    :raises ValueError: stored knowledge with a code outside 0..3, or a proposal of the wrong shape.
+    :raises ValueError: stored knowledge with a code outside 0..3, a proposal of the wrong shape, or more
+        samples than fit in memory at the map's size
+        (:func:`gan_transfer.hyperparameters.check_sample_count`).
     """
 
     def __init__(
@@ -106,7 +109,10 @@ class ConditionalQuery:
             if codes.min() < 0 or codes.max() >= N_CODES:
                 raise ValueError(f"the stored {what} holds codes outside 0..{N_CODES - 1} ({', '.join(TILE_CODES)})")
         self.prior, self.record = prior, record
-        self.requery_every, self.n_samples = int(requery_every), int(n_samples)
+        self.requery_every = check_int(requery_every, "requery_every", 1, MAX_EPISODES)
+        # the tables of one query fit in memory at this map's size (an any-size prior plans on each one's belief)
+        self.n_samples = check_sample_count(n_samples, "requery_samples", n_states, bool(getattr(prior, "any_size",
+                                                                                                    False)))
         self.requery_on_change = bool(requery_on_change)
         self.tracker = KnowledgeTracker(n_states, 1, assume_goal=assume_goal, start=0)
         self.tracker.codes = knowledge.reshape(1, n_states)  # the stored tensor, not a copy

@@ -39,8 +39,17 @@ from gan_transfer.agents import serialization as ser
 from gan_transfer.agents.conditional import ConditionalQuery, QueryRecord
 from gan_transfer.agents.prior_terms import TERM_RECORD, DiscriminatorTerm, L2Pull, StepTerm, TermRecord
 from gan_transfer.agents.q_learning import QLearning, check_env_given
-from gan_transfer.agents.search import SEARCH_RECORD, GlobalSearch, SearchRecord, check_scoring
-from gan_transfer.hyperparameters import check_fraction, check_int, check_nonnegative, check_positive
+from gan_transfer.agents.search import SEARCH_RECORD, GlobalSearch, SearchRecord, check_sample_counts, check_scoring
+from gan_transfer.hyperparameters import (
+    MAX_EPISODES,
+    check_bool,
+    check_fraction,
+    check_int,
+    check_prior_beta,
+    check_prior_max_step,
+    check_pull_step,
+    check_sample_count,
+)
 from gan_transfer.presets import (
     CONDITIONAL,
     CONDITIONAL_ANY_SIZE,
@@ -86,16 +95,19 @@ def _check_settings(
         raise ValueError(f"unknown init {init!r}; expected one of {INITS}")
     check_scoring(search_scoring)
     if prior_beta is not None:
-        check_nonnegative(prior_beta, "prior_beta")
+        check_prior_beta(prior_beta)
     if prior_warmup_episodes is not None:
-        check_int(prior_warmup_episodes, "prior_warmup_episodes", 0)
+        check_int(prior_warmup_episodes, "prior_warmup_episodes", 0, MAX_EPISODES)
     if prior_max_step is not None:
-        check_positive(prior_max_step, "prior_max_step")
+        check_prior_max_step(prior_max_step)
     if prior_anneal_fraction is not None:
         check_fraction(prior_anneal_fraction, "prior_anneal_fraction")
     for name, count in counts.items():
-        check_int(count, name, 1)
-    check_nonnegative(proposal_beta, "proposal_beta")
+        if name in ("n_samples", "requery_samples"):  # bounded by their memory at the map's size too, once known
+            check_sample_count(count, name)
+        else:
+            check_int(count, name, 1, MAX_EPISODES)
+    check_pull_step(proposal_beta, "proposal_beta")
     check_prior_update(proposal_mode)
 
 
@@ -211,6 +223,9 @@ class GANQLearning(QLearning):
                         {"n_samples": n_samples, "search_episodes": search_episodes,
                          "requery_every": requery_every, "requery_samples": requery_samples},
                         search_scoring, proposal_beta, proposal_mode)
+        for flag, value in (("proposal_init", proposal_init), ("requery_on_change", requery_on_change),
+                            ("assume_goal", assume_goal)):
+            check_bool(value, flag)
         # ``l2_target="prior"``: this agent's own prior's mean table, set once the prior is checked
         own_l2 = isinstance(kwargs.get("l2_target"), str) and kwargs["l2_target"] == "prior"
         if own_l2:
@@ -279,6 +294,7 @@ class GANQLearning(QLearning):
         """Make ``prior`` this agent's (new, loaded, or rebuilt after ``set_parameters``)."""
         prior = fit_size(prior, int(self.observation_space.n))
         self._check_prior_size(prior)  # a zip's prior must fit the agent's own table
+        check_sample_counts(prior, int(self.observation_space.n), self.init, self.n_samples, self.requery_samples)
         self.prior = prior
         self.conditional = bool(getattr(prior, "conditional", False))
         self._term = None

@@ -34,19 +34,25 @@ from stable_baselines3.common.utils import LinearSchedule, check_for_correct_spa
 from torch import nn
 
 from gan_transfer.agents import serialization as ser
+from gan_transfer.agents.arguments import check_learn_arguments, check_load_arguments, check_sb3_arguments
+from gan_transfer.agents.divergence import check_agent_table
 from gan_transfer.agents.policies import QTablePolicy, check_discrete_spaces
 from gan_transfer.agents.prior_terms import L2Pull, StepTerm
 from gan_transfer.hyperparameters import (
+    MAX_ABS_Q,
+    MAX_STATS_WINDOW,
     check_choice,
     check_epsilon,
-    check_finite,
+    check_failure_penalty,
     check_fraction,
     check_gamma,
     check_int,
     check_learning_rate,
-    check_nonnegative,
-    check_positive,
+    check_pull_step,
+    check_q_table_values,
+    check_q_value,
     check_range,
+    check_ucb_bonus,
 )
 from gan_transfer.presets import THESIS_L2_BETA, THESIS_Q, TUNED_Q, UCB_EXPLORATION, as_kwargs
 from gan_transfer.updates import (
@@ -100,9 +106,7 @@ def _check_table(table: Any, shape: tuple[int, int], what: str) -> np.ndarray:
     values = np.array(table, dtype=np.float64)
     if values.shape != shape:
         raise ValueError(f"{what} has shape {values.shape}, expected {shape}")
-    if not np.all(np.isfinite(values)):
-        raise ValueError(f"{what} contains NaN or infinite values")
-    return values
+    return check_q_table_values(values, what)
 
 
 #: the stored tensor of UCB's visit counts ``N(s, a)`` (int64, the table's shape)
@@ -118,13 +122,13 @@ def _check_q_init(q_init: Any, exploration: str, gamma: Any) -> str | float | An
         if isinstance(q_init, str) or not np.isscalar(q_init):
             raise ValueError(f"exploration='ucb' starts every entry at one optimistic value v_max, which also bounds "
                              f"its targets: pass a number as q_init (or None: 1 / (1 - gamma)), not {q_init!r}")
-        return check_positive(q_init, "q_init (with exploration='ucb')")
+        return check_range(q_init, "q_init (with exploration='ucb')", 0.0, MAX_ABS_Q, low_open=True)
     if q_init is None or (isinstance(q_init, str) and q_init == "zeros"):
         return "zeros"
     if isinstance(q_init, str):
         raise ValueError(f"q_init is {q_init!r}; expected 'zeros', a number or a table")
     if np.isscalar(q_init) or isinstance(q_init, bool):
-        return check_finite(q_init, "q_init")
+        return check_q_value(q_init, "q_init")
     return q_init
 
 
@@ -258,13 +262,14 @@ class QLearning(BaseAlgorithm):
         exploration_initial_eps = check_epsilon(exploration_initial_eps, "exploration_initial_eps")
         exploration_final_eps = check_epsilon(exploration_final_eps, "exploration_final_eps")
         exploration_fraction = check_fraction(exploration_fraction, "exploration_fraction")
-        failure_penalty = check_nonnegative(failure_penalty, "failure_penalty")
-        l2_beta = check_nonnegative(l2_beta, "l2_beta")
-        stats_window_size = check_int(stats_window_size, "stats_window_size", 1)
+        failure_penalty = check_failure_penalty(failure_penalty)
+        l2_beta = check_pull_step(l2_beta, "l2_beta")
+        stats_window_size = check_int(stats_window_size, "stats_window_size", 1, MAX_STATS_WINDOW)
+        check_sb3_arguments(policy, self.policy_aliases, tensorboard_log, verbose, seed, device)
         check_prior_update(l2_mode)
         check_env_given(type(self).__name__, env, _init_setup_model)
         exploration = check_choice(exploration, "exploration", EXPLORATIONS)
-        ucb_bonus = check_nonnegative(ucb_bonus, "ucb_bonus")
+        ucb_bonus = check_ucb_bonus(ucb_bonus)
         q_init = _check_q_init(q_init, exploration, gamma)
         super().__init__(
             policy=policy,
@@ -426,14 +431,14 @@ class QLearning(BaseAlgorithm):
             "l2_mode": ser.Str(),
             "exploration": ser.Str(EXPLORATIONS),
             "ucb_bonus": ser.Float(0.0),
-            "_stats_window_size": ser.Int(1),
+            "_stats_window_size": ser.Int(1, MAX_STATS_WINDOW),
             "tensorboard_log": ser.Optional(ser.Str()),
             "verbose": ser.Int(0),
             "seed": ser.Optional(ser.Int(None)),
             # training state
             "l2_enabled": ser.Bool(),
             "q_init": ser.Str(("zeros", "table", "value")),
-            "q_init_value": ser.Optional(ser.Float()),
+            "q_init_value": ser.Optional(ser.Float(-MAX_ABS_Q, MAX_ABS_Q)),
             "exploration_rate": ser.Float(0.0, 1.0),
             "num_timesteps": ser.Int(0),
             "_total_timesteps": ser.Int(0),
@@ -549,12 +554,15 @@ class QLearning(BaseAlgorithm):
             saved agents before its safe format): their ``data`` member is cloudpickled and their
             tensors go through ``torch.load``, so **this trusts the file to run no code**. Only for
             files you made; save the loaded agent again to convert it.
-        :param kwargs: attributes to change on the loaded model (constructor arguments are checked).
+        :param kwargs: attributes to change on the loaded model (constructor arguments are checked), e.g.
+            ``tensorboard_log``: unlike SB3's ``load``, a path stored in the file (its ``tensorboard_log``) is
+            ignored, so a file never chooses where the agent writes; only this argument does.
         :return: the agent; ``learn`` continues from the saved table, counters and generator state.
         """
+        check_load_arguments(custom_objects, print_system_info, force_reset, trust_pickled_data, device)
         where = ser.describe(path)
         start = path.tell() if hasattr(path, "seekable") and path.seekable() else None
-        with ser.open_agent_zip(path) as archive:
+        with ser.naming(where), ser.open_agent_zip(path) as archive:
             if ser.is_pickled_sb3_zip(archive):
                 if not trust_pickled_data:
                     raise ValueError(_pickled_refusal(where, f"{cls.__name__}.load(path, trust_pickled_data=True)"))
@@ -567,8 +575,9 @@ class QLearning(BaseAlgorithm):
             if start is not None:
                 path.seek(start)
             return cls._load_pickled(path, env, device, custom_objects, print_system_info, force_reset, **kwargs)
-        return cls._from_document(document, spaces_lr, tensors, where, env, device, custom_objects or {},
-                                  print_system_info, force_reset, kwargs)
+        with ser.naming(where):  # a saved value that __init__ or a part refuses: the message names the file
+            return cls._from_document(document, spaces_lr, tensors, where, env, device, custom_objects or {},
+                                      print_system_info, force_reset, kwargs)
 
     @classmethod
     def _check_document(cls, document: dict[str, Any], where: str) -> tuple[Any, Any, Any]:
@@ -610,6 +619,7 @@ class QLearning(BaseAlgorithm):
         """Build the agent as SB3's ``load`` does: bare ``cls(...)``, restore attributes, ``_setup_model``, tensors."""
         observation_space, action_space, learning_rate = spaces_lr
         attributes = ser.decode_attributes(document["attributes"], cls._saved_attributes(), where)
+        attributes.pop("tensorboard_log", None)  # a file never chooses a path: only load(..., tensorboard_log=...)
         # SB3's custom_objects: replace saved values by name (the user's own objects, so not decoded)
         for key, value in custom_objects.items():
             if key == "learning_rate":
@@ -644,6 +654,7 @@ class QLearning(BaseAlgorithm):
                 state[key] = ser.restore_deque(state[key], model._stats_window_size)
         model.__dict__.update(state)
         model.__dict__.update({k: v for k, v in kwargs.items() if k not in init_names})
+        ser.check_last_obs(model._last_obs, int(observation_space.n), int(model.n_envs), where)
         if env is None:
             model.observation_space, model.action_space = observation_space, action_space
         extras = document["tensors"][1:]
@@ -694,6 +705,7 @@ class QLearning(BaseAlgorithm):
             raise ValueError(f"{where} holds a {held} agent, not a {cls.__name__}: load it with {held}.load(...)")
         if "observation_space" not in data or "action_space" not in data:
             raise ValueError(f"{where} does not record its observation and action spaces")
+        data.pop("tensorboard_log", None)  # a file never chooses a path
         if env is not None:
             env = cls._wrap_env(env, data.get("verbose", 0))
             check_for_correct_spaces(env, data["observation_space"], data["action_space"])
@@ -848,16 +860,17 @@ class QLearning(BaseAlgorithm):
         """
         if self.env is None:
             raise ValueError("this agent has no env; pass one to load(...) or call set_env(env) first")
-        if int(total_timesteps) < 1:
-            raise ValueError(f"total_timesteps is {total_timesteps}; expected at least 1")
+        total_timesteps = check_learn_arguments(total_timesteps, log_interval, tb_log_name, reset_num_timesteps,
+                                                progress_bar)
         total_timesteps, callback = self._setup_learn(
-            int(total_timesteps), callback, reset_num_timesteps, tb_log_name, progress_bar
+            total_timesteps, callback, reset_num_timesteps, tb_log_name, progress_bar
         )
         callback.on_training_start(locals(), globals())
         self._log_hparams()
         self._before_training(total_timesteps)
         if self.num_timesteps < total_timesteps:
             self._collect(callback, total_timesteps, log_interval)
+        check_agent_table(self)  # a NaN table stops learn before anything is saved (also at episode ends)
         self.dump_logs()
         callback.on_training_end()
         return self
@@ -938,6 +951,7 @@ class QLearning(BaseAlgorithm):
         # Monitor's episode record and the success flag only appear at an episode's end
         self._update_info_buffer(infos, dones)
         self._count_episodes(int(np.count_nonzero(dones)), log_interval)
+        check_agent_table(self)
 
     def _count_episodes(self, n_done: int, log_interval: int | None) -> None:
         for _ in range(n_done):

@@ -16,6 +16,7 @@ from stable_baselines3.common.vec_env import VecEnv
 
 from gan_transfer.agents import serialization as ser
 from gan_transfer.envs.model import evaluate_greedy
+from gan_transfer.hyperparameters import MAX_EPISODES, check_int, check_sample_count
 
 SCORINGS = ("rollouts", "exact")
 
@@ -44,9 +45,29 @@ SEARCH_RECORD = ser.Record(SearchRecord, {"done": ser.Bool(), "timesteps": ser.I
 
 def check_scoring(scoring: str) -> str:
     """Validate a scoring name."""
-    if scoring not in SCORINGS:
+    if not isinstance(scoring, str) or scoring not in SCORINGS:
         raise ValueError(f"unknown search_scoring {scoring!r}; expected one of {SCORINGS}")
     return scoring
+
+
+def check_sample_counts(prior: Any, n_states: int, init: str, n_samples: int, requery_samples: int) -> None:
+    """The tables ``prior`` would generate at once fit in memory at ``n_states`` states.
+
+    Global search generates ``n_samples`` (``init="global_search"``), a conditional prior's query
+    ``requery_samples``; each count is bounded by :func:`gan_transfer.hyperparameters.check_sample_count`
+    (an any-size prior plans on its belief, which costs more per table on a large map).
+
+    :param prior: the agent's prior (``conditional``, ``any_size`` read).
+    :param n_states: the table's states.
+    :param init: the agent's ``init``.
+    :param n_samples: global search's samples.
+    :param requery_samples: a conditional query's samples.
+    """
+    plans = bool(getattr(prior, "any_size", False))
+    if init == "global_search":
+        check_sample_count(n_samples, "n_samples", n_states, plans)
+    if getattr(prior, "conditional", False):
+        check_sample_count(requery_samples, "requery_samples", n_states, plans)
 
 
 def rollout_scores(env: VecEnv, tables: np.ndarray, episodes: int) -> tuple[np.ndarray, int]:
@@ -85,7 +106,9 @@ class GlobalSearch:
     """
 
     def __init__(self, n_samples: int, episodes: int, scoring: str, record: SearchRecord) -> None:
-        self.n_samples, self.episodes, self.scoring = int(n_samples), int(episodes), check_scoring(scoring)
+        self.n_samples = check_sample_count(n_samples, "n_samples")
+        self.episodes = check_int(episodes, "search_episodes", 1, MAX_EPISODES)
+        self.scoring = check_scoring(scoring)
         self.record = record
 
     def run(
@@ -99,6 +122,8 @@ class GlobalSearch:
         :param knowledge: codes ``[n_states]`` to sample under (a conditional prior), else ``None``.
         :return: ``(the best table, the scores [n_samples])``.
         """
+        check_sample_count(self.n_samples, "n_samples", int(env.observation_space.n),
+                           bool(getattr(prior, "any_size", False)))
         if knowledge is None:
             tables = prior.sample(self.n_samples, seed=seed)
         else:

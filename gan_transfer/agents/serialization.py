@@ -16,7 +16,17 @@ This format has exactly two members and nothing in it is ever unpickled:
 Reading checks the zip's members and their declared sizes first, then parses the JSON (with
 :func:`gan_transfer.jsonio.parse_json`: bounded size and depth), then parses the safetensors header
 by hand and compares it with the tensors the JSON declares, and only then reads the tensor bytes.
-Every refusal is a ``ValueError`` naming the file and the problem.
+Every refusal is a ``ValueError`` naming the file and the problem: every field is type- and
+range-checked (a list where a dtype, a policy name or a number belongs included), and so are the
+values the constructor re-checks on load (a setting out of its bounds,
+:mod:`gan_transfer.hyperparameters`) and the last observations (state indices of the saved space,
+one per env), so a crafted file cannot reach ``learn`` with an index outside the table.
+
+A file never chooses a path: ``load`` ignores the ``tensorboard_log`` stored in the zip (SB3's
+``load`` restores it) and takes a folder only from its own arguments
+(``load(path, env, tensorboard_log=...)``); no other stored field is used as a path. Nor does a file
+size an allocation: the table and tensor shapes are bounded here, and the counts of generated tables
+(``n_samples``, ``requery_samples``) and ``stats_window_size`` by the constructor's checks.
 
 Limits (a file beyond them is refused before it is read; a legitimate file is far below them: the
 shipped 4x4 prior is under 4 MB, a 16x16 map has 256 states, a 1000x1000 map 10**6):
@@ -129,11 +139,15 @@ class Bool(Codec):
         return value
 
 
-class Int(Codec):
-    """An integer ``>= minimum``."""
+#: Largest integer an attribute may hold (numpy's int64): a larger one overflows where it is used.
+MAX_INT = 2**63 - 1
 
-    def __init__(self, minimum: int | None = 0) -> None:
-        self.minimum = minimum
+
+class Int(Codec):
+    """An integer in ``[minimum, maximum]``."""
+
+    def __init__(self, minimum: int | None = 0, maximum: int = MAX_INT) -> None:
+        self.minimum, self.maximum = minimum, maximum
 
     def encode(self, value: Any, name: str) -> int:
         return int(value)
@@ -143,6 +157,8 @@ class Int(Codec):
             raise ValueError(f"attribute {name!r} is {_short(value)}; expected an integer")
         if self.minimum is not None and value < self.minimum:
             raise ValueError(f"attribute {name!r} is {value}; expected an integer >= {self.minimum}")
+        if value > self.maximum:
+            raise ValueError(f"attribute {name!r} is {_short(value)}; expected an integer <= {self.maximum:,}")
         return value
 
 
@@ -292,6 +308,23 @@ class RngState(Codec):
         return value
 
 
+def check_last_obs(last_obs: np.ndarray | None, n_states: int, n_envs: int, where: str) -> None:
+    """A loaded agent's last observations: one state index of its space per env (``None``: reset first).
+
+    :param last_obs: the decoded ``_last_obs``.
+    :param n_states: the observation space's size.
+    :param n_envs: the agent's number of envs.
+    :param where: the file, for the message.
+    """
+    if last_obs is None:
+        return
+    if last_obs.shape != (n_envs,):
+        raise ValueError(f"{where}: attribute '_last_obs' holds {last_obs.size} observations for {n_envs} envs")
+    if last_obs.size and (last_obs.min() < 0 or last_obs.max() >= n_states):
+        raise ValueError(f"{where}: attribute '_last_obs' holds the state {int(last_obs.max())}; the observation "
+                         f"space has states 0..{n_states - 1}")
+
+
 def restore_deque(values: list | None, maxlen: int) -> collections.deque | None:
     """SB3's episode buffers are deques of ``maxlen`` ``stats_window_size``."""
     return None if values is None else collections.deque(values, maxlen=maxlen)
@@ -400,6 +433,8 @@ def decode_learning_rate(desc: Any) -> float | ConstantSchedule | LinearSchedule
     """The learning rate described by :func:`encode_learning_rate`, checked to lie in (0, 1]."""
     if isinstance(desc, dict):
         kind = desc.get("schedule")
+        if not isinstance(kind, str):
+            kind = None
         keys = {"constant": {"schedule", "value"}, "linear": {"schedule", "start", "end", "end_fraction"}}
         if kind not in keys or set(desc) != keys[kind]:
             raise ValueError(f"learning_rate {_short(desc)} is not a declared schedule "
@@ -461,7 +496,7 @@ def parse_tensor_specs(desc: Any, where: str) -> list[TensorSpec]:
         name, dtype, shape = item["name"], item["dtype"], item["shape"]
         if not isinstance(name, str) or not 0 < len(name) <= MAX_NAME_LENGTH:
             raise ValueError(f"{where}: tensor name {_short(name)} must be a non-empty string")
-        if dtype not in DTYPES:
+        if not isinstance(dtype, str) or dtype not in DTYPES:
             raise ValueError(f"{where}: tensor {name!r} has dtype {_short(dtype)}; expected one of {tuple(DTYPES)}")
         specs.append(TensorSpec(name, dtype, _parse_shape(shape, f"{where}: tensor {name!r}")))
     names = [s.name for s in specs]
@@ -552,6 +587,10 @@ def write_agent_zip(path: PathOrFile, document: dict[str, Any], tensors: dict[st
     for spec in specs:
         if spec.dtype not in DTYPES:
             raise ValueError(f"tensor {spec.name!r} has dtype {spec.dtype}; this format stores {tuple(DTYPES)}")
+    for name, t in tensors.items():  # a diverged table is never saved (load would refuse it anyway)
+        if t.is_floating_point() and not bool(th.isfinite(t).all()):
+            raise ValueError(f"tensor {name!r} holds NaN or infinite values; this agent cannot be saved (a setting "
+                             "diverged its table)")
     document = dict(document, tensors=[s.as_json() for s in specs])
     text = json.dumps(document, indent=1, sort_keys=True, allow_nan=False).encode()
     if len(text) > MAX_JSON_BYTES:
@@ -587,6 +626,20 @@ def describe(path: PathOrFile) -> str:
     if isinstance(path, (str, os.PathLike)):
         return str(path)
     return getattr(path, "name", None) or f"<{type(path).__name__}>"
+
+
+@contextmanager
+def naming(where: str) -> Iterator[None]:
+    """Re-raise a ``ValueError`` whose message does not name ``where`` with ``where`` in front (a file's field).
+
+    :param where: the file, as :func:`describe` names it.
+    """
+    try:
+        yield
+    except ValueError as err:
+        if where in str(err):
+            raise
+        raise type(err)(f"{where}: {err}") from None
 
 
 @contextmanager
@@ -723,8 +776,12 @@ def read_document(archive: zipfile.ZipFile, where: str) -> dict[str, Any]:
     _refuse_pickled_fields(document, f"{where}:{JSON_MEMBER}")
     if not isinstance(document["attributes"], dict):
         raise ValueError(f"{where}:{JSON_MEMBER}: 'attributes' must be a JSON object")
-    if not isinstance(document["algorithm"], str):
-        raise ValueError(f"{where}:{JSON_MEMBER}: 'algorithm' must be a class name")
+    for key in ("algorithm", "policy"):
+        if not isinstance(document[key], str) or not 0 < len(document[key]) <= 256:
+            raise ValueError(f"{where}:{JSON_MEMBER}: {key!r} is {_short(document[key])}; expected a class name")
+    if not isinstance(document["package_version"], str) or len(document["package_version"]) > 64:
+        raise ValueError(f"{where}:{JSON_MEMBER}: 'package_version' is {_short(document['package_version'])}; "
+                         "expected a version string")
     info = document["system_info"]
     if not isinstance(info, dict) or not all(isinstance(v, str) for v in info.values()):
         raise ValueError(f"{where}:{JSON_MEMBER}: 'system_info' must map strings to strings")

@@ -24,6 +24,7 @@ from typing import Any
 
 import numpy as np
 
+from gan_transfer.benchmark.arguments import check_run_arguments
 from gan_transfer.benchmark.methods import JobConfig, run_method
 from gan_transfer.benchmark.priors import SLOT_KINDS, check_held_out, held_out_maps, load_slot, prior_id, prior_kind
 from gan_transfer.benchmark.results import (
@@ -422,6 +423,10 @@ def run_benchmark(
         refused otherwise.
     :return: a :class:`BenchmarkResult`.
     """
+    check_run_arguments(preset=preset, out=out, methods=methods, seeds=seeds, n_maps=n_maps, timesteps=timesteps,
+                        eval_every=eval_every, max_steps=max_steps, torch_threads=torch_threads, progress=progress,
+                        report=report, publish=publish, executor=executor, device=device, address=address,
+                        tuned_record=tuned_record)  # every argument's type before any work
     preset = resolve_preset(preset, methods, seeds=seeds, n_maps=n_maps, timesteps=timesteps, eval_every=eval_every)
     if methods is None and mixture_prior is not None:
         preset = replace(preset, methods=tuple(dict.fromkeys((*preset.methods, *MIXTURE_METHODS))))

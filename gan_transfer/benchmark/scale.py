@@ -33,6 +33,7 @@ from pathlib import Path
 from types import MappingProxyType
 from typing import Any
 
+from gan_transfer.benchmark.arguments import check_run_arguments
 from gan_transfer.benchmark.priors import held_out_maps, load_slot, prior_id
 from gan_transfer.benchmark.runner import BenchmarkResult, run_benchmark
 from gan_transfer.benchmark.specs import EXTRA_PRIOR_ROW, SCALE_METHODS, Preset
@@ -287,6 +288,10 @@ def run_scale(
     :param publish: allow ``out`` inside the published results (:mod:`gan_transfer.publishing`).
     :return: a :class:`ScaleResult`.
     """
+    check_run_arguments(out=out, sizes=sizes, seeds=seeds, n_maps=n_maps, timesteps=timesteps, eval_every=eval_every,
+                        methods=methods, executor=executor, address=address, device=device,
+                        torch_threads=torch_threads, progress=progress, report=report, tuned_record=tuned_record,
+                        publish=publish)  # every argument's type before any work
     t0 = time.perf_counter()
     check_publish(out, publish, "scale results folder")
     out = check_output_dir(out, "scale results folder")

@@ -51,6 +51,7 @@ from gan_transfer.benchmark.runner import cached_runs
 from gan_transfer.benchmark.specs import METHOD_SPECS, PRESETS, MethodSpec
 from gan_transfer.envs.maps import as_map
 from gan_transfer.envs.model import optimal_value
+from gan_transfer.hyperparameters import DivergedError, check_sample_count, check_setting
 from gan_transfer.jsonio import parse_json, read_json
 from gan_transfer.outputs import atomic_write, check_output_dir, check_output_file, write_text_atomic
 from gan_transfer.version import __version__
@@ -224,10 +225,12 @@ def _grid_value(key: str, v: Any) -> float | int:
     if key in ("requery_every", "requery_samples"):
         if isinstance(v, bool) or not isinstance(v, int) or v < 1:
             raise ValueError(f"the grid's {key!r} holds {v!r}; expected integers >= 1")
+        if key == "requery_samples":
+            check_sample_count(v, f"the grid's {key!r}")
         return int(v)
     if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
         raise ValueError(f"the grid's {key!r} holds {v!r}; expected finite numbers >= 0")
-    return float(v)
+    return float(check_setting(key, v, f"the grid's {key!r}"))  # bounded as the agents bound it (before any work)
 
 
 def grid_settings(grid: Mapping[str, Sequence[Any]]) -> list[Setting]:
@@ -462,14 +465,21 @@ def run_tune(
                     base.hybrid_n, base.hybrid_exact_n, max_steps=default_max_steps(ds.size))
     optimum = optimal_value(maps, "sparse", cfg.max_steps)
     seed_list = list(range(seeds))
-    rows, curves, computed, reused = [], [], [], []
+    rows, curves, computed, reused, failed = [], [], [], [], []
     for setting in settings:
-        per_seed, missing = _runs(setting, priors[setting.l1_weight], maps, ids, seed_list, cfg, work, progress)
+        try:
+            per_seed, missing = _runs(setting, priors[setting.l1_weight], maps, ids, seed_list, cfg, work, progress)
+        except DivergedError as err:  # a table turned NaN or infinite: the setting failed, never a winner
+            failed.append({"name": setting.name, **asdict(setting), "error": str(err)})
+            continue
         computed += [(setting.name, s) for s in missing]
         reused += [(setting.name, s) for s in seed_list if s not in missing]
         success = np.stack([per_seed[s]["success"] for s in seed_list], axis=1)  # [M, S, T]
         rows.append((setting, per_seed, success))
         curves.append(success)
+    if not rows:
+        raise DivergedError(f"every setting of the grid diverged; the first: {failed[0]['error']}")
+    settings = [setting for setting, _, _ in rows]  # the failed ones are listed apart
     regrets = [cumulative_regret(cfg.grid, success, optimum) for _, _, success in rows]  # [M, S] each
     means = np.array([r.mean() for r in regrets])
     win = int(np.argmin(means))  # the first among exact ties
@@ -479,6 +489,8 @@ def run_tune(
     record_path.parent.mkdir(parents=True, exist_ok=True)
     curves_path = _write_curves(record_path, settings, np.stack(curves), cfg.grid, ids)
     body["curves"] = None if curves_path is None else curves_path.name
+    if failed:
+        body["failed"] = failed
     text = json.dumps(body, indent=2, sort_keys=True, allow_nan=False) + "\n"
     if not (record_path.is_file() and record_path.read_text() == text):  # unchanged: keep its bytes (and sha256)
         write_text_atomic(record_path, text)

@@ -44,6 +44,7 @@ from gan_transfer.benchmark.tuned import FAMILIES, RECORD, TUNED_FORMAT, TUNED_F
 from gan_transfer.envs.map_sets import map_set
 from gan_transfer.envs.maps import Map, as_map, map_id
 from gan_transfer.envs.model import optimal_value
+from gan_transfer.hyperparameters import DivergedError, check_setting
 from gan_transfer.outputs import check_output_dir, check_output_file, write_text_atomic
 from gan_transfer.version import __version__
 
@@ -127,7 +128,8 @@ def parse_grid(value: str | Mapping[str, Any] | None, size: int) -> dict[str, di
                      for v in values)
             if not values or not ok or len(set(values)) != len(values):
                 raise ValueError(f"the grid's {fam}.{key} is {raw!r}; expected distinct finite numbers >= 0")
-            parsed[str(key)] = tuple(float(v) for v in values)
+            # bounded as the agents bound each setting, before any work
+            parsed[str(key)] = tuple(float(check_setting(str(key), v, f"the grid's {fam}.{key}")) for v in values)
         grid[fam] = parsed
     return grid
 
@@ -262,16 +264,23 @@ def choose(regrets: Sequence[np.ndarray], n_boot: int = _N_BOOT) -> tuple[int, l
 def _search_family(family: str, grid: Mapping[str, Sequence[Any]], inherited: Mapping[str, Any], maps: list[Map],
                    ids: list[str], seeds: list[int], cfg: JobConfig, opt: np.ndarray, work: Path, progress: bool,
                    log: dict[str, list]) -> dict[str, Any]:
-    cands = candidates(family, grid, inherited)
+    cands, failed = list(candidates(family, grid, inherited)), []
     regrets, finals, seconds = [], [], []
-    for c in cands:
-        per_seed, missing = _runs(c, maps, ids, seeds, cfg, work, progress)
+    for c in list(cands):
+        try:
+            per_seed, missing = _runs(c, maps, ids, seeds, cfg, work, progress)
+        except DivergedError as err:  # a table turned NaN or infinite: the candidate failed, never chosen
+            failed.append({"name": c.name, "settings": dict(c.settings), "error": str(err)})
+            cands.remove(c)
+            continue
         succ = np.stack([per_seed[s]["success"] for s in seeds], axis=1)  # [M, S, T]
         regrets.append(cumulative_regret(cfg.grid, succ, opt))
         finals.append(succ[:, :, -1] / opt[:, None])
         seconds.append(float(sum(float(per_seed[s]["seconds"]) for s in seeds)))
         log["computed"] += [(c.name, s) for s in missing]
         log["reused"] += [(c.name, s) for s in seeds if s not in missing]
+    if not cands:
+        raise DivergedError(f"every {family} candidate diverged; the first: {failed[0]['error']}")
     chosen, diffs = choose(regrets)
     rows = []
     for i, c in enumerate(cands):
@@ -280,7 +289,8 @@ def _search_family(family: str, grid: Mapping[str, Sequence[Any]], inherited: Ma
                      "final_fraction_of_optimum": _interval(bootstrap_mean(finals[i], n_boot=_N_BOOT, rng=0)),
                      "regret_minus_lowest": _interval(diffs[i]), "seconds": round(seconds[i], 1)})
     return {"grid": {k: list(v) for k, v in grid.items()}, "inherited": dict(inherited),
-            "chosen": {"name": cands[chosen].name, "settings": dict(cands[chosen].settings)}, "candidates": rows}
+            "chosen": {"name": cands[chosen].name, "settings": dict(cands[chosen].settings)}, "candidates": rows,
+            **({"failed": failed} if failed else {})}
 
 
 def tune_command(sizes: Sequence[int], budget: int | None, n_maps: int, seeds: int, grid: str | None,

@@ -28,7 +28,15 @@ import numpy as np
 from gan_transfer.engine.state import RunState
 from gan_transfer.engine.streams import noise_seed
 from gan_transfer.envs.knowledge import FROZEN, GOAL, HOLE, UNKNOWN, KnowledgeTracker
-from gan_transfer.hyperparameters import check_gamma, check_int, check_nonnegative, check_positive
+from gan_transfer.hyperparameters import (
+    MAX_EPISODES,
+    check_gamma,
+    check_int,
+    check_positive,
+    check_prior_beta,
+    check_prior_max_step,
+    check_pull_step,
+)
 from gan_transfer.updates import PRIOR_UPDATES, apply_prior_step, check_prior_update, l2_gradient, warmed_up
 
 #: ``grad_fn(Q [n, n_states, 4]) -> dL/dQ``, or with knowledge ``grad_fn(Q, codes [n, n_states])``
@@ -112,11 +120,11 @@ class PriorTerm(Component):
             raise ValueError("prior grad_fn must be callable: Q [n, n_states, 4] -> dL/dQ")
         if self.mode not in PRIOR_UPDATES:
             raise ValueError(f"unknown prior update {self.mode!r}; expected one of {PRIOR_UPDATES}")
-        check_nonnegative(self.beta, "prior beta")
+        check_prior_beta(self.beta, "prior beta")
         if self.max_step is not None:
-            check_positive(self.max_step, "prior max_step")
-        check_int(self.warmup_episodes, "warmup_episodes", 0)
-        check_int(self.refresh_every, "refresh_every", 1)
+            check_prior_max_step(self.max_step, "prior max_step")
+        check_int(self.warmup_episodes, "warmup_episodes", 0, MAX_EPISODES)
+        check_int(self.refresh_every, "refresh_every", 1, MAX_EPISODES)
         if self.condition is not None and not isinstance(self.condition, ProposalPull):
             raise ValueError("a prior term's condition must be a ProposalPull (it reads its latest query's knowledge)")
 
@@ -168,6 +176,7 @@ def l2_pull(target: np.ndarray, mode: str = "pair", beta: float = 0.5, warmup_ep
     table = np.asarray(target, dtype=np.float64)
     if table.ndim != 2 or table.shape[1] != 4 or not np.all(np.isfinite(table)):
         raise ValueError(f"the L2 target must be a finite [n_states, 4] table, got shape {table.shape}")
+    check_pull_step(beta, "l2_beta")
     return PriorTerm(partial(l2_gradient, target=table), mode, beta, None, warmup_episodes, refresh_every)
 
 
@@ -238,9 +247,9 @@ class ProposalPull(Component):
             raise ValueError("propose must be callable: (codes [n, n_states], seed, previous) -> tables "
                              "[n, n_states, 4]")
         self.propose = propose
-        self.beta = check_nonnegative(beta, "proposal beta")
+        self.beta = check_pull_step(beta, "proposal_beta")
         self.mode = check_prior_update(mode)
-        self.requery_every = check_int(requery_every, "requery_every", 1)
+        self.requery_every = check_int(requery_every, "requery_every", 1, MAX_EPISODES)
         self.init, self.replace_table, self.salt = bool(init), bool(replace_table), str(salt)
         self.requery_on_change = bool(requery_on_change)
         self.queried: np.ndarray | None = None

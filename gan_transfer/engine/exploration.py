@@ -25,7 +25,7 @@ from __future__ import annotations
 import numpy as np
 
 from gan_transfer.engine.state import RunState
-from gan_transfer.hyperparameters import check_nonnegative, check_positive, check_range
+from gan_transfer.hyperparameters import MAX_ABS_Q, check_range, check_ucb_bonus
 from gan_transfer.updates import effective_horizon, ucb_step, ucb_value_max
 
 
@@ -41,8 +41,9 @@ class UCBExploration:
     """
 
     def __init__(self, bonus: float, value_max: float | None = None) -> None:
-        self.bonus = check_nonnegative(bonus, "ucb_bonus")
-        self.value_max = None if value_max is None else check_positive(value_max, "ucb value_max")
+        self.bonus = check_ucb_bonus(bonus)
+        self.value_max = None if value_max is None else check_range(value_max, "ucb value_max", 0.0, MAX_ABS_Q,
+                                                                    low_open=True)
         self.counts = np.zeros((0, 0, 4), dtype=np.int64)
         self.horizon = 0.0
         self.bound = 0.0

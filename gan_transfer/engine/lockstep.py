@@ -21,6 +21,10 @@ benchmark runs every method on this engine: a method is a list of components
 - Evaluation: every ``eval_every`` timesteps (and at 0), the exact success probability and shaped
   return of every run's greedy policy (:func:`gan_transfer.envs.model.evaluate_greedy`), and the
   thesis's online training reward: the mean return of each run's last ``window`` episodes.
+- NaN guard: a table that holds NaN or infinite values at an evaluation (the thesis's unbounded
+  discriminator step can diverge) stops the batch with a
+  :class:`~gan_transfer.hyperparameters.DivergedError` naming the runs and the settings in play, so no
+  result is ever computed from a diverged table (the searches mark such a candidate failed).
 """
 
 from __future__ import annotations
@@ -37,12 +41,15 @@ from gan_transfer.engine.state import RunState
 from gan_transfer.engine.streams import DRAWS_PER_STEP, run_key, stream_uniforms
 from gan_transfer.envs.model import REWARDS, MapModel, build_model, evaluate_greedy, step_rewards
 from gan_transfer.hyperparameters import (
+    MAX_TIMESTEPS,
     check_epsilon,
-    check_finite,
+    check_failure_penalty,
+    check_finite_table,
     check_fraction,
     check_gamma,
     check_learning_rate,
-    check_nonnegative,
+    check_q_table_values,
+    check_q_value,
 )
 from gan_transfer.updates import bootstrap_weight, epsilon_greedy, td_target, td_update
 from gan_transfer.updates import failure_penalty as penalise_failure
@@ -83,8 +90,9 @@ class LockstepResult:
     :param q_tables: ``[R, n_states, 4]`` final tables.
     :param prior_calls: how many times the prior terms' gradients were computed.
     :param prior_step_max: largest absolute change of any entry by one prior step (after bounding).
-    :param extra: ``nonfinite_runs``: runs whose table held NaN or infinite values at an evaluation
-        (their greedy policy is then taken with NaN ranked lowest); and what the components output
+    :param extra: ``nonfinite_runs``: kept for the run files' format, always empty (a table that turns NaN
+        or infinite stops the batch with a :class:`~gan_transfer.hyperparameters.DivergedError`); and what
+        the components output
         (``known`` ``[R, T]``, ``requeries`` ``[R]``, ...).
     """
 
@@ -101,8 +109,8 @@ class LockstepResult:
 
 def _check_config(timesteps, eval_every, learning_rate, gamma, epsilon, max_steps, reward, window, td) -> None:
     for name, v in (("timesteps", timesteps), ("eval_every", eval_every), ("max_steps", max_steps), ("window", window)):
-        if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
-            raise ValueError(f"{name} is {v!r}; expected a positive integer")
+        if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or not 1 <= v <= MAX_TIMESTEPS:
+            raise ValueError(f"{name} is {v!r}; expected a positive integer <= {MAX_TIMESTEPS:,}")
     if timesteps % eval_every:
         raise ValueError(f"timesteps ({timesteps}) must be a multiple of eval_every ({eval_every})")
     check_learning_rate(learning_rate)
@@ -157,11 +165,12 @@ def _runs(model: MapModel, run_maps, seeds, q_init, timesteps: int, eval_every: 
     if q_init is None:
         q = np.zeros((n_runs, n_states, 4))
     elif np.ndim(q_init) == 0:
-        q = np.full((n_runs, n_states, 4), check_finite(q_init, "q_init"))
+        q = np.full((n_runs, n_states, 4), check_q_value(q_init, "q_init"))
     else:
         q = np.array(q_init, dtype=np.float64)
-        if q.shape != (n_runs, n_states, 4) or not np.all(np.isfinite(q)):
+        if q.shape != (n_runs, n_states, 4):
             raise ValueError(f"q_init must be finite with shape {(n_runs, n_states, 4)}, got {np.shape(q_init)}")
+        check_q_table_values(q, "q_init")
     ids = model.map_ids
     keys = np.array([run_key(int(s), ids[m]) for m, s in zip(run_maps, seeds)], dtype=np.uint64)
     run_model = build_model([model.maps[m] for m in run_maps], model.is_slippery)
@@ -173,8 +182,8 @@ def _runs(model: MapModel, run_maps, seeds, q_init, timesteps: int, eval_every: 
 class _Curves:
     """The evaluation grid's curves and the online reward's ring buffer."""
 
-    def __init__(self, run: RunState, window: int, max_steps: int) -> None:
-        self.run, self.window, self.max_steps = run, window, max_steps
+    def __init__(self, run: RunState, window: int, max_steps: int, settings: dict[str, Any]) -> None:
+        self.run, self.window, self.max_steps, self.settings = run, window, max_steps, settings
         self.grid = np.arange(run.n_evals, dtype=np.int64) * run.eval_every
         self.success, self.shaped, self.online = (np.zeros((run.n_runs, run.n_evals)) for _ in range(3))
         self.recent = np.zeros((run.n_runs, window))  # the last `window` episode returns of each run
@@ -185,12 +194,14 @@ class _Curves:
 
     def evaluate(self, k: int, components: Sequence[Component]) -> None:
         run = self.run
-        q = q_eval = run.q
-        if not np.all(np.isfinite(q)):  # an unbounded prior step can diverge: keep the run, rank NaN lowest
-            q_eval = np.nan_to_num(q, nan=-1e300, posinf=1e300, neginf=-1e300)
-            self.nonfinite.update(np.flatnonzero(~np.isfinite(q).all(axis=(1, 2))).tolist())
-        self.success[:, k] = evaluate_greedy(run.model, q_eval, reward="sparse", max_steps=self.max_steps)
-        self.shaped[:, k] = evaluate_greedy(run.model, q_eval, reward="inverse_steps", max_steps=self.max_steps)
+        q = run.q
+        if not np.isfinite(q).all():  # an unbounded prior step can diverge: stop, naming the runs and settings
+            bad = np.flatnonzero(~np.isfinite(q).all(axis=(1, 2)))
+            named = ", ".join(f"(map {run.map_ids[i]}, seed {int(run.seeds[i])})" for i in bad[:3])
+            check_finite_table(q, self.settings, f"in {bad.size} of {run.n_runs} runs of the lockstep engine "
+                               f"at timestep {k * run.eval_every:,} ({named}{', ...' if bad.size > 3 else ''})")
+        self.success[:, k] = evaluate_greedy(run.model, q, reward="sparse", max_steps=self.max_steps)
+        self.shaped[:, k] = evaluate_greedy(run.model, q, reward="inverse_steps", max_steps=self.max_steps)
         filled = np.minimum(run.episodes, self.window)
         self.online[:, k] = np.where(filled > 0, self.recent.sum(axis=1) / np.maximum(filled, 1), 0.0)
         for c in components:
@@ -246,7 +257,7 @@ def run_lockstep(
     :return: a :class:`LockstepResult`.
     """
     _check_config(timesteps, eval_every, learning_rate, gamma, epsilon, max_steps, reward, window, td)
-    check_nonnegative(failure_penalty, "failure_penalty")
+    check_failure_penalty(failure_penalty)
     _check_exploration(exploration, epsilon, q_init, td)
     comps = _check_components([*components, *([prior] if prior is not None else [])])
     model = build_model(maps_or_model)
@@ -254,7 +265,7 @@ def run_lockstep(
     if exploration is not None:
         exploration.start(run, gamma)
         exploration.initial_tables(run)
-    curves = _Curves(run, window, max_steps)
+    curves = _Curves(run, window, max_steps, _settings(learning_rate, gamma, failure_penalty, exploration, comps))
     for c in comps:
         c.start(run)
     bar = None
@@ -278,6 +289,23 @@ def run_lockstep(
         episodes=run.episodes, q_tables=run.q, prior_calls=sum(c.calls for c in terms),
         prior_step_max=max((c.step_max for c in terms), default=0.0), extra=extra,
     )
+
+
+def _settings(learning_rate: Any, gamma: float, failure_penalty: float, exploration: UCBExploration | None,
+              comps: Sequence[Component]) -> dict[str, Any]:
+    """The settings that move the tables, by name, for the NaN guard's message."""
+    settings: dict[str, Any] = {"gamma": gamma}
+    if exploration is not None:
+        settings["ucb_bonus"] = exploration.bonus
+    else:
+        settings["learning_rate"] = learning_rate
+    if failure_penalty:
+        settings["failure_penalty"] = failure_penalty
+    for i, c in enumerate(comps):
+        for attr in ("beta", "max_step", "mode"):
+            if hasattr(c, attr):
+                settings[f"{type(c).__name__}[{i}].{attr}"] = getattr(c, attr)
+    return settings
 
 
 def _loop(run: RunState, curves: _Curves, comps: list[Component], goal_reward: np.ndarray, learning_rate: float,

@@ -11,8 +11,28 @@ from gymnasium.envs.toy_text.frozen_lake import FrozenLakeEnv
 
 from gan_transfer.envs.maps import Map, generate_map, map_id, validate_map
 from gan_transfer.envs.model import REWARDS
+from gan_transfer.hyperparameters import check_bool, check_choice, check_int, check_range, check_seed
 
 RESAMPLE_MODES = ("never", "reset")
+SCHEDULES = ("thesis", "fixed")
+RENDER_MODES = (None, "human", "ansi", "rgb_array")
+#: Largest map side (the priors' largest, :data:`gan_transfer.prior.limits.MAX_MAP_SIZE`): a 64x64 env builds in
+#: 0.2 s and 50 MB; gymnasium's transition table grows as the square of the states (size=1000 took 1.9 GB, 27 s).
+MAX_SIZE = 64
+
+
+def _check_desc(desc: Any) -> Sequence[str] | str:
+    """``desc`` as given, when it is a map id or a sequence of row strings of at most :data:`MAX_SIZE` rows."""
+    if isinstance(desc, str):
+        if len(desc) > MAX_SIZE * MAX_SIZE:
+            raise ValueError(f"desc is a map id of {len(desc)} tiles; the largest map is {MAX_SIZE}x{MAX_SIZE}")
+        return desc
+    if not isinstance(desc, (list, tuple)) or not all(isinstance(r, str) for r in desc):
+        raise ValueError(f"desc is {desc!r:.80}; expected a map: a list of row strings such as "
+                         "['SFFF', 'FHFH', 'FFFH', 'HFFG'], or their id")
+    if len(desc) > MAX_SIZE or any(len(r) > MAX_SIZE for r in desc):
+        raise ValueError(f"desc has {len(desc)} rows; the largest map is {MAX_SIZE}x{MAX_SIZE}")
+    return desc
 
 
 class RandomisedFrozenLakeEnv(FrozenLakeEnv):
@@ -46,13 +66,16 @@ class RandomisedFrozenLakeEnv(FrozenLakeEnv):
 
     ## Arguments
 
-    - ``desc``: an explicit map (rows); overrides ``size``, ``p`` and ``map_seed``.
-    - ``size`` (4), ``p`` (0.8), ``map_seed`` (None: fresh entropy), ``schedule`` ("thesis":
+    - ``desc``: an explicit map (rows, or the id); overrides ``size``, ``p`` and ``map_seed``.
+    - ``size`` (4; 2 to :data:`MAX_SIZE` = 64, the priors' largest side), ``p`` (0.8, in (0, 1]), ``map_seed``
+      (None: fresh entropy; else an integer in ``[0, 2**32 - 1]``), ``schedule`` ("thesis":
       ``p *= 1.05`` after each failed draw; "fixed").
     - ``is_slippery`` (True): the intended move and each perpendicular one with probability 1/3.
     - ``reward``: "sparse" (default) or "inverse_steps".
     - ``resample``: "never" or "reset" (a new map from the env's own ``np_random`` at every reset).
     - ``reset(options={"desc": rows})`` switches to another map of the same size.
+
+    An argument of the wrong type or out of range is a ``ValueError`` naming it.
 
     ``info`` carries ``"map_id"`` (the rows joined) and ``"is_success"`` (whether G was reached).
 
@@ -76,14 +99,21 @@ class RandomisedFrozenLakeEnv(FrozenLakeEnv):
         resample: str = "never",
         schedule: str = "thesis",
     ) -> None:
-        if reward not in REWARDS:
+        if not any(render_mode is m or (isinstance(render_mode, str) and render_mode == m) for m in RENDER_MODES):
+            raise ValueError(f"unknown render_mode {render_mode!r}; expected one of {RENDER_MODES}")
+        if not isinstance(reward, str) or reward not in REWARDS:
             raise ValueError(f"unknown reward {reward!r}; expected one of {REWARDS}")
-        if resample not in RESAMPLE_MODES:
+        if not isinstance(resample, str) or resample not in RESAMPLE_MODES:
             raise ValueError(f"unknown resample {resample!r}; expected one of {RESAMPLE_MODES}")
+        check_choice(schedule, "schedule", SCHEDULES)
+        is_slippery = check_bool(is_slippery, "is_slippery")
+        p = check_range(p, "p (the probability of a frozen tile)", 0.0, 1.0, low_open=True)
+        map_seed = check_seed(map_seed, "map_seed")
         if desc is None:
+            check_int(size, "size", None, MAX_SIZE)  # the smallest size: generate_map's check
             rows = generate_map(size, p, np.random.default_rng(map_seed), schedule)
         else:
-            rows = validate_map(desc)
+            rows = validate_map(_check_desc(desc))
         self.size = len(rows)
         self.p = float(p)
         self.schedule = schedule
@@ -104,8 +134,10 @@ class RandomisedFrozenLakeEnv(FrozenLakeEnv):
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[int, dict]:
         gym.Env.reset(self, seed=seed)
+        if options is not None and not isinstance(options, dict):
+            raise ValueError(f"options is {options!r:.80}; expected a dict or None")
         if options and options.get("desc") is not None:
-            rows = validate_map(options["desc"])
+            rows = validate_map(_check_desc(options["desc"]))
             if len(rows) != self.size:
                 raise ValueError(f"reset desc is {len(rows)}x{len(rows)}, but this env is {self.size}x{self.size}")
             self._load_map(rows)
