@@ -262,26 +262,36 @@ def peak_kb():
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss // (1024 if sys.platform == "darwin" else 1)
 
 
-module, name = sys.argv[1].rsplit(":", 1)
-load = getattr(importlib.import_module(module), name)
-load(sys.argv[2])  # a valid file first: the lazy imports of a load are not counted
+# groups "loader valid-file crafted-file..." separated by "--"
+groups = [g.split("\n") for g in "\n".join(sys.argv[1:]).split("\n--\n")]
+loads = []
+for loader, valid, *crafted in groups:
+    module, name = loader.rsplit(":", 1)
+    load = getattr(importlib.import_module(module), name)
+    load(valid)  # a valid file first: the lazy imports of a load are not counted
+    loads.append((load, crafted))
 if Path("/proc/self/clear_refs").exists():
     Path("/proc/self/clear_refs").write_text("5")  # the peak so far becomes the current size
 start = peak_kb()
-for path in sys.argv[3:]:
-    try:
-        load(path)
-    except (ValueError, FileNotFoundError):
-        pass
-    else:
-        sys.exit(f"{path} was accepted")
+for load, crafted in loads:
+    for path in crafted:
+        try:
+            load(path)
+        except (ValueError, FileNotFoundError):
+            pass
+        else:
+            sys.exit(f"{path} was accepted")
 print(json.dumps({"delta_mb": (peak_kb() - start) / 1024, "peak_mb": peak_kb() / 1024}))
 """
 
 
-def _peak_memory(loader: str, valid: Path, paths: list[Path]) -> dict[str, float]:
-    run = subprocess.run([sys.executable, "-c", _PEAK, loader, str(valid), *map(str, paths)], capture_output=True,
-                         text=True, timeout=300)  # fmt: skip
+def _peak_memory(*groups: tuple[str, Path, list[Path]]) -> dict[str, float]:
+    """Peak memory of loading each group's crafted files in one fresh interpreter: ``(loader, valid, crafted)``."""
+    args: list[str] = []
+    for loader, valid, paths in groups:
+        args += [*(["--"] if args else []), loader, str(valid), *map(str, paths)]
+    run = subprocess.run([sys.executable, "-c", _PEAK, *args], capture_output=True, text=True,
+                         timeout=300)  # fmt: skip
     assert run.returncode == 0, run.stderr[-2000:]
     return json.loads(run.stdout.strip().splitlines()[-1])
 
@@ -365,6 +375,7 @@ def test_a_crafted_run_file_is_refused_named_and_never_reused(case: str, bench: 
 OTHER_LAYOUT = {"a model-based row's arrays": _set_array("known", lambda a: np.zeros((2, 3)))}
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("case", ["extra member junk", "success all NaN", "success all 1.0, above the optimum",
                                   "ratio bomb of zeros", "missing episodes", *OTHER_LAYOUT])
 def test_a_rerun_recomputes_the_crafted_run_file(case: str, bench: Path, tmp_path: Path) -> None:
@@ -394,7 +405,7 @@ def test_run_file_size_cases_keep_peak_memory_low(bench: Path, tmp_path: Path) -
             mutate(path)
             paths.append(path)
     assert len(paths) >= 5
-    peak = _peak_memory("gan_transfer.benchmark.results:read_result", bench / "runs" / "vanilla__seed0.npz", paths)
+    peak = _peak_memory(("gan_transfer.benchmark.results:read_result", bench / "runs" / "vanilla__seed0.npz", paths))
     assert peak["delta_mb"] < 200 and peak["peak_mb"] < 4096  # nothing a file declares is allocated
 
 
@@ -502,7 +513,7 @@ def test_dataset_size_cases_keep_peak_memory_low(dataset_dir: Path, tmp_path: Pa
             mutate(folder)
             paths.append(folder)
     assert len(paths) >= 5
-    peak = _peak_memory("gan_transfer.dataset:load_dataset", dataset_dir, paths)
+    peak = _peak_memory(("gan_transfer.dataset:load_dataset", dataset_dir, paths))
     assert peak["delta_mb"] < 200 and peak["peak_mb"] < 4096  # nothing a file declares is allocated
 
 
@@ -781,15 +792,18 @@ def test_a_crafted_prior_is_refused_naming_the_file(kind: str, case: str, prior_
     assert _snapshot(folder) == before and not Path(MARKER).exists()
 
 
-@pytest.mark.parametrize("kind", PRIOR_KINDS)
-def test_prior_size_cases_keep_peak_memory_low(kind: str, prior_stems: dict[str, Path], tmp_path: Path) -> None:
-    paths = []
-    for _case, (mutate, is_size) in PRIOR_CASES[kind].items():
-        if is_size:
-            folder = tmp_path / f"p{len(paths)}"
-            shutil.copytree(prior_stems[kind].parent, folder)
-            mutate(folder / "prior")
-            paths.append(folder / "prior")
-    assert len(paths) >= 4
-    peak = _peak_memory(LOADERS[kind], prior_stems[kind], paths)
+@pytest.mark.slow
+def test_prior_size_cases_keep_peak_memory_low(prior_stems: dict[str, Path], tmp_path: Path) -> None:
+    groups = []
+    for kind in PRIOR_KINDS:
+        paths = []
+        for _case, (mutate, is_size) in PRIOR_CASES[kind].items():
+            if is_size:
+                folder = tmp_path / f"{kind}{len(paths)}"
+                shutil.copytree(prior_stems[kind].parent, folder)
+                mutate(folder / "prior")
+                paths.append(folder / "prior")
+        assert len(paths) >= 4
+        groups.append((LOADERS[kind], prior_stems[kind], paths))
+    peak = _peak_memory(*groups)
     assert peak["delta_mb"] < 200 and peak["peak_mb"] < 4096  # nothing a file declares is allocated
