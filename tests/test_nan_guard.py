@@ -112,3 +112,31 @@ def test_tune_refuses_an_unbounded_pull_before_any_work() -> None:
         parse_grid('{"proposal_beta": [50]}')
     with pytest.raises(ValueError, match=r"the grid's ucb.ucb_bonus is 1000.0; expected a finite value in \[0, 100\]"):
         tune_q.parse_grid('{"ucb": {"ucb_bonus": [1000]}}', 4)
+
+
+@pytest.mark.slow
+def test_tune_marks_a_diverged_setting_failed_and_never_its_winner(tmp_path: Path,
+                                                                   monkeypatch: pytest.MonkeyPatch) -> None:
+    import json
+
+    from gan_transfer.benchmark import tune
+    from gan_transfer.dataset import build_dataset
+
+    build_dataset(tmp_path / "ds3", size=3, solver="value-iteration", gamma=0.95, progress=False, workers=1)
+    real = tune._runs
+
+    def diverge_at_01(setting, *args, **kwargs):  # noqa: ANN001, ANN002, ANN003
+        if setting.proposal_beta == 0.1:  # this setting "diverges"
+            raise DivergedError("the Q-table holds NaN or infinite values (settings in play: proposal_beta=0.1)")
+        return real(setting, *args, **kwargs)
+
+    monkeypatch.setattr(tune, "_runs", diverge_at_01)
+    training = tune.PriorTraining(epochs=2, batch_size=16, val_fraction=0.2, masks_per_map=2, generator_hidden=(16,),
+                                  discriminator_hidden=(16,), z_dim=4)
+    result = tune.run_tune(tmp_path / "ds3", grid='{"l1_weight": [10], "proposal_beta": [0.0, 0.1]}',
+                           training=training, timesteps=400, eval_every=100, seeds=1, work=tmp_path / "w",
+                           record=tmp_path / "r.json")
+    record = json.loads((tmp_path / "r.json").read_text())
+    assert [s["proposal_beta"] for s in record["settings"]] == [0.0]
+    assert record["winner"]["proposal_beta"] == 0.0 and result.winner.proposal_beta == 0.0
+    assert [f["proposal_beta"] for f in record["failed"]] == [0.1] and "NaN" in record["failed"][0]["error"]
