@@ -37,6 +37,7 @@ from gan_transfer.benchmark.methods import JobConfig, run_method
 from gan_transfer.benchmark.metrics import bootstrap_difference, bootstrap_mean, cumulative_regret
 from gan_transfer.benchmark.specs import METHOD_SPECS
 from gan_transfer.benchmark.tune_q import validation_maps
+from gan_transfer.dataset.safe_npz import NpzReader
 from gan_transfer.envs.map_sets import map_set
 from gan_transfer.envs.maps import map_id
 from gan_transfer.envs.model import default_max_steps, optimal_value
@@ -80,9 +81,9 @@ def main(argv: list[str] | None = None) -> int:
             path = out / "runs" / f"{name}__size{n}.npz"
             cfg = JobConfig(budget, EVAL_EVERY[n], (1,), 1, 1, 1, 1, max_steps=default_max_steps(n))
             if path.is_file():  # a finished run: its curves and the time it took when it ran
-                with np.load(path) as f:
-                    success, grid = f["success"], f["grid"]
-                    took = float(f["seconds"]) if "seconds" in f.files else float("nan")
+                with NpzReader(path, max_bytes=1 << 28) as f:  # bounded and never unpickled
+                    success, grid = f.read("success"), f.read("grid")
+                    took = float(f.read("seconds")) if "seconds" in f.names else float("nan")
             else:
                 t0 = time.perf_counter()
                 res = run_method(spec, maps[n], list(SEEDS), cfg, prior)
