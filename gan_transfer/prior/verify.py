@@ -54,11 +54,17 @@ def uniform_tables(n: int, n_states: int, seed: int) -> np.ndarray:
     return np.random.default_rng(seed).random((n, n_states, 4))
 
 
-def cross_values(maps: Sequence[str], tables: np.ndarray, reward: str = "sparse") -> np.ndarray:
-    """Exact greedy value of every table on every map, ``[n_maps, n_tables]``, in chunks of tables."""
+def cross_values(maps: Sequence[str], tables: np.ndarray, reward: str = "sparse",
+                 progress: Callable[[str], None] | None = None) -> np.ndarray:
+    """Exact greedy value of every table on every map, ``[n_maps, n_tables]``, in chunks of tables.
+
+    :param progress: called after each chunk but the last with how many tables are done (``None``: silent).
+    """
     out = np.empty((len(maps), len(tables)))
     for lo in range(0, len(tables), _EVAL_CHUNK):
         out[:, lo : lo + _EVAL_CHUNK] = evaluate_greedy(maps, tables[lo : lo + _EVAL_CHUNK], reward=reward, cross=True)
+        if progress is not None and lo + _EVAL_CHUNK < len(tables):
+            progress(f"  {lo + _EVAL_CHUNK:,} of {len(tables):,} tables")
     return out
 
 
@@ -163,9 +169,9 @@ def verify_prior(
     generated = prior.sample(n_samples, seed=seed)
     random = uniform_tables(n_samples, prior.n_states, seed=seed + 1)
     say(f"exact success of every generated table on every test map ({n_samples * len(test_maps):,} values)")
-    gen_values = cross_values(test_maps, generated, reward)
+    gen_values = cross_values(test_maps, generated, reward, progress)
     say(f"exact success of every random table on every test map ({n_samples * len(test_maps):,} values)")
-    rnd_values = cross_values(test_maps, random, reward)
+    rnd_values = cross_values(test_maps, random, reward, progress)
     say("discriminator scores")
     nonzero = q_learning_values > 0
     result = VerifyResult(
