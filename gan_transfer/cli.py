@@ -635,7 +635,9 @@ def _cmd_train_conditional_prior(args: argparse.Namespace) -> int:
     from gan_transfer.prior.checkpoint import checkpoint_paths
     from gan_transfer.prior.conditional_gan import ConditionalPolicyGAN
     from gan_transfer.prior.device import resolve_device
+    from gan_transfer.publishing import check_publish
 
+    check_publish(args.out, args.publish, "--out")  # the shipped priors' folder is the package's: maintainers only
     check_output_dir(args.out, "--out")
     if args.selection_record is not None and args.threads is None:
         raise ValueError("--selection-record needs --threads: the record's priors were trained with a fixed number "
@@ -721,6 +723,9 @@ def _setup_train_conditional_prior(sub: argparse._SubParsersAction) -> None:
     _conditional_training_arguments(p, l1_weight=100.0, threads=None)
     p.add_argument("--device", type=at.device(), default="cpu", help="torch device: cpu, cuda, cuda:<i> or auto")
     p.add_argument("--overwrite", action="store_true", help="replace an existing checkpoint")
+    p.add_argument("--publish", action="store_true",
+                   help="allow --out inside the package (gan_transfer/prior/pretrained: replacing a shipped prior, "
+                        "for maintainers) or benchmarks/results/ (default: refused)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--selection-record", default=None, metavar="RECORD",
                    help="the tune record whose winner this trains (a path relative to the repository root): checked "

@@ -196,3 +196,28 @@ def test_the_tuned_rows_run_from_a_search_of_their_size_and_budget(tmp_path: Pat
     # another budget has no search: the tuned rows refuse it
     with pytest.raises(ValueError, match="not tuned for 5x5 maps at 1,500 timesteps"):
         run_scale(tmp_path / "other", sizes=(5,), methods=rows, **{**TINY, "timesteps": 1500})
+
+
+def test_the_scale_outputs_print_no_nan_and_their_plots_are_readable(scale_run) -> None:
+    import re
+
+    from gan_transfer.benchmark.figures import legends_over_data, small_texts
+    from gan_transfer.benchmark.scale_plots import scale_figures
+    from gan_transfer.benchmark.tables import is_na
+
+    out = scale_run.out
+    for name in ("report.md", "scale_summary.csv", "scale_targets.json"):
+        assert not re.search(r"\bnan\b", (out / name).read_text(), re.IGNORECASE), name
+    text = (out / "report.md").read_text()
+    assert "[n/a (2 runs)]" in text  # 2 maps x 1 seed: the interval says why it is missing
+    table: list[list[str]] = []
+    for line in [*text.splitlines(), ""]:
+        if line.startswith("|"):
+            if not set(line) <= set("|-"):  # the rule under the header is no row
+                table.append([c.strip() for c in line.strip("|").split("|")])
+        elif table:
+            for j, title in enumerate(table[0]):
+                assert any(not is_na(r[j]) for r in table[1:]), f"column {title!r} holds nothing"
+            table = []
+    for name, fig in scale_figures(scale_run.second.summary).items():
+        assert small_texts(fig) == [] and legends_over_data(fig) == [], name

@@ -329,12 +329,14 @@ def scale_markdown(summary: Mapping[str, Any], plots: Sequence[Path] = ()) -> st
            "## Targets\n", *target_lines(summary["targets"]), "",
            "## How far the learnt prior is from a perfect model of the task family (PSRL)\n",
            *psrl_lines(summary["psrl_gap"]), "",
-           "## The sizes\n", "| size | budget | step limit | maps x seeds | optimum (mean) | best prior-free | maps |",
-           "|---|---|---|---|---|---|---|"]
+           "## The sizes\n"]
+    cells = []
     for n, s in sizes.items():
         smoke = " (smoke row, no target)" if SCALE_PLAN.get(n) is not None and SCALE_PLAN[n].smoke else ""
-        out.append(f"| {n}x{n}{smoke} | {_k(s['budget'])} | {s['max_steps']} | {s['n_maps']} x {s['plan']['seeds']} | "
-                   f"{s['optimum_mean']:.3f} | {s['best_prior_free'] or 'n/a'} | {s['maps'].get('source', '')} |")
+        cells.append([f"{n}x{n}{smoke}", _k(s["budget"]), str(s["max_steps"]), f"{s['n_maps']} x {s['plan']['seeds']}",
+                      f"{s['optimum_mean']:.3f}", s["best_prior_free"] or "n/a", s["maps"].get("source", "")])
+    out += md_table(["size", "budget", "step limit", "maps x seeds", "optimum (mean)", "best prior-free", "maps"],
+                    cells)
     tuned = _tuned_lines(sizes)
     if tuned:
         records = sorted({s.get("tuned_record") or "gan_transfer/benchmark/tuned_baselines.json"

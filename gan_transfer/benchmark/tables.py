@@ -48,7 +48,7 @@ def text_columns(header: Sequence[str], rows: Sequence[Sequence[str]], keep: int
     width = {j: max(len(str(header[j])), *(len(str(r[j])) for r in rows)) for j in cols}
 
     def line(cells: Sequence[str]) -> str:
-        return " ".join(f"{str(cells[j]):<{width[j]}}" if j == 0 else f"{str(cells[j]):>{width[j]}}" for j in cols)
+        return "  ".join(f"{str(cells[j]):<{width[j]}}" if j == 0 else f"{str(cells[j]):>{width[j]}}" for j in cols)
 
     head = line(header)
     return "\n".join([head, "-" * len(head), *(line(r) for r in rows)])
