@@ -167,3 +167,16 @@ def test_registry_resolves_names_and_refuses_unknown_ones():
     assert get_family(family) is family
     with pytest.raises(ValueError, match="unknown task family 'Lake'"):
         get_family("Lake")
+
+
+@pytest.mark.parametrize("slippery", [True, False])
+def test_discounted_q_star_equals_the_envs_model(maps6, slippery):
+    model = FrozenLakeFamily(is_slippery=slippery).exact_model(maps6)
+    np.testing.assert_allclose(exact.optimal_q_tables(model, gamma=0.95),
+                               fl_model.optimal_q_tables(maps6, gamma=0.95, is_slippery=slippery), atol=1e-8)
+    steps = FrozenLakeFamily(reward="inverse_steps").exact_model(maps6[:2])
+    with pytest.raises(ValueError, match="depends on the step count"):
+        exact.optimal_q_tables(steps)
+    assert exact.optimal_q_tables(steps, stationary_reward=True).shape == (2, 36, 4)
+    with pytest.raises(ValueError, match="discount"):
+        exact.optimal_q_tables(model, gamma=1.0)

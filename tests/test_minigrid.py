@@ -118,6 +118,9 @@ def test_exact_values_of_the_optimum_and_its_greedy_table():
     q[:, :, 2] = 1.0  # always forward: east along row 1, into the wall or the lava
     values = exact.evaluate_greedy(model, q)
     assert np.all(values.success == 0.0) and np.all(values.returns == 0.0)
+    # the discounted Q* (reward unscaled) goes by a shortest path: its greedy policy attains the optimum
+    q_star = exact.optimal_q_tables(model, gamma=0.95, stationary_reward=True)
+    np.testing.assert_allclose(exact.evaluate_greedy(model, q_star).returns, best, atol=1e-12)
 
 
 def test_knowledge_learns_only_true_cells_from_transitions():

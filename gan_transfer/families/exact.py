@@ -9,7 +9,10 @@
   step limit, by finite-horizon dynamic programming over (state, step): the optimum may depend on the step
   (and the reward may, through the model's ``step_scale``), so it bounds every stationary policy.
 
-Both run many layouts at once in compiled loops (numba), one table per layout or every table on every layout.
+- :func:`optimal_q_tables`: the discounted Q* of each layout by value iteration (no step limit), the table a
+  dataset of the family's tasks holds.
+
+They run many layouts at once in compiled loops (numba), one table per layout or every table on every layout.
 """
 
 from __future__ import annotations
@@ -242,4 +245,70 @@ def optimal_value(model: SparseModel, objective: str = "return") -> np.ndarray:
     next_states, probs, rewards, terminal, _, start, scale = _arrays(model, objective)
     out = np.empty(model.n_layouts)
     _optimum_kernel(next_states, probs, rewards, terminal, start, scale, out)
+    return out
+
+
+@numba.njit(cache=True)
+def _value_iteration_kernel(next_states, probs, rewards, terminal, gamma, tol, max_iterations,
+                            out):  # pragma: no cover - compiled
+    n_layouts, n_states, n_actions, n_out = next_states.shape
+    value = np.zeros(n_states)
+    for lay in range(n_layouts):
+        value[:] = 0.0
+        for _ in range(max_iterations):
+            change = 0.0
+            for s in range(n_states):
+                if terminal[lay, s]:
+                    for a in range(n_actions):
+                        out[lay, s, a] = 0.0
+                    continue
+                best = -np.inf
+                for a in range(n_actions):
+                    q = 0.0
+                    for k in range(n_out):
+                        pr = probs[lay, s, a, k]
+                        if pr == 0.0:
+                            continue
+                        s2 = next_states[lay, s, a, k]
+                        gain = rewards[lay, s, a, k]
+                        if not terminal[lay, s2]:
+                            gain += gamma * value[s2]
+                        q += pr * gain
+                    out[lay, s, a] = q
+                    if q > best:
+                        best = q
+                change = max(change, abs(best - value[s]))
+                value[s] = best
+            if change < tol:
+                break
+
+
+def optimal_q_tables(model: SparseModel, gamma: float = 0.95, tol: float = 1e-10, max_iterations: int = 100_000,
+                     stationary_reward: bool = False) -> np.ndarray:
+    """The discounted Q* of each layout by value iteration (no step limit; terminal rows are zero).
+
+    A stationary table cannot see the step count, so the model's rewards must not depend on it: a constant
+    ``step_scale`` is applied; a varying one (MiniGrid's ``1 - 0.9 t / max_steps``, FrozenLake's inverse-steps)
+    is refused unless ``stationary_reward=True``, which uses the outcomes' rewards unscaled.
+
+    :param model: the layouts' model.
+    :param gamma: discount, in [0, 1).
+    :param tol: the sweeps stop when no state's value changes by more than this.
+    :param max_iterations: sweeps at most.
+    :param stationary_reward: use the unscaled rewards when the scale varies with the step.
+    :return: ``[n_layouts, n_states, n_actions]``.
+    """
+    if not 0.0 <= float(gamma) < 1.0:
+        raise ValueError(f"discount is {gamma}; value iteration needs 0 <= gamma < 1")
+    if not float(tol) > 0.0 or int(max_iterations) < 1:
+        raise ValueError(f"tol must be positive and max_iterations at least 1; got {tol}, {max_iterations}")
+    next_states, probs, rewards, terminal, _, _, scale = _arrays(model, "return")
+    if np.all(scale == scale[0]):
+        rewards = rewards * scale[0]
+    elif not stationary_reward:
+        raise ValueError(f"task family {model.family!r}: the reward depends on the step count, which a Q-table "
+                         "cannot see; pass stationary_reward=True to use the rewards unscaled")
+    out = np.zeros((model.n_layouts, model.n_states, model.n_actions))
+    _value_iteration_kernel(next_states, probs, np.ascontiguousarray(rewards), terminal, float(gamma), float(tol),
+                            int(max_iterations), out)
     return out
