@@ -7,7 +7,8 @@
   between, stops there (the dynamics do not depend on the step: it would cycle without reward to the limit).
 - :func:`optimal_value`: the exact best expected return (or success probability) from the start within the
   step limit, by finite-horizon dynamic programming over (state, step): the optimum may depend on the step
-  (and the reward may, through the model's ``step_scale``), so it bounds every stationary policy.
+  (and the reward may, through the model's ``step_scale``), so it bounds every stationary policy. At step
+  ``t`` only the states reachable from the start within ``t`` steps are swept.
 
 - :func:`optimal_q_tables`: the discounted Q* of each layout by value iteration (no step limit), the table a
   dataset of the family's tasks holds.
@@ -107,13 +108,34 @@ def _optimum_kernel(next_states, probs, rewards, terminal, start, scale, out):  
     n_layouts, n_states, n_actions, n_out = next_states.shape
     value = np.zeros(n_states)
     new = np.zeros(n_states)
+    order = np.empty(n_states, np.int64)  # the live states in breadth-first order from the start
+    depth = np.empty(n_states, np.int64)
+    horizon = scale.shape[0]
     for lay in range(n_layouts):
         value[:] = 0.0
-        for t in range(scale.shape[0] - 1, -1, -1):
-            for s in range(n_states):
-                if terminal[lay, s]:
-                    new[s] = 0.0
-                    continue
+        new[:] = 0.0
+        depth[:] = -1
+        depth[start[lay]] = 0
+        order[0] = start[lay]
+        head, tail = 0, 1
+        while head < tail:
+            s = order[head]
+            head += 1
+            for a in range(n_actions):
+                for k in range(n_out):
+                    if probs[lay, s, a, k] > 0.0:
+                        s2 = next_states[lay, s, a, k]
+                        if depth[s2] < 0 and not terminal[lay, s2]:
+                            depth[s2] = depth[s] + 1
+                            order[tail] = s2
+                            tail += 1
+        # at step t only the live states reachable within t steps matter: a prefix of the breadth-first order
+        n_live = tail
+        for t in range(horizon - 1, -1, -1):
+            while n_live > 0 and depth[order[n_live - 1]] > t:
+                n_live -= 1
+            for i in range(n_live):
+                s = order[i]
                 best = -np.inf
                 for a in range(n_actions):
                     q = 0.0
