@@ -8,9 +8,11 @@ its process ends, however it ends, so a killed run never leaves a stale lock tha
 the lock file itself may stay, but it is only a place to lock, never a sign of a running process.
 
 Within one process the lock is re-entrant (the scale preset locks ``size_<n>/`` and then runs the
-benchmark into that same folder). The holder's line in the lock file is the one file the package
-writes in place rather than atomically: the lock belongs to the file's inode, which a rename would
-replace. This module needs nothing but the standard library (``fcntl``: POSIX systems only).
+benchmark into that same folder). A folder the lock created and nothing else was written into (a run
+that failed on a bad prior, say) is removed again when the lock is released. The holder's line in
+the lock file is the one file the package writes in place rather than atomically: the lock belongs
+to the file's inode, which a rename would replace. This module needs nothing but the standard
+library (``fcntl``: POSIX systems only).
 """
 
 from __future__ import annotations
@@ -38,10 +40,12 @@ class FolderLockedError(BlockingIOError):
 
 
 class _Held:
-    """A lock this process holds: the open lock file and how many callers share it."""
+    """A lock this process holds: the open lock file, how many callers share it, whether it made the folder."""
 
-    def __init__(self, handle: IO[str]) -> None:
+    def __init__(self, handle: IO[str], path: Path, created: list[Path]) -> None:
         self.handle = handle
+        self.path = path
+        self.created = created  # the folders the lock made, deepest first
         self.count = 1
 
 
@@ -102,6 +106,7 @@ def acquire_folder(folder: str | os.PathLike, what: str = "output folder", wait:
         if key in _held:
             _held[key].count += 1
             return path
+        created = [p for p in (path, *path.parents) if not p.exists()]
         path.mkdir(parents=True, exist_ok=True)
         handle = open(path / LOCK_FILE, "a+", encoding="utf-8")  # noqa: SIM115 - held until release
         try:
@@ -118,7 +123,7 @@ def acquire_folder(folder: str | os.PathLike, what: str = "output folder", wait:
         except BaseException:
             handle.close()
             raise
-        _held[key] = _Held(handle)
+        _held[key] = _Held(handle, path, created)
     return path
 
 
@@ -135,6 +140,12 @@ def release_folder(folder: str | os.PathLike) -> None:
         held.count -= 1
         if held.count == 0:
             del _held[key]
+            if held.created:  # a run that failed before writing anything leaves no folder behind
+                with contextlib.suppress(OSError):
+                    if [p.name for p in held.path.iterdir()] == [LOCK_FILE]:
+                        (held.path / LOCK_FILE).unlink()
+                        for folder in held.created:
+                            folder.rmdir()  # an OSError (not empty) ends it
             with contextlib.suppress(OSError):
                 fcntl.flock(held.handle.fileno(), fcntl.LOCK_UN)
             held.handle.close()

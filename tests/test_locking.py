@@ -154,3 +154,19 @@ def test_the_scale_preset_locks_only_the_size_it_writes(tmp_path: Path, monkeypa
     finally:
         proc.kill()
         proc.wait(timeout=30)
+
+
+def test_a_benchmark_that_fails_before_writing_leaves_no_folder(tmp_path: Path) -> None:
+    from gan_transfer.benchmark import run_benchmark
+
+    out = tmp_path / "new" / "results"
+    with pytest.raises((ValueError, FileNotFoundError)):
+        run_benchmark("quick", out=out, prior=tmp_path / "no_such_prior", methods=("vanilla", "disc_pair"), n_maps=2,
+                      seeds=1, timesteps=1000, progress=False)  # fmt: skip
+    assert not (tmp_path / "new").exists() and not holds_folder(out)
+    kept = tmp_path / "kept"
+    kept.mkdir()
+    (kept / "notes.txt").write_text("mine")
+    with lock_folder(kept):
+        pass
+    assert sorted(p.name for p in kept.iterdir()) == [LOCK_FILE, "notes.txt"]  # a folder it did not make stays
