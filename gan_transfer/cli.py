@@ -785,7 +785,7 @@ def _cmd_tune(args: argparse.Namespace) -> int:
     result = run_tune(ds, grid=args.grid, training=training, timesteps=args.timesteps, eval_every=args.eval_every,
                       seeds=args.seeds, n_maps=args.n_maps, work=args.work, record=args.record, name=args.name,
                       command=command, dataset_command=_dataset_command(ds.config, args.dataset), note=args.note,
-                      progress=not args.quiet, publish=args.publish)
+                      progress=not args.quiet, publish=args.publish, overwrite=args.overwrite)
     rec = result.record
     budget = rec["budget"]
     print(f"tune: {len(rec['settings'])} settings x {budget['n_maps']} validation maps x {len(budget['seeds'])} "
@@ -827,6 +827,8 @@ def _setup_tune(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--publish", action="store_true",
                    help="allow --work or --record inside benchmarks/results/ or the package, e.g. the shipped "
                         "prior's selection record (maintainers; default: refused)")
+    p.add_argument("--overwrite", action="store_true",
+                   help="replace a record of another search at --record (a rerun of the same search resumes it)")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     p.set_defaults(func=_cmd_tune)
 

@@ -213,3 +213,37 @@ def test_tune_baselines_loads_its_prior_4x4(tmp_path, capsys) -> None:
                str(tmp_path / "r.json")])
     err = capsys.readouterr().err
     assert rc == 2 and "must be a conditional prior" in err and "AttributeError" not in err
+
+
+@pytest.fixture(scope="module")
+def small_dataset(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("ds") / "3x3"
+    assert main(["dataset", "--size", "3", "--solver", "value-iteration", "--quiet", "--workers", "1",
+                 "--out", str(out)]) == 0
+    return out
+
+
+def test_tune_refuses_a_record_of_another_search_before_any_work(small_dataset, tmp_path, capsys) -> None:
+    import json
+
+    from gan_transfer.benchmark.tune import PriorTraining, _check_same_search, _data_hash, parse_grid
+    from gan_transfer.dataset import load_dataset
+
+    record = tmp_path / "record.json"
+    record.write_text(json.dumps({"grid": {"l1_weight": [1.0]}, "budget": {"timesteps": 5}}))
+    argv = ["tune", "--dataset", str(small_dataset), "--record", str(record), "--work", str(tmp_path / "w"), "--quiet"]
+    capsys.readouterr()
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert_usage_error(err, "tune", "--overwrite")
+    assert "holds another search" in err and str(record) in err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["record.json"]  # nothing trained, nothing written
+    # the same search's record (a rerun) passes the check
+    ds, grid, training = load_dataset(small_dataset), parse_grid(None), PriorTraining()
+    same = {"grid": {k: list(v) for k, v in grid.items()}, "training": training.as_dict(),
+            "budget": {"timesteps": 20_000, "eval_every": 1000, "seeds": [0, 1]},
+            "dataset": {"data_sha256": _data_hash(ds)}}
+    record.write_text(json.dumps(same))
+    _check_same_search(record, grid, training, 20_000, 1000, 2, ds)
+    with pytest.raises(ValueError, match="its seeds differ"):
+        _check_same_search(record, grid, training, 20_000, 1000, 3, ds)

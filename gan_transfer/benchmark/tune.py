@@ -318,6 +318,23 @@ class TuneResult:
     trained: list[float] = field(default_factory=list)
 
 
+def _check_same_search(record_path: Path, grid: Mapping[str, Any], training: PriorTraining, timesteps: int,
+                       eval_every: int, seeds: int, ds: Any) -> None:
+    """Refuse to replace a record of another search: its grid, training, budget or dataset differ from these."""
+    previous = read_json(record_path, "the record")
+    budget = previous.get("budget") if isinstance(previous.get("budget"), dict) else {}
+    dataset = previous.get("dataset") if isinstance(previous.get("dataset"), dict) else {}
+    mine = {"grid": {k: list(v) for k, v in grid.items()}, "training": training.as_dict(),
+            "timesteps": timesteps, "eval_every": eval_every, "seeds": list(range(seeds)), "data": _data_hash(ds)}
+    theirs = {"grid": previous.get("grid"), "training": previous.get("training"),
+              "timesteps": budget.get("timesteps"), "eval_every": budget.get("eval_every"),
+              "seeds": budget.get("seeds"), "data": dataset.get("data_sha256")}
+    differ = [k for k in mine if json.loads(json.dumps(mine[k])) != theirs[k]]
+    if differ:
+        raise ValueError(f"the record {str(record_path)!r} holds another search (its {', '.join(differ)} differ); "
+                         "choose another --record or pass --overwrite to replace it")
+
+
 def _data_hash(ds: Any) -> str:
     from gan_transfer.prior.base import data_sha256
 
@@ -401,6 +418,7 @@ def run_tune(
     note: str | None = None,
     progress: bool = False,
     publish: bool = False,
+    overwrite: bool = False,
 ) -> TuneResult:
     """Search the conditional prior's and ``cond_pull``'s settings on validation maps and write the record.
 
@@ -421,6 +439,9 @@ def run_tune(
     :param publish: allow ``work`` or ``record`` inside the published results or the package (e.g. the shipped
         prior's ``gan_transfer/prior/pretrained/conditional_4x4_selection.json``; :mod:`gan_transfer.publishing`);
         refused otherwise, before any work.
+    :param overwrite: replace a record of another search (another grid, training, budget or dataset) at
+        ``record``; without it such a record is refused before any work (the same search's record is
+        rewritten: a rerun resumes).
     :return: a :class:`TuneResult`.
     """
     from gan_transfer.dataset import load_dataset
@@ -450,6 +471,8 @@ def run_tune(
         raise ValueError(f"name {name!r} must be a file name (no folder part)")
     work = check_output_dir(work if work is not None else Path("runs") / "tune" / name, "the work folder")
     record_path = check_output_file(record if record is not None else work / f"{name}_selection.json", "the record")
+    if record_path.is_file() and not overwrite:
+        _check_same_search(record_path, grid_values, training, timesteps, eval_every, seeds, ds)
 
     priors: dict[float, Any] = {}
     stems = {l1: work / "priors" / f"l1w{_num(l1)}" / name for l1 in dict.fromkeys(s.l1_weight for s in settings)}
