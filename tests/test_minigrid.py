@@ -8,6 +8,7 @@ import sys
 import gymnasium as gym
 import numpy as np
 import pytest
+from minigrid.minigrid_env import MiniGridEnv
 
 import gan_transfer  # noqa: F401  (registers the ids)
 from gan_transfer.families import exact
@@ -15,9 +16,6 @@ from gan_transfer.families.crosscheck import check_family, run_episode
 from gan_transfer.families.minigrid import MINIGRID_IDS, N_LAYOUTS, MiniGridFamily
 from gan_transfer.families.minigrid_knowledge import FLOOR, GOAL, LAVA, UNKNOWN, WALL
 from gan_transfer.families.registry import get_family
-
-pytest.importorskip("minigrid")
-from minigrid.minigrid_env import MiniGridEnv  # noqa: E402
 
 TILE_CODE = {"S": FLOOR, "F": FLOOR, "W": WALL, "L": LAVA, "G": GOAL}
 
