@@ -718,7 +718,7 @@ def _setup_train_conditional_prior(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("train-conditional-prior",
                        help="train the experience-conditioned prior on a dataset's train split (minus validation maps)")
     p.add_argument("--dataset", required=True, help="dataset folder (gan-transfer dataset --out)")
-    p.add_argument("--out", required=True, help="output folder")
+    p.add_argument("--out", required=True, help="output folder (<name>.safetensors/.json, see --name)")
     p.add_argument("--name", type=at.file_name(), default=None, help="checkpoint stem (default conditional_<n>x<n>)")
     _conditional_training_arguments(p, l1_weight=100.0, threads=None)
     p.add_argument("--device", type=at.device(), default="cpu", help="torch device: cpu, cuda, cuda:<i> or auto")
