@@ -91,7 +91,11 @@ def read_json(
     size = p.stat().st_size
     if size > max_bytes:
         raise ValueError(f"{what} {p} is {size} bytes, over the {max_bytes}-byte limit")
-    value = parse_json(p.read_bytes(), f"{what} {p}", max_depth=max_depth)
+    with open(p, "rb") as fh:
+        data = fh.read(max_bytes + 1)  # bounded even if the file grew after the size was checked
+    if len(data) > max_bytes:
+        raise ValueError(f"{what} {p} is over the {max_bytes}-byte limit")
+    value = parse_json(data, f"{what} {p}", max_depth=max_depth)
     if expect is not None and not isinstance(value, expect):
         raise ValueError(f"{what} {p} must hold a JSON {expect.__name__}, got {type(value).__name__}")
     return value

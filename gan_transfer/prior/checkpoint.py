@@ -38,8 +38,10 @@ from gan_transfer.prior.paths import METADATA_SUFFIX, TENSORS_SUFFIX, checkpoint
 
 #: Larger metadata files are refused before parsing (a real one is a few kB).
 MAX_METADATA_BYTES = 1 << 20
-#: Larger tensor files are refused before reading (the 4x4 prior is under 4 MB).
-MAX_TENSOR_BYTES = 1 << 31
+#: Larger tensor files are refused before reading (the 4x4 prior is under 4 MB; the caps of
+#: :mod:`gan_transfer.prior.limits` admit networks of at most 400 MB): 1 GiB, so a load (the bytes, then the
+#: tensors) stays under 4 GiB of resident memory.
+MAX_TENSOR_BYTES = 1 << 30
 #: Longer safetensors headers are refused before reading (a prior's is a few kB).
 MAX_HEADER_BYTES = 1 << 20
 #: Bytes per element of the safetensors dtypes.
@@ -304,8 +306,12 @@ def load_checkpoint(
     specs = read_tensor_header(tensor_path)
     if declared is not None:
         check_layout(declared, specs, str(tensor_path))
-    # read once, then hash and parse the same bytes: the file cannot change between the two
-    blob = tensor_path.read_bytes()
+    # read once (never more than the header implied), then hash and parse the same bytes: the file cannot change
+    expected_size = tensor_path.stat().st_size
+    with open(tensor_path, "rb") as fh:
+        blob = fh.read(min(expected_size, MAX_TENSOR_BYTES) + 1)
+    if len(blob) != expected_size or len(blob) > MAX_TENSOR_BYTES:
+        raise ValueError(f"{tensor_path} changed while it was read ({len(blob)} bytes, {expected_size} expected)")
     if hashlib.sha256(blob).hexdigest() != expected:
         raise ValueError(
             f"{tensor_path} does not match its metadata (sha256 differs): the file is truncated, "
