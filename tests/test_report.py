@@ -77,7 +77,7 @@ def test_intervals_say_why_they_are_missing():
     ref = np.zeros((20, 1))
     ref[0] = 1.0
     partial = mt.bootstrap_ratio(np.ones((20, 1)), ref, n_boot=200)
-    assert np.isfinite(partial.value) and not partial.computed and "the reference is 0 in" in format(partial)
+    assert np.isfinite(partial.value) and not partial.computed and "reference 0 in" in format(partial)
     assert not mt.bootstrap_mean(np.random.default_rng(0).random((5, 2)), min_runs=5).reason
 
 

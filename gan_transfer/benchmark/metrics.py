@@ -201,7 +201,7 @@ def _interval(point: float, reps: np.ndarray, level: float) -> Interval:
         return Interval(nan, nan, nan, "undefined")
     bad = int(np.count_nonzero(~np.isfinite(reps)))
     if bad:  # e.g. a ratio to a reference that is 0 in some resamples: the interval is unbounded
-        return Interval(float(point), nan, nan, f"undefined in {bad} of {reps.size} resamples")
+        return Interval(float(point), nan, nan, f"undefined in {bad}/{reps.size} resamples")
     alpha = (1.0 - level) / 2.0
     lo, hi = np.quantile(reps, [alpha, 1.0 - alpha])
     return Interval(float(point), float(lo), float(hi))
@@ -268,7 +268,7 @@ def bootstrap_ratio(x: np.ndarray, x_baseline: np.ndarray, **kwargs) -> Interval
     if not np.isfinite(iv.value) and float(np.mean(x_baseline)) == 0.0:
         return Interval(iv.value, iv.low, iv.high, "the reference's mean is 0")
     if iv.reason is not None and iv.reason.startswith("undefined in"):
-        return Interval(iv.value, iv.low, iv.high, iv.reason.replace("undefined", "the reference is 0", 1))
+        return Interval(iv.value, iv.low, iv.high, iv.reason.replace("undefined", "reference 0", 1))
     return iv
 
 

@@ -104,7 +104,8 @@ def _comparisons(r: dict, runs: dict, name: str, kw: dict) -> dict[str, Any]:
     row: dict[str, Any] = {}
     for ref in REFERENCES:
         base, sfx = runs.get(ref), suffix(ref)
-        row[f"auc_ratio{sfx}"] = None if base is None else mt.bootstrap_ratio(r["auc"], base["auc"], **kw)
+        row[f"auc_ratio{sfx}"] = (None if base is None else mt.Interval(1.0, 1.0, 1.0) if ref == name  # itself
+                                  else mt.bootstrap_ratio(r["auc"], base["auc"], **kw))
         row[f"regret_ratio{sfx}"] = (None if base is None or ref == name else
                                      mt.bootstrap_ratio(r["regret"], base["regret"], **kw))
         for k in BETTER:
