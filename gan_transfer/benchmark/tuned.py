@@ -2,9 +2,11 @@
 
 ``gan-transfer tune-baselines`` (:func:`gan_transfer.benchmark.tune_q.run_tune_q`) searches each family of
 prior-free baseline (:data:`FAMILIES`: epsilon-greedy Q-learning, optimistic initial values, a UCB-style
-bonus) on validation maps for each (size, budget) and writes the search to :data:`RECORD` (package
-data). :func:`tuned_settings` reads the setting chosen there; the benchmark's ``*_sized`` rows take their
-Q-learning settings from it, so every tuned baseline is tuned for the budget it runs at.
+bonus) on validation maps for each (size, budget) and writes the search to a record (by default
+``runs/tune_baselines/tuned_baselines.json``; the shipped one, :data:`RECORD`, package data, only with
+``--publish``). :func:`tuned_settings` reads the setting chosen there; the benchmark's ``*_sized`` rows take
+their Q-learning settings from :data:`RECORD`, or from a user's record (``benchmark --tuned-record PATH``), so
+every tuned baseline is tuned for the budget it runs at.
 """
 
 from __future__ import annotations
