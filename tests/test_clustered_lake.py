@@ -57,7 +57,9 @@ def test_hole_share_matches_generate_maps_and_holes_come_in_lakes(family, size):
 
 def test_the_family_runs_on_frozen_lakes_rules_with_its_own_sets(family):
     assert family.name == "ClusteredLake" and isinstance(family, FrozenLakeFamily)
-    assert family.n_layouts(6) is None and family.is_split(6) and family.conditional_sampler(6) is None
+    assert family.n_layouts(6) is None and family.is_split(6)
+    # FrozenLake's independent-tiles sampler is not this family's prior: not inherited
+    assert FrozenLakeFamily.conditional_sampler(family, 6) is None
     train = family.layout_set(6, "train", 30)
     assert train == family.layout_set(6, "train", 30) and len(set(train)) == 30
     test = family.layout_set(6, "test", 30, exclude=train)
