@@ -19,6 +19,15 @@ within one run: quote ratios. Targets: ``QLearning.learn`` >= 0.9 of the tight l
 pair >= 3,000 steps/s.
 
     OMP_NUM_THREADS=1 python benchmarks/bench_agents.py [--timesteps 20000] [--repeats 11]
+
+``--eval-cost`` measures instead what the agents' exact evaluation in a TensorBoard run costs (the exact
+greedy success, its fraction of the optimum and the policy image every ``eval_freq`` timesteps, default
+``"auto"``): on 8x8 and 16x16 maps, ``QLearning.learn`` with ``tensorboard_log`` and its default
+``eval_freq`` against the same run with ``eval_freq=0``, interleaved ``--repeats`` times, each run
+``--evals`` intervals long. It prints the CPU seconds the evaluations took (timed one by one) as a share
+of the run's, and the ratio of the medians of the two runs; target: at most 5 %.
+
+    OMP_NUM_THREADS=1 python benchmarks/bench_agents.py --eval-cost [--repeats 5] [--evals 10]
 """
 
 from __future__ import annotations
@@ -101,6 +110,57 @@ def thesis_sized_prior() -> tuple[PolicyGAN, str]:
         return prior, "thesis architecture, random weights (default prior not shipped)"
 
 
+def eval_cost_run(size: int, total: int, seed: int, eval_freq: int | str, log_dir: str) -> tuple[float, list[float]]:
+    """One TensorBoard run of ``QLearning``: CPU seconds of ``learn`` and of each evaluation (the first one
+    includes the map's exact optimum, computed once)."""
+    env = gym.make("RandomisedFrozenLake-v0", size=size, map_seed=90_001, reward="sparse")
+    model = QLearning(env, seed=seed, tensorboard_log=log_dir, eval_freq=eval_freq)
+    spent: list[float] = []
+    evaluate = model._evaluate_exactly
+
+    def timed() -> int:
+        start = time.process_time()
+        try:
+            return evaluate()
+        finally:
+            spent.append(time.process_time() - start)
+
+    model._evaluate_exactly = timed  # type: ignore[method-assign]
+    start = time.process_time()
+    model.learn(total, log_interval=None)
+    return time.process_time() - start, spent
+
+
+def eval_cost(repeats: int, evals: int, seed: int) -> None:
+    """The ``--eval-cost`` measurement (see the module's docstring)."""
+    import tempfile
+
+    from gan_transfer.callbacks import auto_eval_freq
+
+    for size in (8, 16):
+        every = auto_eval_freq(size * size)
+        total = every * evals
+        share, on, off, first, later = [], [], [], [], []
+        with tempfile.TemporaryDirectory() as log_dir:
+            for rep in range(repeats):
+                seconds, spent = eval_cost_run(size, total, seed + rep, "auto", log_dir)
+                on.append(seconds)
+                share.append(sum(spent) / seconds)
+                first.append(spent[0])
+                later.append(statistics.median(spent[1:]))
+                off.append(eval_cost_run(size, total, seed + rep, 0, log_dir)[0])
+                print(f"{size}x{size} run {rep}: {len(spent)} evaluations, {sum(spent):.3f} s of {seconds:.2f} s "
+                      f"({100 * share[-1]:.2f} %; the first {1e3 * first[-1]:.1f} ms, then {1e3 * later[-1]:.2f} ms "
+                      f"each); eval_freq=0: {off[-1]:.2f} s")
+        with_eval, without = statistics.median(on), statistics.median(off)
+        print(f"{size}x{size}: eval_freq auto = {every:,}, {total:,} steps; evaluations' share of learn: median "
+              f"{100 * statistics.median(share):.2f} % (target <= 5 %); an evaluation "
+              f"{1e3 * statistics.median(later):.2f} ms (the first, with the map's optimum, "
+              f"{1e3 * statistics.median(first):.1f} ms); median learn "
+              f"{with_eval:.2f} s with, {without:.2f} s without (ratio {with_eval / without:.3f})")
+    print(load())
+
+
 def load() -> str:
     return "load average " + " ".join(f"{x:.2f}" for x in os.getloadavg())
 
@@ -110,7 +170,13 @@ def main() -> None:
     parser.add_argument("--timesteps", type=int, default=20_000)
     parser.add_argument("--repeats", type=int, default=11)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--eval-cost", action="store_true",
+                        help="measure the exact evaluation's share of a TensorBoard run instead (8x8, 16x16)")
+    parser.add_argument("--evals", type=int, default=10, help="--eval-cost: evaluation intervals per run")
     args = parser.parse_args()
+    if args.eval_cost:
+        eval_cost(args.repeats, args.evals, args.seed)
+        return
     prior, prior_label = thesis_sized_prior()
     print(f"prior: {prior_label}; discriminator hidden {prior.discriminator_hidden}; "
           f"OMP_NUM_THREADS={os.environ.get('OMP_NUM_THREADS', 'unset')}; {load()}")

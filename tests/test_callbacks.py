@@ -41,7 +41,9 @@ def read_events(folder) -> EventAccumulator:
 
 def test_tensorboard_scalars_images_and_hparams_read_back(tmp_path, tiny_prior):
     env = gym.make("RandomisedFrozenLake-v0", map_seed=3, reward="inverse_steps")
-    model = GANQLearning(env, prior=tiny_prior, tensorboard_log=str(tmp_path), prior_warmup_episodes=5, seed=0)
+    # eval_freq=0: the agent's own exact evaluation is off, so every eval/* point is the callback's
+    model = GANQLearning(env, prior=tiny_prior, tensorboard_log=str(tmp_path), prior_warmup_episodes=5, seed=0,
+                         eval_freq=0)
     callbacks = [RewardCurveCallback(), ExactValueCallback(eval_freq=1000), PriorScoreCallback(freq=500),
                  QTableImageCallback(freq=1500)]
     model.learn(3000, callback=callbacks, tb_log_name="gan_pair", log_interval=10)
@@ -51,14 +53,31 @@ def test_tensorboard_scalars_images_and_hparams_read_back(tmp_path, tiny_prior):
                 "eval/exact_success", "eval/exact_success_fraction", "eval/exact_return", "prior/score"):
         assert tag in scalars, tag
     assert acc.Tags()["images"] == ["qtable/heatmap"]
+    assert [e.step for e in acc.Images("qtable/heatmap")] == [1500, 3000]
     steps = [e.step for e in acc.Scalars("rollout/ep_rew_mean")]
     assert steps == sorted(steps) and steps[-1] == model.num_timesteps  # x axis: timesteps
-    last_exact = acc.Scalars("eval/exact_success")[-1].value
-    assert last_exact == pytest.approx(callbacks[1].success[-1], rel=1e-6)
-    assert acc.Scalars("prior/score")[-1].value == pytest.approx(callbacks[2].scores[-1], rel=1e-6)
+    # each callback's points at the steps it computed them, with the values it computed
+    exact = acc.Scalars("eval/exact_success")
+    assert [e.step for e in exact] == callbacks[1].timesteps == [1000, 2000, 3000]
+    np.testing.assert_allclose([e.value for e in exact], callbacks[1].success, rtol=1e-6)
+    score = acc.Scalars("prior/score")
+    assert [e.step for e in score] == callbacks[2].timesteps == list(range(500, 3001, 500))
+    np.testing.assert_allclose([e.value for e in score], callbacks[2].scores, rtol=1e-6)
+    rolling = acc.Scalars("curve/ep_reward")
+    assert [e.step for e in rolling] == callbacks[0].timesteps  # one point per episode, at its last step
     hparams = acc.PluginTagToContent("hparams")
     assert "_hparams_/experiment" in hparams
     assert b"prior_update" in hparams["_hparams_/session_start_info"]
+
+
+def test_exact_value_callback_keeps_every_point_between_two_dumps(tmp_path):
+    env = gym.make("FrozenLake-v1")
+    cb = ExactValueCallback(eval_freq=300)
+    # log_interval=None: the agent dumps its logs only at the end; recorded values would collapse to one point
+    QLearning(env, seed=0, tensorboard_log=str(tmp_path), eval_freq=0).learn(1500, callback=cb, log_interval=None)
+    exact = read_events(tmp_path / "QLearning_1").Scalars("eval/exact_success_fraction")
+    assert [e.step for e in exact] == [300, 600, 900, 1200, 1500]
+    np.testing.assert_allclose([e.value for e in exact], cb.success_fraction, rtol=1e-6)
 
 
 def test_exact_value_callback_on_gymnasium_frozenlake():

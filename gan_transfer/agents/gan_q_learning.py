@@ -29,6 +29,7 @@ original checkpoint, and a loaded agent goes on as the saved one would.
 
 from __future__ import annotations
 
+import os
 from typing import Any
 
 import numpy as np
@@ -40,6 +41,7 @@ from gan_transfer.agents.conditional import ConditionalQuery, QueryRecord
 from gan_transfer.agents.prior_terms import TERM_RECORD, DiscriminatorTerm, L2Pull, StepTerm, TermRecord
 from gan_transfer.agents.q_learning import QLearning, check_env_given
 from gan_transfer.agents.search import SEARCH_RECORD, GlobalSearch, SearchRecord, check_sample_counts, check_scoring
+from gan_transfer.callbacks.writer import write_scalars
 from gan_transfer.hyperparameters import (
     MAX_EPISODES,
     check_bool,
@@ -109,6 +111,17 @@ def _check_settings(
             check_int(count, name, 1, MAX_EPISODES)
     check_pull_step(proposal_beta, "proposal_beta")
     check_prior_update(proposal_mode)
+
+
+def prior_name(prior: Any) -> str:
+    """How a prior was given, for the hparams: a shipped name or path as given, else its class.
+
+    :param prior: the ``prior`` argument of :class:`GANQLearning`.
+    :return: ``"default"``, ``"conditional"``, a path, or ``"<Class> object"``.
+    """
+    if isinstance(prior, (str, os.PathLike)):
+        return os.fspath(prior)
+    return f"{type(prior).__name__} object"
 
 
 class GANQLearning(QLearning):
@@ -256,6 +269,9 @@ class GANQLearning(QLearning):
         self._search_record = SearchRecord()
         self._query_record = QueryRecord()
         self._prior_metadata: dict = {}
+        #: how the prior was named when the agent was made (a shipped name, a path or a class); a loaded agent's
+        #: comes from its zip
+        self._prior_name = prior_name(prior) if _init_setup_model else "the agent's zip"
         self.prior: Any = None
         self._query: ConditionalQuery | None = None
         #: the discriminator term of the current ``learn`` (a query gives it the newly conditioned discriminator)
@@ -388,9 +404,9 @@ class GANQLearning(QLearning):
         if self._term is not None:
             self._term.discriminator = self._query.discriminator()
         if getattr(self, "_logger", None) is not None:  # the logger exists once learn has started
-            self.logger.record("prior/proposal_score", score)
-            self.logger.record("prior/known_fraction", self._query.known_fraction())
-            self.logger.record("prior/requeries", self.requeries)
+            write_scalars(self.logger, {"prior/proposal_score": score, "prior/known_fraction":
+                                        self._query.known_fraction(), "prior/requeries": self.requeries},
+                          self.num_timesteps)
         return self._query.proposal.copy()
 
     # ----------------------------------------------------------------- storage
@@ -426,6 +442,7 @@ class GANQLearning(QLearning):
             "_search_record": SEARCH_RECORD,
             "_query_record": cond.QUERY_RECORD,
             "_prior_metadata": ser.PlainDict(),
+            "_prior_name": ser.Str(),
         }
 
     def _on_tensors_loaded(self) -> None:
@@ -445,24 +462,58 @@ class GANQLearning(QLearning):
         self._attach_prior(prior)
 
     def hyperparameters(self) -> dict[str, float | int | str | bool]:
+        """The settings this agent uses, and only those (also logged as hparams), with its prior's name and id.
+
+        :class:`QLearning`'s, then ``prior`` (the name the agent was given: ``"default"``, ``"conditional"``,
+        a path, or the class of a prior object), ``prior_id`` (its content hash,
+        :func:`gan_transfer.benchmark.priors.prior_id`: the id a benchmark's ``config.json`` records for the
+        same prior on maps of this size) and ``prior_format``; the discriminator term's settings only when
+        it acts (its fade only with an unconditional prior: a conditional one's is never faded), global
+        search's with ``init="global_search"``, the conditional query's and pull's with a conditional prior.
+        ``init`` is where the table really starts: ``"global_search"``, ``"proposal"`` (a conditional
+        prior's first proposal) or :class:`QLearning`'s.
+
+        :return: name -> value (str, float, int or bool).
+        """
+        from gan_transfer.benchmark.priors import prior_id
+
         hp = super().hyperparameters()
-        hp.update(
-            prior_update=self.prior_update or "none",
-            prior_beta=self.prior_beta if self.prior_update else 0.0,
-            prior_loss=self.prior_loss,
-            prior_warmup_episodes=self.prior_warmup_episodes,
-            prior_max_step=-1.0 if self.prior_max_step is None else self.prior_max_step,
-            init=self.init,
-            n_samples=self.n_samples if self.init == "global_search" else 0,
-            search_episodes=self.search_episodes if self.init == "global_search" else 0,
-            search_scoring=self.search_scoring if self.init == "global_search" else "none",
-            conditional=self.conditional,
-            requery_every=self.requery_every if self.conditional else 0,
-            requery_samples=self.requery_samples if self.conditional else 0,
-            proposal_beta=self.proposal_beta if self.conditional else 0.0,
-            proposal_mode=self.proposal_mode if self.conditional else "none",
-        )
+        hp.update(prior=self._prior_name, prior_id=prior_id(self.prior) if self.prior is not None else "none",
+                  prior_format=str(self._prior_metadata.get("format", "unknown")), conditional=self.conditional,
+                  prior_update=self.prior_update or "none")
+        if self.prior_update is not None and self.prior_beta != 0.0:
+            hp.update(prior_beta=self.prior_beta, prior_loss=self.prior_loss,
+                      prior_warmup_episodes=self.prior_warmup_episodes,
+                      prior_max_step="unbounded" if self.prior_max_step is None else self.prior_max_step)
+            if not self.conditional:
+                hp["prior_anneal_fraction"] = ("constant" if self.prior_anneal_fraction is None
+                                               else self.prior_anneal_fraction)
+        if self.init == "global_search":
+            hp.update(n_samples=self.n_samples, search_scoring=self.search_scoring)
+            if self.search_scoring == "rollouts":
+                hp["search_episodes"] = self.search_episodes
+        if self.conditional:
+            hp.update(requery_every=self.requery_every, requery_samples=self.requery_samples,
+                      requery_on_change=self.requery_on_change, assume_goal=self.assume_goal,
+                      proposal_beta=self.proposal_beta)
+            if self.proposal_beta:
+                hp["proposal_mode"] = self.proposal_mode
         return hp
+
+    def initialisation(self) -> dict[str, float | str]:
+        """Where the table starts: global search's best sample, a conditional prior's first proposal, or
+        :meth:`QLearning.initialisation`'s.
+
+        :return: ``{"init": ...}`` (with ``q_init_value`` for a value).
+        """
+        if self.init == "global_search":
+            return {"init": "global_search"}
+        if self.conditional and self.proposal_init:
+            return {"init": "proposal"}
+        return super().initialisation()
+
+    def _knowledge_codes(self) -> np.ndarray | None:
+        return self.knowledge
 
     # ----------------------------------------------------------------- episodes and the start of learn
 
@@ -527,7 +578,7 @@ class GANQLearning(QLearning):
     def _log_search(self) -> None:
         result = self.search_result
         self.logger.record("search/scoring", result["scoring"], exclude="tensorboard")
-        self.logger.record("search/exact", float(result["scoring"] == "exact"))
-        self.logger.record("search/timesteps", self.search_timesteps)
-        self.logger.record("search/best_score", result["best_score"])
-        self.logger.record("search/mean_score", result["mean_score"])
+        write_scalars(self.logger, {"search/exact": float(result["scoring"] == "exact"),
+                                    "search/timesteps": self.search_timesteps,
+                                    "search/best_score": result["best_score"],
+                                    "search/mean_score": result["mean_score"]}, self.num_timesteps)

@@ -38,6 +38,15 @@ from gan_transfer.agents.arguments import check_learn_arguments, check_load_argu
 from gan_transfer.agents.divergence import check_agent_table
 from gan_transfer.agents.policies import QTablePolicy, check_discrete_spaces
 from gan_transfer.agents.prior_terms import L2Pull, StepTerm
+from gan_transfer.callbacks.exact_eval import (
+    EXACT_SUCCESS,
+    EXACT_SUCCESS_FRACTION,
+    ExactEvaluator,
+    auto_eval_freq,
+    check_eval_freq,
+)
+from gan_transfer.callbacks.policy_image import POLICY_IMAGE_TAG, log_policy_image
+from gan_transfer.callbacks.writer import has_tensorboard, write_scalars
 from gan_transfer.hyperparameters import (
     MAX_ABS_Q,
     MAX_STATS_WINDOW,
@@ -223,7 +232,16 @@ class QLearning(BaseAlgorithm):
     :param l2_beta: the L2 step size (the thesis's 0.5, :data:`gan_transfer.presets.THESIS_L2_BETA`).
     :param l2_mode: ``"whole"`` table, the visited ``"pair"`` (s, a), or the visited ``"row"`` s.
     :param stats_window_size: episodes averaged in ``rollout/ep_rew_mean`` and ``rollout/success_rate``.
-    :param tensorboard_log: TensorBoard log folder (``None``: no TensorBoard).
+    :param tensorboard_log: TensorBoard log folder (``None``: no TensorBoard). With it, ``learn`` also writes
+        the exact greedy success of the current table and its fraction of the map's optimum
+        (``eval/exact_success``, ``eval/exact_success_fraction``; ``eval/exact_return*`` too under
+        ``reward="inverse_steps"``) and the greedy policy drawn on the map (``policy/map``) every
+        ``eval_freq`` timesteps, each at the timestep it was computed (and at 0 when training starts
+        there). SB3's ``rollout/success_rate`` is the online figure of the epsilon-greedy episodes.
+    :param eval_freq: timesteps between two exact evaluations (TensorBoard runs only). ``"auto"``
+        (default): :func:`~gan_transfer.callbacks.exact_eval.auto_eval_freq` of the map's states (2,000 on
+        4x4, 4,000 on 8x8, 16,000 on 16x16: under 5 % of the learning time); 0: none. An env whose model
+        is not known (not a FrozenLake env) is not evaluated.
     :param verbose: 0 silent, 1 training logs on stdout.
     :param seed: seed of the agent's generators (exploration) and of the env.
     :param device: accepted for SB3 compatibility; the table always stays on the CPU.
@@ -252,12 +270,14 @@ class QLearning(BaseAlgorithm):
         ucb_bonus: float = UCB_EXPLORATION["ucb_bonus"],
         stats_window_size: int = 100,
         tensorboard_log: str | None = None,
+        eval_freq: int | str = "auto",
         verbose: int = 0,
         seed: int | None = None,
         device: th.device | str = "auto",
         _init_setup_model: bool = True,
     ) -> None:
         learning_rate = check_learning_rate(learning_rate)
+        eval_freq = check_eval_freq(eval_freq)
         gamma = check_gamma(gamma)
         exploration_initial_eps = check_epsilon(exploration_initial_eps, "exploration_initial_eps")
         exploration_final_eps = check_epsilon(exploration_final_eps, "exploration_final_eps")
@@ -309,6 +329,12 @@ class QLearning(BaseAlgorithm):
             self.exploration_rate = 0.0
         #: episodes seen over the agent's whole life (warm-ups count these; never reset by ``learn``)
         self._episodes_seen = 0
+        #: timesteps between two exact evaluations in a TensorBoard run (0: none); ``"auto"`` until the spaces are known
+        self.eval_freq: int | str = eval_freq
+        self._resolve_eval_freq()
+        #: the exact evaluations of the current ``learn`` (TensorBoard runs): ``(timestep, {tag: value})``
+        self.exact_evaluations: list[tuple[int, dict[str, float]]] = []
+        self._evaluator: ExactEvaluator | None = None
         self._rng_state: dict | None = None
         if not isinstance(q_init, (str, float)):
             self._q_init_table = _check_table(q_init, self._table_shape("q_init"), "q_init")
@@ -358,7 +384,13 @@ class QLearning(BaseAlgorithm):
         self._extra_tensor_dtypes.append(str(tensor.dtype).replace("torch.", ""))
         self._pending_tensors[name] = tensor
 
+    def _resolve_eval_freq(self) -> None:
+        """``eval_freq="auto"`` becomes the interval of this map size once the spaces are known."""
+        if self.eval_freq == "auto" and getattr(self, "observation_space", None) is not None:
+            self.eval_freq = auto_eval_freq(int(self.observation_space.n))
+
     def _setup_model(self) -> None:
+        self._resolve_eval_freq()
         self._setup_lr_schedule()
         self.exploration_schedule = LinearSchedule(
             self.exploration_initial_eps, self.exploration_final_eps, self.exploration_fraction
@@ -409,6 +441,8 @@ class QLearning(BaseAlgorithm):
             "_q_init_table",
             "_l2_target",
             "_ucb_counts",
+            "_evaluator",
+            "exact_evaluations",
         ]
 
     @classmethod
@@ -433,6 +467,7 @@ class QLearning(BaseAlgorithm):
             "ucb_bonus": ser.Float(0.0),
             "_stats_window_size": ser.Int(1, MAX_STATS_WINDOW),
             "tensorboard_log": ser.Optional(ser.Str()),
+            "eval_freq": ser.Int(0),
             "verbose": ser.Int(0),
             "seed": ser.Optional(ser.Int(None)),
             # training state
@@ -797,26 +832,40 @@ class QLearning(BaseAlgorithm):
         return super().get_parameters()
 
     def hyperparameters(self) -> dict[str, float | int | str | bool]:
-        """The agent's hyperparameters, flat and TensorBoard-friendly (also logged as hparams)."""
-        lr: float | str = self.learning_rate if not callable(self.learning_rate) else repr(self.learning_rate)
-        return {
-            "algo": type(self).__name__,
-            "learning_rate": lr,
-            "gamma": self.gamma,
-            "exploration_initial_eps": self.exploration_initial_eps,
-            "exploration_final_eps": self.exploration_final_eps,
-            "exploration_fraction": self.exploration_fraction,
-            "failure_penalty": self.failure_penalty,
-            "q_init": self.q_init,
-            "q_init_value": self.q_init_value if self.q_init_value is not None else 0.0,
-            "exploration": self.exploration,
-            "ucb_bonus": self.ucb_bonus if self.exploration == "ucb" else 0.0,
-            "l2": self.l2_enabled,
-            "l2_beta": self.l2_beta if self.l2_enabled else 0.0,
-            "l2_mode": self.l2_mode if self.l2_enabled else "none",
-            "n_envs": int(self.n_envs),
-            "seed": -1 if self.seed is None else int(self.seed),
-        }
+        """The settings this agent uses, and only those, flat and TensorBoard-friendly (also logged as hparams).
+
+        Epsilon-greedy exploration gives its learning rate and ``exploration_*`` schedule; UCB its bonus
+        and ``v_max`` (``q_init_value``; it has no learning rate and no schedule). ``init`` is how the
+        table really starts (:meth:`initialisation`); the L2 baseline's settings appear only when it is on.
+
+        :return: name -> value (str, float, int or bool).
+        """
+        hp: dict[str, float | int | str | bool] = {"algo": type(self).__name__, "gamma": self.gamma,
+                                                   "exploration": self.exploration}
+        if self.exploration == "ucb":
+            hp["ucb_bonus"] = self.ucb_bonus
+        else:
+            lr = self.learning_rate if not callable(self.learning_rate) else repr(self.learning_rate)
+            hp.update(learning_rate=lr, exploration_initial_eps=self.exploration_initial_eps,
+                      exploration_final_eps=self.exploration_final_eps,
+                      exploration_fraction=self.exploration_fraction)
+        hp["failure_penalty"] = self.failure_penalty
+        hp.update(self.initialisation())
+        if self.l2_enabled:
+            hp.update(l2_beta=self.l2_beta, l2_mode=self.l2_mode)
+        hp.update(eval_freq=int(self.eval_freq) if isinstance(self.eval_freq, int) else str(self.eval_freq),
+                  n_envs=int(self.n_envs), seed=-1 if self.seed is None else int(self.seed))
+        return hp
+
+    def initialisation(self) -> dict[str, float | str]:
+        """How the table starts: ``{"init": "zeros" | "value" | "table"}``, with ``q_init_value`` for a value.
+
+        :return: the ``init`` entry of :meth:`hyperparameters` (and ``q_init_value`` when every entry starts
+            at one number).
+        """
+        if self.q_init == "value":
+            return {"init": "value", "q_init_value": float(self.q_init_value)}
+        return {"init": self.q_init}
 
     # ----------------------------------------------------------------- training
 
@@ -835,8 +884,38 @@ class QLearning(BaseAlgorithm):
     def _log_hparams(self) -> None:
         if any(isinstance(f, TensorBoardOutputFormat) for f in self.logger.output_formats):
             metrics = {"rollout/ep_rew_mean": 0.0, "rollout/success_rate": 0.0}
+            if self._evaluator is not None:
+                metrics.update({EXACT_SUCCESS: 0.0, EXACT_SUCCESS_FRACTION: 0.0})
             self.logger.record("hparams", HParam(self.hyperparameters(), metrics),
                                exclude=("stdout", "log", "json", "csv"))
+
+    def _exact_evaluator(self) -> ExactEvaluator | None:
+        """The exact evaluation of this ``learn``: only with TensorBoard, ``eval_freq > 0`` and a known model."""
+        self._resolve_eval_freq()
+        if not self.eval_freq or not has_tensorboard(self.logger):
+            return None
+        evaluator = ExactEvaluator.for_env(self.env)
+        if evaluator is None and self.verbose >= 1:
+            print(f"{type(self).__name__}: the env's model is not known (not a FrozenLake env): "
+                  "no eval/exact_* in TensorBoard")
+        return evaluator
+
+    def _evaluate_exactly(self) -> int:
+        """Evaluate the current table exactly, write it and the policy image at this timestep.
+
+        :return: the next timestep to evaluate at (the next multiple of ``eval_freq``).
+        """
+        step = int(self.num_timesteps)
+        task = self._evaluator.task()
+        values = self._evaluator.evaluate(self.q_table, task)
+        write_scalars(self.logger, values, step)
+        log_policy_image(self.logger, POLICY_IMAGE_TAG, task.map, self.q_table, self._knowledge_codes(), step)
+        self.exact_evaluations.append((step, values))
+        return (step // self.eval_freq + 1) * self.eval_freq
+
+    def _knowledge_codes(self) -> np.ndarray | None:
+        """What the agent knows of its map, as tile codes (``None``: it tracks nothing; the GAN agent's override)."""
+        return None
 
     def learn(
         self: SelfQLearning,
@@ -866,8 +945,12 @@ class QLearning(BaseAlgorithm):
             total_timesteps, callback, reset_num_timesteps, tb_log_name, progress_bar
         )
         callback.on_training_start(locals(), globals())
+        self._evaluator = self._exact_evaluator()
+        self.exact_evaluations = []
         self._log_hparams()
         self._before_training(total_timesteps)
+        if self._evaluator is not None and self.num_timesteps == 0:
+            self._evaluate_exactly()  # the table training starts from (a conditional agent's: the proposal)
         if self.num_timesteps < total_timesteps:
             self._collect(callback, total_timesteps, log_interval)
         check_agent_table(self)  # a NaN table stops learn before anything is saved (also at episode ends)
@@ -895,6 +978,9 @@ class QLearning(BaseAlgorithm):
             counts, horizon, bonus_scale = memoryview(self._ucb_counts), effective_horizon(gamma), self.ucb_bonus
             v_max = ucb_value_max(self.q_init_value, gamma)
         states = self._last_obs.tolist()
+        # the next exact evaluation's timestep (never, without one)
+        every = self.eval_freq if self._evaluator is not None else None
+        next_eval = (self.num_timesteps // every + 1) * every if every else total_timesteps + 1
         _share_locals(callback, locals())
         while self.num_timesteps < total_timesteps:
             self._current_progress_remaining = progress = 1.0 - self.num_timesteps / total_timesteps
@@ -933,6 +1019,8 @@ class QLearning(BaseAlgorithm):
                 table[s, a] = value
                 for term in terms:
                     term.step(s, a, self._episodes_seen, progress)
+            if self.num_timesteps >= next_eval:
+                next_eval = self._evaluate_exactly()
             states = next_states
             callback.update_locals(locals())
             if not callback.on_step():

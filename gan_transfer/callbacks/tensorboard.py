@@ -1,14 +1,21 @@
 """SB3 callbacks that put the thesis's quantities into TensorBoard (stable names, x axis timesteps).
 
+Every point is written to TensorBoard at the timestep it was computed (:mod:`gan_transfer.callbacks.writer`),
+not at the agent's next log dump, so none is moved or overwritten; the logger's other formats (stdout,
+csv) get the latest values at its dumps as before.
+
 - :class:`RewardCurveCallback`: episode reward and success, rolling mean over the thesis's 20 episodes
   (``curve/...``); the full per-episode record stays on the callback for plotting.
 - :class:`ExactValueCallback`: the exact greedy success (and shaped return) of the current table and
   its fraction of the map's exact optimum, every ``eval_freq`` steps (``eval/exact_...``); any
-  FrozenLake env, gymnasium's ``FrozenLake-v1`` included.
+  FrozenLake env, gymnasium's ``FrozenLake-v1`` included. The agents log the same figures themselves when
+  they write TensorBoard (their ``eval_freq``); this callback is for another interval or another env.
 - :class:`PriorScoreCallback`: the prior's ``D(Q)`` of the current table (``prior/score``).
 - :class:`QTableImageCallback`: the table as a heatmap image (``qtable/heatmap``).
 
-The agents log their hyperparameters as TensorBoard hparams themselves at the start of ``learn``.
+The agents log their hyperparameters as TensorBoard hparams themselves at the start of ``learn``, and,
+with TensorBoard, the exact evaluation and the policy drawn on the map
+(:mod:`gan_transfer.callbacks.policy_image`) every ``eval_freq`` timesteps.
 The callbacks read the table as ``model.policy.q_table`` (the agents' ``QTablePolicy``).
 """
 
@@ -20,8 +27,8 @@ from typing import Any
 import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 
-from gan_transfer.envs.model import evaluate_greedy, optimal_value
-from gan_transfer.envs.task import frozen_lake_task
+from gan_transfer.callbacks.exact_eval import EXACT_SUCCESS, EXACT_SUCCESS_FRACTION, ExactEvaluator
+from gan_transfer.callbacks.writer import write_figure, write_scalars
 
 #: The thesis's rolling window for its learning curves (episodes).
 THESIS_WINDOW = 20
@@ -46,7 +53,8 @@ class RewardCurveCallback(BaseCallback):
 
     Success is the env's ``info["is_success"]`` at the episode's end, else a positive last reward
     (FrozenLake's convention). Logs ``curve/ep_reward``, ``curve/reward_rolling`` and
-    ``curve/success_rolling``; keeps ``timesteps``, ``rewards`` and ``successes`` per episode.
+    ``curve/success_rolling`` at the step each episode ended (with several envs ending at one step, the
+    last one's reward); keeps ``timesteps``, ``rewards`` and ``successes`` per episode.
 
     :param window: episodes in the rolling mean.
     :param verbose: verbosity.
@@ -79,9 +87,10 @@ class RewardCurveCallback(BaseCallback):
                 self._recent_rewards.append(self.rewards[-1])
                 self._recent_successes.append(success)
                 self._running[i] = 0.0
-            self.logger.record("curve/ep_reward", self.rewards[-1])
-            self.logger.record("curve/reward_rolling", float(np.mean(self._recent_rewards)))
-            self.logger.record("curve/success_rolling", float(np.mean(self._recent_successes)))
+            write_scalars(self.logger, {"curve/ep_reward": self.rewards[-1],
+                                        "curve/reward_rolling": float(np.mean(self._recent_rewards)),
+                                        "curve/success_rolling": float(np.mean(self._recent_successes))},
+                          self.num_timesteps)
         return True
 
     def rolling(self, values: list[float] | None = None) -> np.ndarray:
@@ -103,8 +112,11 @@ class ExactValueCallback(BaseCallback):
 
     Logs ``eval/exact_success`` (success probability within the step limit) and
     ``eval/exact_success_fraction`` (of the map's exact optimum), plus ``eval/exact_return`` and
-    ``eval/exact_return_fraction`` when the env's reward is ``inverse_steps``. The values are exact
-    (the known model), not sampled. With ``resample="reset"`` the map is the env's current one.
+    ``eval/exact_return_fraction`` when the env's reward is ``inverse_steps``, each written to TensorBoard
+    at the timestep it was computed (every point kept). The values are exact (the known model), not
+    sampled. With ``resample="reset"`` the map is the env's current one. The agents log the same tags
+    themselves every ``eval_freq`` timesteps of their own (a constructor argument); give them
+    ``eval_freq=0`` when this callback should be the only source.
 
     :param eval_freq: evaluate every this many calls (env steps of the VecEnv, as SB3's ``EvalCallback``).
     :param env: the FrozenLake env to evaluate on (default: the training env's first env).
@@ -118,36 +130,24 @@ class ExactValueCallback(BaseCallback):
         self.timesteps: list[int] = []
         self.success: list[float] = []
         self.success_fraction: list[float] = []
-        self._optimum: dict[tuple, float] = {}
+        self._evaluator: ExactEvaluator | None = None
 
     def _init_callback(self) -> None:
-        frozen_lake_task(self.eval_env if self.eval_env is not None else self.training_env)  # fail early
-
-    def _optimal(self, task: Any, reward: str) -> float:
-        key = (task.map, reward, task.max_steps, task.is_slippery)
-        if key not in self._optimum:
-            self._optimum[key] = float(optimal_value([task.map], reward, task.max_steps, task.is_slippery)[0])
-        return self._optimum[key]
+        # fails early for an env whose model is not known
+        self._evaluator = ExactEvaluator(self.eval_env if self.eval_env is not None else self.training_env)
 
     def evaluate(self) -> dict[str, float]:
-        """Evaluate the current table now and log it; returns the logged values."""
-        task = frozen_lake_task(self.eval_env if self.eval_env is not None else self.training_env)
-        q = _q_table(self.model)[None]
-        out: dict[str, float] = {}
-        rewards = ["sparse"] + (["inverse_steps"] if task.reward == "inverse_steps" else [])
-        for reward in rewards:
-            value = float(evaluate_greedy([task.map], q, reward, task.max_steps, is_slippery=task.is_slippery)[0])
-            best = self._optimal(task, reward)
-            name = "success" if reward == "sparse" else "return"
-            out[f"eval/exact_{name}"] = value
-            out[f"eval/exact_{name}_fraction"] = value / best if best > 0 else float("nan")
-        for key, value in out.items():
-            self.logger.record(key, value)
-        self.timesteps.append(int(self.model.num_timesteps))
-        self.success.append(out["eval/exact_success"])
-        self.success_fraction.append(out["eval/exact_success_fraction"])
+        """Evaluate the current table now and log it at the current timestep; returns the logged values."""
+        if self._evaluator is None:
+            raise ValueError("ExactValueCallback.evaluate needs the callback to be initialised by learn(callback=...)")
+        out = self._evaluator.evaluate(_q_table(self.model))
+        step = int(self.model.num_timesteps)
+        write_scalars(self.logger, out, step)
+        self.timesteps.append(step)
+        self.success.append(out[EXACT_SUCCESS])
+        self.success_fraction.append(out[EXACT_SUCCESS_FRACTION])
         if self.verbose >= 1:
-            print(f"t={self.model.num_timesteps}: " + ", ".join(f"{k}={v:.4f}" for k, v in out.items()))
+            print(f"t={step}: " + ", ".join(f"{k}={v:.4f}" for k, v in out.items()))
         return out
 
     def _on_step(self) -> bool:
@@ -158,7 +158,7 @@ class ExactValueCallback(BaseCallback):
 
 class PriorScoreCallback(BaseCallback):
     """
-    The discriminator's score ``D(Q)`` of the current table every ``freq`` steps (``prior/score``).
+    The discriminator's score ``D(Q)`` of the current table every ``freq`` steps (``prior/score``, at its step).
 
     :param prior: a ``PolicyGAN`` (default: the model's own ``prior``).
     :param freq: score every this many calls.
@@ -185,13 +185,16 @@ class PriorScoreCallback(BaseCallback):
             score = float(self._disc.score(_q_table(self.model)))
             self.timesteps.append(int(self.model.num_timesteps))
             self.scores.append(score)
-            self.logger.record("prior/score", score)
+            write_scalars(self.logger, {"prior/score": score}, self.num_timesteps)
         return True
 
 
 class QTableImageCallback(BaseCallback):
     """
-    The table as a heatmap image (states x actions) every ``freq`` steps (``qtable/heatmap``).
+    The table as a heatmap image (states x actions) every ``freq`` steps (``qtable/heatmap``, at its step).
+
+    For the policy drawn on the map, see :class:`~gan_transfer.callbacks.policy_image.PolicyImageCallback`
+    (the agents log that image themselves with their exact evaluation).
 
     :param freq: draw every this many calls.
     :param verbose: verbosity.
@@ -208,12 +211,11 @@ class QTableImageCallback(BaseCallback):
         return True
 
     def log_image(self) -> None:
-        """Draw the current table and record it (TensorBoard only)."""
+        """Draw the current table and write it to TensorBoard at the current timestep."""
         import matplotlib
 
         matplotlib.use("Agg", force=False)
         import matplotlib.pyplot as plt
-        from stable_baselines3.common.logger import Figure
 
         q = _q_table(self.model)
         fig, ax = plt.subplots(figsize=(3.0, max(2.0, 0.18 * q.shape[0])))
@@ -223,5 +225,5 @@ class QTableImageCallback(BaseCallback):
         ax.set_title(f"Q at t={self.model.num_timesteps}", fontsize=8)
         fig.colorbar(im, ax=ax)
         fig.tight_layout()
-        self.logger.record("qtable/heatmap", Figure(fig, close=True), exclude=("stdout", "log", "json", "csv"))
+        write_figure(self.logger, "qtable/heatmap", fig, self.model.num_timesteps)
         self.n_images += 1
