@@ -6,11 +6,15 @@
   tables meet lava or a wall of a layout not their own);
 - the exact optimum of the 1,000 layouts (finite-horizon dynamic programming, 324 steps);
 - building and checking their sparse model;
-- one wrapped MiniGrid env (``gym.make("gan_transfer/LavaCrossingS9N3-v0")``) stepping random actions, steps/s.
+- one wrapped MiniGrid env (``gym.make("gan_transfer/LavaCrossingS9N3-v0")``) stepping random actions, steps/s;
+- the lockstep engine on the family (``run_lockstep(..., family=...)``): 100 runs at once (20 training layouts x
+  5 seeds), epsilon-greedy Q-learning (epsilon 0.1, learning rate 0.5, gamma 0.99) for ``--engine-steps`` steps
+  each, evaluated exactly at 0 and at the end; summed run-steps per second, and its ratio to the env's steps/s
+  measured in the same run (target: at least 50x).
 
 Each figure is the median of ``--repeats`` timed calls after one untimed call (numba compiles there).
 
-    python benchmarks/bench_families.py [--layouts 1000] [--repeats 5]
+    python benchmarks/bench_families.py [--layouts 1000] [--repeats 5] [--engine-steps 10000]
 """
 
 from __future__ import annotations
@@ -24,6 +28,7 @@ import gymnasium as gym
 import numpy as np
 
 import gan_transfer  # noqa: F401  (registers the ids)
+from gan_transfer.engine import run_lockstep
 from gan_transfer.families import exact
 from gan_transfer.families.crosscheck import steps_to_success
 from gan_transfer.families.registry import get_family
@@ -59,13 +64,23 @@ def env_steps_per_second(seconds: float = 3.0, seed: int = 0) -> float:
     return rate
 
 
+def engine_run(family, layouts: list, seeds: int, steps: int) -> Callable[[], object]:
+    """One lockstep batch of every layout x ``seeds`` seeds, ``steps`` steps each (a call)."""
+    run_layouts = np.tile(np.arange(len(layouts)), seeds)
+    run_seeds = np.repeat(np.arange(seeds), len(layouts))
+    return lambda: run_lockstep(layouts, run_layouts, run_seeds, steps, steps, learning_rate=0.5, gamma=0.99,
+                                epsilon=0.1, family=family)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--layouts", type=int, default=1000, help="layouts and tables (default 1000)")
     parser.add_argument("--repeats", type=int, default=5, help="timed calls per figure (default 5)")
+    parser.add_argument("--engine-steps", type=int, default=10_000,
+                        help="steps of each of the engine's 100 runs (default 10000)")
     args = parser.parse_args()
-    if args.layouts < 1 or args.repeats < 1:
-        parser.error("--layouts and --repeats must be at least 1")
+    if args.layouts < 1 or args.repeats < 1 or args.engine_steps < 1:
+        parser.error("--layouts, --repeats and --engine-steps must be at least 1")
     family = get_family(FAMILY)
     layouts = family.layout_set(9, "test", args.layouts)
     model = family.exact_model(layouts)
@@ -87,8 +102,15 @@ def main() -> None:
           f"{n} distinct test layouts")
     for label, seconds in rows:
         print(f"  {label:<52} {seconds:8.3f} s")
-    print(f"  {'one wrapped MiniGrid env, random actions':<52} {env_steps_per_second():8.0f} steps/s")
-    print("  (the engine's run-steps/s on a family is not measured: the lockstep engine does not take a family yet)")
+    env_rate = statistics.median(env_steps_per_second() for _ in range(args.repeats))
+    print(f"  {'one wrapped MiniGrid env, random actions':<52} {env_rate:8.0f} steps/s")
+    n_layouts, n_seeds = 20, 5
+    engine_layouts = family.layout_set(9, "train", n_layouts)
+    seconds = timed(engine_run(family, engine_layouts, n_seeds, args.engine_steps), args.repeats)
+    engine_rate = n_layouts * n_seeds * args.engine_steps / seconds
+    label = f"engine, {n_layouts * n_seeds} runs x {args.engine_steps} steps"
+    print(f"  {label:<52} {engine_rate:8.0f} run-steps/s ({seconds:.2f} s)")
+    print(f"  {'engine / env':<52} {engine_rate / env_rate:8.1f} x (target >= 50 x)")
 
 
 if __name__ == "__main__":

@@ -11,7 +11,8 @@ every evaluation point; :meth:`Component.outputs` says what each adds to the res
 - :class:`KnowledgeTracking`: what each run has learnt of its map (needed by the next two).
 - :class:`ProposalPull`: a conditional prior's proposal, re-queried every few episodes under the run's
   knowledge, the table started from it, pulled toward it, or replaced by it.
-- :class:`ModelBasedPlanner`: the model-based yardstick's plan on the discovered map.
+- :class:`ModelBasedPlanner`: the model-based yardstick's plan on the discovered map (on a task family: the
+  family's rules on the layout of what the run knows, unknown cells the family's free tile).
 
 The engine imports no prior: every term that needs one takes a function handed in by its caller.
 """
@@ -185,10 +186,14 @@ class KnowledgeTracking(Component):
 
     A :class:`~gan_transfer.envs.knowledge.KnowledgeTracker` for the batch.
 
-    Sets ``run.knowledge`` and, at every step, ``run.found_hole``; records the known fraction of the
-    tiles at each evaluation (output ``known``, ``[R, T]``).
+    Sets ``run.knowledge`` and, at every step, ``run.found_hole`` and ``run.learnt``; records the known fraction
+    of the tiles at each evaluation (output ``known``, ``[R, T]``). On a task family the tracker is the
+    family's own (:meth:`~gan_transfer.families.base.TaskFamily.knowledge`, with the family's assumptions:
+    FrozenLake's goal corner, MiniGrid's frame), and ``found_hole`` marks a newly learnt cell that is not the
+    family's free tile (a wall, lava, a hole: what changes the yardstick's plan).
 
-    :param assume_goal: the goal is known to be the bottom-right tile (as on every generated map).
+    :param assume_goal: the goal is known to be the bottom-right tile (as on every generated map; FrozenLake maps
+        only: a family's tracker makes its own assumptions).
     """
 
     def __init__(self, assume_goal: bool = True) -> None:
@@ -196,23 +201,46 @@ class KnowledgeTracking(Component):
         self.known: np.ndarray | None = None
 
     def start(self, run: RunState) -> None:
+        run.found_hole = np.zeros(run.n_runs, dtype=bool)
+        run.learnt = np.zeros(run.n_runs, dtype=bool)
+        self.known = np.zeros((run.n_runs, run.n_evals))
+        if run.family is not None:
+            run.knowledge = run.family.knowledge(run.size, run.n_runs)
+            self._free = _free_codes(run.family)
+            return
         starts = np.unique(run.model.start)
         start = int(starts[0]) if len(starts) == 1 else None
         run.knowledge = KnowledgeTracker(run.n_states, run.n_runs, assume_goal=self.assume_goal, start=start)
-        run.found_hole = np.zeros(run.n_runs, dtype=bool)
-        self.known = np.zeros((run.n_runs, run.n_evals))
 
     def step(self, run: RunState) -> None:
+        if run.family is not None:
+            before = run.knowledge.codes.copy()
+            run.learnt = np.asarray(run.knowledge.observe(run.state, run.next_state, run.reward, run.terminated),
+                                    dtype=bool)
+            changed = (run.knowledge.codes != before) & ~np.isin(run.knowledge.codes, self._free)
+            run.found_hole = run.learnt & changed.any(axis=1)
+            return
         codes, rows, nxt = run.knowledge.codes, run.rows, run.next_state
         before = codes[rows, nxt]
-        run.knowledge.observe(run.state, nxt, run.reward, run.terminated)
+        run.learnt = run.knowledge.observe(run.state, nxt, run.reward, run.terminated)
         run.found_hole = (codes[rows, nxt] == HOLE) & (before != HOLE)
 
     def evaluate(self, run: RunState, k: int) -> None:
-        self.known[:, k] = run.knowledge.known_fraction()
+        self.known[:, k] = (run.knowledge.codes != len(run.family.knowledge_codes) - 1).mean(axis=1) \
+            if run.family is not None else run.knowledge.known_fraction()
 
     def outputs(self) -> dict[str, Any]:
         return {"known": self.known}
+
+
+def _free_codes(family: Any) -> np.ndarray:
+    """The knowledge codes that plan as the family's free tile (the free tile's own code, and ``unknown``)."""
+    names = list(family.knowledge_codes)
+    free = {names[-1]}
+    tile_knowledge = getattr(family, "tile_knowledge", {})
+    if family.free_tile in tile_knowledge:  # a family that does not say: every new cell may change the plan
+        free.add(tile_knowledge[family.free_tile])
+    return np.array([names.index(n) for n in sorted(free)], dtype=np.int64)
 
 
 class ProposalPull(Component):
@@ -303,6 +331,13 @@ class ModelBasedPlanner(Component):
     It uses the known transition rules, which no learning method does: a yardstick, not a competitor.
     Run it with the engine's ``td=False``.
 
+    On a task family (``run_lockstep(..., family=...)``) it plans with the family's rules
+    (:meth:`~gan_transfer.families.base.TaskFamily.exact_model`) on the layout of what each run knows, unknown
+    cells the family's free tile (:meth:`~gan_transfer.families.base.TaskFamily.assumed_layout`: FrozenLake's
+    frozen, MiniGrid's empty floor), by value iteration (:func:`gan_transfer.families.exact.optimal_q_tables`,
+    the outcomes' rewards unscaled: the discount makes the plan take the shortest way); it replans a run when it
+    learns a cell that is not free.
+
     :param gamma: discount of the plan.
     :param tol: kept for callers (the plan is exact: policy iteration).
     """
@@ -327,7 +362,26 @@ class ModelBasedPlanner(Component):
         q, self._policy[runs], _ = plan_q_tables(boards, self._outcomes, self.gamma, self._policy[runs])
         return q
 
+    def _plan_family(self, run: RunState, runs: np.ndarray) -> np.ndarray:
+        from gan_transfer.families.exact import optimal_q_tables
+
+        family, codes = run.family, run.knowledge.codes
+        layouts = [family.assumed_layout(codes[i], run.size) for i in runs]
+        ids = ["".join(rows) for rows in layouts]
+        distinct = list(dict.fromkeys(ids))
+        first = [ids.index(i) for i in distinct]
+        try:
+            model = family.exact_model([layouts[i] for i in first])
+        except ValueError as err:
+            raise ValueError(f"the model-based planner cannot plan on what a run knows: {err}") from None
+        tables = optimal_q_tables(model, self.gamma, tol=min(self.tol, 1e-10), stationary_reward=True)
+        where = {key: j for j, key in enumerate(distinct)}
+        return tables[[where[i] for i in ids]]
+
     def start(self, run: RunState) -> None:
+        if run.family is not None:
+            run.q[:] = self._plan_family(run, run.rows)
+            return
         from gan_transfer.engine.posterior_sampling import slip_outcomes
 
         self._outcomes = slip_outcomes(run.model.size)
@@ -337,4 +391,4 @@ class ModelBasedPlanner(Component):
     def step(self, run: RunState) -> None:
         found = np.flatnonzero(run.found_hole)
         if found.size:
-            run.q[found] = self._plan(run, found)
+            run.q[found] = self._plan_family(run, found) if run.family is not None else self._plan(run, found)

@@ -55,7 +55,7 @@ class UCBExploration:
         :param gamma: the discount (below 1).
         """
         gamma = check_range(gamma, "gamma (with UCB exploration)", 0.0, 1.0, high_open=True)
-        self.counts = np.zeros((run.n_runs, run.n_states, 4), dtype=np.int64)
+        self.counts = np.zeros((run.n_runs, run.n_states, run.n_actions), dtype=np.int64)
         self.horizon = float(effective_horizon(gamma))
         self.bound = ucb_value_max(self.value_max, gamma)
 

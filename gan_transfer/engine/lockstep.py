@@ -6,8 +6,14 @@ one batched call (the discriminator's gradient is one torch call per step for al
 benchmark runs every method on this engine: a method is a list of components
 (:mod:`gan_transfer.engine.components`) plugged into the one step loop, with TD learning on or off.
 
-- Dynamics: :func:`gan_transfer.envs.model.build_model` (``outcomes``, ``terminal``, ``goal``,
-  ``start``): each step picks one of the three equally likely outcomes of the action.
+- Dynamics (:mod:`gan_transfer.engine.dynamics`; the loop is model-agnostic): on FrozenLake maps,
+  :func:`gan_transfer.envs.model.build_model` (``outcomes``, ``terminal``, ``goal``, ``start``): each step
+  picks one of the three equally likely outcomes of the action; on a task family
+  (``run_lockstep(layouts, ..., family=family)``), the family's sparse exact model
+  (:meth:`~gan_transfer.families.base.TaskFamily.exact_model`): each step draws the next state from the sparse
+  row with the run's own uniform, rewards with the family's per-step factor (MiniGrid's ``1 - 0.9 t /
+  max_steps``), ends the episode on the model's terminal states or at the family's ``max_steps``, and counts a
+  success state as the goal. The FrozenLake maps path is the published results' own, unchanged.
 - Update rules: only :mod:`gan_transfer.updates` (``epsilon_greedy``, ``td_target``,
   ``bootstrap_weight``, ``td_update``, ``failure_penalty``; the components use ``warmed_up``,
   ``apply_prior_step``, ``l2_gradient``). Each step: act, TD step and failure penalty (``td=True``),
@@ -19,7 +25,8 @@ benchmark runs every method on this engine: a method is a list of components
   (a prior's float sums may differ in the last bits between layouts); for the same layout and seed
   they are identical.
 - Evaluation: every ``eval_every`` timesteps (and at 0), the exact success probability and shaped
-  return of every run's greedy policy (:func:`gan_transfer.envs.model.evaluate_greedy`), and the
+  return of every run's greedy policy (:func:`gan_transfer.envs.model.evaluate_greedy`; on a family
+  :func:`gan_transfer.families.exact.evaluate_greedy`, ``shaped`` being the family's own return), and the
   thesis's online training reward: the mean return of each run's last ``window`` episodes.
 - NaN guard: a table that holds NaN or infinite values at an evaluation (the thesis's unbounded
   discriminator step can diverge) stops the batch with a
@@ -36,10 +43,13 @@ from typing import Any
 import numpy as np
 
 from gan_transfer.engine.components import Component, KnowledgeTracking, PriorTerm
+from gan_transfer.engine.dynamics import MapDynamics, SparseDynamics, run_model
 from gan_transfer.engine.exploration import UCBExploration
 from gan_transfer.engine.state import RunState
 from gan_transfer.engine.streams import DRAWS_PER_STEP, run_key, stream_uniforms
-from gan_transfer.envs.model import REWARDS, MapModel, build_model, evaluate_greedy, step_rewards
+from gan_transfer.envs.model import REWARDS, MapModel, build_model
+from gan_transfer.families.base import TaskFamily
+from gan_transfer.families.sparse_model import SparseModel
 from gan_transfer.hyperparameters import (
     MAX_TIMESTEPS,
     check_epsilon,
@@ -84,10 +94,11 @@ class LockstepResult:
 
     :param timesteps: ``[T]`` the grid (0, eval_every, ..., the budget).
     :param success: ``[R, T]`` exact success probability of the greedy policy.
-    :param shaped: ``[R, T]`` exact expected inverse-steps return of the greedy policy.
+    :param shaped: ``[R, T]`` exact expected inverse-steps return of the greedy policy (on a task family: its
+        exact expected return under the family's own reward, e.g. MiniGrid's).
     :param online: ``[R, T]`` mean return of each run's last ``window`` training episodes (0 before any).
     :param episodes: ``[R]`` training episodes completed.
-    :param q_tables: ``[R, n_states, 4]`` final tables.
+    :param q_tables: ``[R, n_states, n_actions]`` final tables (4 actions on FrozenLake).
     :param prior_calls: how many times the prior terms' gradients were computed.
     :param prior_step_max: largest absolute change of any entry by one prior step (after bounding).
     :param extra: ``nonfinite_runs``: kept for the run files' format, always empty (a table that turns NaN
@@ -153,37 +164,51 @@ def _check_exploration(exploration: UCBExploration | None, epsilon: float | Epsi
         raise ValueError("UCB exploration is a TD rule; it needs td=True")
 
 
-def _runs(model: MapModel, run_maps, seeds, q_init, timesteps: int, eval_every: int) -> RunState:
-    """The batch's :class:`RunState`, its inputs checked (a number as ``q_init``: every entry starts there)."""
+def _runs(model: MapModel | SparseModel, run_maps, seeds, q_init, timesteps: int, eval_every: int,
+          family: TaskFamily | None = None, size: int = 0) -> RunState:
+    """The batch's :class:`RunState`, its inputs checked (a number as ``q_init``: every entry starts there).
+
+    ``model`` is FrozenLake's :class:`MapModel` of the maps, or (with ``family``) the family's sparse model of
+    the layouts; the run's model holds one map (layout) per run.
+    """
     run_maps = np.asarray(run_maps, dtype=np.int64)
     seeds = np.asarray(seeds, dtype=np.int64)
     if run_maps.ndim != 1 or run_maps.shape != seeds.shape or run_maps.size == 0:
         raise ValueError(f"run_maps {run_maps.shape} and seeds {seeds.shape} must be equal non-empty 1-D arrays")
-    if run_maps.min() < 0 or run_maps.max() >= model.n_maps:
-        raise ValueError(f"run_maps must index the {model.n_maps} maps")
+    n_maps = model.n_layouts if family is not None else model.n_maps
+    if run_maps.min() < 0 or run_maps.max() >= n_maps:
+        raise ValueError(f"run_maps must index the {n_maps} maps")
     n_runs, n_states = run_maps.size, model.n_states
+    n_actions = model.n_actions if family is not None else 4
+    shape = (n_runs, n_states, n_actions)
     if q_init is None:
-        q = np.zeros((n_runs, n_states, 4))
+        q = np.zeros(shape)
     elif np.ndim(q_init) == 0:
-        q = np.full((n_runs, n_states, 4), check_q_value(q_init, "q_init"))
+        q = np.full(shape, check_q_value(q_init, "q_init"))
     else:
         q = np.array(q_init, dtype=np.float64)
-        if q.shape != (n_runs, n_states, 4):
-            raise ValueError(f"q_init must be finite with shape {(n_runs, n_states, 4)}, got {np.shape(q_init)}")
+        if q.shape != shape:
+            raise ValueError(f"q_init must be finite with shape {shape}, got {np.shape(q_init)}")
         check_q_table_values(q, "q_init")
-    ids = model.map_ids
+    if family is not None:
+        ids = list(model.layout_ids)
+        runs_model: MapModel | SparseModel = run_model(model, run_maps)
+    else:
+        ids = model.map_ids
+        runs_model = build_model([model.maps[m] for m in run_maps], model.is_slippery)
+        size = model.size
     keys = np.array([run_key(int(s), ids[m]) for m, s in zip(run_maps, seeds)], dtype=np.uint64)
-    run_model = build_model([model.maps[m] for m in run_maps], model.is_slippery)
-    return RunState(model=run_model, map_ids=[ids[m] for m in run_maps], seeds=seeds, keys=keys, q=q,
+    return RunState(model=runs_model, map_ids=[ids[m] for m in run_maps], seeds=seeds, keys=keys, q=q,
                     timesteps=int(timesteps), eval_every=int(eval_every), episodes=np.zeros(n_runs, dtype=np.int64),
-                    state=run_model.start.copy())
+                    state=runs_model.start.copy(), family=family, size=int(size))
 
 
 class _Curves:
     """The evaluation grid's curves and the online reward's ring buffer."""
 
-    def __init__(self, run: RunState, window: int, max_steps: int, settings: dict[str, Any]) -> None:
-        self.run, self.window, self.max_steps, self.settings = run, window, max_steps, settings
+    def __init__(self, run: RunState, window: int, dynamics: MapDynamics | SparseDynamics,
+                 settings: dict[str, Any]) -> None:
+        self.run, self.window, self.dynamics, self.settings = run, window, dynamics, settings
         self.grid = np.arange(run.n_evals, dtype=np.int64) * run.eval_every
         self.success, self.shaped, self.online = (np.zeros((run.n_runs, run.n_evals)) for _ in range(3))
         self.recent = np.zeros((run.n_runs, window))  # the last `window` episode returns of each run
@@ -200,8 +225,7 @@ class _Curves:
             named = ", ".join(f"(map {run.map_ids[i]}, seed {int(run.seeds[i])})" for i in bad[:3])
             check_finite_table(q, self.settings, f"in {bad.size} of {run.n_runs} runs of the lockstep engine "
                                f"at timestep {k * run.eval_every:,} ({named}{', ...' if bad.size > 3 else ''})")
-        self.success[:, k] = evaluate_greedy(run.model, q, reward="sparse", max_steps=self.max_steps)
-        self.shaped[:, k] = evaluate_greedy(run.model, q, reward="inverse_steps", max_steps=self.max_steps)
+        self.success[:, k], self.shaped[:, k] = self.dynamics.evaluate(q)
         filled = np.minimum(run.episodes, self.window)
         self.online[:, k] = np.where(filled > 0, self.recent.sum(axis=1) / np.maximum(filled, 1), 0.0)
         for c in components:
@@ -209,7 +233,7 @@ class _Curves:
 
 
 def run_lockstep(
-    maps_or_model: Sequence[Sequence[str] | str] | MapModel,
+    maps_or_model: Sequence[Sequence[str] | str] | MapModel | SparseModel,
     run_maps: Sequence[int] | np.ndarray,
     seeds: Sequence[int] | np.ndarray,
     timesteps: int,
@@ -217,7 +241,7 @@ def run_lockstep(
     learning_rate: float = 0.8,
     gamma: float = 0.95,
     epsilon: float | EpsilonSchedule = 0.1,
-    max_steps: int = 100,
+    max_steps: int | None = None,
     reward: str = "sparse",
     failure_penalty: float = 0.0,
     q_init: np.ndarray | None = None,
@@ -228,10 +252,12 @@ def run_lockstep(
     progress: bool = False,
     progress_desc: str = "lockstep",
     exploration: UCBExploration | None = None,
+    family: TaskFamily | None = None,
 ) -> LockstepResult:
     """Q-learning on ``R`` runs at once, run ``i`` on map ``run_maps[i]`` with seed ``seeds[i]``.
 
-    :param maps_or_model: maps of one size (rows or ids), or their :class:`MapModel`.
+    :param maps_or_model: maps of one size (rows or ids), or their :class:`MapModel`; with ``family``, the
+        family's layouts of one size (rows or ids), or their ``family.exact_model``.
     :param run_maps: ``[R]`` index of each run's map.
     :param seeds: ``[R]`` each run's seed (its stream is keyed by ``(seed, map id)``).
     :param timesteps: environment steps per run.
@@ -239,8 +265,10 @@ def run_lockstep(
     :param learning_rate: TD step size.
     :param gamma: discount.
     :param epsilon: exploration probability, constant or an :class:`EpsilonSchedule` over ``timesteps``.
-    :param max_steps: episode step limit; at the limit the TD target bootstraps (not terminal).
-    :param reward: the training reward, ``"sparse"`` or ``"inverse_steps"``.
+    :param max_steps: episode step limit; at the limit the TD target bootstraps (not terminal). ``None``: 100
+        on FrozenLake maps, the family's ``max_steps`` on a family (any other value is refused there).
+    :param reward: the training reward, ``"sparse"`` or ``"inverse_steps"`` (on a family: the family's own
+        reward, set on the family; only ``"sparse"``, the default, is accepted).
     :param failure_penalty: subtracted from ``Q[s,a]`` on the last step of an episode that did not reach G
         (the thesis author's 0.01; 0 for none).
     :param q_init: ``[R, n_states, 4]`` initial tables (default zeros), e.g. global search's best sample, or
@@ -254,18 +282,30 @@ def run_lockstep(
     :param exploration: a :class:`~gan_transfer.engine.exploration.UCBExploration` (per-run visit counts,
         count-based step sizes and bonus, tables started at its ``v_max``; ``learning_rate`` is then
         unused, and ``epsilon`` must be 0), or ``None``: epsilon-greedy.
+    :param family: the task family of the layouts (:mod:`gan_transfer.families`); ``None``: FrozenLake maps
+        through :class:`MapModel`, the published results' path.
     :return: a :class:`LockstepResult`.
     """
+    if family is not None:
+        model, max_steps = _family_model(family, maps_or_model, max_steps, reward)
+    else:
+        max_steps = 100 if max_steps is None else max_steps
     _check_config(timesteps, eval_every, learning_rate, gamma, epsilon, max_steps, reward, window, td)
     check_failure_penalty(failure_penalty)
     _check_exploration(exploration, epsilon, q_init, td)
     comps = _check_components([*components, *([prior] if prior is not None else [])])
-    model = build_model(maps_or_model)
-    run = _runs(model, run_maps, seeds, q_init, timesteps, eval_every)
+    if family is None:
+        model = build_model(maps_or_model)
+        run = _runs(model, run_maps, seeds, q_init, timesteps, eval_every)
+        dynamics: MapDynamics | SparseDynamics = MapDynamics(run.model, reward, int(max_steps))
+    else:
+        size = int(round(len(model.layout_ids[0]) ** 0.5))  # a layout id is its rows joined
+        run = _runs(model, run_maps, seeds, q_init, timesteps, eval_every, family, size)
+        dynamics = SparseDynamics(run.model)
     if exploration is not None:
         exploration.start(run, gamma)
         exploration.initial_tables(run)
-    curves = _Curves(run, window, max_steps, _settings(learning_rate, gamma, failure_penalty, exploration, comps))
+    curves = _Curves(run, window, dynamics, _settings(learning_rate, gamma, failure_penalty, exploration, comps))
     for c in comps:
         c.start(run)
     bar = None
@@ -275,8 +315,8 @@ def run_lockstep(
         bar = tqdm(total=timesteps, desc=progress_desc, unit="step", leave=False, mininterval=1.0)
     try:
         curves.evaluate(0, comps)
-        _loop(run, curves, comps, step_rewards(reward, model.size, int(max_steps)), learning_rate, gamma, epsilon,
-              int(max_steps), float(failure_penalty), bool(td), bar, exploration)
+        _loop(run, curves, comps, dynamics, learning_rate, gamma, epsilon, int(max_steps), float(failure_penalty),
+              bool(td), bar, exploration)
     finally:
         if bar is not None:
             bar.close()
@@ -289,6 +329,27 @@ def run_lockstep(
         episodes=run.episodes, q_tables=run.q, prior_calls=sum(c.calls for c in terms),
         prior_step_max=max((c.step_max for c in terms), default=0.0), extra=extra,
     )
+
+
+def _family_model(family: TaskFamily, layouts: Any, max_steps: int | None, reward: str) -> tuple[SparseModel, int]:
+    """The family's checked sparse model of the layouts and its step limit (the engine's ``max_steps``)."""
+    if not isinstance(family, TaskFamily):
+        raise ValueError(f"family must be a TaskFamily (gan_transfer.families.get_family), got {type(family).__name__}")
+    if isinstance(layouts, SparseModel):
+        if layouts.family != family.name:
+            raise ValueError(f"the model is of task family {layouts.family!r}, not {family.name!r}")
+        model = layouts.check()
+    elif isinstance(layouts, MapModel):
+        raise ValueError("a MapModel is FrozenLake's maps path: pass the layouts (or family.exact_model) with a family")
+    else:
+        model = family.exact_model(layouts)
+    if max_steps is not None and max_steps != model.max_steps:
+        raise ValueError(f"task family {family.name!r}: the step limit is the family's {model.max_steps}; "
+                         f"got max_steps={max_steps!r} (pass None)")
+    if reward != "sparse":
+        raise ValueError(f"task family {family.name!r}: the training reward is the family's own (its model's "
+                         f"rewards and step scale); got reward={reward!r} (set it on the family)")
+    return model, model.max_steps
 
 
 def _settings(learning_rate: Any, gamma: float, failure_penalty: float, exploration: UCBExploration | None,
@@ -308,12 +369,12 @@ def _settings(learning_rate: Any, gamma: float, failure_penalty: float, explorat
     return settings
 
 
-def _loop(run: RunState, curves: _Curves, comps: list[Component], goal_reward: np.ndarray, learning_rate: float,
-          gamma: float, epsilon: float | EpsilonSchedule, max_steps: int, penalty: float, td: bool, bar: Any,
-          ucb: UCBExploration | None = None) -> None:
+def _loop(run: RunState, curves: _Curves, comps: list[Component], dynamics: MapDynamics | SparseDynamics,
+          learning_rate: float, gamma: float, epsilon: float | EpsilonSchedule, max_steps: int, penalty: float,
+          td: bool, bar: Any, ucb: UCBExploration | None = None) -> None:
     """The step loop: every run acts, learns, and the components act, once per timestep."""
-    model, q, rows, keys, episodes = run.model, run.q, run.rows, run.keys, run.episodes
-    outcomes, terminal, goal, start = model.outcomes, model.terminal, model.goal, model.start
+    q, rows, keys, episodes = run.q, run.rows, run.keys, run.episodes
+    start, n_actions, world = dynamics.start, float(dynamics.n_actions), dynamics.step
     state = run.state
     ep_t = np.zeros(run.n_runs, dtype=np.int64)
     ep_ret = np.zeros(run.n_runs)
@@ -321,13 +382,11 @@ def _loop(run: RunState, curves: _Curves, comps: list[Component], goal_reward: n
     for t in range(timesteps):
         eps = epsilon(t, timesteps) if isinstance(epsilon, EpsilonSchedule) else float(epsilon)
         u = stream_uniforms(keys, t * DRAWS_PER_STEP, DRAWS_PER_STEP)
-        action = epsilon_greedy(np.argmax(q[rows, state], axis=1), u[:, 0], (u[:, 1] * 4.0).astype(np.int64), eps)
-        nxt = outcomes[rows, state, action, (u[:, 2] * 3.0).astype(np.int64)]
+        action = epsilon_greedy(np.argmax(q[rows, state], axis=1), u[:, 0], (u[:, 1] * n_actions).astype(np.int64),
+                                eps)
         ep_t += 1
-        at_goal = goal[rows, nxt]
-        term = terminal[rows, nxt]
+        nxt, r, term, at_goal = world(rows, state, action, u[:, 2], ep_t)
         ended = term | (ep_t >= max_steps)
-        r = np.where(at_goal, goal_reward[ep_t - 1], 0.0)
         if td and ucb is None:
             target = td_target(r, q[rows, nxt].max(axis=1), gamma, bootstrap_weight(term))
             q_sa = td_update(q[rows, state, action], target, learning_rate)

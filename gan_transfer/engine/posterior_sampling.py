@@ -251,6 +251,9 @@ class PosteriorSampling(Component):
         self.board: np.ndarray | None = None
 
     def start(self, run: RunState) -> None:
+        if run.family is not None:
+            raise ValueError(f"PosteriorSampling draws FrozenLake maps of independent tiles; it does not run on task "
+                             f"family {run.family.name!r} (run it on FrozenLake maps, without family=)")
         n_states = run.n_states
         self._outcomes = slip_outcomes(int(round(np.sqrt(n_states))), run.model.is_slippery)
         self._keys = _stream_keys(run.keys, self.salt)

@@ -93,6 +93,8 @@ class TaskFamily(ABC):
     :cvar n_actions: actions of the tabular task.
     :cvar knowledge_codes: names of the knowledge codes, ``"unknown"`` last.
     :cvar env_ids: the gymnasium ids registered for the family (``gym.make(id, ...)``).
+    :cvar free_tile: the tile an unknown cell is assumed to be when planning on knowledge (the model-based
+        yardstick's "free" tile: FrozenLake's frozen ``F``, MiniGrid's empty floor ``F``); empty: not stated.
     """
 
     name: str = ""
@@ -101,6 +103,7 @@ class TaskFamily(ABC):
     n_actions: int = 0
     knowledge_codes: tuple[str, ...] = ()
     env_ids: tuple[str, ...] = ()
+    free_tile: str = ""
     #: the sets :meth:`layout_set` names
     set_names: tuple[str, ...] = tuple(SET_STARTS)
 
@@ -286,6 +289,19 @@ class TaskFamily(ABC):
     @abstractmethod
     def knowledge(self, size: int, n_runs: int = 1) -> Knowledge:
         """A fresh knowledge tracker for ``n_runs`` agents on layouts of a size."""
+
+    def assumed_layout(self, codes: np.ndarray, size: int) -> Layout:
+        """The layout an agent plans on from its knowledge: known cells as known, unknown ones :attr:`free_tile`.
+
+        What the model-based yardstick plans on (the family's rules on this layout).
+
+        :param codes: ``[size * size]`` one agent's knowledge codes (:attr:`knowledge_codes`).
+        :param size: the layout's side.
+        :raises ValueError: the default: the family does not say how to plan on knowledge (override this and
+            set :attr:`free_tile`).
+        """
+        raise ValueError(f"task family {self.name!r} does not say what an unknown cell is assumed to be: the "
+                         "model-based planner needs its free_tile and assumed_layout")
 
     # --- envs ---------------------------------------------------------------------------------------------
     @abstractmethod

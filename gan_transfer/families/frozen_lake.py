@@ -76,6 +76,7 @@ class FrozenLakeFamily(TaskFamily):
     n_actions = 4
     knowledge_codes = TILE_CODES
     env_ids = ("RandomisedFrozenLake-v0",)
+    free_tile = "F"
     set_names = PLAIN_SETS + SYMMETRIC_SETS
 
     def __init__(self, p: float = 0.8, schedule: str = "thesis", reward: str = "sparse", is_slippery: bool = True,
@@ -158,6 +159,15 @@ class FrozenLakeFamily(TaskFamily):
 
     def knowledge(self, size: int, n_runs: int = 1) -> KnowledgeTracker:
         return KnowledgeTracker(self.check_size(size) ** 2, n_runs, assume_goal=True, start=0)
+
+    def assumed_layout(self, codes: np.ndarray, size: int) -> Layout:
+        """The map of known tiles with unknown ones frozen (S on cell 0), as the yardstick plans on it."""
+        size = self.check_size(size)
+        codes = np.asarray(codes)
+        if codes.shape != (size * size,) or codes.min() < 0 or codes.max() > UNKNOWN:
+            raise ValueError(f"task family {self.name!r}: knowledge codes must be [{size * size}] in 0..{UNKNOWN}; "
+                             f"got shape {codes.shape}")
+        return _letters(np.where(codes == UNKNOWN, FROZEN, codes), size, check=False)
 
     # --- envs ---------------------------------------------------------------------------------------------
     def make_env(self, layout: Sequence[str] | str, **kwargs: Any) -> gym.Env:

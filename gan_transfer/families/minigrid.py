@@ -61,6 +61,7 @@ class MiniGridFamily(TaskFamily):
     tiles = MappingProxyType({"S": "start (floor)", "F": "floor", "W": "wall", "L": "lava", "G": "goal"})
     n_actions = 3
     knowledge_codes = KNOWLEDGE_CODES
+    free_tile = "F"
 
     def __init__(self, name: str) -> None:
         if name not in MINIGRID_IDS:
@@ -152,6 +153,17 @@ class MiniGridFamily(TaskFamily):
 
     def knowledge(self, size: int, n_runs: int = 1) -> CellKnowledge:
         return CellKnowledge(self.check_size(size), n_runs)
+
+    def assumed_layout(self, codes: np.ndarray, size: int) -> Layout:
+        """The grid of known cells with unknown ones empty floor (S on the start cell), as the yardstick plans on it."""
+        size = self.check_size(size)
+        codes = np.asarray(codes)
+        if codes.shape != (size * size,) or codes.min() < 0 or codes.max() >= len(KNOWLEDGE_CODES):
+            raise ValueError(f"task family {self.name!r}: knowledge codes must be [{size * size}] in "
+                             f"0..{len(KNOWLEDGE_CODES) - 1}; got shape {codes.shape}")
+        letters = np.array(list("FWLGF"))[codes.astype(np.int64)]  # floor, wall, lava, goal, unknown -> floor
+        letters[size + 1] = "S"
+        return tuple("".join(letters[i * size:(i + 1) * size]) for i in range(size))
 
     # --- envs ---------------------------------------------------------------------------------------------
     def make_env(self, layout: Sequence[str] | str, seed: int | None = None, **kwargs: Any) -> gym.Env:
