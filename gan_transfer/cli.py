@@ -23,6 +23,7 @@ from typing import Any
 
 from gan_transfer import argtypes as at
 from gan_transfer.distributed import EXECUTORS
+from gan_transfer.families.loader import FAMILY_HELP
 from gan_transfer.outputs import check_output_dir, check_output_file
 from gan_transfer.prior import defaults as prior_defaults
 from gan_transfer.version import __version__
@@ -176,10 +177,44 @@ def _setup_info(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=_cmd_info)
 
 
+def _is_frozen_lake(family: Any) -> bool:
+    """Whether ``--family`` is the package's own FrozenLake (today's datasets), not another family."""
+    from gan_transfer.families.frozen_lake import FrozenLakeFamily
+
+    return type(family) is FrozenLakeFamily
+
+
+def _cmd_family_dataset(args: argparse.Namespace) -> int:
+    """``gan-transfer dataset --family NAME``: a task family's layouts, exact Q* and simulated knowledge masks."""
+    from gan_transfer.dataset.family import build_family_dataset
+
+    family = args.family
+    out = check_output_dir(args.out, "--out")
+    if args.n_maps is not None:
+        raise ValueError(f"--n-maps counts FrozenLake maps; task family {family.name!r} takes --n-layouts")
+    size = args.size if args.size is not None else (family.sizes[0] if len(family.sizes) == 1 else None)
+    if size is None:
+        raise ValueError(f"task family {family.name!r} supports sizes {list(family.sizes)}: pass --size")
+    ds = build_family_dataset(out, family, size, args.n_layouts, gamma=args.gamma, seed=args.seed,
+                              masks_per_layout=args.masks_per_layout, mask_max_timesteps=args.mask_max_timesteps,
+                              split_seed=args.split_seed, test_fraction=args.test_fraction, overwrite=args.overwrite)
+    print(f"dataset {ds.path}: task family {family.name}, {ds.n_layouts} layouts of size {ds.size} "
+          f"({len(ds.train_idx)} train, {len(ds.test_idx)} test), exact Q*, {len(ds.knowledge)} knowledge masks")
+    print(f"  mean greedy success {ds.greedy_success.mean():.4f} (optimum {ds.optimal_success.mean():.4f}), "
+          f"return {ds.greedy_return.mean():.4f} (optimum {ds.optimal_return.mean():.4f}); "
+          f"sha256 {ds.meta.get('data_sha256', '?')}")
+    return 0
+
+
 def _cmd_dataset(args: argparse.Namespace) -> int:
     from gan_transfer.distributed import check_ray_address, resolve_executor
     from gan_transfer.jsonio import read_json
 
+    if not _is_frozen_lake(args.family):
+        return _cmd_family_dataset(args)
+    if args.n_layouts is not None:
+        raise ValueError("--n-layouts counts a task family's layouts; FrozenLake's dataset takes --n-maps")
+    args.size = 4 if args.size is None else args.size
     out = check_output_dir(args.out, "--out")
     n_states = args.size * args.size
     if args.n_maps is not None and args.n_maps * n_states > MAX_DATASET_STATES:
@@ -238,8 +273,20 @@ def _setup_dataset(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("dataset", help="solve every map (Q-learning or value iteration) and save the policy dataset")
     p.add_argument("--out", required=True, help="output folder (dataset.npz + dataset.json); a rerun of the same "
                                                 "configuration resumes it")
-    p.add_argument("--size", type=at.map_size(), default=4,
-                   help="map side (every valid map of it, or --n-maps sampled ones)")
+    p.add_argument("--family", default="FrozenLake",
+                   help=f"{FAMILY_HELP}; default FrozenLake: the solved maps below. Another family's dataset holds "
+                        "--n-layouts layouts of its train set (an unsplit family: all of them), their exact Q* "
+                        "(--gamma), --masks-per-layout simulated knowledge masks, and a --test-fraction split; the "
+                        "Q-learning and map options are FrozenLake's")
+    p.add_argument("--size", type=at.map_size(), default=None,
+                   help="map side (every valid map of it, or --n-maps sampled ones); default 4, or a family's only "
+                        "size")
+    p.add_argument("--n-layouts", type=at.positive_int(10_000_000), default=None,
+                   help="a task family's layouts (its train set's first ones; default: all, on an unsplit family)")
+    p.add_argument("--masks-per-layout", type=at.bounded_int(0, 1000, "masks_per_layout"), default=4,
+                   help="a task family's simulated knowledge masks per layout (default 4)")
+    p.add_argument("--mask-max-timesteps", type=at.positive_int(10_000_000), default=2000,
+                   help="longest exploration of a simulated agent (default 2000)")
     p.add_argument("--solver", choices=("q-learning", "value-iteration"), default="q-learning",
                    help="how each map's table is made: the thesis's Q-learning runs, or exact value iteration")
     p.add_argument("--episodes", type=at.positive_int(10_000_000), default=10_000,
@@ -1016,6 +1063,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 0
     with _warnings_as_lines(args.command):
         try:
+            if isinstance(getattr(args, "family", None), str):  # --family, resolved once, here (FILE.py:NAME runs)
+                from gan_transfer.families.loader import resolve_family
+
+                args.family = resolve_family(args.family)
             return int(args.func(args) or 0)
         except KeyboardInterrupt:
             print(f"gan-transfer {args.command}: interrupted; finished results are kept, rerun to resume",
