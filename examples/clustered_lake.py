@@ -43,6 +43,11 @@ class ClusteredLake(FrozenLakeFamily):
             if is_valid_map(rows):
                 return rows
 
+    def conditional_sampler(self, size: int):  # sequential importance resampling: clustered_lake_sampler.py
+        import runpy
+        path = __file__.replace("clustered_lake.py", "clustered_lake_sampler.py")
+        return runpy.run_path(path)["LakeSampler"](self, self.check_size(size), HOLE_SHARE[size], MAX_LAKE[size])
+
     @staticmethod
     def _draw(size: int, rng: np.random.Generator) -> Layout:
         # the hole count: the share's expected value, rounded up or down at random

@@ -26,8 +26,9 @@ def run_example(name: str, *args: str) -> str:
 
 def test_every_example_is_tested():
     assert sorted(p.name for p in EXAMPLES.glob("*.py")) == [
-        "clustered_lake.py", "gan_prior_unseen_map.py", "sb3_callbacks.py", "train_vanilla.py"
-    ]  # clustered_lake.py: tests/test_clustered_lake.py
+        "clustered_lake.py", "clustered_lake_sampler.py", "gan_prior_unseen_map.py", "sb3_callbacks.py",
+        "train_vanilla.py"
+    ]  # clustered_lake.py: tests/test_clustered_lake.py; clustered_lake_sampler.py: tests/test_family_samplers.py
 
 
 def test_train_vanilla(tmp_path):

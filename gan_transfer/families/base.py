@@ -92,6 +92,8 @@ class TaskFamily(ABC):
     :cvar sizes: the layout sides the family supports.
     :cvar n_actions: actions of the tabular task.
     :cvar knowledge_codes: names of the knowledge codes, ``"unknown"`` last.
+    :cvar tile_knowledge: tile letter -> the name of the knowledge code an agent that knew the cell holds (what
+        :mod:`gan_transfer.families.sampling` checks every conditional draw against); empty: not stated.
     :cvar env_ids: the gymnasium ids registered for the family (``gym.make(id, ...)``).
     :cvar free_tile: the tile an unknown cell is assumed to be when planning on knowledge (the model-based
         yardstick's "free" tile: FrozenLake's frozen ``F``, MiniGrid's empty floor ``F``); empty: not stated.
@@ -102,6 +104,7 @@ class TaskFamily(ABC):
     sizes: tuple[int, ...] = ()
     n_actions: int = 0
     knowledge_codes: tuple[str, ...] = ()
+    tile_knowledge: Mapping[str, str] = MappingProxyType({})
     env_ids: tuple[str, ...] = ()
     free_tile: str = ""
     #: the sets :meth:`layout_set` names

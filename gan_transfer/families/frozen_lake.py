@@ -75,6 +75,7 @@ class FrozenLakeFamily(TaskFamily):
     sizes = tuple(range(2, 65))
     n_actions = 4
     knowledge_codes = TILE_CODES
+    tile_knowledge = MappingProxyType({"S": "frozen", "F": "frozen", "H": "hole", "G": "goal"})
     env_ids = ("RandomisedFrozenLake-v0",)
     free_tile = "F"
     set_names = PLAIN_SETS + SYMMETRIC_SETS

@@ -25,7 +25,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from gan_transfer.families.base import Layout, TaskFamily, layout_id
+from gan_transfer.families.base import ConditionalSampler, Layout, TaskFamily, layout_id
 from gan_transfer.families.minigrid_knowledge import KNOWLEDGE_CODES, CellKnowledge
 from gan_transfer.families.sparse_model import SparseModel
 
@@ -61,6 +61,7 @@ class MiniGridFamily(TaskFamily):
     tiles = MappingProxyType({"S": "start (floor)", "F": "floor", "W": "wall", "L": "lava", "G": "goal"})
     n_actions = 3
     knowledge_codes = KNOWLEDGE_CODES
+    tile_knowledge = MappingProxyType({"S": "floor", "F": "floor", "W": "wall", "L": "lava", "G": "goal"})
     free_tile = "F"
 
     def __init__(self, name: str) -> None:
@@ -153,6 +154,15 @@ class MiniGridFamily(TaskFamily):
 
     def knowledge(self, size: int, n_runs: int = 1) -> CellKnowledge:
         return CellKnowledge(self.check_size(size), n_runs)
+
+    def conditional_sampler(self, size: int) -> ConditionalSampler | None:
+        """The exact sampler of :mod:`gan_transfer.families.minigrid_sampler` (an enumeration of the generator).
+
+        Its ``marginals(codes)`` gives the exact posterior marginals of the cells.
+        """
+        from gan_transfer.families.minigrid_sampler import minigrid_sampler
+
+        return minigrid_sampler(self.name, self.check_size(size))
 
     def assumed_layout(self, codes: np.ndarray, size: int) -> Layout:
         """The grid of known cells with unknown ones empty floor (S on the start cell), as the yardstick plans on it."""
