@@ -21,6 +21,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from gan_transfer.agents import serialization as ser
+from gan_transfer.hyperparameters import check_prior_beta, check_prior_max_step, check_pull_step
 from gan_transfer.updates import apply_prior_step, check_prior_update, l2_gradient, warmed_up
 
 
@@ -37,14 +38,14 @@ class L2Pull:
     :param q: the agent's table ``[n_states, n_actions]`` (changed in place).
     :param target: the table pulled toward, same shape; read at every step, so a target changed in
         place (a conditional prior's latest proposal) is followed.
-    :param beta: step size.
+    :param beta: step size, in ``[0, 1]`` (:func:`gan_transfer.hyperparameters.check_pull_step`).
     :param mode: ``"whole"``, ``"pair"`` or ``"row"``.
     """
 
     def __init__(self, q: np.ndarray, target: np.ndarray, beta: float, mode: str) -> None:
         if target.shape != q.shape:
             raise ValueError(f"the pull's target has shape {target.shape}; the table's is {q.shape}")
-        self.beta, self.mode = float(beta), check_prior_update(mode)
+        self.beta, self.mode = check_pull_step(beta, "the pull's beta"), check_prior_update(mode)
         # batches of one table: the rules of updates.py work on [n, n_states, n_actions]
         self._q3, self._target3 = q[None], target[None]
 
@@ -108,7 +109,9 @@ class DiscriminatorTerm:
         record: TermRecord,
     ) -> None:
         self.discriminator = discriminator
-        self.loss, self.beta, self.mode = loss, float(beta), check_prior_update(mode)
+        self.loss, self.beta, self.mode = loss, check_prior_beta(beta), check_prior_update(mode)
+        if max_step is not None:
+            check_prior_max_step(max_step)
         self.max_step, self.warmup_episodes, self.anneal_fraction = max_step, int(warmup_episodes), anneal_fraction
         self.record = record
         self._q, self._q3 = q, q[None]
