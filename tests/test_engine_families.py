@@ -61,6 +61,20 @@ def test_frozen_lake_family_through_the_engine_is_the_maps_path():
         np.testing.assert_allclose(new.shaped, old.success, atol=1e-12)  # the family's reward is sparse
 
 
+def test_frozen_lake_familys_yardstick_is_the_maps_paths():
+    family = FrozenLakeFamily()
+    maps = family.layout_set(8, "train", 3)
+    run_maps, seeds = _batch(3)
+    kw = dict(gamma=0.99, epsilon=0.0, td=False)
+    old = run_lockstep(maps, run_maps, seeds, 1500, 500, max_steps=family.max_steps(8),
+                       components=[KnowledgeTracking(), ModelBasedPlanner()], **kw)
+    new = run_lockstep(maps, run_maps, seeds, 1500, 500, family=family,
+                       components=[KnowledgeTracking(), ModelBasedPlanner()], **kw)
+    np.testing.assert_array_equal(new.q_tables, old.q_tables)
+    np.testing.assert_array_equal(new.extra["known"], old.extra["known"])
+    np.testing.assert_allclose(new.success, old.success, atol=1e-12)
+
+
 def test_sparse_draw_is_floor_3u_on_one_third_rows_at_every_boundary():
     model = FrozenLakeFamily().exact_model([("SF", "FG")])
     dyn = SparseDynamics(model)

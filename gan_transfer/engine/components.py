@@ -336,7 +336,8 @@ class ModelBasedPlanner(Component):
     cells the family's free tile (:meth:`~gan_transfer.families.base.TaskFamily.assumed_layout`: FrozenLake's
     frozen, MiniGrid's empty floor), by value iteration (:func:`gan_transfer.families.exact.optimal_q_tables`,
     the outcomes' rewards unscaled: the discount makes the plan take the shortest way); it replans a run when it
-    learns a cell that is not free.
+    learns a cell that is not free. A FrozenLake family (its rules are FrozenLake's slip model, whatever its
+    generator) is planned as FrozenLake maps are, exactly (policy iteration), so its yardstick is the maps path's.
 
     :param gamma: discount of the plan.
     :param tol: kept for callers (the plan is exact: policy iteration).
@@ -349,6 +350,7 @@ class ModelBasedPlanner(Component):
         self.tol = check_positive(tol, "tol")  # kept for callers; policy iteration needs no tolerance
         self._outcomes = np.zeros((0, 4, 3), dtype=np.int64)
         self._policy = np.zeros((0, 0), dtype=np.int64)
+        self._family_plan = False
 
     def _plan(self, run: RunState, runs: np.ndarray) -> np.ndarray:
         # batched policy iteration (exact solves) on the assumed maps: the Q* of optimal_q_tables without
@@ -378,17 +380,25 @@ class ModelBasedPlanner(Component):
         where = {key: j for j, key in enumerate(distinct)}
         return tables[[where[i] for i in ids]]
 
+    def _exact_lake(self, run: RunState) -> bool:
+        """Whether the runs' rules are FrozenLake's slip model (any FrozenLake family): plan exactly, as on maps."""
+        from gan_transfer.families.frozen_lake import FrozenLakeFamily
+
+        return run.family is None or isinstance(run.family, FrozenLakeFamily)
+
     def start(self, run: RunState) -> None:
-        if run.family is not None:
-            run.q[:] = self._plan_family(run, run.rows)
-            return
         from gan_transfer.engine.posterior_sampling import slip_outcomes
 
-        self._outcomes = slip_outcomes(run.model.size)
+        self._family_plan = not self._exact_lake(run)
+        if self._family_plan:
+            run.q[:] = self._plan_family(run, run.rows)
+            return
+        slippery = True if run.family is None else run.family.is_slippery
+        self._outcomes = slip_outcomes(run.size or run.model.size, slippery)
         self._policy = np.zeros((run.n_runs, run.n_states), dtype=np.int64)  # each run's plan starts the next
         run.q[:] = self._plan(run, run.rows)
 
     def step(self, run: RunState) -> None:
         found = np.flatnonzero(run.found_hole)
         if found.size:
-            run.q[found] = self._plan_family(run, found) if run.family is not None else self._plan(run, found)
+            run.q[found] = self._plan_family(run, found) if self._family_plan else self._plan(run, found)
