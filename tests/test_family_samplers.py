@@ -84,6 +84,27 @@ def test_larger_enumerations_match_minigrids_cell_frequencies(name, n_layouts):
         assert np.all(np.abs(freq - exact[:, code]) <= 4.5 * sd + 1e-9)
 
 
+def _skeleton_p_value(name: str, n: int) -> float:
+    """Chi-square of MiniGrid's draws' skeletons (rivers and crossing order) against the enumeration's."""
+    family = MiniGridFamily(name)
+    sampler = family.conditional_sampler(family.sizes[0])
+    weights, _, _ = sampler._posterior(layout_knowledge(family, _draws(family, n)))
+    assert np.allclose(weights.max(axis=1), 1.0)  # a layout is one skeleton's (its rivers and order are readable)
+    observed = np.bincount(weights.argmax(axis=1), minlength=sampler.n_skeletons)
+    return float(stats.chisquare(observed, np.exp(sampler.log_prior) * n).pvalue)
+
+
+@pytest.mark.parametrize("name", ["LavaCrossingS9N2", "SimpleCrossingS9N3"])
+def test_skeletons_follow_minigrids_generator(name):
+    assert _skeleton_p_value(name, 1500) > P_MIN
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["LavaCrossingS9N3", "LavaCrossingS11N5", "SimpleCrossingS11N5"])
+def test_skeletons_follow_minigrids_generator_on_many_draws(name):
+    assert _skeleton_p_value(name, 20_000) > P_MIN
+
+
 def test_s11n5_layouts_are_in_the_enumeration():
     family = MiniGridFamily("LavaCrossingS11N5")
     sampler = conditional_sampler(family, 11)
