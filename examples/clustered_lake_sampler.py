@@ -63,6 +63,9 @@ class LakeSampler:
     :param retries: particle sets tried before a draw fails.
     """
 
+    #: :meth:`marginals` is a particle estimate, not exact
+    marginals_exact = False
+
     def __init__(self, family, size: int, hole_share: float, max_lake: int, n_particles: int = 128,
                  retries: int = 5) -> None:
         self.name, self.size, self.max_lake = family.name, int(size), int(max_lake)
@@ -72,25 +75,46 @@ class LakeSampler:
     def __call__(self, codes: np.ndarray, rng: np.random.Generator) -> list[tuple[str, ...]]:
         out = []
         for run, row in enumerate(np.asarray(codes)):
-            n = self.size * self.size
-            if row[0] not in (FROZEN, UNKNOWN) or row[-1] not in (GOAL, UNKNOWN) or np.any(row[1:-1] == GOAL):
-                raise ValueError(f"family {self.name!r}: run {run} knows S or G elsewhere than the generator puts them")
-            for _ in range(self.retries):
-                board = self._draw(set(np.flatnonzero(row[1:n - 1] == FROZEN) + 1),
-                                   set(np.flatnonzero(row == HOLE)), rng)
-                if board is not None:
-                    out.append(board)
-                    break
-            else:
-                raise ValueError(f"family {self.name!r}: no particle of {self.retries} sets of {self.n_particles} "
-                                 f"agreed with the knowledge of run {run}")
+            w, maps = self._weighted(row, run, rng, self.n_particles)
+            out.append(maps[int(rng.choice(len(maps), p=w))])
         return out
 
-    def _draw(self, frozen: set, holes: set, rng: np.random.Generator) -> tuple[str, ...] | None:
+    def marginals(self, codes: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+        """``[n, n_cells, 3]`` the particle estimate of P(frozen), P(hole), P(goal) per cell (``4 n_particles``).
+
+        One weighted particle set per run, not independent draws: the same approximation as the draws.
+        """
+        n_cells = self.size * self.size
+        codes = np.asarray(codes)
+        out = np.zeros((len(codes), n_cells, 3))
+        for run, row in enumerate(codes):
+            w, maps = self._weighted(row, run, rng, 4 * self.n_particles)
+            hole = np.array([[ch == "H" for ch in "".join(m)] for m in maps], dtype=float)
+            out[run, :, HOLE] = w @ hole
+        out[:, :, FROZEN] = 1.0 - out[:, :, HOLE]
+        out[:, -1] = np.eye(3)[GOAL]
+        return out
+
+    def _weighted(self, row: np.ndarray, run: int, rng: np.random.Generator, n_particles: int) -> tuple:
+        """The final particles of one run's knowledge: ``(normalised weights, maps)``; raises if none survives."""
+        n = self.size * self.size
+        if row[0] not in (FROZEN, UNKNOWN) or row[-1] not in (GOAL, UNKNOWN) or np.any(row[1:-1] == GOAL):
+            raise ValueError(f"family {self.name!r}: run {run} knows S or G elsewhere than the generator puts them")
+        for _ in range(self.retries):
+            log_w, maps = self._particles(set(np.flatnonzero(row[1:n - 1] == FROZEN) + 1),
+                                          set(np.flatnonzero(row == HOLE)), rng, n_particles)
+            if np.isfinite(log_w.max()):
+                w = np.exp(log_w - log_w.max())
+                return w / w.sum(), maps
+        raise ValueError(f"family {self.name!r}: no particle of {self.retries} sets of {n_particles} agreed with "
+                         f"the knowledge of run {run}")
+
+    def _particles(self, frozen: set, holes: set, rng: np.random.Generator, n_particles: int) -> tuple:
+        """One particle set run to the end: ``(log weights, maps)`` (weight 0 where it disagrees)."""
         inner = list(range(1, self.size * self.size - 1))
         uniforms = _Uniforms(rng)
         particles = []
-        for _ in range(self.n_particles):  # the hole target: the share's expected value, rounded at random
+        for _ in range(n_particles):  # the hole target: the share's expected value, rounded at random
             target = int(self.share) + int(rng.random() < self.share - int(self.share))
             particles.append({"holes": set(), "target": target, "log_w": 0.0})
         for _ in range(MAX_ROUNDS):
@@ -100,17 +124,13 @@ class LakeSampler:
             for p in active:
                 self._lake(p, frozen, holes, inner, uniforms)
             particles = self._resample(particles, rng)
-        finals = []
+        log_w, maps = [], []
         for p in particles:
             rows = self._rows(p["holes"])
             done = len(p["holes"]) == p["target"] and holes <= p["holes"]
-            ok = p["log_w"] > -np.inf and done and is_valid_map(rows)
-            finals.append((p["log_w"] if ok else -np.inf, rows))
-        log_w = np.array([w for w, _ in finals])
-        if not np.isfinite(log_w.max()):
-            return None
-        w = np.exp(log_w - log_w.max())
-        return finals[int(rng.choice(len(finals), p=w / w.sum()))][1]
+            log_w.append(p["log_w"] if p["log_w"] > -np.inf and done and is_valid_map(rows) else -np.inf)
+            maps.append(rows)
+        return np.array(log_w), maps
 
     def _lake(self, p: dict, frozen: set, holes: set, inner: list, u: _Uniforms) -> None:
         """One lake of the generator, steered away from contradictions, its importance weight updated."""

@@ -237,6 +237,12 @@ def _lake_sampler_check(sampler, n_brute: int, n_drawn: int) -> None:
     assert np.all(np.abs(p_drawn - p_brute) <= 4.5 * sd + 0.02)
     count = lambda ms: np.bincount([layout_id(m).count("H") for m in ms], minlength=8)[:8] / len(ms)  # noqa: E731
     assert np.abs(count(drawn) - count(brute)).max() < 0.1
+    # its particle estimate of the marginals (posterior_marginals' path for it), averaged over 10 particle sets
+    checked = CheckedSampler(family, 4, sampler, "lake sampler")
+    marginals, exact = posterior_marginals(family, 4, np.repeat(codes[None], 10, 0), np.random.default_rng(3),
+                                           sampler=checked)
+    assert not exact and np.allclose(marginals[:, 6, 1], 1) and np.allclose(marginals[:, [1, 4], 0], 1)
+    assert np.all(np.abs(marginals[:, :, 1].mean(axis=0) - p_brute) <= 4.5 * sd + 0.03)
 
 
 def test_clustered_lake_sampler_matches_its_generators_conditional_on_4x4():

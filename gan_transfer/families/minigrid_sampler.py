@@ -125,6 +125,9 @@ class EnumeratedSampler:
     :ivar n_skeletons: the skeletons enumerated.
     """
 
+    #: :meth:`marginals` sums the enumeration: exact
+    marginals_exact = True
+
     def __init__(self, name: str, size: int, obstacle: str,
                  skeletons: list[tuple[float, np.ndarray, list[list[int]]]]) -> None:
         self.name, self.size, self.obstacle = name, int(size), obstacle
@@ -205,8 +208,9 @@ class EnumeratedSampler:
             out.append(tuple(text[i * self.size:(i + 1) * self.size] for i in range(self.size)))
         return out
 
-    def marginals(self, codes: np.ndarray) -> np.ndarray:
-        """``[n, n_cells, 4]`` the exact posterior probability of floor, wall, lava, goal at each cell."""
+    def marginals(self, codes: np.ndarray, rng: np.random.Generator | None = None) -> np.ndarray:
+        """``[n, n_cells, 4]`` the exact posterior probability of floor, wall, lava, goal at each cell (no ``rng``
+        needed: accepted for the samplers' common signature)."""
         codes = np.asarray(codes, dtype=np.int64)
         w, one_floor, allowed = self._posterior(codes)
         n, n_cells = codes.shape

@@ -10,9 +10,10 @@ restricted to the layouts *consistent* with the knowledge (each known cell's til
   one, else the generic :class:`RejectionSampler`; either way wrapped so that *every* draw is checked
   (:func:`check_consistent`): a sampler that returns a layout inconsistent with the knowledge is an error,
   never silently used;
-- :func:`posterior_marginals`: the conditional probability of each known code at each cell, exact for a
-  sampler that sums its enumeration (a ``marginals(codes)`` method, as the MiniGrid samplers of
-  :mod:`gan_transfer.families.minigrid_sampler` have), Monte Carlo over its draws otherwise.
+- :func:`posterior_marginals`: the conditional probability of each known code at each cell: the sampler's own
+  ``marginals(codes, rng)`` where it has one (exact where its ``marginals_exact`` is true, as for the
+  enumerations of :mod:`gan_transfer.families.minigrid_sampler`; the example family's is a particle estimate),
+  else the mean of its checked draws (Monte Carlo).
 
 The generic fallback, :class:`RejectionSampler`, is exact while rejection succeeds: it draws layouts from the
 generator with fresh seeds and gives each run a draw consistent with its knowledge (a draw from the
@@ -237,18 +238,25 @@ class CheckedSampler:
         self.family, self.size, self.sampler, self.source = family, family.check_size(size), sampler, source
 
     @property
-    def exact_marginals(self) -> bool:
-        """Whether the wrapped sampler sums an enumeration for its marginals (a ``marginals`` method)."""
+    def has_marginals(self) -> bool:
+        """Whether the wrapped sampler estimates marginals itself (a ``marginals(codes, rng)`` method)."""
         return callable(getattr(self.sampler, "marginals", None))
+
+    @property
+    def exact_marginals(self) -> bool:
+        """Whether those marginals are exact (the sampler's ``marginals_exact``: an enumeration's sums)."""
+        return self.has_marginals and getattr(self.sampler, "marginals_exact", False) is True
 
     def __call__(self, codes: np.ndarray, rng: np.random.Generator) -> list[Layout]:
         codes = check_codes(self.family, self.size, codes)
         return check_consistent(self.family, codes, self.sampler(codes, rng), self.source)
 
-    def marginals(self, codes: np.ndarray) -> np.ndarray:
-        """The wrapped sampler's exact marginals, checked (:func:`posterior_marginals`)."""
+    def marginals(self, codes: np.ndarray, rng: np.random.Generator | None = None) -> np.ndarray:
+        """The wrapped sampler's own marginals, checked (:func:`posterior_marginals`)."""
         codes = check_codes(self.family, self.size, codes)
-        out = np.asarray(self.sampler.marginals(codes), dtype=np.float64)
+        if rng is None and not self.exact_marginals:
+            raise ValueError(f"the {self.source}'s marginals are an estimate: give rng")
+        out = np.asarray(self.sampler.marginals(codes, rng), dtype=np.float64)
         return _check_marginals(self.family, codes, out, self.source)
 
 
@@ -287,14 +295,14 @@ def posterior_marginals(family: TaskFamily, size: int, codes: np.ndarray, rng: n
                         sampler: CheckedSampler | None = None) -> tuple[np.ndarray, bool]:
     """The true conditional probability of each known code at each cell, given each run's knowledge.
 
-    Exact for a sampler with a ``marginals`` method (the MiniGrid families' enumerations); otherwise the mean of
-    ``n_draws`` checked draws per run (Monte Carlo, standard error at most ``0.5 / sqrt(n_draws)`` per entry, plus
-    whatever the sampler itself approximates).
+    The sampler's own ``marginals`` where it has one: exact for the MiniGrid families' enumerations, an estimate
+    otherwise (the example family's particle weights). Else the mean of ``n_draws`` checked draws per run (Monte
+    Carlo, standard error at most ``0.5 / sqrt(n_draws)`` per entry, plus whatever the sampler approximates).
 
     :param family: the family.
     :param size: the layouts' side.
     :param codes: ``[n, size * size]`` knowledge codes.
-    :param rng: the generator of the Monte Carlo draws (required then).
+    :param rng: the generator of an estimate's draws (required unless the marginals are exact).
     :param n_draws: draws per run of the Monte Carlo estimate.
     :param sampler: the sampler to use (default :func:`conditional_sampler`'s).
     :return: ``(marginals [n, n_cells, len(knowledge_codes) - 1], exact)``; a known cell is one-hot on its code.
@@ -305,7 +313,9 @@ def posterior_marginals(family: TaskFamily, size: int, codes: np.ndarray, rng: n
     if sampler.exact_marginals:
         return sampler.marginals(codes), True
     if rng is None:
-        raise ValueError("posterior_marginals needs rng for a sampler without exact marginals (Monte Carlo)")
+        raise ValueError("posterior_marginals needs rng for a sampler without exact marginals (an estimate)")
+    if sampler.has_marginals:
+        return sampler.marginals(codes, rng), False
     if isinstance(n_draws, bool) or not isinstance(n_draws, (int, np.integer)) or not 1 <= n_draws <= 10**6:
         raise ValueError(f"n_draws is {n_draws!r}; expected an integer in 1..1000000")
     n_known = len(family.knowledge_codes) - 1
