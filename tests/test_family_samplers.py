@@ -205,6 +205,26 @@ def test_generic_rejection_sampler_is_exact_then_approximates_and_says_so():
         RejectionSampler(family, 4, budget=0)
 
 
+def test_a_family_that_does_not_say_what_its_tiles_teach_is_refused_before_any_work():
+    class Silent(FrozenLakeFamily):
+        name = "Silent"
+        tile_knowledge = {}
+
+    with pytest.raises(ValueError, match="'Silent' does not say which knowledge code tiles .* tile_knowledge"):
+        conditional_sampler(Silent(), 4)
+
+
+@pytest.mark.parametrize("spec", ["LavaCrossingS9N2", LAKE, "FrozenLake"], ids=["minigrid", "lake", "frozen_lake"])
+def test_same_seed_same_draws(spec):
+    family = load_family_file(spec) if spec == LAKE else (MiniGridFamily(spec) if spec != "FrozenLake"
+                                                          else FrozenLakeFamily())
+    size = 9 if spec != LAKE and spec != "FrozenLake" else 4
+    codes = family.knowledge(size, 6).codes
+    sampler = conditional_sampler(family, size)
+    first = sampler(codes, np.random.default_rng(4))
+    assert first == sampler(codes, np.random.default_rng(4)) and len(set(first)) > 1
+
+
 def test_every_family_gets_a_checked_sampler_and_marginals():
     own = conditional_sampler(FrozenLakeFamily(), 4).sampler
     assert own.__qualname__.startswith("FrozenLakeFamily.conditional_sampler")  # its present sampler, unchanged
@@ -250,6 +270,21 @@ def test_clustered_lake_sampler_matches_its_generators_conditional_on_4x4():
     lake_sampler = runpy.run_path(str(ROOT / "examples" / "clustered_lake_sampler.py"))["LakeSampler"]
     sampler = lake_sampler(family, 4, 0.15227, 3, n_particles=24)
     _lake_sampler_check(sampler, 4000, 250)
+
+
+@pytest.mark.slow
+def test_clustered_lake_sampler_on_6x6():
+    family = load_family_file(LAKE)
+    codes = family.knowledge(6, 1).codes[0].copy()
+    codes[[1, 6, 20]] = 0
+    codes[[7, 14]] = 1  # two known holes, diagonal neighbours
+    maps = [family.generate(6, [11, 6, i]) for i in range(30000)]
+    brute = [m for m, ok in zip(maps, consistent(family, np.repeat(codes[None], len(maps), 0), maps)) if ok]
+    drawn = conditional_sampler(family, 6)(np.repeat(codes[None], 600, 0), np.random.default_rng(5))
+    hole = lambda ms: (layout_knowledge(family, ms) == 1).mean(axis=0)  # noqa: E731
+    p_brute, p_drawn = hole(brute), hole(drawn)
+    sd = np.sqrt(p_brute * (1 - p_brute) * (1 / len(brute) + 1 / len(drawn)))
+    assert len(brute) > 400 and np.all(np.abs(p_drawn - p_brute) <= 4.5 * sd + 0.02)
 
 
 @pytest.mark.slow
