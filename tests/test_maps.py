@@ -115,3 +115,12 @@ def test_split_is_deterministic_disjoint_and_sized():
     assert other[1] != test
     with pytest.raises(ValueError, match="test_fraction"):
         split_maps(maps, 1.0)
+
+
+def test_fixed_schedule_gives_up_with_a_clear_error_instead_of_looping_forever(monkeypatch: pytest.MonkeyPatch) -> None:
+    import gan_transfer.envs.maps as maps_module
+
+    monkeypatch.setattr(maps_module, "MAX_FIXED_DRAWS", 50)
+    with pytest.raises(ValueError, match="no valid 16x16 map in 50 draws with p=0.1"):
+        maps_module.generate_map(16, 0.1, rng=0, schedule="fixed")
+    assert maps_module.generate_map(4, 0.8, rng=0, schedule="fixed")[0][0] == "S"

@@ -112,6 +112,12 @@ def _check_size(size: int) -> None:
         raise ValueError(f"map size is {size}; the smallest supported size is 2")
 
 
+#: draws before ``generate_map(schedule="fixed")`` gives up: at a low ``p`` on a large map a path from S to G
+#: is so unlikely that the loop would never end ("thesis" raises p after each failure, so it always ends)
+MAX_FIXED_DRAWS = 100_000
+_UNBOUNDED = 10**18
+
+
 def generate_map(
     size: int = 4,
     p: float = 0.8,
@@ -124,7 +130,8 @@ def generate_map(
     :param p: probability that a tile is frozen, in (0, 1].
     :param rng: a numpy Generator (or a seed) that every draw comes from.
     :param schedule: ``"thesis"`` multiplies p by 1.05 after each failed draw (capped at 1), as the
-        thesis does; ``"fixed"`` keeps p, as gymnasium's ``generate_random_map`` does.
+        thesis does; ``"fixed"`` keeps p, as gymnasium's ``generate_random_map`` does, and gives up with a
+        ``ValueError`` after :data:`MAX_FIXED_DRAWS` draws without a valid map.
     :return: the map as a tuple of row strings.
     """
     _check_size(size)
@@ -134,7 +141,7 @@ def generate_map(
         raise ValueError(f"unknown schedule {schedule!r}; expected 'thesis' or 'fixed'")
     rng = np.random.default_rng(rng)
     prob = float(p)
-    while True:
+    for _ in range(MAX_FIXED_DRAWS if schedule == "fixed" else _UNBOUNDED):
         frozen = rng.random((size, size)) < prob
         board = np.where(frozen, "F", "H")
         board[0, 0] = "S"
@@ -144,6 +151,8 @@ def generate_map(
             return rows
         if schedule == "thesis":
             prob = min(1.0, prob * 1.05)
+    raise ValueError(f"no valid {size}x{size} map in {MAX_FIXED_DRAWS:,} draws with p={p} and schedule 'fixed' "
+                     "(a path from S to G is too unlikely); raise p or use schedule 'thesis'")
 
 
 def _reachable_goal_mask(free: np.ndarray, size: int) -> np.ndarray:
