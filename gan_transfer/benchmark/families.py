@@ -1,0 +1,455 @@
+"""The ``families`` benchmark: prior-free rows, the model-based yardstick and posterior planning on task families.
+
+One resumable folder per family and size, ``<out>/<family>_<size>/``: ``runs/<row>__seed<k>.npz`` (written
+atomically as soon as a row's seeds are computed; a rerun reuses the files of the same configuration and refuses
+those of another one) and ``config.json``. A row's configuration hash covers its settings, the budget and the
+evaluation grid, the layouts, and the family's :meth:`~gan_transfer.families.base.TaskFamily.describe` (its
+name, class, parameters and the sha256 of its source file).
+
+The rows (:data:`FAMILY_ROWS`):
+
+- ``vanilla``, ``optimistic``, ``ucb``: Q-learning epsilon-greedy, from optimistic initial values, and UCB
+  Q-learning, with the package's tuned-vanilla settings (:data:`gan_transfer.presets.TUNED_Q`), ``q_init_value``
+  1 (the largest return of every family) and UCB's default bonus. They are *not* tuned per family: no tuned
+  record of a task family exists yet, and the report says so;
+- ``model_based``: the yardstick, planning with the family's rules on what the run knows, unknown cells free
+  (:class:`~gan_transfer.engine.components.ModelBasedPlanner`);
+- ``psrl``: posterior sampling with the family's conditional sampler
+  (:class:`~gan_transfer.engine.family_posterior.FamilyPosteriorSampling`);
+- ``posterior_planner``: the yardstick's planner on the conditional marginals
+  (:class:`~gan_transfer.engine.family_posterior.PosteriorMeanPlanner`).
+
+Every run is evaluated exactly (:func:`gan_transfer.families.exact.evaluate_greedy`) on the grid of
+:func:`evaluation_grid`: every 10 steps for the first 2,000, then log-spaced to the budget. The figure of merit is
+the regret of the greedy policy's exact success within the family's step limit (the area between the optimum's
+success and the curve, per step), MiniGrid's return beside it (:mod:`gan_transfer.benchmark.families_report`).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import time
+from collections.abc import Mapping, Sequence
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from types import MappingProxyType
+from typing import Any
+
+import numpy as np
+
+from gan_transfer import presets
+from gan_transfer.benchmark.methods import engine_settings
+from gan_transfer.benchmark.specs import MethodSpec, spec_settings
+from gan_transfer.engine import Component, KnowledgeTracking, ModelBasedPlanner, run_lockstep
+from gan_transfer.engine.family_posterior import (
+    FamilyPosteriorSampling,
+    PosteriorMeanPlanner,
+    check_family_posterior,
+)
+from gan_transfer.engine.state import RunState
+from gan_transfer.families import exact
+from gan_transfer.families.base import TaskFamily, layout_id
+from gan_transfer.outputs import atomic_write, check_output_dir, write_text_atomic
+
+#: the file format of a families result (bumped when its arrays change)
+FAMILY_RESULT_FORMAT = 1
+#: the example family, by default read from the repository's ``examples/``
+EXAMPLE_FAMILY = "examples/clustered_lake.py:ClusteredLake"
+#: posterior draws behind each plan of the exact-posterior planner
+MEAN_PLANNER_DRAWS = 32
+
+
+@dataclass(frozen=True)
+class FamilyRow:
+    """One row of the families benchmark.
+
+    :param name: file-safe key.
+    :param label: for tables and plots.
+    :param planner: ``None`` (a learning row: ``spec``'s Q-learning) or ``"discovered"`` (the yardstick),
+        ``"psrl"`` or ``"posterior_mean"``.
+    :param spec: a learning row's settings (:class:`~gan_transfer.benchmark.specs.MethodSpec`).
+    :param needs: what the row needs of a family, for the error before any work.
+    """
+
+    name: str
+    label: str
+    planner: str | None = None
+    spec: MethodSpec | None = None
+    needs: str = "exact_model"
+
+    def settings(self) -> dict[str, Any]:
+        """The row's settings as plain data (its configuration hash covers them)."""
+        if self.spec is not None:
+            return {"learn": spec_settings(self.spec, presentation=False)}
+        out: dict[str, Any] = {"planner": self.planner, **dict(presets.MODEL_BASED)}
+        if self.planner == "posterior_mean":
+            out["n_draws"] = MEAN_PLANNER_DRAWS
+        return out
+
+
+def _rows() -> dict[str, FamilyRow]:
+    tuned = {"q": "tuned", "group": "prior_free"}
+    eps = presets.MODEL_BASED["exploration_initial_eps"]
+    return {r.name: r for r in (
+        FamilyRow("vanilla", "Q-learning, epsilon-greedy (tuned-vanilla settings, not tuned per family)",
+                  spec=MethodSpec("vanilla_family", "vanilla", **tuned)),
+        FamilyRow("optimistic", "Q-learning from optimistic initial values 1", spec=MethodSpec(
+            "optimistic_family", "optimistic", q_overrides=(("q_init_value", 1.0),), **tuned)),
+        FamilyRow("ucb", f"UCB Q-learning (bonus {presets.UCB_EXPLORATION['ucb_bonus']}, v_max 1)", spec=MethodSpec(
+            "ucb_family", "ucb", exploration="ucb", q_overrides=(("q_init_value", 1.0),), **tuned)),
+        FamilyRow("model_based", f"MODEL-BASED yardstick: the family's rules, unknown cells free, epsilon {eps}",
+                  planner="discovered", needs="exact_model, knowledge, assumed_layout"),
+        FamilyRow("psrl", f"PSRL: plans on a layout from the family's conditional sampler, epsilon {eps}",
+                  planner="psrl", needs="a conditional sampler (tile_knowledge)"),
+        FamilyRow("posterior_planner", "exact-posterior planner: the yardstick's planner on the conditional "
+                  f"marginals ({MEAN_PLANNER_DRAWS} draws), epsilon {eps}", planner="posterior_mean",
+                  needs="a conditional sampler (tile_knowledge)"),
+    )}
+
+
+FAMILY_ROWS: Mapping[str, FamilyRow] = MappingProxyType(_rows())
+#: the yardstick every ratio of the report is taken over
+YARDSTICK = "model_based"
+
+
+@dataclass(frozen=True)
+class FamilyEntry:
+    """One family at one size in a preset.
+
+    :param family: a registered name or ``FILE.py:NAME``.
+    :param size: the layouts' side.
+    :param timesteps: the budget of every run.
+    """
+
+    family: str
+    size: int
+    timesteps: int
+
+
+@dataclass(frozen=True)
+class FamiliesPreset:
+    """The families benchmark's size.
+
+    :param name: the preset's name.
+    :param entries: the families and sizes, each with its budget.
+    :param n_layouts: held-out test layouts per family (all of them for an unsplit family).
+    :param seeds: seeds per layout.
+    :param rows: the rows run (:data:`FAMILY_ROWS`).
+    :param n_boot: bootstrap replicates of every interval.
+    """
+
+    name: str
+    entries: tuple[FamilyEntry, ...]
+    n_layouts: int = 20
+    seeds: int = 5
+    rows: tuple[str, ...] = tuple(FAMILY_ROWS)
+    n_boot: int = 2000
+
+
+_MINIGRID = ("LavaCrossingS9N2", "LavaCrossingS9N3", "LavaCrossingS11N5", "SimpleCrossingS9N2",
+             "SimpleCrossingS9N3", "SimpleCrossingS11N5")
+#: the budgets are a first choice, not yet the one at which the best prior-free row reaches 0.9 of the optimum
+FAMILIES_PRESET = FamiliesPreset("families", entries=(
+    *(FamilyEntry(name, 11 if "S11" in name else 9, 100_000) for name in _MINIGRID),
+    FamilyEntry(EXAMPLE_FAMILY, 6, 50_000), FamilyEntry(EXAMPLE_FAMILY, 8, 100_000)))
+
+
+def evaluation_grid(timesteps: int, fine_until: int = 2000, fine_every: int = 10, n_log: int = 40) -> np.ndarray:
+    """The evaluation points: every ``fine_every`` steps up to ``fine_until``, then ``n_log`` log-spaced to the budget.
+
+    :param timesteps: the budget (the last point).
+    :return: sorted distinct int64 points, 0 first.
+    """
+    if isinstance(timesteps, bool) or not isinstance(timesteps, (int, np.integer)) or timesteps < fine_every:
+        raise ValueError(f"timesteps is {timesteps!r}; expected an integer of at least {fine_every}")
+    fine = np.arange(0, min(fine_until, timesteps) + 1, fine_every)
+    coarse = np.geomspace(fine_until, timesteps, n_log).round() if timesteps > fine_until else np.zeros(0)
+    return np.unique(np.concatenate([fine, coarse, [timesteps]]).astype(np.int64))
+
+
+class GridEvaluation(Component):
+    """Exact evaluation of every run's greedy policy at the points of a grid (put it last).
+
+    :param grid: the timesteps at which to evaluate (0 included: after the components' start).
+    """
+
+    def __init__(self, grid: np.ndarray) -> None:
+        self.grid = np.asarray(grid, dtype=np.int64)
+
+    def start(self, run: RunState) -> None:
+        self.success = np.zeros((run.n_runs, len(self.grid)))
+        self.returns = np.zeros((run.n_runs, len(self.grid)))
+        self._at = {int(t): k for k, t in enumerate(self.grid)}
+        if 0 in self._at:
+            self._record(run, self._at[0])
+
+    def _record(self, run: RunState, k: int) -> None:
+        values = exact.evaluate_greedy(run.model, run.q)
+        self.success[:, k], self.returns[:, k] = values.success, values.returns
+
+    def step(self, run: RunState) -> None:
+        k = self._at.get(run.t + 1)
+        if k is not None:
+            self._record(run, k)
+
+
+def resolve_family(text: str | TaskFamily) -> TaskFamily:
+    """A preset entry's family: a registered name, ``FILE.py:NAME``, or the example (from the repository)."""
+    from gan_transfer.families.loader import resolve_family as resolve
+
+    if isinstance(text, TaskFamily):
+        return text
+    if text == EXAMPLE_FAMILY and not Path(text.split(":")[0]).exists():
+        repo = Path(__file__).resolve().parents[2]
+        return resolve(str(repo / text))
+    return resolve(text)
+
+
+def check_rows(family: TaskFamily, size: int, rows: Sequence[str]) -> None:
+    """Every row known, and the family has what each needs; a ValueError naming the row and the piece, before work."""
+    unknown = [r for r in rows if r not in FAMILY_ROWS]
+    if unknown:
+        raise ValueError(f"unknown families rows {unknown}; expected among {list(FAMILY_ROWS)}")
+    family.check_size(size)
+    for name in rows:
+        row = FAMILY_ROWS[name]
+        if row.planner == "discovered" and not family.free_tile:
+            raise ValueError(f"row {name!r} needs task family {family.name!r} to name its free_tile (the tile an "
+                             "unknown cell is assumed to be)")
+        if row.planner in ("psrl", "posterior_mean"):
+            check_family_posterior(family, size, name)
+
+
+def held_out_layouts(family: TaskFamily, size: int, n: int) -> list[tuple[str, ...]]:
+    """The held-out layouts: the family's test set (``n`` of them), or all of an unsplit family's."""
+    if not family.is_split(size):
+        return list(family.layout_set(size, "all", 0))
+    return list(family.layout_set(size, "test", n))
+
+
+def config_hash(family: TaskFamily, row: FamilyRow, timesteps: int, grid: np.ndarray, ids: Sequence[str]) -> str:
+    """A row's configuration hash: its settings, the budget, the grid, the layouts and the family's describe()."""
+    blob = json.dumps({"family": family.describe(), "row": row.settings(), "timesteps": int(timesteps),
+                       "grid": [int(t) for t in grid], "layouts": list(ids), "format": FAMILY_RESULT_FORMAT},
+                      sort_keys=True, default=str)
+    return hashlib.sha256(blob.encode()).hexdigest()[:16]
+
+
+def _components(row: FamilyRow) -> list[Component]:
+    gamma = presets.MODEL_BASED["gamma"]
+    if row.planner == "discovered":
+        return [KnowledgeTracking(), ModelBasedPlanner(gamma=gamma)]
+    if row.planner == "psrl":
+        return [KnowledgeTracking(), FamilyPosteriorSampling(gamma=gamma)]
+    if row.planner == "posterior_mean":
+        return [KnowledgeTracking(), PosteriorMeanPlanner(gamma=gamma, n_draws=MEAN_PLANNER_DRAWS)]
+    return []
+
+
+def run_row(family: TaskFamily, row: FamilyRow, layouts: Sequence[Sequence[str]], seeds: Sequence[int],
+            grid: np.ndarray, progress: bool = False) -> dict[int, dict[str, np.ndarray]]:
+    """One row on every layout for every seed (one lockstep batch).
+
+    :return: ``{seed: {"success": [M, T], "returns": [M, T], "episodes": [M], "seconds": []}}``.
+    """
+    t0 = time.perf_counter()
+    timesteps = int(grid[-1])
+    n, seeds = len(layouts), [int(s) for s in seeds]
+    evaluation = GridEvaluation(grid)
+    if row.spec is not None:
+        settings = engine_settings(row.spec)
+        q_init = settings.pop("q_init", None)
+    else:
+        eps = float(presets.MODEL_BASED["exploration_initial_eps"])
+        settings = {"gamma": presets.MODEL_BASED["gamma"], "epsilon": eps, "td": False}
+        q_init = None
+    res = run_lockstep(list(layouts), np.tile(np.arange(n), len(seeds)), np.repeat(seeds, n), timesteps, timesteps,
+                       q_init=q_init, components=[*_components(row), evaluation], family=family, progress=progress,
+                       progress_desc=row.name, **settings)
+    seconds = (time.perf_counter() - t0) / len(seeds)
+    return {s: {"success": evaluation.success[i * n:(i + 1) * n], "returns": evaluation.returns[i * n:(i + 1) * n],
+                "episodes": res.episodes[i * n:(i + 1) * n], "seconds": np.array(seconds)}
+            for i, s in enumerate(seeds)}
+
+
+def result_path(folder: Path, row: str, seed: int) -> Path:
+    """Where ``(row, seed)``'s result lives in a family's folder."""
+    return Path(folder) / "runs" / f"{row}__seed{int(seed)}.npz"
+
+
+_ARRAYS = ("success", "returns", "episodes", "seconds", "grid", "layout_ids", "config_hash")
+MAX_RESULT_BYTES = 64 * 2**20
+
+
+def write_row_result(path: Path, chash: str, ids: Sequence[str], grid: np.ndarray, arrays: Mapping[str, Any]) -> None:
+    """One result file, atomically (a kill leaves no partial file)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    atomic_write(path, lambda fh: np.savez_compressed(
+        fh, config_hash=np.array(chash), layout_ids=np.array(list(ids)), grid=np.asarray(grid, dtype=np.int64),
+        success=np.asarray(arrays["success"], dtype=np.float64), returns=np.asarray(arrays["returns"], np.float64),
+        episodes=np.asarray(arrays["episodes"], dtype=np.int64), seconds=np.asarray(arrays["seconds"], np.float64)))
+
+
+def read_row_result(path: Path, chash: str | None = None) -> dict[str, np.ndarray] | None:
+    """A result file, checked (no pickles, bounded, shapes and values); ``None`` when missing.
+
+    :param chash: the configuration hash it must carry (``None``: not compared).
+    :raises ValueError: a damaged file, or one of another configuration (never silently mixed).
+    """
+    from gan_transfer.dataset.safe_npz import NpzReader
+
+    if not Path(path).exists():
+        return None
+    with NpzReader(path, max_bytes=MAX_RESULT_BYTES) as npz:
+        if npz.names != set(_ARRAYS):
+            raise ValueError(f"result file {str(path)!r} holds {sorted(npz.names)}; expected {sorted(_ARRAYS)}")
+        out = {name: npz.read(name) for name in _ARRAYS}
+    if chash is not None and str(out["config_hash"]) != chash:
+        raise ValueError(f"result file {str(path)!r} was made with another configuration (hash "
+                         f"{out['config_hash']}, expected {chash}); use another folder or remove it")
+    m, t = len(out["layout_ids"]), len(out["grid"])
+    for name in ("success", "returns"):
+        a = out[name]
+        if a.shape != (m, t) or not np.all(np.isfinite(a)):
+            raise ValueError(f"result file {str(path)!r}: {name} has shape {a.shape}; expected finite [{m}, {t}]")
+    if out["success"].min() < -1e-9 or out["success"].max() > 1 + 1e-9:
+        raise ValueError(f"result file {str(path)!r}: success outside [0, 1]")
+    return out
+
+
+@dataclass
+class FamilyRun:
+    """What :func:`run_family` returns.
+
+    :param folder: the family's results folder.
+    :param family: the family.
+    :param size: the layouts' side.
+    :param layout_ids: the held-out layouts.
+    :param grid: the evaluation grid.
+    :param computed: (row, seed) pairs computed by this call.
+    :param reused: (row, seed) pairs loaded from finished files.
+    :param seconds: wall-clock seconds of this call.
+    """
+
+    folder: Path
+    family: TaskFamily
+    size: int
+    layout_ids: list[str]
+    grid: np.ndarray
+    computed: list[tuple[str, int]] = field(default_factory=list)
+    reused: list[tuple[str, int]] = field(default_factory=list)
+    seconds: float = 0.0
+
+
+def family_folder(out: str | os.PathLike, family: TaskFamily, size: int) -> Path:
+    """``<out>/<family>_<size>``."""
+    return Path(out) / f"{family.name}_{int(size)}"
+
+
+def run_family(family: str | TaskFamily, size: int, timesteps: int, out: str | os.PathLike, n_layouts: int = 20,
+               seeds: int = 5, rows: Sequence[str] = tuple(FAMILY_ROWS), progress: bool = False,
+               log: Any = None) -> FamilyRun:
+    """Run (or resume) every row on one family at one size; one result file per row and seed.
+
+    :param family: a family, a registered name or ``FILE.py:NAME``.
+    :param size: the layouts' side.
+    :param timesteps: the budget of every run.
+    :param out: the parent folder (the family's is ``<out>/<family>_<size>``).
+    :param n_layouts: held-out test layouts (an unsplit family: all of them).
+    :param seeds: seeds ``0 .. seeds - 1``.
+    :param rows: rows of :data:`FAMILY_ROWS`.
+    :param progress: progress bars.
+    :param log: ``print``-like callable for a line per row, or ``None``.
+    :return: a :class:`FamilyRun`.
+    """
+    from gan_transfer.locking import lock_folder
+
+    family = resolve_family(family)
+    rows = tuple(rows)
+    check_rows(family, size, rows)
+    if isinstance(seeds, bool) or not isinstance(seeds, int) or seeds < 1:
+        raise ValueError(f"seeds is {seeds!r}; expected at least 1")
+    if isinstance(n_layouts, bool) or not isinstance(n_layouts, int) or n_layouts < 1:
+        raise ValueError(f"n_layouts is {n_layouts!r}; expected at least 1")
+    grid = evaluation_grid(timesteps)
+    folder = check_output_dir(family_folder(out, family, size), "families results folder")
+    layouts = held_out_layouts(family, size, n_layouts)
+    ids = [layout_id(x) for x in layouts]
+    t0 = time.perf_counter()
+    result = FamilyRun(folder, family, int(size), ids, grid)
+    with lock_folder(folder, "families results folder"):
+        hashes = {}
+        for name in rows:
+            row = FAMILY_ROWS[name]
+            chash = hashes[name] = config_hash(family, row, timesteps, grid, ids)
+            missing = [s for s in range(seeds) if read_row_result(result_path(folder, name, s), chash) is None]
+            result.reused += [(name, s) for s in range(seeds) if s not in missing]
+            if not missing:
+                continue
+            t1 = time.perf_counter()
+            for s, arrays in run_row(family, row, layouts, missing, grid, progress).items():
+                write_row_result(result_path(folder, name, s), chash, ids, grid, arrays)
+                result.computed.append((name, s))
+            if log is not None:
+                log(f"{family.name} {size}x{size} {name}: {len(missing)} seeds x {len(ids)} layouts, "
+                    f"{time.perf_counter() - t1:.1f} s")
+        config = {"family": family.describe(), "size": int(size), "timesteps": int(timesteps), "seeds": int(seeds),
+                  "n_layouts": len(ids), "split": bool(family.is_split(size)), "layout_ids": ids,
+                  "grid": [int(t) for t in grid], "rows": {n: {"label": FAMILY_ROWS[n].label, "config_hash": hashes[n],
+                                                               "settings": FAMILY_ROWS[n].settings()} for n in rows}}
+        write_text_atomic(folder / "config.json", json.dumps(config, indent=2, sort_keys=True, default=str) + "\n")
+    result.seconds = time.perf_counter() - t0
+    return result
+
+
+def run_families(preset: FamiliesPreset = FAMILIES_PRESET, out: str | os.PathLike = "runs/benchmark/families",
+                 families: Sequence[str] | None = None, n_layouts: int | None = None, seeds: int | None = None,
+                 timesteps: int | None = None, rows: Sequence[str] | None = None, publish: bool = False,
+                 report: bool = True, progress: bool = False, log: Any = None) -> list[FamilyRun]:
+    """Run (or resume) the preset: every family and size, then the cross-family report.
+
+    :param preset: the preset.
+    :param out: the parent folder (default under ``runs/``; the published results need ``publish``).
+    :param families: only the entries whose family is one of these (names or ``FILE.py:NAME``).
+    :param n_layouts: override the layouts per family.
+    :param seeds: override the seeds.
+    :param timesteps: override every entry's budget.
+    :param rows: override the rows.
+    :param publish: allow ``out`` inside the published results (:mod:`gan_transfer.publishing`).
+    :param report: write the cross-family report and plots.
+    :return: one :class:`FamilyRun` per entry.
+    """
+    from gan_transfer.publishing import check_publish
+
+    out = Path(out)
+    check_publish(out, publish, "families results folder")
+    check_output_dir(out, "families results folder")
+    entries = list(preset.entries)
+    if families is not None:
+        wanted = set(families)
+        entries = [e for e in entries if e.family in wanted or e.family.split(":")[-1] in wanted]
+        extra = [f for f in families if not any(f in (e.family, e.family.split(":")[-1]) for e in preset.entries)]
+        for f in extra:  # a family not in the preset: at each of its sizes, the preset's largest budget
+            fam = resolve_family(f)
+            budget = max(e.timesteps for e in preset.entries)
+            entries += [FamilyEntry(f, s, budget) for s in fam.sizes if s >= 6 or len(fam.sizes) == 1]
+    if not entries:
+        raise ValueError(f"no family of the preset {preset.name!r} matches {list(families or [])}")
+    rows = tuple(preset.rows if rows is None else rows)
+    resolved = [(resolve_family(e.family), e) for e in entries]
+    for fam, e in resolved:  # every entry checked before any work
+        check_rows(fam, e.size, rows)
+    runs = [run_family(fam, e.size, int(timesteps or e.timesteps), out, n_layouts or preset.n_layouts,
+                       seeds or preset.seeds, rows, progress, log) for fam, e in resolved]
+    if report:
+        from gan_transfer.benchmark.families_report import write_families_report
+
+        write_families_report(out, runs, rows, preset.n_boot)
+    return runs
+
+
+def preset_summary(preset: FamiliesPreset = FAMILIES_PRESET) -> dict[str, Any]:
+    """The preset as plain data."""
+    return asdict(preset)

@@ -1,0 +1,182 @@
+"""The families benchmark's cross-family report: regret per row, ratios over the yardstick, plain words, plots.
+
+Per run (a layout and a seed) the *regret* is the area between the optimum's exact success (reaching the goal
+within the family's step limit, :func:`gan_transfer.families.exact.optimal_value`) and the greedy policy's exact
+success, over the evaluation grid (trapezoids), divided by the budget: the mean shortfall per step, 0 for a run
+that is optimal from its first step. MiniGrid's return is reported beside it the same way (regret of the return).
+A row's regret over the yardstick's is the ratio of their means over the same runs; its 95 % interval is a paired
+bootstrap over layouts (a layout's seeds stay together, both rows resampled with the same layouts).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from gan_transfer.outputs import write_text_atomic
+
+#: rows whose regret is compared with the yardstick's in the plain-words verdict
+POSTERIOR_ROWS = ("psrl", "posterior_planner")
+
+
+def run_regret(grid: np.ndarray, curves: np.ndarray, optimum: np.ndarray) -> np.ndarray:
+    """``[M]`` the area between ``optimum [M]`` and ``curves [M, T]`` over ``grid [T]``, per step of the budget."""
+    gap = optimum[:, None] - curves
+    widths = np.diff(grid.astype(np.float64))
+    return ((gap[:, 1:] + gap[:, :-1]) * 0.5 * widths).sum(axis=1) / float(grid[-1])
+
+
+def paired_ratio(num: np.ndarray, den: np.ndarray, n_boot: int, seed: int = 0) -> tuple[float, float, float]:
+    """``mean(num) / mean(den)`` and its 95 % paired bootstrap interval over layouts.
+
+    :param num: ``[M, S]`` regrets of a row (layouts x seeds).
+    :param den: ``[M, S]`` the yardstick's, on the same runs.
+    :return: ``(ratio, low, high)``; nan where the yardstick's mean is 0.
+    """
+    rng = np.random.default_rng(seed)
+    a, b = num.mean(axis=1), den.mean(axis=1)
+    idx = rng.integers(0, len(a), size=(int(n_boot), len(a)))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ratio = a.mean() / b.mean() if b.mean() > 0 else np.nan
+        boot = a[idx].mean(axis=1) / b[idx].mean(axis=1)
+    boot = boot[np.isfinite(boot)]
+    if boot.size == 0:
+        return float(ratio), np.nan, np.nan
+    return float(ratio), float(np.quantile(boot, 0.025)), float(np.quantile(boot, 0.975))
+
+
+def load_family(run: Any, rows: Sequence[str]) -> dict[str, dict[str, np.ndarray]]:
+    """Every row's ``[M, S]`` regrets (success and return) of one family's folder, from its result files."""
+    from gan_transfer.benchmark.families import FAMILY_ROWS, config_hash, read_row_result, result_path
+    from gan_transfer.families import exact
+
+    model = run.family.exact_model(run.layout_ids)
+    opt_success, opt_return = exact.optimal_value(model, "success"), exact.optimal_value(model, "return")
+    out: dict[str, dict[str, np.ndarray]] = {}
+    for name in rows:
+        chash = config_hash(run.family, FAMILY_ROWS[name], int(run.grid[-1]), run.grid, run.layout_ids)
+        per_seed = []
+        for s in range(1000):
+            res = read_row_result(result_path(run.folder, name, s), chash)
+            if res is None:
+                break
+            per_seed.append(res)
+        if not per_seed:
+            continue
+        success = np.stack([r["success"] for r in per_seed], axis=1)  # [M, S, T]
+        returns = np.stack([r["returns"] for r in per_seed], axis=1)
+        m, n_seeds, t = success.shape
+        out[name] = {
+            "success": run_regret(run.grid, success.reshape(m * n_seeds, t), np.repeat(opt_success, n_seeds)
+                                  ).reshape(m, n_seeds),
+            "return": run_regret(run.grid, returns.reshape(m * n_seeds, t), np.repeat(opt_return, n_seeds)
+                                 ).reshape(m, n_seeds),
+            "final": success[:, :, -1] / np.maximum(opt_success[:, None], 1e-12),
+            "curve": (success / np.maximum(opt_success[:, None, None], 1e-12)).mean(axis=(0, 1)),
+            "seconds": np.array([float(r["seconds"]) for r in per_seed]).mean(),
+        }
+    return out
+
+
+def _verdict(name: str, ratio: tuple[float, float, float]) -> str:
+    r, lo, hi = ratio
+    if not np.isfinite(hi):
+        return f"{name}: no interval (the yardstick's regret is 0)"
+    if hi < 1:
+        return (f"{name}'s regret is {r:.2f}x the yardstick's [{lo:.2f}, {hi:.2f}]: below 1, the family's "
+                "distribution carries knowledge that planning alone lacks")
+    if lo > 1:
+        return (f"{name}'s regret is {r:.2f}x the yardstick's [{lo:.2f}, {hi:.2f}]: above 1, the distribution does "
+                "worse here than planning on free unknown cells")
+    return (f"{name}'s regret is {r:.2f}x the yardstick's [{lo:.2f}, {hi:.2f}]: the interval holds 1, so no "
+            "knowledge beyond planning alone is shown here")
+
+
+def write_families_report(out: str | Path, runs: Sequence[Any], rows: Sequence[str], n_boot: int = 2000) -> Path:
+    """Write ``<out>/report.md``, ``<out>/summary.csv`` and ``<out>/families_ratios.png`` from the runs' folders.
+
+    :param out: the parent folder of the families' folders.
+    :param runs: :class:`~gan_transfer.benchmark.families.FamilyRun` of each family (their result files are read).
+    :param rows: the rows reported.
+    :param n_boot: bootstrap replicates.
+    :return: the report's path.
+    """
+    from gan_transfer.benchmark.families import FAMILY_ROWS, YARDSTICK
+
+    out = Path(out)
+    lines = ["# Families benchmark", "",
+             "Regret of the greedy policy's exact success within the family's step limit (area between the optimum "
+             "and the curve over the evaluation grid, per step of the budget; lower is better), MiniGrid's return "
+             "regret beside it; ratios over the MODEL-BASED yardstick with 95 % paired bootstrap intervals over "
+             "layouts. The Q-learning rows use the tuned-vanilla settings, not settings tuned per family.", ""]
+    csv = ["family,size,row,layouts,seeds,budget,regret_success,regret_return,final_fraction,ratio,ratio_low,"
+           "ratio_high,seconds_per_seed"]
+    plot: list[tuple[str, str, tuple[float, float, float]]] = []
+    curves: dict[str, dict[str, np.ndarray]] = {}
+    for run in runs:
+        data = load_family(run, rows)
+        key = f"{run.family.name} {run.size}x{run.size}"
+        curves[key] = {name: d["curve"] for name, d in data.items()}
+        budget = int(run.grid[-1])
+        lines += [f"## {key}", "", f"{len(run.layout_ids)} held-out layouts, budget {budget:,} steps, grid of "
+                  f"{len(run.grid)} points. Folder `{run.folder}`.", "",
+                  "| row | seeds | regret (success) | regret (return) | final success / optimum | regret / "
+                  "yardstick's [95 %] | s per seed |", "|---|---|---|---|---|---|---|"]
+        ref = data.get(YARDSTICK)
+        for name, d in data.items():
+            n_seeds = d["success"].shape[1]
+            ratio = (np.nan, np.nan, np.nan)
+            if ref is not None and ref["success"].shape == d["success"].shape:
+                ratio = paired_ratio(d["success"], ref["success"], n_boot)
+            text = "n/a" if not np.isfinite(ratio[0]) else f"{ratio[0]:.2f} [{ratio[1]:.2f}, {ratio[2]:.2f}]"
+            lines.append(f"| {FAMILY_ROWS[name].label} | {n_seeds} | {d['success'].mean():.4f} | "
+                         f"{d['return'].mean():.4f} | {d['final'].mean():.3f} | {text} | {d['seconds']:.1f} |")
+            csv.append(f"{run.family.name},{run.size},{name},{len(run.layout_ids)},{n_seeds},{budget},"
+                       f"{d['success'].mean():.6g},{d['return'].mean():.6g},{d['final'].mean():.6g},{ratio[0]:.6g},"
+                       f"{ratio[1]:.6g},{ratio[2]:.6g},{d['seconds']:.3g}")
+            if name in POSTERIOR_ROWS and np.isfinite(ratio[0]):
+                plot.append((key, name, ratio))
+        lines.append("")
+        for name in POSTERIOR_ROWS:
+            if name in data and ref is not None and ref["success"].shape == data[name]["success"].shape:
+                lines.append("- " + _verdict(name, paired_ratio(data[name]["success"], ref["success"], n_boot)))
+        lines.append("")
+    write_text_atomic(out / "summary.csv", "\n".join(csv) + "\n")
+    _plots(out, plot, curves)
+    lines += ["Plots: `families_ratios.png` (PSRL's and the exact-posterior planner's regret over the yardstick's), "
+              "`families_curves.png` (mean success / optimum over the grid).", ""]
+    return write_text_atomic(out / "report.md", "\n".join(lines))
+
+
+def _plots(out: Path, ratios: list[tuple[str, str, tuple[float, float, float]]],
+           curves: dict[str, dict[str, np.ndarray]]) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(8, 0.5 + 0.45 * max(1, len(ratios))))
+    for i, (_key, name, (r, lo, hi)) in enumerate(ratios):
+        ax.errorbar([r], [i], xerr=[[r - lo], [hi - r]] if np.isfinite(lo) else None, fmt="o",
+                    color="C0" if name == "psrl" else "C1")
+    ax.set_yticks(range(len(ratios)), [f"{k}: {n}" for k, n, _ in ratios])
+    ax.axvline(1.0, color="grey", lw=1, ls="--")
+    ax.set_xlabel("regret / MODEL-BASED yardstick's regret (95 % paired bootstrap)")
+    fig.tight_layout()
+    fig.savefig(out / "families_ratios.png", dpi=110)
+    plt.close(fig)
+    n = max(1, len(curves))
+    fig, axes = plt.subplots(1, n, figsize=(3.2 * n, 2.8), squeeze=False)
+    for ax, (key, rows) in zip(axes[0], curves.items()):
+        for name, curve in rows.items():
+            ax.plot(np.arange(len(curve)), curve, label=name)
+        ax.set_title(key, fontsize=8)
+        ax.set_xlabel("evaluation point")
+    axes[0][0].set_ylabel("success / optimum")
+    axes[0][-1].legend(fontsize=6)
+    fig.tight_layout()
+    fig.savefig(out / "families_curves.png", dpi=110)
+    plt.close(fig)

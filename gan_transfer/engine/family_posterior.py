@@ -1,0 +1,268 @@
+"""Planning on a task family's posterior: PSRL with the family's conditional sampler, and the mean-model planner.
+
+Both are yardsticks of the families benchmark (:mod:`gan_transfer.benchmark.families`): like the model-based
+planner (:class:`~gan_transfer.engine.components.ModelBasedPlanner`) they are handed the family's rules
+(:meth:`~gan_transfer.families.base.TaskFamily.exact_model`), which no learner is, and act epsilon-greedily on
+their plan (the engine's ``td=False``). What they add is the family's *distribution* of layouts, conditioned on
+what each run knows (:func:`gan_transfer.families.sampling.conditional_sampler`: the family's own sampler, or
+the package's generic rejection sampler; every draw is checked against the run's knowledge, and an inconsistent
+one is a ``ValueError``, never used).
+
+- :class:`FamilyPosteriorSampling` (PSRL, Osband, Russo & Van Roy 2013): each run holds one layout drawn from
+  the posterior and plans on it (discounted Q* by value iteration, :func:`~gan_transfer.families.exact.
+  optimal_q_tables`, the outcomes' rewards unscaled as the yardstick's). It redraws at an episode end when it
+  learnt a cell since its last draw (``resample="on_new_knowledge"``, the lazy PSRL of FrozenLake's
+  :class:`~gan_transfer.engine.posterior_sampling.PosteriorSampling`) or at every episode end
+  (``"every_episode"``), and at once when a cell it just learnt contradicts its sample.
+- :class:`PosteriorMeanPlanner`: the yardstick's planner on the conditional marginals of the unknown cells. It
+  plans on the *mean model* of ``n_draws`` posterior draws: ``Q(s, a) = mean_l sum_k p_l(k) (r_l(k) + gamma
+  [s'_l(k) not terminal in l] V(s'_l(k)))`` with one value function ``V`` shared by the draws. Where the outcome
+  of a transition depends only on the tile of the cell it enters (FrozenLake's slip, MiniGrid's moves), this
+  is exactly the plan on the per-cell marginals of the draws, i.e. a Monte Carlo estimate (standard error at
+  most ``0.5 / sqrt(n_draws)`` per marginal) of planning on the true conditional marginals. It replans a run at
+  an episode end after it learnt a cell, and at once when it learns a cell that is not the family's free tile.
+
+Draws are deterministic and independent of the batch layout: draw ``d`` of a run reads a numpy generator seeded
+by ``(salt, the run's stream key, d)``, and each run's sampler call is its own.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from typing import Any, ClassVar
+
+import numba
+import numpy as np
+
+from gan_transfer.engine.components import Component
+from gan_transfer.engine.state import RunState
+from gan_transfer.hyperparameters import check_choice, check_int, check_range
+
+#: when a run redraws (or replans) at an episode end
+RESAMPLE_RULES = ("on_new_knowledge", "every_episode")
+
+
+def _salted(keys: np.ndarray, salt: str) -> list[int]:
+    """Each run's draw key: a stable hash of the salt and the run's stream key."""
+    out = []
+    for key in np.asarray(keys, dtype=np.uint64).tolist():
+        out.append(int.from_bytes(hashlib.blake2b(f"{salt}:{key}".encode(), digest_size=8).digest(), "little"))
+    return out
+
+
+def _needs(run: RunState, row: str) -> Any:
+    """The family's conditional sampler at the runs' size, or a ValueError naming the row and the missing piece."""
+    from gan_transfer.families.sampling import conditional_sampler
+
+    if run.family is None:
+        raise ValueError(f"{row} runs on a task family (run_lockstep(..., family=...)); FrozenLake maps without a "
+                         "family have PosteriorSampling")
+    try:
+        return conditional_sampler(run.family, run.size)
+    except ValueError as err:
+        raise ValueError(f"{row} needs a conditional sampler of task family {run.family.name!r}: {err}") from None
+
+
+def check_family_posterior(family: Any, size: int, row: str) -> None:
+    """Check, before any work, that a family has what the posterior rows need (its knowledge codes and rules).
+
+    :param family: the task family.
+    :param size: the layouts' side.
+    :param row: the row's name, for the error.
+    :raises ValueError: naming the row and the missing piece.
+    """
+    from gan_transfer.families.sampling import tile_codes
+
+    try:
+        family.check_size(size)
+        tile_codes(family)
+    except ValueError as err:
+        raise ValueError(f"row {row!r} needs a conditional sampler of task family {family.name!r}: {err}") from None
+
+
+class _FamilyPlanner(Component):
+    """Shared parts: the sampler, per-run draw streams, the resample rule."""
+
+    needs_knowledge: ClassVar[bool] = True
+    row = "posterior planning"
+
+    def __init__(self, gamma: float, resample: str, salt: str) -> None:
+        self.gamma = check_range(gamma, "gamma", 0.0, 1.0, high_open=True)
+        self.resample = check_choice(resample, "resample", RESAMPLE_RULES)
+        self.salt = str(salt)
+
+    def _start(self, run: RunState) -> None:
+        self.sampler = _needs(run, self.row)
+        self._keys = _salted(run.keys, self.salt)
+        self.samples = np.zeros(run.n_runs, dtype=np.int64)
+        self._planned_codes = np.array(run.knowledge.codes, copy=True)
+
+    def _draw(self, run: RunState, i: int, n: int) -> list[tuple[str, ...]]:
+        rng = np.random.default_rng([self._keys[i], int(self.samples[i])])
+        self.samples[i] += 1
+        codes = np.repeat(np.asarray(run.knowledge.codes[i : i + 1]), n, axis=0)
+        return self.sampler(codes, rng)
+
+    def _due(self, run: RunState) -> np.ndarray:
+        codes = np.asarray(run.knowledge.codes)
+        due = run.ended.copy()
+        if self.resample == "on_new_knowledge" and due.any():
+            ended = np.flatnonzero(due)
+            due[ended] = (codes[ended] != self._planned_codes[ended]).any(axis=1)
+        return due
+
+
+class FamilyPosteriorSampling(_FamilyPlanner):
+    """PSRL on a task family: each run plans on a layout drawn from the family's posterior (module docs).
+
+    Put it after a :class:`~gan_transfer.engine.components.KnowledgeTracking` and run the engine with a family and
+    ``td=False``.
+
+    :param gamma: discount of the plans, in [0, 1).
+    :param resample: ``"on_new_knowledge"`` or ``"every_episode"`` (:data:`RESAMPLE_RULES`).
+    :param salt: names the draws' streams.
+    :ivar layouts: each run's current sample.
+    """
+
+    row = "PSRL on a task family"
+
+    def __init__(self, gamma: float = 0.99, resample: str = "on_new_knowledge", salt: str = "family_psrl") -> None:
+        super().__init__(gamma, resample, salt)
+        self.layouts: list[tuple[str, ...]] = []
+
+    def start(self, run: RunState) -> None:
+        self._start(run)
+        self.layouts = [()] * run.n_runs
+        self.contradictions = np.zeros(run.n_runs, dtype=np.int64)
+        self._sample_codes = np.zeros_like(np.asarray(run.knowledge.codes))
+        self._redraw(run, run.rows)
+
+    def _redraw(self, run: RunState, runs: np.ndarray) -> None:
+        from gan_transfer.families.exact import optimal_q_tables
+        from gan_transfer.families.sampling import layout_knowledge
+
+        drawn = [self._draw(run, int(i), 1)[0] for i in runs]
+        ids = ["".join(x) for x in drawn]
+        distinct = list(dict.fromkeys(ids))
+        model = run.family.exact_model([drawn[ids.index(i)] for i in distinct])
+        tables = optimal_q_tables(model, self.gamma, tol=1e-10, stationary_reward=True)
+        where = {key: j for j, key in enumerate(distinct)}
+        run.q[runs] = tables[[where[i] for i in ids]]
+        full = layout_knowledge(run.family, drawn)
+        for j, i in enumerate(runs):
+            self.layouts[int(i)] = drawn[j]
+        self._sample_codes[runs] = full
+        self._planned_codes[runs] = np.asarray(run.knowledge.codes)[runs]
+
+    def step(self, run: RunState) -> None:
+        due = self._due(run)
+        if run.learnt is not None and run.learnt.any():
+            learnt = np.flatnonzero(run.learnt)
+            codes = np.asarray(run.knowledge.codes)[learnt]
+            unknown = len(run.family.knowledge_codes) - 1
+            wrong = ((codes != unknown) & (codes != self._sample_codes[learnt])).any(axis=1)
+            self.contradictions[learnt[wrong]] += 1
+            due[learnt[wrong]] = True
+        runs = np.flatnonzero(due)
+        if runs.size:
+            self._redraw(run, runs)
+
+    def outputs(self) -> dict[str, Any]:
+        return {"psrl_samples": self.samples.copy(), "psrl_contradictions": self.contradictions.copy()}
+
+
+@numba.njit(cache=True)
+def _mean_model_kernel(next_states, probs, rewards, terminal, gamma, tol, max_iterations,
+                       value, out):  # pragma: no cover - compiled
+    n_draws, n_states, n_actions, n_out = next_states.shape
+    weight = 1.0 / n_draws
+    for _ in range(max_iterations):
+        change = 0.0
+        for s in range(n_states):
+            best = -np.inf
+            for a in range(n_actions):
+                q = 0.0
+                for lay in range(n_draws):
+                    if terminal[lay, s]:
+                        continue
+                    for k in range(n_out):
+                        pr = probs[lay, s, a, k]
+                        if pr == 0.0:
+                            continue
+                        s2 = next_states[lay, s, a, k]
+                        gain = rewards[lay, s, a, k]
+                        if not terminal[lay, s2]:
+                            gain += gamma * value[s2]
+                        q += weight * pr * gain
+                out[s, a] = q
+                if q > best:
+                    best = q
+            change = max(change, abs(best - value[s]))
+            value[s] = best
+        if change < tol:
+            break
+
+
+def mean_model_q(model: Any, gamma: float, value: np.ndarray | None = None, tol: float = 1e-8,
+                 max_iterations: int = 100_000) -> np.ndarray:
+    """The discounted Q* of the mean model of a model's layouts (one value function shared by all of them).
+
+    :param model: a :class:`~gan_transfer.families.sparse_model.SparseModel` of the draws (rewards unscaled).
+    :param gamma: discount, in [0, 1).
+    :param value: ``[n_states]`` a value function to start from (a warm start; default zeros).
+    :param tol: the sweeps stop when no state's value changes by more than this.
+    :param max_iterations: sweeps at most.
+    :return: ``[n_states, n_actions]``.
+    """
+    gamma = check_range(gamma, "gamma", 0.0, 1.0, high_open=True)
+    v = np.zeros(model.n_states) if value is None else np.array(value, dtype=np.float64)
+    out = np.zeros((model.n_states, model.n_actions))
+    _mean_model_kernel(np.ascontiguousarray(model.next_states, dtype=np.int64),
+                       np.ascontiguousarray(model.probs, dtype=np.float64),
+                       np.ascontiguousarray(model.rewards, dtype=np.float64), np.ascontiguousarray(model.terminal),
+                       float(gamma), float(tol), int(max_iterations), v, out)
+    return out
+
+
+class PosteriorMeanPlanner(_FamilyPlanner):
+    """The yardstick's planner on a task family's conditional marginals: the mean model of posterior draws.
+
+    Put it after a :class:`~gan_transfer.engine.components.KnowledgeTracking` and run the engine with a family and
+    ``td=False``.
+
+    :param gamma: discount of the plans, in [0, 1).
+    :param n_draws: posterior draws behind each plan (the marginals' Monte Carlo sample).
+    :param resample: ``"on_new_knowledge"`` or ``"every_episode"`` (:data:`RESAMPLE_RULES`).
+    :param salt: names the draws' streams.
+    """
+
+    row = "the exact-posterior planner"
+
+    def __init__(self, gamma: float = 0.99, n_draws: int = 32, resample: str = "on_new_knowledge",
+                 salt: str = "family_marginals") -> None:
+        super().__init__(gamma, resample, salt)
+        self.n_draws = check_int(n_draws, "n_draws", 1, 10_000)
+
+    def start(self, run: RunState) -> None:
+        self._start(run)
+        self.plans = np.zeros(run.n_runs, dtype=np.int64)
+        self._replan(run, run.rows)
+
+    def _replan(self, run: RunState, runs: np.ndarray) -> None:
+        for i in runs.tolist():
+            model = run.family.exact_model(self._draw(run, i, self.n_draws))
+            start = run.q[i].max(axis=1) if self.plans[i] else None  # warm start from the previous plan
+            run.q[i] = mean_model_q(model, self.gamma, start)
+            self.plans[i] += 1
+        self._planned_codes[runs] = np.asarray(run.knowledge.codes)[runs]
+
+    def step(self, run: RunState) -> None:
+        due = self._due(run)
+        if run.found_hole is not None:
+            due |= run.found_hole
+        runs = np.flatnonzero(due)
+        if runs.size:
+            self._replan(run, runs)
+
+    def outputs(self) -> dict[str, Any]:
+        return {"mean_plans": self.plans.copy()}

@@ -1,0 +1,99 @@
+"""The families benchmark: rows on a task family, posterior planning, resumable folders, the report."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from gan_transfer.benchmark import families as fb
+from gan_transfer.benchmark.families_report import paired_ratio, run_regret
+from gan_transfer.engine import KnowledgeTracking, run_lockstep
+from gan_transfer.engine.family_posterior import FamilyPosteriorSampling, PosteriorMeanPlanner
+from gan_transfer.families.registry import get_family
+
+FAMILY = "LavaCrossingS9N2"
+
+
+def test_grid_fine_then_log():
+    grid = fb.evaluation_grid(10_000)
+    assert grid[0] == 0 and grid[-1] == 10_000
+    assert np.all(np.diff(grid[:201]) == 10) and grid[200] == 2000
+    assert np.all(np.diff(grid) > 0) and len(grid) < 250
+    with pytest.raises(ValueError, match="timesteps"):
+        fb.evaluation_grid(5)
+
+
+def test_tiny_run_resumes_and_reports(tmp_path):
+    runs = fb.run_families(out=tmp_path, families=[FAMILY], n_layouts=2, seeds=1, timesteps=300,
+                           rows=("vanilla", "model_based", "psrl", "posterior_planner"))
+    (run,) = runs
+    assert sorted(run.computed) == sorted((r, 0) for r in ("vanilla", "model_based", "psrl", "posterior_planner"))
+    res = fb.read_row_result(fb.result_path(run.folder, "model_based", 0))
+    assert res["success"].shape == (2, len(run.grid)) and res["success"].max() <= 1
+    again = fb.run_family(FAMILY, 9, 300, tmp_path, n_layouts=2, seeds=1, rows=("vanilla", "model_based"))
+    assert again.computed == [] and len(again.reused) == 2
+    report = (tmp_path / "report.md").read_text()
+    assert "LavaCrossingS9N2 9x9" in report and "yardstick" in report
+    assert (tmp_path / "families_ratios.png").stat().st_size > 0
+
+
+def test_hash_covers_family_source(monkeypatch):
+    family = get_family(FAMILY)
+    grid = fb.evaluation_grid(100)
+    row = fb.FAMILY_ROWS["model_based"]
+    before = fb.config_hash(family, row, 100, grid, ["x"])
+    monkeypatch.setattr(type(family), "describe", lambda self: {"family": FAMILY, "source_sha256": "other"})
+    assert fb.config_hash(family, row, 100, grid, ["x"]) != before
+
+
+def test_other_configuration_refused(tmp_path):
+    fb.run_family(FAMILY, 9, 200, tmp_path, n_layouts=1, seeds=1, rows=("vanilla",))
+    path = fb.result_path(fb.family_folder(tmp_path, get_family(FAMILY), 9), "vanilla", 0)
+    with pytest.raises(ValueError, match="another configuration"):
+        fb.read_row_result(path, "0" * 16)
+
+
+def test_bad_rows_named_before_work(tmp_path):
+    with pytest.raises(ValueError, match="unknown families rows"):
+        fb.run_family(FAMILY, 9, 200, tmp_path, rows=("nope",))
+    family = get_family(FAMILY)
+    monkey = type("NoKnowledge", (type(family),), {"tile_knowledge": {}})(name=FAMILY)
+    with pytest.raises(ValueError, match="row 'psrl' needs a conditional sampler"):
+        fb.run_family(monkey, 9, 200, tmp_path, rows=("vanilla", "psrl"))
+    assert not (tmp_path / f"{FAMILY}_9").exists()
+
+
+def test_inconsistent_sampler_is_an_error():
+    family = get_family(FAMILY)
+    layouts = family.layout_set(9, "test", 2)
+
+    class Wrong(type(family)):
+        def conditional_sampler(self, size):
+            return lambda codes, rng: [layouts[1]] * len(codes)  # ignores the knowledge
+
+    wrong = Wrong(name=FAMILY)
+    with pytest.raises(ValueError, match="which the run knows as"):
+        run_lockstep(layouts[:1], [0], [0], 400, 400, epsilon=0.05, td=False, family=wrong,
+                     components=[KnowledgeTracking(), FamilyPosteriorSampling()])
+
+
+def test_posterior_rows_deterministic_and_consistent():
+    family = get_family(FAMILY)
+    layouts = family.layout_set(9, "test", 2)
+    out = []
+    for _ in range(2):
+        psrl = FamilyPosteriorSampling()
+        res = run_lockstep(layouts, [0, 1], [0, 0], 300, 300, epsilon=0.05, td=False, family=family,
+                           components=[KnowledgeTracking(), psrl, PosteriorMeanPlanner(n_draws=4)])
+        out.append(res.q_tables)
+        assert psrl.samples.min() >= 1
+    np.testing.assert_array_equal(out[0], out[1])
+
+
+def test_regret_and_ratio():
+    grid = np.array([0, 10, 20])
+    assert run_regret(grid, np.array([[1.0, 1.0, 1.0]]), np.array([1.0]))[0] == 0
+    assert run_regret(grid, np.array([[0.0, 0.0, 0.0]]), np.array([1.0]))[0] == pytest.approx(1.0)
+    a = np.full((4, 2), 0.5)
+    r, lo, hi = paired_ratio(a, 2 * a, 100)
+    assert r == pytest.approx(0.5) and lo == pytest.approx(0.5) and hi == pytest.approx(0.5)
