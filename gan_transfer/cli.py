@@ -561,6 +561,12 @@ def _cmd_benchmark(args: argparse.Namespace) -> int:
                          f"{args.timesteps // args.eval_every:,} evaluations per run; at most {MAX_EVALUATIONS:,}")
     if args.preset == "scale":
         return _cmd_scale(args)
+    if args.preset == "families":
+        from gan_transfer.benchmark.families import run_from_args
+
+        return run_from_args(args)
+    if args.family is not None:
+        raise ValueError("--family applies to --preset families only")
     if args.sizes is not None or args.prior_4x4 is not None:
         raise ValueError("--sizes and --prior-4x4 apply to --preset scale only")
     if args.cross_check and (args.compare is not None or args.publish):
@@ -585,7 +591,10 @@ def _setup_benchmark(sub: argparse._SubParsersAction) -> None:
     from gan_transfer.benchmark.specs import METHOD_SPECS, PRESETS
 
     p = sub.add_parser("benchmark", help="every transfer method on held-out maps: metrics, report, plots")
-    p.add_argument("--preset", choices=(*PRESETS, "scale"), default="quick",
+    p.add_argument("--family", action="append", default=None, metavar="NAME|FILE.py:NAME",
+                   help="--preset families: run only this family (repeatable; a registered name, or FILE.py:NAME, "
+                        "code you chose to run, taken only from the command line; default: the preset's)")
+    p.add_argument("--preset", choices=(*PRESETS, "scale", "families"), default="quick",
                    help="quick (minutes), standard (under an hour on 2 cores), thesis (765 maps, 500k steps), "
                         "8x8 (needs an 8x8 --prior), conditional (the conditional prior's rows and the yardstick "
                         "beside both vanillas: 100 maps x 5 seeds x 50k steps), scale (the tuned baselines, PSRL, "

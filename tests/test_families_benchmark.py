@@ -97,3 +97,13 @@ def test_regret_and_ratio():
     a = np.full((4, 2), 0.5)
     r, lo, hi = paired_ratio(a, 2 * a, 100)
     assert r == pytest.approx(0.5) and lo == pytest.approx(0.5) and hi == pytest.approx(0.5)
+
+
+def test_cli_preset_families(tmp_path, capsys):
+    from gan_transfer.cli import main
+
+    assert main(["benchmark", "--preset", "families", "--family", FAMILY, "--n-maps", "1", "--seeds", "1",
+                 "--timesteps", "200", "--methods", "vanilla,model_based", "--quiet", "--out", str(tmp_path)]) == 0
+    assert "LavaCrossingS9N2 9x9" in capsys.readouterr().out
+    assert (tmp_path / f"{FAMILY}_9" / "runs" / "model_based__seed0.npz").exists()
+    assert main(["benchmark", "--preset", "families", "--eval-every", "10", "--out", str(tmp_path)]) != 0

@@ -453,3 +453,25 @@ def run_families(preset: FamiliesPreset = FAMILIES_PRESET, out: str | os.PathLik
 def preset_summary(preset: FamiliesPreset = FAMILIES_PRESET) -> dict[str, Any]:
     """The preset as plain data."""
     return asdict(preset)
+
+
+def run_from_args(args: Any) -> int:
+    """``gan-transfer benchmark --preset families``: the preset (or its ``--family`` entries), then the report.
+
+    Reads ``--out`` (default ``runs/benchmark/families``), ``--family``, ``--seeds``, ``--n-maps`` (layouts per
+    family), ``--timesteps``, ``--methods`` (rows of :data:`FAMILY_ROWS`), ``--publish`` and ``--quiet``; every
+    other benchmark flag is refused.
+    """
+    for flag, value in (("--mixture-prior", args.mixture_prior), ("--extra-prior", args.extra_prior),
+                        ("--cross-check", args.cross_check or None), ("--eval-every", args.eval_every),
+                        ("--sizes", args.sizes), ("--compare", args.compare)):
+        if value is not None:
+            raise ValueError(f"{flag} does not apply to --preset families (its grid and rows are its own)")
+    runs = run_families(out=args.out or "runs/benchmark/families", families=args.family, n_layouts=args.n_maps,
+                        seeds=args.seeds, timesteps=args.timesteps, rows=list(args.methods) if args.methods else None,
+                        publish=args.publish, progress=not args.quiet, log=print)
+    for run in runs:
+        print(f"{run.family.name} {run.size}x{run.size}  {run.folder} ({len(run.computed)} row x seed results "
+              f"computed, {len(run.reused)} reused, {run.seconds:.0f} s)")
+    print(f"\nreport   {Path(args.out or 'runs/benchmark/families') / 'report.md'}")
+    return 0
