@@ -1,0 +1,208 @@
+"""Planning with a task family's rules on a belief over its unknown cells (the layout prior's planner).
+
+A belief gives each unknown cell a probability of each tile type (``classes``: knowledge codes, e.g. MiniGrid's
+floor, wall, lava). :func:`plan_on_belief` plans exactly on the *per-cell marginals*: a transition's outcome is
+taken to depend only on the tile of the cell it enters (MiniGrid's moves, FrozenLake's slip), so
+
+``Q(s, a) = sum_j sum_k b_c(k) p_k(s, a, j) (r_k(s, a, j) + gamma [s'_k not terminal] V(s'_k))``
+
+where ``c`` is the cell outcome ``j`` enters when unknown cells are the family's free tile, and row ``k`` is read
+from the family's own model (:meth:`~gan_transfer.families.base.TaskFamily.exact_model`'s builder) of the layout
+with every unknown cell of tile ``k`` except the acting state's own cell, which is free (an agent acts only in a
+cell it stands on). Rewards are the outcomes' own, unscaled, as the yardstick's (the discount makes the plan take
+the shortest way). With a belief that is one-hot on the free tile this is the yardstick's plan
+(:class:`~gan_transfer.engine.components.ModelBasedPlanner` on a MiniGrid family).
+
+:class:`BeliefPlanner` is the engine component: it plans each run on the belief its ``belief`` callable gives for
+the run's knowledge, and replans a run at an episode end after it learnt a cell, and at once when it learns a cell
+that is not the free tile (as the yardstick does).
+
+A state is taken to lie in cell ``state // (n_states // n_cells)`` (MiniGrid's ``cell * 4 + direction``,
+FrozenLake's ``cell``).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any, ClassVar
+
+import numba
+import numpy as np
+
+from gan_transfer.engine.components import Component
+from gan_transfer.engine.state import RunState
+from gan_transfer.families.base import TaskFamily
+from gan_transfer.hyperparameters import check_range
+
+#: a belief callable: knowledge codes ``[n, n_cells]`` -> ``[n, n_cells, n_classes]`` probabilities
+BeliefFn = Callable[[np.ndarray], np.ndarray]
+
+
+def class_letters(family: TaskFamily, classes: tuple[str, ...]) -> list[str]:
+    """The tile letter of each belief class (the family's free tile for its own code; never the start ``S``).
+
+    :raises ValueError: for a class no tile of the family gives.
+    """
+    by_code: dict[str, str] = {}
+    for letter, code in family.tile_knowledge.items():
+        if letter != "S":
+            by_code.setdefault(code, letter)
+    free_code = family.tile_knowledge.get(family.free_tile)
+    if free_code is not None:
+        by_code[free_code] = family.free_tile
+    missing = [c for c in classes if c not in by_code]
+    if missing:
+        raise ValueError(f"task family {family.name!r}: no tile gives the belief classes {missing}")
+    return [by_code[c] for c in classes]
+
+
+@numba.njit(cache=True)
+def _belief_kernel(next_states, probs, rewards, next_terminal, weights, gamma, tol, max_iterations, value,
+                   out):  # pragma: no cover - compiled
+    n_states, n_actions, n_out, n_classes = next_states.shape
+    for _ in range(max_iterations):
+        change = 0.0
+        for s in range(n_states):
+            best = -np.inf
+            for a in range(n_actions):
+                q = 0.0
+                for j in range(n_out):
+                    for k in range(n_classes):
+                        pr = probs[s, a, j, k] * weights[s, a, j, k]
+                        if pr == 0.0:
+                            continue
+                        gain = rewards[s, a, j, k]
+                        if not next_terminal[s, a, j, k]:
+                            gain += gamma * value[next_states[s, a, j, k]]
+                        q += pr * gain
+                out[s, a] = q
+                if q > best:
+                    best = q
+            change = max(change, abs(best - value[s]))
+            value[s] = best
+        if change < tol:
+            break
+
+
+def plan_on_belief(family: TaskFamily, size: int, codes: np.ndarray, belief: np.ndarray, classes: tuple[str, ...],
+                   gamma: float = 0.99, value: np.ndarray | None = None, tol: float = 1e-8,
+                   max_iterations: int = 100_000) -> np.ndarray:
+    """The discounted Q* of the per-cell-marginal model of a belief (module docs).
+
+    :param family: the task family (its rules).
+    :param size: the layout's side.
+    :param codes: ``[n_cells]`` one agent's knowledge codes.
+    :param belief: ``[n_cells, n_classes]`` probabilities of ``classes`` per cell (read on unknown cells only).
+    :param classes: the knowledge-code names of the belief's classes.
+    :param gamma: discount, in [0, 1).
+    :param value: ``[n_states]`` a value function to start from (a warm start).
+    :param tol: the sweeps stop when no state's value changes by more than this.
+    :param max_iterations: sweeps at most.
+    :return: ``[n_states, n_actions]``.
+    :raises ValueError: for codes or a belief of the wrong shape, or a belief that is not a distribution.
+    """
+    gamma = check_range(gamma, "gamma", 0.0, 1.0, high_open=True)
+    size = family.check_size(size)
+    n_cells = size * size
+    codes = np.asarray(codes)
+    belief = np.asarray(belief, dtype=np.float64)
+    if belief.shape != (n_cells, len(classes)):
+        raise ValueError(f"belief has shape {belief.shape}; expected ({n_cells}, {len(classes)})")
+    if not np.all(np.isfinite(belief)) or belief.min() < 0 or not np.allclose(belief.sum(axis=1), 1.0, atol=1e-4):
+        raise ValueError("belief must hold finite non-negative probabilities summing to 1 per cell")
+    base = np.array(list("".join(family.assumed_layout(codes, size))))  # known as known, unknown free
+    unknown_code = len(family.knowledge_codes) - 1
+    unknown = np.flatnonzero(codes == unknown_code)
+    unknown = unknown[base[unknown] != "S"]
+    letters = class_letters(family, classes)
+    owners = [-1, *unknown.tolist()]  # -1: a state in a known cell
+    layouts = []
+    for letter in letters:
+        for u in owners:
+            cells = base.copy()
+            cells[unknown] = letter
+            if u >= 0:
+                cells[u] = family.free_tile
+            layouts.append(family.check_layout(tuple("".join(cells[i * size:(i + 1) * size]) for i in range(size))))
+    model = family._build_model(layouts)  # the family's rules; not model.check(): a basis layout may be unsolvable
+    n_states, n_actions = model.n_states, model.n_actions
+    per_cell = n_states // n_cells
+    cell_of_state = np.arange(n_states) // per_cell
+    owner_index = np.zeros(n_cells, dtype=np.int64)
+    owner_index[unknown] = np.arange(1, len(unknown) + 1)
+    which = owner_index[cell_of_state]  # [S] the basis layout of each state's own cell
+    n_owner = len(owners)
+    lay = np.arange(len(letters))[None, :] * n_owner + which[:, None]  # [S, K]
+    s_idx = np.arange(n_states)[:, None]
+    ns = model.next_states[lay, s_idx]  # [S, K, A, J]
+    pr = model.probs[lay, s_idx]
+    rw = model.rewards[lay, s_idx]
+    term = model.terminal[lay[:, :, None, None], ns]
+    free_rows = np.array([letter == family.free_tile for letter in letters])
+    free_k = int(np.flatnonzero(free_rows)[0]) if free_rows.any() else 0
+    entered = cell_of_state[ns[:, free_k]]  # [S, A, J] the cell each outcome enters with unknown cells free
+    weights = np.zeros((n_states, n_actions, ns.shape[-1], len(letters)))
+    is_unknown = np.zeros(n_cells, dtype=bool)
+    is_unknown[unknown] = True
+    own = entered == cell_of_state[:, None, None]
+    weights[:] = belief[entered]
+    weights[~is_unknown[entered] | own] = np.eye(len(letters))[free_k]  # outcomes agree across k: any weight
+    v = np.zeros(n_states) if value is None else np.array(value, dtype=np.float64)
+    out = np.zeros((n_states, n_actions))
+    _belief_kernel(np.ascontiguousarray(ns.transpose(0, 2, 3, 1), dtype=np.int64),
+                   np.ascontiguousarray(pr.transpose(0, 2, 3, 1), dtype=np.float64),
+                   np.ascontiguousarray(rw.transpose(0, 2, 3, 1), dtype=np.float64),
+                   np.ascontiguousarray(term.transpose(0, 2, 3, 1)), np.ascontiguousarray(weights),
+                   float(gamma), float(tol), int(max_iterations), v, out)
+    return out
+
+
+class BeliefPlanner(Component):
+    """The family's rules planned on a learnt belief: each run's table is :func:`plan_on_belief`'s Q*.
+
+    Put it after a :class:`~gan_transfer.engine.components.KnowledgeTracking` and run the engine with a family
+    and ``td=False``.
+
+    :param belief: knowledge codes ``[n, n_cells]`` -> beliefs ``[n, n_cells, n_classes]`` (e.g.
+        :meth:`gan_transfer.prior.family_prior.FamilyPrior.belief`).
+    :param classes: the belief's classes (knowledge-code names).
+    :param gamma: discount of the plans, in [0, 1).
+    """
+
+    needs_knowledge: ClassVar[bool] = True
+
+    def __init__(self, belief: BeliefFn, classes: tuple[str, ...], gamma: float = 0.99) -> None:
+        self.belief = belief
+        self.classes = tuple(classes)
+        self.gamma = check_range(gamma, "gamma", 0.0, 1.0, high_open=True)
+
+    def start(self, run: RunState) -> None:
+        if run.family is None:
+            raise ValueError("BeliefPlanner runs on a task family (run_lockstep(..., family=...))")
+        self.plans = np.zeros(run.n_runs, dtype=np.int64)
+        self._planned = np.array(run.knowledge.codes, copy=True)
+        self._replan(run, run.rows)
+
+    def _replan(self, run: RunState, runs: np.ndarray) -> None:
+        codes = np.asarray(run.knowledge.codes)[runs]
+        beliefs = self.belief(codes)
+        for j, i in enumerate(runs.tolist()):
+            start = run.q[i].max(axis=1) if self.plans[i] else None
+            run.q[i] = plan_on_belief(run.family, run.size, codes[j], beliefs[j], self.classes, self.gamma, start)
+            self.plans[i] += 1
+        self._planned[runs] = codes
+
+    def step(self, run: RunState) -> None:
+        codes = np.asarray(run.knowledge.codes)
+        due = run.ended.copy()
+        if due.any():
+            ended = np.flatnonzero(due)
+            due[ended] = (codes[ended] != self._planned[ended]).any(axis=1)
+        if run.found_hole is not None:
+            due |= run.found_hole
+        runs = np.flatnonzero(due)
+        if runs.size:
+            self._replan(run, runs)
+
+    def outputs(self) -> dict[str, Any]:
+        return {"belief_plans": self.plans.copy()}

@@ -1,0 +1,142 @@
+"""The task-family layout prior: belief, planner on the belief, checkpoint round trip and refusals."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from gan_transfer.engine import KnowledgeTracking, ModelBasedPlanner, run_lockstep
+from gan_transfer.engine.belief_planner import BeliefPlanner, plan_on_belief
+from gan_transfer.families.exact import optimal_q_tables
+from gan_transfer.families.registry import get_family
+from gan_transfer.families.sampling import layout_knowledge
+from gan_transfer.prior.family_prior import load_family_prior
+from gan_transfer.prior.family_train import family_sets, train_family_prior
+
+TINY = dict(n_train=6, n_validation=2, masks_per_layout=4, widths=(4, 6), depth=2, epochs=2, batch_size=16)
+
+
+@pytest.fixture(scope="module")
+def gap_prior():
+    return train_family_prior(get_family("LavaGapS5"), **TINY)
+
+
+@pytest.fixture(scope="module")
+def crossing_prior():
+    return train_family_prior(get_family("LavaCrossingS9N1"), **TINY)
+
+
+def test_belief_is_a_distribution_per_cell_and_certain_on_known_cells(crossing_prior):
+    family = get_family("LavaCrossingS9N1")
+    codes = family.knowledge(9, 3).codes.copy()
+    codes[1, 20] = 2  # a known lava cell
+    belief = crossing_prior.belief(codes)
+    assert belief.shape == (3, 81, len(crossing_prior.classes))
+    np.testing.assert_allclose(belief.sum(axis=-1), 1.0, atol=1e-12)
+    assert belief.min() >= 0
+    lava = crossing_prior.classes.index("lava")
+    assert belief[1, 20, lava] == 1.0
+    assert crossing_prior.classes == ("floor", "lava")  # walls and the goal are never unknown in S9N1
+
+
+def test_records_training_and_validation_ids_and_never_the_test_set(crossing_prior):
+    family = get_family("LavaCrossingS9N1")
+    meta = crossing_prior.metadata
+    train, validation = family_sets(family, 9, TINY["n_train"], TINY["n_validation"])
+    assert meta["train_layout_ids"]["9"] == ["".join(x) for x in train]
+    assert meta["validation_layout_ids"]["9"] == ["".join(x) for x in validation]
+    assert not set(meta["train_layout_ids"]["9"]) & set(meta["validation_layout_ids"]["9"])
+    assert {c["width"] for c in meta["selection"]["candidates"]} == {4, 6}
+    best = min(meta["selection"]["candidates"], key=lambda c: c["validation_log_loss"])
+    assert meta["width"] == best["width"] == meta["selection"]["chosen_width"]
+
+
+def test_same_seed_same_network():
+    family = get_family("LavaGapS5")
+    a = train_family_prior(family, **{**TINY, "widths": (4,)})
+    b = train_family_prior(family, **{**TINY, "widths": (4,)})
+    for key, value in a.network.state_dict().items():
+        assert np.array_equal(value.numpy(), b.network.state_dict()[key].numpy())
+
+
+def test_checkpoint_round_trip(tmp_path, gap_prior):
+    gap_prior.save(tmp_path / "p")
+    loaded = load_family_prior(tmp_path / "p", get_family("LavaGapS5"))
+    codes = get_family("LavaGapS5").knowledge(5, 2).codes
+    np.testing.assert_array_equal(loaded.belief(codes), gap_prior.belief(codes))
+    assert loaded.metadata["train_layout_ids"] == gap_prior.metadata["train_layout_ids"]
+
+
+def test_wrong_family_and_size_are_errors_naming_both(tmp_path, gap_prior):
+    gap_prior.save(tmp_path / "p")
+    with pytest.raises(ValueError, match="'LavaGapS5'.*'LavaCrossingS9N1'"):
+        load_family_prior(tmp_path / "p", get_family("LavaCrossingS9N1"))
+    with pytest.raises(ValueError, match="serves sizes \\[5\\]; size 9"):
+        gap_prior.belief(get_family("LavaCrossingS9N1").knowledge(9).codes)
+    with pytest.raises(ValueError, match="'LavaGapS5'.*'FrozenLake'"):
+        gap_prior.check_family(get_family("FrozenLake"))
+
+
+def test_crafted_checkpoints_are_refused_before_allocation(tmp_path, gap_prior):
+    stem = tmp_path / "p"
+    _, meta_path = gap_prior.save(stem)
+    meta = json.loads(meta_path.read_text())
+    meta["width"] = 10**6
+    meta_path.write_text(json.dumps(meta))
+    with pytest.raises(ValueError, match="width"):
+        load_family_prior(stem)
+    meta["width"] = gap_prior.metadata["width"] + 1  # a valid architecture the file does not hold
+    meta_path.write_text(json.dumps(meta))
+    with pytest.raises(ValueError, match="tensor"):
+        load_family_prior(stem)
+    meta["format"] = "something else"
+    meta_path.write_text(json.dumps(meta))
+    with pytest.raises(ValueError, match="not a task-family prior"):
+        load_family_prior(stem)
+
+
+def test_plan_on_a_one_hot_belief_is_the_exact_plan():
+    family = get_family("LavaCrossingS9N2")
+    layout = family.layout_set(9, "train", 1)[0]
+    truth = layout_knowledge(family, [layout])[0]
+    classes = ("floor", "wall", "lava")
+    known = family.knowledge(9).codes[0].copy()
+    rng = np.random.default_rng(0)
+    seen = rng.random(81) < 0.4
+    known[seen] = truth[seen]
+    # belief: unknown cells free -> the yardstick's plan on the assumed layout
+    free = np.eye(3)[np.zeros(81, dtype=int)]
+    model = family.exact_model([family.assumed_layout(known, 9)])
+    expected = optimal_q_tables(model, 0.99, tol=1e-10, stationary_reward=True)[0]
+    got = plan_on_belief(family, 9, known, free, classes)
+    np.testing.assert_allclose(got[~model.terminal[0]], expected[~model.terminal[0]], atol=1e-6)
+    # belief: the truth -> the plan on the true layout
+    exact = np.eye(3)[np.array([{0: 0, 1: 1, 2: 2, 3: 0}[c] for c in truth])]
+    model = family.exact_model([layout])
+    expected = optimal_q_tables(model, 0.99, tol=1e-10, stationary_reward=True)[0]
+    got = plan_on_belief(family, 9, family.knowledge(9).codes[0], exact, classes)
+    np.testing.assert_allclose(got[~model.terminal[0]], expected[~model.terminal[0]], atol=1e-6)
+
+
+def test_bad_belief_is_refused():
+    family = get_family("LavaGapS5")
+    codes = family.knowledge(5).codes[0]
+    with pytest.raises(ValueError, match="belief has shape"):
+        plan_on_belief(family, 5, codes, np.ones((25, 3)) / 3, ("floor", "lava"))
+    with pytest.raises(ValueError, match="summing to 1"):
+        plan_on_belief(family, 5, codes, np.ones((25, 2)), ("floor", "lava"))
+
+
+def test_belief_planner_in_the_engine_reaches_the_goal(gap_prior):
+    family = get_family("LavaGapS5")
+    layouts = family.all_layouts(5)
+    kw = dict(gamma=0.99, epsilon=0.05, td=False, family=family)
+    prior = run_lockstep(layouts, [0, 1, 2], [0, 0, 0], 400, 100,
+                         components=[KnowledgeTracking(), BeliefPlanner(gap_prior.belief, gap_prior.classes)], **kw)
+    yard = run_lockstep(layouts, [0, 1, 2], [0, 0, 0], 400, 100,
+                        components=[KnowledgeTracking(), ModelBasedPlanner()], **kw)
+    assert prior.success.shape == yard.success.shape
+    assert np.all(prior.success[:, -1] == 1.0)  # three small layouts: both planners solve them within 400 steps
+    assert np.all(prior.extra["belief_plans"] >= 1)
