@@ -746,6 +746,22 @@ def _setup_train_any_size_prior(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=_cmd_train_any_size_prior)
 
 
+def _cmd_train_family_prior(args: argparse.Namespace) -> int:
+    from gan_transfer.prior import family_train
+
+    return family_train.run(args, family_train.command_line(args))
+
+
+def _setup_train_family_prior(sub: argparse._SubParsersAction) -> None:
+    from gan_transfer.prior import family_train
+
+    p = sub.add_parser("train-family-prior",
+                       help="train a task family's layout prior (a belief over unknown cells, planned on with the "
+                            "family's rules) on its training layouts")
+    family_train.add_arguments(p)
+    p.set_defaults(func=_cmd_train_family_prior)
+
+
 def _conditional_training_arguments(p: argparse.ArgumentParser, l1_weight: float | None, threads: int | None) -> None:
     """The 4x4 conditional prior's training options (``train-conditional-prior`` and ``tune``), with the
     shipped prior's command as defaults."""
@@ -993,7 +1009,7 @@ def _setup_train_mixture_prior(sub: argparse._SubParsersAction) -> None:
 SUBCOMMANDS: list[SubcommandSetup] = [_setup_info, _setup_dataset, _setup_train_prior, _setup_verify_prior,
                                       _setup_benchmark, _setup_demo, _setup_train_conditional_prior,
                                       _setup_train_any_size_prior, _setup_train_mixture_prior, _setup_tune,
-                                      _setup_tune_baselines]
+                                      _setup_tune_baselines, _setup_train_family_prior]
 
 
 def build_parser() -> argparse.ArgumentParser:

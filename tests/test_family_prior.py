@@ -140,3 +140,21 @@ def test_belief_planner_in_the_engine_reaches_the_goal(gap_prior):
     assert prior.success.shape == yard.success.shape
     assert np.all(prior.success[:, -1] == 1.0)  # three small layouts: both planners solve them within 400 steps
     assert np.all(prior.extra["belief_plans"] >= 1)
+
+
+def test_command_line_checks_before_work_and_never_overwrites(tmp_path, capsys):
+    from gan_transfer.cli import main
+
+    args = ["train-family-prior", "--family", "LavaGapS5", "--n-train", "3", "--n-validation", "1",
+            "--masks-per-layout", "2", "--widths", "4", "--depth", "1", "--epochs", "1"]
+    out = tmp_path / "p"
+    assert main([*args, "--out", str(out), "--epochs", "0"]) == 2
+    assert "epochs" in capsys.readouterr().err and not out.exists()
+    assert main([*args, "--out", "gan_transfer/prior/pretrained"]) == 2
+    assert "--publish" in capsys.readouterr().err
+    assert main([*args, "--out", str(out)]) == 0
+    meta = json.loads((out / "family_LavaGapS5.json").read_text())
+    assert meta["training"]["command"].startswith("gan-transfer train-family-prior --family LavaGapS5")
+    assert main([*args, "--out", str(out)]) == 2
+    assert "--overwrite" in capsys.readouterr().err
+    load_family_prior(out / "family_LavaGapS5", get_family("LavaGapS5"))

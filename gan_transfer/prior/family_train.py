@@ -15,15 +15,13 @@ layouts: each candidate width is trained with the same seed and the one of lowes
 cross-entropy per unknown cell, nats) is kept; the record of every candidate is saved in the checkpoint's JSON.
 The test set is never read. Same arguments, same seed -> the same bytes (one torch thread).
 
-``python -m gan_transfer.prior.family_train --family NAME|FILE.py:NAME --out runs/prior/NAME`` trains and saves
-one (``--help`` lists the settings and their defaults).
+``gan-transfer train-family-prior --family NAME|FILE.py:NAME --out runs/prior/NAME`` trains and saves one
+(:func:`run`; ``--help`` lists the settings and their defaults, the shipped priors' own).
 """
 
 from __future__ import annotations
 
 import argparse
-import json
-import sys
 import time
 from collections.abc import Sequence
 from pathlib import Path
@@ -123,9 +121,36 @@ def fit_network(train: list[tuple[torch.Tensor, torch.Tensor]], n_codes: int, n_
     return net.eval(), losses
 
 
-def train_family_prior(family: TaskFamily, sizes: Sequence[int] | None = None, n_train: int = 400,
+def check_training_arguments(family: TaskFamily, sizes: Sequence[int] | None, n_train: int, n_validation: int,
+                             masks_per_layout: int, mask_max_timesteps: int, widths: Sequence[int], depth: int,
+                             epochs: int, batch_size: int, lr: float, seed: int) -> dict[str, Any]:
+    """The checked arguments of :func:`train_family_prior` (a ``ValueError`` naming the first bad one)."""
+    if not isinstance(family, TaskFamily):
+        raise ValueError(f"family must be a TaskFamily, got {type(family).__name__}")
+    sizes = tuple(family.sizes if sizes is None else sizes)
+    if not sizes:
+        raise ValueError(f"task family {family.name!r} names no sizes")
+    sizes = tuple(family.check_size(s) for s in sizes)
+    n_train, n_validation = _int(n_train, "n_train", 1, 100_000), _int(n_validation, "n_validation", 1, 100_000)
+    masks_per_layout = _int(masks_per_layout, "masks_per_layout", 1, 1000)
+    mask_max_timesteps = _int(mask_max_timesteps, "mask_max_timesteps", 1, 1_000_000)
+    widths = tuple(_int(w, "width", 1, MAX_WIDTH) for w in widths)
+    if not widths:
+        raise ValueError("give at least one candidate width")
+    depth, epochs = _int(depth, "depth", 0, MAX_DEPTH), _int(epochs, "epochs", 1, 10_000)
+    batch_size, seed = _int(batch_size, "batch_size", 1, 1_000_000), _int(seed, "seed", 0, 2**31 - 1)
+    if isinstance(lr, bool) or not isinstance(lr, (int, float)) or not 0 < lr <= 1:
+        raise ValueError(f"lr is {lr!r}; expected a number in (0, 1]")
+    if len(family.knowledge_codes) < 2:
+        raise ValueError(f"task family {family.name!r} names no knowledge codes")
+    return {"sizes": sizes, "n_train": n_train, "n_validation": n_validation, "masks_per_layout": masks_per_layout,
+            "mask_max_timesteps": mask_max_timesteps, "widths": widths, "depth": depth, "epochs": epochs,
+            "batch_size": batch_size, "seed": seed}
+
+
+def train_family_prior(family: TaskFamily, sizes: Sequence[int] | None = None, n_train: int = 1000,
                        n_validation: int = 50, masks_per_layout: int = 24, mask_max_timesteps: int = 2000,
-                       widths: Sequence[int] = (16, 32), depth: int = 6, epochs: int = 6, batch_size: int = 128,
+                       widths: Sequence[int] = (16, 32), depth: int = 6, epochs: int = 8, batch_size: int = 128,
                        lr: float = 3e-3, seed: int = 0, command: str = "") -> FamilyPrior:
     """Train a family's layout prior on its training layouts, choosing the width on its validation layouts.
 
@@ -145,24 +170,11 @@ def train_family_prior(family: TaskFamily, sizes: Sequence[int] | None = None, n
     :return: the chosen prior, its metadata holding the provenance and the selection record.
     :raises ValueError: for a bad argument, before any work.
     """
-    if not isinstance(family, TaskFamily):
-        raise ValueError(f"family must be a TaskFamily, got {type(family).__name__}")
-    sizes = tuple(family.sizes if sizes is None else sizes)
-    if not sizes:
-        raise ValueError(f"task family {family.name!r} names no sizes")
-    sizes = tuple(family.check_size(s) for s in sizes)
-    n_train, n_validation = _int(n_train, "n_train", 1, 100_000), _int(n_validation, "n_validation", 1, 100_000)
-    masks_per_layout = _int(masks_per_layout, "masks_per_layout", 1, 1000)
-    mask_max_timesteps = _int(mask_max_timesteps, "mask_max_timesteps", 1, 1_000_000)
-    widths = tuple(_int(w, "width", 1, MAX_WIDTH) for w in widths)
-    if not widths:
-        raise ValueError("give at least one candidate width")
-    depth, epochs = _int(depth, "depth", 0, MAX_DEPTH), _int(epochs, "epochs", 1, 10_000)
-    batch_size, seed = _int(batch_size, "batch_size", 1, 1_000_000), _int(seed, "seed", 0, 2**31 - 1)
-    if isinstance(lr, bool) or not isinstance(lr, (int, float)) or not 0 < lr <= 1:
-        raise ValueError(f"lr is {lr!r}; expected a number in (0, 1]")
-    if len(family.knowledge_codes) < 2:
-        raise ValueError(f"task family {family.name!r} names no knowledge codes")
+    c = check_training_arguments(family, sizes, n_train, n_validation, masks_per_layout, mask_max_timesteps, widths,
+                                 depth, epochs, batch_size, lr, seed)
+    sizes, n_train, n_validation, masks_per_layout, mask_max_timesteps, widths, depth, epochs, batch_size, seed = (
+        c["sizes"], c["n_train"], c["n_validation"], c["masks_per_layout"], c["mask_max_timesteps"], c["widths"],
+        c["depth"], c["epochs"], c["batch_size"], c["seed"])
     start = time.perf_counter()
     torch.set_num_threads(1)
     unknown = len(family.knowledge_codes) - 1
@@ -212,43 +224,74 @@ def train_family_prior(family: TaskFamily, sizes: Sequence[int] | None = None, n
     return FamilyPrior(best[2], meta)
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """The command line of :func:`main`."""
-    p = argparse.ArgumentParser(prog="python -m gan_transfer.prior.family_train",
-                                description="Train a task family's layout prior on its training layouts.")
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    """The options of ``gan-transfer train-family-prior`` (defaults: the shipped priors' settings)."""
     p.add_argument("--family", required=True, help="a registered family name, or FILE.py:NAME (code you trust)")
-    p.add_argument("--out", required=True, help="checkpoint stem (writes OUT.safetensors and OUT.json)")
-    p.add_argument("--sizes", type=int, nargs="+", default=None, help="sides to serve (default: the family's)")
-    p.add_argument("--n-train", type=int, default=400, help="training layouts per size (default: %(default)s)")
-    p.add_argument("--n-validation", type=int, default=50, help="validation layouts per size (default: %(default)s)")
-    p.add_argument("--masks-per-layout", type=int, default=24, help="knowledge masks per layout (default: %(default)s)")
+    p.add_argument("--out", required=True,
+                   help="output folder (writes <out>/family_<FAMILY>.safetensors and .json, e.g. runs/prior/NAME)")
+    p.add_argument("--sizes", type=int, nargs="+", default=None, help="sides to serve (default: all of the family's)")
+    p.add_argument("--n-train", type=int, default=1000, help="training layouts per size")
+    p.add_argument("--n-validation", type=int, default=50, help="validation layouts per size")
+    p.add_argument("--masks-per-layout", type=int, default=24, help="simulated knowledge masks per layout")
     p.add_argument("--widths", type=int, nargs="+", default=[16, 32],
-                   help="candidate widths, chosen on validation log-loss (default: %(default)s)")
-    p.add_argument("--depth", type=int, default=6, help="residual blocks (default: %(default)s)")
-    p.add_argument("--epochs", type=int, default=6, help="passes over the masks (default: %(default)s)")
-    p.add_argument("--seed", type=int, default=0, help="seed of masks and training (default: %(default)s)")
-    p.add_argument("--overwrite", action="store_true", help="replace an existing checkpoint at OUT")
-    return p
+                   help="candidate widths, the one of lowest validation log-loss kept")
+    p.add_argument("--depth", type=int, default=6, help="residual blocks")
+    p.add_argument("--epochs", type=int, default=8, help="passes over the training masks")
+    p.add_argument("--seed", type=int, default=0, help="seed of the masks and of training")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing checkpoint")
+    p.add_argument("--publish", action="store_true",
+                   help="allow --out inside the package (gan_transfer/prior/pretrained: replacing a shipped prior, "
+                        "for maintainers; default: refused)")
+
+
+def checkpoint_stem(out: str | Path, family: TaskFamily) -> Path:
+    """The checkpoint's stem in an output folder: ``<out>/family_<name>``."""
+    return Path(out) / f"family_{family.name}"
+
+
+def run(args: argparse.Namespace, command: str) -> int:
+    """Check every argument and the output, then train and save (``gan-transfer train-family-prior``)."""
+    from gan_transfer.families.loader import resolve_family
+    from gan_transfer.prior.paths import checkpoint_paths
+    from gan_transfer.publishing import check_publish
+
+    family = resolve_family(args.family) if isinstance(args.family, str) else args.family
+    check_publish(args.out, args.publish, "--out")
+    stem = checkpoint_stem(args.out, family)
+    if any(p.exists() for p in checkpoint_paths(stem)) and not args.overwrite:
+        raise ValueError(f"{stem}.safetensors/.json exist; pass --overwrite to replace them")
+    kwargs = dict(sizes=args.sizes, n_train=args.n_train, n_validation=args.n_validation,
+                  masks_per_layout=args.masks_per_layout, widths=tuple(args.widths), depth=args.depth,
+                  epochs=args.epochs, seed=args.seed, command=command)
+    check_training_arguments(family, args.sizes, args.n_train, args.n_validation, args.masks_per_layout, 2000,
+                             args.widths, args.depth, args.epochs, 128, 3e-3, args.seed)  # before any work
+    prior = train_family_prior(family, **kwargs)
+    tensor_path, _ = prior.save(stem)
+    t = prior.metadata["training"]
+    print(f"family prior {tensor_path}: width {prior.metadata['width']} chosen on validation log-loss "
+          f"{[c['validation_log_loss'] for c in prior.metadata['selection']['candidates']]}, {t['seconds']} s")
+    return 0
+
+
+def command_line(args: argparse.Namespace, prog: str = "gan-transfer train-family-prior") -> str:
+    """The command that reproduces a run (recorded in the checkpoint's JSON)."""
+    family = args.family if isinstance(args.family, str) else getattr(args, "family_spec", args.family.name)
+    parts = [prog, "--family", str(family), "--out", str(args.out)]
+    if args.sizes:
+        parts += ["--sizes", *map(str, args.sizes)]
+    parts += ["--n-train", str(args.n_train), "--n-validation", str(args.n_validation), "--masks-per-layout",
+              str(args.masks_per_layout), "--widths", *map(str, args.widths), "--depth", str(args.depth),
+              "--epochs", str(args.epochs), "--seed", str(args.seed)]
+    return " ".join(parts) + (" --publish" if args.publish else "")
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Train and save a family prior (the module docs)."""
-    args = build_parser().parse_args(argv)
-    from gan_transfer.families.loader import resolve_family
-    from gan_transfer.prior.paths import checkpoint_paths
-
-    family = resolve_family(args.family)
-    out = Path(args.out)
-    if any(p.exists() for p in checkpoint_paths(out)) and not args.overwrite:
-        raise SystemExit(f"{out} exists; pass --overwrite to replace it")
-    command = "python -m gan_transfer.prior.family_train " + " ".join(sys.argv[1:] if argv is None else argv)
-    prior = train_family_prior(family, args.sizes, args.n_train, args.n_validation, args.masks_per_layout,
-                               widths=args.widths, depth=args.depth, epochs=args.epochs, seed=args.seed,
-                               command=command)
-    prior.save(out)
-    print(json.dumps({"out": str(out), "selection": prior.metadata["selection"],
-                      "seconds": prior.metadata["training"]["seconds"]}, indent=1))
-    return 0
+    """``python -m gan_transfer.prior.family_train``: the same as ``gan-transfer train-family-prior``."""
+    p = argparse.ArgumentParser(prog="python -m gan_transfer.prior.family_train",
+                                description="Train a task family's layout prior on its training layouts.")
+    add_arguments(p)
+    args = p.parse_args(argv)
+    return run(args, command_line(args))
 
 
 if __name__ == "__main__":
