@@ -107,15 +107,28 @@ def train_grid() -> Any:
     return prior.fit(data, steps=40, batch_size=6, seed=7, grad_sweeps=4)
 
 
-def compute() -> dict[str, Any]:
-    """Train the three priors (one torch thread, global seed 0 before each) and return their hashes."""
+PRIORS = ("policy_gan", "conditional", "grid")
+
+
+def compute(names: tuple[str, ...] = PRIORS) -> dict[str, Any]:
+    """Train the named priors (one torch thread, global seed 0 before each) and return their hashes.
+
+    :param names: some of :data:`PRIORS`.
+    """
+    unknown = sorted(set(names) - set(PRIORS))
+    if unknown:
+        raise ValueError(f"unknown priors {unknown}; expected some of {PRIORS}")
+    previous = torch.get_num_threads()
     torch.set_num_threads(1)
-    data = small_dataset()
+    trainers = {"policy_gan": lambda: train_policy_gan(small_dataset()),
+                "conditional": lambda: train_conditional(small_dataset()), "grid": train_grid}
     out = {}
-    for name, train in (("policy_gan", lambda: train_policy_gan(data)),
-                        ("conditional", lambda: train_conditional(data)), ("grid", train_grid)):
-        torch.manual_seed(0)
-        out[name] = _record(train())
+    try:
+        for name in names:
+            torch.manual_seed(0)
+            out[name] = _record(trainers[name]())
+    finally:
+        torch.set_num_threads(previous)
     return out
 
 

@@ -26,7 +26,7 @@ from __future__ import annotations
 import importlib.resources
 import os
 import time
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -76,6 +76,7 @@ from gan_transfer.prior.limits import (
     widths_field,
 )
 from gan_transfer.prior.policy_gan import NumpyDiscriminator
+from gan_transfer.prior.trainer import Trainer, TrainingResult, TrainingTask
 from gan_transfer.version import __version__
 
 FORMAT = "gan_transfer.conditional_policy_gan"
@@ -215,6 +216,84 @@ def _check_selection_record(training: dict[str, Any], source: str) -> None:
     if not isinstance(digest, str) or len(digest) != 64 or any(c not in "0123456789abcdef" for c in digest):
         raise ValueError(f"{source}: field 'training.selection_record_sha256' is {digest!r:.80}; expected 64 "
                          "lower-case hex digits")
+
+
+class _ConditionalTask(TrainingTask):
+    """The conditional Policy GAN's part of the training loop: an epoch of shuffled maps, a mask for each.
+
+    Each step draws every map's mask (simulated, random or empty) and a mismatched map from ``rng`` (the
+    generator that drew the validation split), and the noise from a torch generator seeded ``seed + 1``.
+    """
+
+    label = "conditional Policy GAN"
+    keys = ("d_loss", "g_loss", "l1", "d_real", "d_fake", "d_mismatch")
+    loss_keys = ("d_loss", "g_loss", "l1")
+
+    def __init__(self, prior: ConditionalPolicyGAN, real_all: torch.Tensor, pool: np.ndarray, truth: np.ndarray,
+                 rng: np.random.Generator, batch_size: int, seed: int, learning_rate: float,
+                 betas: tuple[float, float], assume_goal: bool) -> None:
+        super().__init__(prior)
+        self.real_all, self.pool, self.truth, self.rng = real_all, pool, truth, rng
+        self.batch_size, self.assume_goal = batch_size, assume_goal
+        self.eye = torch.eye(N_CODES)
+        self.gen = torch.Generator().manual_seed(seed + 1)
+        self.G, self.D = prior.generator, prior.discriminator
+        self.opt_g = torch.optim.Adam(self.G.parameters(), lr=learning_rate, betas=tuple(betas))
+        self.opt_d = torch.optim.Adam(self.D.parameters(), lr=learning_rate, betas=tuple(betas))
+        self.n = len(real_all)
+        self.starts = [s for s in range(0, self.n, batch_size) if min(batch_size, self.n - s) >= 2]
+
+    def modules(self) -> Sequence[nn.Module]:
+        return (self.G, self.D)
+
+    def batches(self) -> Iterator[np.ndarray]:
+        order = self.rng.permutation(self.n)
+        for s in self.starts:
+            yield order[s : s + self.batch_size]
+
+    def step(self, idx: np.ndarray) -> list[float]:
+        prior, rng, dev, G, D = self.prior, self.rng, self.prior.device, self.G, self.D
+        bce = nn.functional.binary_cross_entropy_with_logits
+        real_all, truth = self.real_all, self.truth
+        b = len(idx)
+        codes = self.pool[idx, rng.integers(0, self.pool.shape[1], b)]
+        rand = rng.random(b) < RANDOM_MASK_SHARE
+        if rand.any():
+            codes[rand] = random_knowledge(truth[idx[rand]], rng, self.assume_goal)
+        empty = rng.random(b) < EMPTY_MASK_SHARE
+        codes[empty] = UNKNOWN
+        other = rng.integers(0, self.n, b)
+        mismatch = ~_consistent(codes, truth[other])
+        c = self.eye[torch.from_numpy(codes.astype(np.int64))].reshape(b, -1).to(dev)
+        real = real_all[torch.from_numpy(idx)]
+        fake = G(torch.cat([torch.randn(b, prior.z_dim, generator=self.gen).to(dev), c], dim=1))
+        fake = torch.tanh(fake)
+        logit_real = D(torch.cat([real, c], 1)).squeeze(-1)
+        logit_fake = D(torch.cat([fake.detach(), c], 1)).squeeze(-1)
+        d_loss = bce(logit_real, torch.ones(b, device=dev)) + bce(logit_fake, torch.zeros(b, device=dev))
+        mm = torch.from_numpy(np.flatnonzero(mismatch))
+        logit_mm = None
+        if len(mm):
+            logit_mm = D(torch.cat([real_all[torch.from_numpy(other[mismatch])], c[mm]], 1)).squeeze(-1)
+            d_loss = d_loss + 0.5 * bce(logit_mm, torch.zeros(len(mm), device=dev))
+        self.opt_d.zero_grad(set_to_none=True)
+        d_loss.backward()
+        self.opt_d.step()
+        D.requires_grad_(False)
+        adv = bce(D(torch.cat([fake, c], 1)).squeeze(-1), torch.ones(b, device=dev))
+        l1 = (fake - real).abs().mean()
+        g_loss = adv + prior.l1_weight * l1
+        self.opt_g.zero_grad(set_to_none=True)
+        g_loss.backward()
+        self.opt_g.step()
+        D.requires_grad_(True)
+        with torch.no_grad():
+            pm = torch.sigmoid(logit_mm).mean().item() if logit_mm is not None else float("nan")
+            return [d_loss.item(), adv.item(), l1.item() * prior._mid_half[1], torch.sigmoid(logit_real).mean().item(),
+                    torch.sigmoid(logit_fake).mean().item(), pm]
+
+    def postfix(self, record: dict[str, float]) -> dict[str, str]:
+        return {"d_real": f"{record['d_real']:.3f}", "d_fake": f"{record['d_fake']:.3f}", "l1": f"{record['l1']:.4f}"}
 
 
 class ConditionalPolicyGAN(ConditionalTablePrior):
@@ -380,8 +459,13 @@ class ConditionalPolicyGAN(ConditionalTablePrior):
         betas: tuple[float, float] = (0.5, 0.999),
         progress_bar: bool = False,
         command: str | None = None,
+        max_seconds: float | None = None,
+        log_dir: str | os.PathLike | None = None,
+        checkpoint: str | os.PathLike | None = None,
     ) -> ConditionalPolicyGAN:
         """Train on a dataset's train split, minus a validation split carved from it (never the test maps).
+
+        The loop, its log and the checkpoint are :class:`~gan_transfer.prior.trainer.Trainer`'s.
 
         :param data: a ``Dataset`` (``load_dataset``).
         :param epochs: passes over the fitted maps (one mask per map per pass).
@@ -396,7 +480,13 @@ class ConditionalPolicyGAN(ConditionalTablePrior):
         :param betas: Adam betas.
         :param progress_bar: tqdm bar over epochs.
         :param command: the command line that ran this, recorded in the checkpoint.
+        :param max_seconds: stop before the next epoch after this long (``None``: every epoch; when set,
+            ``training_info`` records it and the epochs done).
+        :param log_dir: TensorBoard folder for ``prior/<key>`` per epoch (the keys of :attr:`history`;
+            ``None``: no logging).
+        :param checkpoint: save the trained prior at this stem once training has finished (``None``: no file).
         :return: ``self``.
+        :raises ValueError: bad settings or data, or a loss that turned NaN or infinite (training diverged).
         """
         epochs = _positive_int("epochs", epochs)
         batch_size = _positive_int("batch_size", batch_size, minimum=2)
@@ -448,89 +538,29 @@ class ConditionalPolicyGAN(ConditionalTablePrior):
         dev = self.device
         mid, half = self._mid_half
         real_all = torch.as_tensor((train - mid) / half, dtype=torch.float32).reshape(len(train), -1).to(dev)
-        eye = torch.eye(N_CODES)
-        gen = torch.Generator().manual_seed(seed + 1)
-        G, D = self.generator, self.discriminator
-        opt_g = torch.optim.Adam(G.parameters(), lr=learning_rate, betas=tuple(betas))
-        opt_d = torch.optim.Adam(D.parameters(), lr=learning_rate, betas=tuple(betas))
-        bce = nn.functional.binary_cross_entropy_with_logits
-        n = len(train)
-        starts = [s for s in range(0, n, batch_size) if min(batch_size, n - s) >= 2]
-        history: dict[str, list[float]] = {k: [] for k in ("d_loss", "g_loss", "l1", "d_real", "d_fake", "d_mismatch")}
-        bar = None
-        if progress_bar:
-            from tqdm.auto import tqdm
+        task = _ConditionalTask(self, real_all, pool, truth, rng, batch_size, seed, learning_rate, betas, assume_goal)
+        trainer = Trainer(epochs, "epoch", max_seconds=max_seconds, log_dir=log_dir, progress_bar=progress_bar,
+                          description="train-conditional-prior", checkpoint=checkpoint)
 
-            bar = tqdm(total=epochs, desc="train-conditional-prior", unit="epoch")
-        t0 = time.perf_counter()
-        G.train()
-        D.train()
-        try:
-            for _ in range(epochs):
-                order = rng.permutation(n)
-                sums = np.zeros(6)
-                for s in starts:
-                    idx = order[s : s + batch_size]
-                    b = len(idx)
-                    codes = pool[idx, rng.integers(0, masks_per_map, b)]
-                    rand = rng.random(b) < RANDOM_MASK_SHARE
-                    if rand.any():
-                        codes[rand] = random_knowledge(truth[idx[rand]], rng, assume_goal)
-                    empty = rng.random(b) < EMPTY_MASK_SHARE
-                    codes[empty] = UNKNOWN
-                    other = rng.integers(0, n, b)
-                    mismatch = ~_consistent(codes, truth[other])
-                    c = eye[torch.from_numpy(codes.astype(np.int64))].reshape(b, -1).to(dev)
-                    real = real_all[torch.from_numpy(idx)]
-                    fake = G(torch.cat([torch.randn(b, self.z_dim, generator=gen).to(dev), c], dim=1))
-                    fake = torch.tanh(fake)
-                    logit_real = D(torch.cat([real, c], 1)).squeeze(-1)
-                    logit_fake = D(torch.cat([fake.detach(), c], 1)).squeeze(-1)
-                    d_loss = bce(logit_real, torch.ones(b, device=dev)) + bce(logit_fake, torch.zeros(b, device=dev))
-                    mm = torch.from_numpy(np.flatnonzero(mismatch))
-                    logit_mm = None
-                    if len(mm):
-                        logit_mm = D(torch.cat([real_all[torch.from_numpy(other[mismatch])], c[mm]], 1)).squeeze(-1)
-                        d_loss = d_loss + 0.5 * bce(logit_mm, torch.zeros(len(mm), device=dev))
-                    opt_d.zero_grad(set_to_none=True)
-                    d_loss.backward()
-                    opt_d.step()
-                    D.requires_grad_(False)
-                    adv = bce(D(torch.cat([fake, c], 1)).squeeze(-1), torch.ones(b, device=dev))
-                    l1 = (fake - real).abs().mean()
-                    g_loss = adv + self.l1_weight * l1
-                    opt_g.zero_grad(set_to_none=True)
-                    g_loss.backward()
-                    opt_g.step()
-                    D.requires_grad_(True)
-                    with torch.no_grad():
-                        pm = torch.sigmoid(logit_mm).mean().item() if logit_mm is not None else float("nan")
-                        sums += [d_loss.item(), adv.item(), l1.item() * half, torch.sigmoid(logit_real).mean().item(),
-                                 torch.sigmoid(logit_fake).mean().item(), pm]
-                means = sums / len(starts)
-                for key, value in zip(history, means):
-                    history[key].append(float(value))
-                if bar is not None:
-                    bar.set_postfix(d_real=f"{means[3]:.3f}", d_fake=f"{means[4]:.3f}", l1=f"{means[2]:.4f}")
-                    bar.update(1)
-        finally:
-            G.eval()
-            D.eval()
-            if bar is not None:
-                bar.close()
-        self.history = history
-        self.training_info = {
-            "epochs": epochs, "batch_size": batch_size, "seed": seed, "learning_rate": float(learning_rate),
-            "betas": [float(b) for b in betas], "optimizer": "Adam", "l1_weight": self.l1_weight,
-            "val_fraction": float(val_fraction), "masks_per_map": masks_per_map,
-            "max_explore_timesteps": int(max_explore_timesteps), "assume_goal": bool(assume_goal),
-            "random_mask_share": RANDOM_MASK_SHARE, "empty_mask_share": EMPTY_MASK_SHARE,
-            "mask_simulation_seconds": round(sim_seconds, 2), "steps_per_epoch": len(starts),
-            "torch_threads": torch.get_num_threads(), "device": str(dev),
-            "seconds": round(time.perf_counter() - t0, 2),
-            "final": {k: (v[-1] if v and np.isfinite(v[-1]) else None) for k, v in history.items()},
-            "command": command,
-        }
+        def finish(result: TrainingResult) -> None:
+            history = result.history
+            self.history = history
+            self.training_info = {
+                "epochs": epochs, "batch_size": batch_size, "seed": seed, "learning_rate": float(learning_rate),
+                "betas": [float(b) for b in betas], "optimizer": "Adam", "l1_weight": self.l1_weight,
+                "val_fraction": float(val_fraction), "masks_per_map": masks_per_map,
+                "max_explore_timesteps": int(max_explore_timesteps), "assume_goal": bool(assume_goal),
+                "random_mask_share": RANDOM_MASK_SHARE, "empty_mask_share": EMPTY_MASK_SHARE,
+                "mask_simulation_seconds": round(sim_seconds, 2), "steps_per_epoch": len(task.starts),
+                "torch_threads": torch.get_num_threads(), "device": str(dev),
+                "seconds": round(result.seconds, 2),
+                "final": {k: (v[-1] if v and np.isfinite(v[-1]) else None) for k, v in history.items()},
+                "command": command,
+            }
+            if max_seconds is not None:
+                self.training_info.update(max_seconds=float(max_seconds), epochs_done=result.units_done)
+
+        trainer.run(task, finish)
         return self
 
     # ---------------------------------------------------------------------------- persistence

@@ -25,7 +25,6 @@ from __future__ import annotations
 import copy
 import importlib.resources
 import os
-import time
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -81,6 +80,7 @@ from gan_transfer.prior.limits import (
     text_fields,
     widths_field,
 )
+from gan_transfer.prior.trainer import Trainer, TrainingResult, TrainingTask
 from gan_transfer.version import __version__
 
 FORMAT = "gan_transfer.grid_conditional_policy_gan"
@@ -112,6 +112,87 @@ def _side(n_states: int) -> int:
     if side * side != int(n_states) or not 2 <= side <= MAX_MAP_SIZE:
         raise ValueError(f"{n_states} states is not a square map of side 2..{MAX_MAP_SIZE}")
     return side
+
+
+class _GridTask(TrainingTask):
+    """The any-size prior's part of the training loop: each unit one step on one size's batch.
+
+    Each step draws, from a numpy generator seeded ``[seed, 202]``, the size (uniform over the set's
+    sizes), its maps and their masks (simulated, random or empty) and the mismatched maps; the noise comes
+    from a torch generator seeded ``seed + 1``.
+    """
+
+    label = "any-size conditional prior"
+    keys = ("d_loss", "g_loss", "l1", "d_real", "d_fake", "size")
+    loss_keys = ("d_loss", "g_loss", "l1")
+
+    def __init__(self, prior: GridConditionalGAN, data: Any, batch_size: int, seed: int, learning_rate: float,
+                 betas: tuple[float, float], grad_sweeps: int) -> None:
+        super().__init__(prior)
+        self.data, self.batch_size, self.grad_sweeps = data, batch_size, grad_sweeps
+        self.rng = np.random.default_rng([seed, 202])
+        self.gen = torch.Generator().manual_seed(seed + 1)
+        # the kernel's 36 logits move faster than the belief's convolutions
+        self.opt_g = torch.optim.Adam([{"params": list(prior.belief.parameters())},
+                                       {"params": list(prior.planner.parameters()),
+                                        "lr": KERNEL_LR_FACTOR * learning_rate}],
+                                      lr=learning_rate, betas=tuple(betas))
+        self.opt_d = torch.optim.Adam(prior.discriminator.parameters(), lr=learning_rate, betas=tuple(betas))
+        self.eye = torch.eye(N_CODES)
+        self.sizes = data.sizes
+        self.real = {n: torch.as_tensor(data.tables[n], dtype=torch.float32) for n in self.sizes}
+
+    def modules(self) -> Sequence[nn.Module]:
+        return (self.prior.belief, self.prior.planner, self.prior.discriminator)
+
+    def batches(self) -> list[None]:
+        return [None]
+
+    def step(self, batch: None) -> list[float]:
+        prior, rng, data, dev = self.prior, self.rng, self.data, self.prior.device
+        bce = nn.functional.binary_cross_entropy_with_logits
+        sizes = self.sizes
+        n = int(sizes[rng.integers(len(sizes))])
+        view = prior if n == prior.size else prior.at_size(n)
+        n_maps = len(data.tables[n])
+        b = min(self.batch_size, n_maps)
+        idx = rng.choice(n_maps, b, replace=False)
+        pool = data.masks[n]
+        codes = pool[idx, rng.integers(0, pool.shape[1], b)]
+        truth = data.truth[n]
+        rand = rng.random(b) < RANDOM_MASK_SHARE
+        if rand.any():
+            codes[rand] = random_knowledge(truth[idx[rand]], rng, True)
+        codes[rng.random(b) < EMPTY_MASK_SHARE] = UNKNOWN
+        other = rng.integers(0, n_maps, b)
+        mismatch = np.flatnonzero(~_consistent(codes, truth[other]))
+        c = self.eye[torch.from_numpy(codes.astype(np.int64))].to(dev)  # [b, S, 4]
+        target = self.real[n][torch.from_numpy(idx)].to(dev)
+        fake = view.generate_torch(view._noise(b, self.gen), c, self.grad_sweeps)
+        logit_real = view.logit_torch(target, c)
+        logit_fake = view.logit_torch(fake.detach(), c)
+        d_loss = bce(logit_real, torch.ones(b, device=dev)) + bce(logit_fake, torch.zeros(b, device=dev))
+        if len(mismatch):
+            mm = torch.from_numpy(mismatch)
+            logit_mm = view.logit_torch(self.real[n][torch.from_numpy(other[mismatch])].to(dev), c[mm])
+            d_loss = d_loss + 0.5 * bce(logit_mm, torch.zeros(len(mm), device=dev))
+        self.opt_d.zero_grad(set_to_none=True)
+        d_loss.backward()
+        self.opt_d.step()
+        prior.discriminator.requires_grad_(False)
+        adv = bce(view.logit_torch(fake, c), torch.ones(b, device=dev))
+        l1 = (fake - target).abs().mean()
+        g_loss = adv + prior.l1_weight * l1
+        self.opt_g.zero_grad(set_to_none=True)
+        g_loss.backward()
+        self.opt_g.step()
+        prior.discriminator.requires_grad_(True)
+        with torch.no_grad():
+            return [d_loss.item(), g_loss.item(), l1.item(), torch.sigmoid(logit_real).mean().item(),
+                    torch.sigmoid(logit_fake).mean().item(), float(n)]
+
+    def postfix(self, record: dict[str, float]) -> dict[str, Any]:
+        return {"size": int(record["size"]), "l1": f"{record['l1']:.4f}"}
 
 
 class GridConditionalGAN(ConditionalTablePrior):
@@ -330,13 +411,17 @@ class GridConditionalGAN(ConditionalTablePrior):
         max_seconds: float | None = None,
         progress_bar: bool = False,
         command: str | None = None,
+        log_dir: str | os.PathLike | None = None,
+        log_every: int = 100,
+        checkpoint: str | os.PathLike | None = None,
     ) -> GridConditionalGAN:
         """Train on a :class:`~gan_transfer.prior.grid_data.GridTrainingSet` (tables and knowledge masks per size).
 
         Each step draws one size (uniformly over the set's sizes, so large maps are not drowned by many
         small ones), ``batch_size`` of its maps and a mask of each (simulated exploration, or with
         probability :data:`~gan_transfer.prior.conditional_gan.RANDOM_MASK_SHARE` random reveals, or with
-        :data:`~gan_transfer.prior.conditional_gan.EMPTY_MASK_SHARE` nothing known).
+        :data:`~gan_transfer.prior.conditional_gan.EMPTY_MASK_SHARE` nothing known). The loop, its log and the
+        checkpoint are :class:`~gan_transfer.prior.trainer.Trainer`'s.
 
         :param data: the training set.
         :param steps: optimiser steps of each network.
@@ -348,7 +433,12 @@ class GridConditionalGAN(ConditionalTablePrior):
         :param max_seconds: stop early after this long (recorded; ``None``: run every step).
         :param progress_bar: tqdm bar over steps.
         :param command: the command line that ran this, recorded in the checkpoint.
+        :param log_dir: TensorBoard folder for ``prior/<key>`` (the keys of :attr:`history`; ``None``: no
+            logging).
+        :param log_every: steps between two logged points (the last step is logged too).
+        :param checkpoint: save the trained prior at this stem once training has finished (``None``: no file).
         :return: ``self``.
+        :raises ValueError: bad settings or data, or a loss that turned NaN or infinite (training diverged).
         """
         from gan_transfer.prior.grid_data import GridTrainingSet
 
@@ -365,94 +455,29 @@ class GridConditionalGAN(ConditionalTablePrior):
         self.map_ids = {g: {int(n): sorted(ids) for n, ids in data.ids(g).items()} for g in ID_GROUPS}
         self.dataset_info = data.info()
         dev = self.device
-        rng = np.random.default_rng([seed, 202])
-        gen = torch.Generator().manual_seed(seed + 1)
-        # the kernel's 36 logits move faster than the belief's convolutions
-        opt_g = torch.optim.Adam([{"params": list(self.belief.parameters())},
-                                  {"params": list(self.planner.parameters()), "lr": KERNEL_LR_FACTOR * learning_rate}],
-                                 lr=learning_rate, betas=tuple(betas))
-        opt_d = torch.optim.Adam(self.discriminator.parameters(), lr=learning_rate, betas=tuple(betas))
-        bce = nn.functional.binary_cross_entropy_with_logits
-        eye = torch.eye(N_CODES)
-        sizes = data.sizes
-        real = {n: torch.as_tensor(data.tables[n], dtype=torch.float32) for n in sizes}
-        history: dict[str, list[float]] = {k: [] for k in ("d_loss", "g_loss", "l1", "d_real", "d_fake", "size")}
-        bar = None
-        if progress_bar:
-            from tqdm.auto import tqdm
+        task = _GridTask(self, data, batch_size, seed, learning_rate, betas, grad_sweeps)
+        trainer = Trainer(steps, "step", max_seconds=max_seconds, log_every=log_every, log_dir=log_dir,
+                          progress_bar=progress_bar, description="train-any-size-prior", bar_interval=2.0,
+                          checkpoint=checkpoint)
 
-            bar = tqdm(total=steps, desc="train-any-size-prior", unit="step", mininterval=2.0)
-        t0 = time.perf_counter()
-        done = 0
-        for net in (self.belief, self.planner, self.discriminator):
-            net.train()
-        try:
-            for _ in range(steps):
-                if max_seconds is not None and time.perf_counter() - t0 > max_seconds:
-                    break
-                n = int(sizes[rng.integers(len(sizes))])
-                view = self if n == self.size else self.at_size(n)
-                n_maps = len(data.tables[n])
-                b = min(batch_size, n_maps)
-                idx = rng.choice(n_maps, b, replace=False)
-                pool = data.masks[n]
-                codes = pool[idx, rng.integers(0, pool.shape[1], b)]
-                truth = data.truth[n]
-                rand = rng.random(b) < RANDOM_MASK_SHARE
-                if rand.any():
-                    codes[rand] = random_knowledge(truth[idx[rand]], rng, True)
-                codes[rng.random(b) < EMPTY_MASK_SHARE] = UNKNOWN
-                other = rng.integers(0, n_maps, b)
-                mismatch = np.flatnonzero(~_consistent(codes, truth[other]))
-                c = eye[torch.from_numpy(codes.astype(np.int64))].to(dev)  # [b, S, 4]
-                target = real[n][torch.from_numpy(idx)].to(dev)
-                fake = view.generate_torch(view._noise(b, gen), c, grad_sweeps)
-                logit_real = view.logit_torch(target, c)
-                logit_fake = view.logit_torch(fake.detach(), c)
-                d_loss = bce(logit_real, torch.ones(b, device=dev)) + bce(logit_fake, torch.zeros(b, device=dev))
-                if len(mismatch):
-                    mm = torch.from_numpy(mismatch)
-                    logit_mm = view.logit_torch(real[n][torch.from_numpy(other[mismatch])].to(dev), c[mm])
-                    d_loss = d_loss + 0.5 * bce(logit_mm, torch.zeros(len(mm), device=dev))
-                opt_d.zero_grad(set_to_none=True)
-                d_loss.backward()
-                opt_d.step()
-                self.discriminator.requires_grad_(False)
-                adv = bce(view.logit_torch(fake, c), torch.ones(b, device=dev))
-                l1 = (fake - target).abs().mean()
-                g_loss = adv + self.l1_weight * l1
-                opt_g.zero_grad(set_to_none=True)
-                g_loss.backward()
-                opt_g.step()
-                self.discriminator.requires_grad_(True)
-                with torch.no_grad():
-                    for key, value in (("d_loss", d_loss.item()), ("g_loss", g_loss.item()), ("l1", l1.item()),
-                                       ("d_real", torch.sigmoid(logit_real).mean().item()),
-                                       ("d_fake", torch.sigmoid(logit_fake).mean().item()), ("size", float(n))):
-                        history[key].append(float(value))
-                done += 1
-                if bar is not None:
-                    bar.set_postfix(size=n, l1=f"{l1.item():.4f}")
-                    bar.update(1)
-        finally:
-            for net in (self.belief, self.planner, self.discriminator):
-                net.eval()
-            if bar is not None:
-                bar.close()
-        self.history = history
-        tail = max(1, min(200, done))
-        self.training_info = {
-            "steps": done, "steps_asked": steps, "batch_size": batch_size, "seed": seed,
-            "learning_rate": float(learning_rate), "betas": [float(b) for b in betas], "optimizer": "Adam",
-            "l1_weight": self.l1_weight, "grad_sweeps": grad_sweeps, "max_seconds": max_seconds,
-            "random_mask_share": RANDOM_MASK_SHARE, "empty_mask_share": EMPTY_MASK_SHARE,
-            "size_sampling": "uniform over the training sizes",
-            "torch_threads": torch.get_num_threads(), "device": str(dev),
-            "seconds": round(time.perf_counter() - t0, 2),
-            "final_l1_mean_last_steps": float(np.mean(history["l1"][-tail:])) if done else None,
-            "learnt_kernel": self.planner.kernel().detach().cpu().reshape(N_ACTIONS, 3, 3).tolist(),
-            "command": command,
-        }
+        def finish(result: TrainingResult) -> None:
+            history, done = result.history, result.units_done
+            self.history = history
+            tail = max(1, min(200, done))
+            self.training_info = {
+                "steps": done, "steps_asked": steps, "batch_size": batch_size, "seed": seed,
+                "learning_rate": float(learning_rate), "betas": [float(b) for b in betas], "optimizer": "Adam",
+                "l1_weight": self.l1_weight, "grad_sweeps": grad_sweeps, "max_seconds": max_seconds,
+                "random_mask_share": RANDOM_MASK_SHARE, "empty_mask_share": EMPTY_MASK_SHARE,
+                "size_sampling": "uniform over the training sizes",
+                "torch_threads": torch.get_num_threads(), "device": str(dev),
+                "seconds": round(result.seconds, 2),
+                "final_l1_mean_last_steps": float(np.mean(history["l1"][-tail:])) if done else None,
+                "learnt_kernel": self.planner.kernel().detach().cpu().reshape(N_ACTIONS, 3, 3).tolist(),
+                "command": command,
+            }
+
+        trainer.run(task, finish)
         return self
 
     # ---------------------------------------------------------------------------- persistence

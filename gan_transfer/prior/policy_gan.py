@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import importlib.resources
 import os
-import time
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from pathlib import Path
@@ -59,6 +58,7 @@ from gan_transfer.prior.networks import (
     Discriminator,
     Generator,
 )
+from gan_transfer.prior.trainer import Trainer, TrainingResult, TrainingTask
 from gan_transfer.version import __version__
 
 FORMAT = "gan_transfer.policy_gan"
@@ -188,6 +188,74 @@ class NumpyDiscriminator:
         return delta.reshape(self._shape) / self._half
 
 
+class _PolicyGANTask(TrainingTask):
+    """The Policy GAN's part of the training loop: an epoch of shuffled batches, one GAN step per batch.
+
+    The data stream (shuffles and noise) has its own generator seeded ``seed + 1`` (the weights used ``seed``).
+    """
+
+    label = "Policy GAN"
+    keys = ("d_loss", "g_loss", "d_real", "d_fake")
+    loss_keys = ("d_loss", "g_loss")
+    unit_keys = ("d_test",)
+
+    def __init__(self, prior: PolicyGAN, real_all: torch.Tensor, test_net: torch.Tensor | None, batch_size: int,
+                 seed: int, learning_rate: float, betas: tuple[float, float]) -> None:
+        super().__init__(prior)
+        self.real_all, self.test_net, self.batch_size = real_all, test_net, batch_size
+        self.gen = torch.Generator().manual_seed(seed + 1)
+        self.G, self.D = prior.generator, prior.discriminator
+        self.opt_g = torch.optim.Adam(self.G.parameters(), lr=learning_rate, betas=tuple(betas))
+        self.opt_d = torch.optim.Adam(self.D.parameters(), lr=learning_rate, betas=tuple(betas))
+        self.n = len(real_all)
+        self.starts = [s for s in range(0, self.n, batch_size) if min(batch_size, self.n - s) >= 2]
+        self.labels: dict[int, tuple[torch.Tensor, torch.Tensor]] = {}
+
+    def modules(self) -> Sequence[nn.Module]:
+        return (self.G, self.D)
+
+    def batches(self) -> Iterator[torch.Tensor]:
+        perm = torch.randperm(self.n, generator=self.gen).to(self.prior.device)
+        for s in self.starts:
+            yield perm[s : s + self.batch_size]
+
+    def step(self, rows: torch.Tensor) -> list[float]:
+        dev, G, D = self.prior.device, self.G, self.D
+        bce = nn.functional.binary_cross_entropy_with_logits
+        real = self.real_all[rows]
+        b = len(real)
+        if b not in self.labels:
+            self.labels[b] = (torch.cat([torch.ones(b, device=dev), torch.zeros(b, device=dev)]),
+                              torch.ones(b, device=dev))
+        y_d, y_g = self.labels[b]
+        fake = G(torch.randn(b, self.prior.z_dim, generator=self.gen).to(dev))
+        logits = D(torch.cat([real, fake.detach()]))
+        d_loss = bce(logits, y_d)
+        self.opt_d.zero_grad(set_to_none=True)
+        d_loss.backward()
+        self.opt_d.step()
+        # the generator step needs gradients through D, not of D's weights
+        D.requires_grad_(False)
+        g_loss = bce(D(fake), y_g)
+        self.opt_g.zero_grad(set_to_none=True)
+        g_loss.backward()
+        self.opt_g.step()
+        D.requires_grad_(True)
+        with torch.no_grad():
+            p = torch.sigmoid(logits)
+            return [d_loss.item(), g_loss.item(), p[:b].mean().item(), p[b:].mean().item()]
+
+    def end_unit(self, means: dict[str, float]) -> list[float]:
+        if self.test_net is None:
+            return [float("nan")]
+        with torch.no_grad():
+            return [torch.sigmoid(self.D(self.test_net)).mean().item()]
+
+    def postfix(self, record: dict[str, float]) -> dict[str, str]:
+        return {"d_real": f"{record['d_real']:.3f}", "d_fake": f"{record['d_fake']:.3f}",
+                "d_test": f"{record['d_test']:.3f}"}
+
+
 class PolicyGAN(TablePrior):
     """A GAN over Q-tables of one map size: generator, discriminator, Q scaling and the mean table.
 
@@ -293,13 +361,16 @@ class PolicyGAN(TablePrior):
         learning_rate: float = 2e-4,
         betas: tuple[float, float] = (0.5, 0.999),
         command: str | None = None,
+        max_seconds: float | None = None,
+        checkpoint: str | os.PathLike | None = None,
     ) -> PolicyGAN:
         """Train both networks from fresh weights (thesis: Adam 2e-4, betas (0.5, 0.999), ~1,000 epochs).
 
         Each step: a batch of real tables and as many generated ones update the discriminator (binary
         cross-entropy, real 1, fake 0), then the same generated batch, scored by the updated
         discriminator, updates the generator (non-saturating loss). The last batch of an epoch is kept
-        unless it holds a single table (BatchNorm needs two).
+        unless it holds a single table (BatchNorm needs two). The loop, its log and the checkpoint are
+        :class:`~gan_transfer.prior.trainer.Trainer`'s.
 
         :param data: a ``Dataset`` (``load_dataset``; its train split is used, its test split scores
             ``prior/d_test``) or an array ``[n, n_states, 4]`` of train tables.
@@ -316,7 +387,11 @@ class PolicyGAN(TablePrior):
         :param learning_rate: Adam step size of both networks.
         :param betas: Adam betas of both networks.
         :param command: the command line that ran this, recorded in the checkpoint.
+        :param max_seconds: stop before the next epoch after this long (``None``: every epoch; when set,
+            ``training_info`` records it and the epochs done).
+        :param checkpoint: save the trained prior at this stem once training has finished (``None``: no file).
         :return: ``self``.
+        :raises ValueError: bad settings or data, or a loss that turned NaN or infinite (training diverged).
         """
         epochs = _positive_int("epochs", epochs)
         batch_size = _positive_int("batch_size", batch_size, minimum=2)
@@ -331,11 +406,6 @@ class PolicyGAN(TablePrior):
                 f"train tables span [{train.min():.4g}, {train.max():.4g}], outside q_range "
                 f"[{self.q_low}, {self.q_high}] that the generator's tanh can reach; pass q_range='auto'"
             )
-        writer = None
-        if log_dir is not None:
-            from torch.utils.tensorboard import SummaryWriter
-
-            writer = SummaryWriter(log_dir=str(log_dir))
         self._build(seed)
         self.mean_table = train.mean(axis=0)
         self.dataset_info = dataset_info
@@ -346,88 +416,30 @@ class PolicyGAN(TablePrior):
         test_net = None
         if test is not None and len(test):
             test_net = torch.as_tensor((test - mid) / half, dtype=torch.float32).reshape(len(test), -1).to(dev)
-        gen = torch.Generator().manual_seed(seed + 1)  # init used seed; the data stream gets its own
-        G, D = self.generator, self.discriminator
-        opt_g = torch.optim.Adam(G.parameters(), lr=learning_rate, betas=tuple(betas))
-        opt_d = torch.optim.Adam(D.parameters(), lr=learning_rate, betas=tuple(betas))
-        bce = nn.functional.binary_cross_entropy_with_logits
-        n = len(real_all)
-        starts = [s for s in range(0, n, batch_size) if min(batch_size, n - s) >= 2]
-        labels = {}
-        history: dict[str, list[float]] = {k: [] for k in ("d_loss", "g_loss", "d_real", "d_fake", "d_test")}
-        bar = None
-        if progress_bar:
-            from tqdm.auto import tqdm
+        task = _PolicyGANTask(self, real_all, test_net, batch_size, seed, learning_rate, betas)
+        trainer = Trainer(epochs, "epoch", max_seconds=max_seconds, log_dir=log_dir, progress_bar=progress_bar,
+                          description="train-prior", checkpoint=checkpoint)
 
-            bar = tqdm(total=epochs, desc="train-prior", unit="epoch")
-        t0 = time.perf_counter()
-        G.train()
-        D.train()
-        try:
-            for epoch in range(epochs):
-                perm = torch.randperm(n, generator=gen).to(dev)
-                sums = np.zeros(4)
-                for s in starts:
-                    real = real_all[perm[s : s + batch_size]]
-                    b = len(real)
-                    if b not in labels:
-                        labels[b] = (
-                            torch.cat([torch.ones(b, device=dev), torch.zeros(b, device=dev)]),
-                            torch.ones(b, device=dev),
-                        )
-                    y_d, y_g = labels[b]
-                    fake = G(torch.randn(b, self.z_dim, generator=gen).to(dev))
-                    logits = D(torch.cat([real, fake.detach()]))
-                    d_loss = bce(logits, y_d)
-                    opt_d.zero_grad(set_to_none=True)
-                    d_loss.backward()
-                    opt_d.step()
-                    # the generator step needs gradients through D, not of D's weights
-                    D.requires_grad_(False)
-                    g_loss = bce(D(fake), y_g)
-                    opt_g.zero_grad(set_to_none=True)
-                    g_loss.backward()
-                    opt_g.step()
-                    D.requires_grad_(True)
-                    with torch.no_grad():
-                        p = torch.sigmoid(logits)
-                        sums += [d_loss.item(), g_loss.item(), p[:b].mean().item(), p[b:].mean().item()]
-                means = sums / len(starts)
-                d_test = float("nan")
-                if test_net is not None:
-                    with torch.no_grad():
-                        d_test = torch.sigmoid(D(test_net)).mean().item()
-                for key, value in zip(history, (*means, d_test)):
-                    history[key].append(float(value))
-                if writer is not None:
-                    for key in history:
-                        if not np.isnan(history[key][-1]):
-                            writer.add_scalar(f"prior/{key}", history[key][-1], epoch)
-                if bar is not None:
-                    bar.set_postfix(d_real=f"{means[2]:.3f}", d_fake=f"{means[3]:.3f}", d_test=f"{d_test:.3f}")
-                    bar.update(1)
-        finally:
-            G.eval()
-            D.eval()
-            if bar is not None:
-                bar.close()
-            if writer is not None:
-                writer.close()
-        self.history = history
-        self.training_info = {
-            "epochs": epochs,
-            "batch_size": batch_size,
-            "seed": seed,
-            "learning_rate": float(learning_rate),
-            "betas": [float(b) for b in betas],
-            "optimizer": "Adam",
-            "steps_per_epoch": len(starts),
-            "torch_threads": torch.get_num_threads(),
-            "device": str(dev),
-            "seconds": round(time.perf_counter() - t0, 2),
-            "final": {k: (v[-1] if v and not np.isnan(v[-1]) else None) for k, v in history.items()},
-            "command": command,
-        }
+        def finish(result: TrainingResult) -> None:
+            self.history = result.history
+            self.training_info = {
+                "epochs": epochs,
+                "batch_size": batch_size,
+                "seed": seed,
+                "learning_rate": float(learning_rate),
+                "betas": [float(b) for b in betas],
+                "optimizer": "Adam",
+                "steps_per_epoch": len(task.starts),
+                "torch_threads": torch.get_num_threads(),
+                "device": str(dev),
+                "seconds": round(result.seconds, 2),
+                "final": {k: (v[-1] if v and not np.isnan(v[-1]) else None) for k, v in result.history.items()},
+                "command": command,
+            }
+            if max_seconds is not None:
+                self.training_info.update(max_seconds=float(max_seconds), epochs_done=result.units_done)
+
+        trainer.run(task, finish)
         return self
 
     # ------------------------------------------------------------------------------ inference
