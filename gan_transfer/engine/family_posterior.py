@@ -20,7 +20,10 @@ one is a ``ValueError``, never used).
   of a transition depends only on the tile of the cell it enters (FrozenLake's slip, MiniGrid's moves), this
   is exactly the plan on the per-cell marginals of the draws, i.e. a Monte Carlo estimate (standard error at
   most ``0.5 / sqrt(n_draws)`` per marginal) of planning on the true conditional marginals. It replans a run at
-  an episode end after it learnt a cell, and at once when it learns a cell that is not the family's free tile.
+  an episode end after it learnt a cell, and at once when it learns a cell that is not the family's free tile; at
+  a replan it keeps the draws that agree with the new knowledge (a draw of the earlier posterior that agrees with
+  the new knowledge is a draw of the new posterior, the likelihood being an indicator) and draws afresh only in
+  place of the others.
 
 Draws are deterministic and independent of the batch layout: draw ``d`` of a run reads a numpy generator seeded
 by ``(salt, the run's stream key, d)``, and each run's sampler call is its own.
@@ -80,8 +83,44 @@ def check_family_posterior(family: Any, size: int, row: str) -> None:
         raise ValueError(f"row {row!r} needs a conditional sampler of task family {family.name!r}: {err}") from None
 
 
+#: layouts whose model (and plan) a component keeps, for draws that repeat
+CACHE_LAYOUTS = 2_000
+
+
+class _LayoutCache:
+    """The family's model arrays (and a value per layout) of the layouts drawn so far, at most ``limit`` of them."""
+
+    def __init__(self, family: Any, limit: int = CACHE_LAYOUTS) -> None:
+        self.family, self.limit = family, int(limit)
+        self.arrays: dict[str, tuple[np.ndarray, ...]] = {}
+        self.values: dict[str, np.ndarray] = {}
+
+    def model(self, layouts: list[tuple[str, ...]]) -> Any:
+        """One :class:`~gan_transfer.families.sparse_model.SparseModel` of the layouts (built once per layout)."""
+        from gan_transfer.families.sparse_model import SparseModel
+
+        ids = ["".join(x) for x in layouts]
+        missing = list(dict.fromkeys(i for i in ids if i not in self.arrays))
+        if missing:
+            first = [ids.index(i) for i in missing]
+            built = self.family.exact_model([layouts[j] for j in first])
+            self.template = built
+            if len(self.arrays) + len(missing) > self.limit:
+                self.arrays.clear()
+                self.values.clear()
+            for j, key in enumerate(missing):
+                self.arrays[key] = (built.next_states[j], built.probs[j], built.rewards[j], built.terminal[j],
+                                    built.success[j], built.start[j])
+        parts = [self.arrays[i] for i in ids]
+        return SparseModel(family=self.family.name, layout_ids=tuple(ids),
+                           next_states=np.stack([p[0] for p in parts]), probs=np.stack([p[1] for p in parts]),
+                           rewards=np.stack([p[2] for p in parts]), terminal=np.stack([p[3] for p in parts]),
+                           success=np.stack([p[4] for p in parts]), start=np.array([p[5] for p in parts]),
+                           step_scale=self.template.step_scale)
+
+
 class _FamilyPlanner(Component):
-    """Shared parts: the sampler, per-run draw streams, the resample rule."""
+    """Shared parts: the sampler, per-run draw streams, the resample rule, the layouts' cache."""
 
     needs_knowledge: ClassVar[bool] = True
     row = "posterior planning"
@@ -96,6 +135,7 @@ class _FamilyPlanner(Component):
         self._keys = _salted(run.keys, self.salt)
         self.samples = np.zeros(run.n_runs, dtype=np.int64)
         self._planned_codes = np.array(run.knowledge.codes, copy=True)
+        self.cache = _LayoutCache(run.family)
 
     def _draw(self, run: RunState, i: int, n: int) -> list[tuple[str, ...]]:
         rng = np.random.default_rng([self._keys[i], int(self.samples[i])])
@@ -143,11 +183,13 @@ class FamilyPosteriorSampling(_FamilyPlanner):
 
         drawn = [self._draw(run, int(i), 1)[0] for i in runs]
         ids = ["".join(x) for x in drawn]
-        distinct = list(dict.fromkeys(ids))
-        model = run.family.exact_model([drawn[ids.index(i)] for i in distinct])
-        tables = optimal_q_tables(model, self.gamma, tol=1e-10, stationary_reward=True)
-        where = {key: j for j, key in enumerate(distinct)}
-        run.q[runs] = tables[[where[i] for i in ids]]
+        distinct = [i for i in dict.fromkeys(ids) if i not in self.cache.values]
+        if distinct:
+            model = self.cache.model([drawn[ids.index(i)] for i in distinct])
+            tables = optimal_q_tables(model, self.gamma, tol=1e-10, stationary_reward=True)
+            for j, key in enumerate(distinct):
+                self.cache.values[key] = tables[j]
+        run.q[runs] = np.stack([self.cache.values[i] for i in ids])
         full = layout_knowledge(run.family, drawn)
         for j, i in enumerate(runs):
             self.layouts[int(i)] = drawn[j]
@@ -246,11 +288,28 @@ class PosteriorMeanPlanner(_FamilyPlanner):
     def start(self, run: RunState) -> None:
         self._start(run)
         self.plans = np.zeros(run.n_runs, dtype=np.int64)
+        self.redrawn = np.zeros(run.n_runs, dtype=np.int64)
+        self._draws: list[list[tuple[str, ...]]] = [[()] * self.n_draws for _ in range(run.n_runs)]
+        self._draw_codes = np.zeros((run.n_runs, self.n_draws, run.size * run.size), dtype=np.int8)
         self._replan(run, run.rows)
 
     def _replan(self, run: RunState, runs: np.ndarray) -> None:
+        from gan_transfer.families.sampling import layout_knowledge
+
+        codes, unknown = np.asarray(run.knowledge.codes), len(run.family.knowledge_codes) - 1
         for i in runs.tolist():
-            model = run.family.exact_model(self._draw(run, i, self.n_draws))
+            # a draw of the earlier posterior that agrees with the new knowledge is a draw of the new posterior
+            # (the likelihood is an indicator): keep those, draw afresh only in place of the others
+            keep = ((codes[i] == unknown) | (codes[i] == self._draw_codes[i])).all(axis=1) if self.plans[i] else \
+                np.zeros(self.n_draws, dtype=bool)
+            redo = np.flatnonzero(~keep)
+            if redo.size:
+                fresh = self._draw(run, i, int(redo.size))
+                for j, layout in zip(redo.tolist(), fresh):
+                    self._draws[i][j] = layout
+                self._draw_codes[i][redo] = layout_knowledge(run.family, fresh)
+                self.redrawn[i] += redo.size
+            model = self.cache.model(self._draws[i])
             start = run.q[i].max(axis=1) if self.plans[i] else None  # warm start from the previous plan
             run.q[i] = mean_model_q(model, self.gamma, start)
             self.plans[i] += 1
@@ -265,4 +324,4 @@ class PosteriorMeanPlanner(_FamilyPlanner):
             self._replan(run, runs)
 
     def outputs(self) -> dict[str, Any]:
-        return {"mean_plans": self.plans.copy()}
+        return {"mean_plans": self.plans.copy(), "mean_redrawn": self.redrawn.copy()}
