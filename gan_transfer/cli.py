@@ -909,6 +909,10 @@ def _cmd_tune_baselines(args: argparse.Namespace) -> int:
     from gan_transfer.benchmark.scale import DEFAULT_SIZES
     from gan_transfer.benchmark.tune_q import format_search, run_tune_q, tune_command
 
+    if args.family is not None:
+        from gan_transfer.benchmark.tune_family import run_from_args
+
+        return run_from_args(args)
     sizes = args.sizes
     command = tune_command(sizes or DEFAULT_SIZES, args.budget, args.n_maps, args.seeds, args.grid, args.work,
                            args.record)
@@ -957,6 +961,12 @@ def _setup_tune_baselines(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--prior-4x4", type=at.non_empty("path"), default=None,
                    help="the 4x4-only conditional prior whose validation maps the 4x4 search uses: a checkpoint "
                         "(default: the shipped conditional_4x4)")
+    p.add_argument("--family", default=None, metavar="NAME|FILE.py:NAME",
+                   help=f"{FAMILY_HELP}: tune on this task family's validation layouts (an unsplit family: all of "
+                        "its layouts, said in the record) for the families benchmark, at --sizes (default the "
+                        "family's sizes) and --budget (default the families preset's); record default "
+                        "runs/tune_baselines/tuned_family_baselines.json, keyed by family, size and budget "
+                        "(FrozenLake's record untouched)")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     p.set_defaults(func=_cmd_tune_baselines)
 

@@ -107,3 +107,28 @@ def test_cli_preset_families(tmp_path, capsys):
     assert "LavaCrossingS9N2 9x9" in capsys.readouterr().out
     assert (tmp_path / f"{FAMILY}_9" / "runs" / "model_based__seed0.npz").exists()
     assert main(["benchmark", "--preset", "families", "--eval-every", "10", "--out", str(tmp_path)]) != 0
+
+
+def test_tune_family_record_and_rows(tmp_path):
+    from gan_transfer.benchmark.tune_family import family_tuned_settings, read_family_record, run_tune_family
+
+    record = tmp_path / "rec.json"
+    grid = {"vanilla": {"learning_rate": [0.1, 0.5]}, "optimistic": {"q_init_value": [1.0]},
+            "ucb": {"ucb_bonus": [0.01]}}
+    search = run_tune_family(FAMILY, 9, 300, record, n_layouts=2, seeds=1, grid=grid)
+    assert search["split"] and set(search["baseline_kinds"]) == {"vanilla", "optimistic", "ucb"}
+    assert len(search["baseline_kinds"]["vanilla"]["candidates"]) == 2
+    family = get_family(FAMILY)
+    assert family_tuned_settings(record, family, "ucb", 9, 300)["ucb_bonus"] == 0.01
+    with pytest.raises(ValueError, match="holds no search"):
+        family_tuned_settings(record, family, "ucb", 9, 400)
+    run_tune_family(FAMILY, 9, 300, record, n_layouts=2, seeds=1, grid=grid)  # same key: replaced, not repeated
+    assert len(read_family_record(record)["searches"]) == 1
+    run = fb.run_family(FAMILY, 9, 300, tmp_path / "bench", n_layouts=1, seeds=1, rows=("vanilla",),
+                        tuned_record=record)
+    plain = fb.run_family(FAMILY, 9, 300, tmp_path / "plain", n_layouts=1, seeds=1, rows=("vanilla",))
+    assert "tuned on validation layouts" in run.labels["vanilla"] and run.hashes != plain.hashes
+    with pytest.raises(ValueError, match="holds no search"):
+        fb.run_family(FAMILY, 9, 400, tmp_path / "bench2", n_layouts=1, seeds=1, rows=("vanilla",),
+                      tuned_record=record)
+    assert not (tmp_path / "bench2").exists()

@@ -111,7 +111,7 @@ def test_tuned_settings_are_read_for_their_size_and_budget_only(tmp_path: Path) 
         tuned_settings("vanilla", 8, 50_000, record=path)
     with pytest.raises(ValueError, match="not tuned for 6x6"):
         tuned_settings("vanilla", 6, 100_000, record=path)
-    with pytest.raises(ValueError, match="unknown baseline family"):
+    with pytest.raises(ValueError, match="unknown baseline kind"):
         tuned_settings("sarsa", 8, 100_000, record=path)
     with pytest.raises(ValueError, match="no tuned-baselines record"):
         tuned_settings("vanilla", 8, 100_000, record=tmp_path / "missing.json")

@@ -331,6 +331,8 @@ class FamilyRun:
     :param computed: (row, seed) pairs computed by this call.
     :param reused: (row, seed) pairs loaded from finished files.
     :param seconds: wall-clock seconds of this call.
+    :param hashes: each row's configuration hash.
+    :param labels: each row's label.
     """
 
     folder: Path
@@ -341,6 +343,8 @@ class FamilyRun:
     computed: list[tuple[str, int]] = field(default_factory=list)
     reused: list[tuple[str, int]] = field(default_factory=list)
     seconds: float = 0.0
+    hashes: dict[str, str] = field(default_factory=dict)
+    labels: dict[str, str] = field(default_factory=dict)
 
 
 def family_folder(out: str | os.PathLike, family: TaskFamily, size: int) -> Path:
@@ -348,9 +352,23 @@ def family_folder(out: str | os.PathLike, family: TaskFamily, size: int) -> Path
     return Path(out) / f"{family.name}_{int(size)}"
 
 
+def resolved_rows(family: TaskFamily, size: int, timesteps: int, rows: Sequence[str],
+                  tuned_record: str | os.PathLike | None = None) -> dict[str, FamilyRow]:
+    """The rows to run: the learning rows with the settings tuned for (family, size, budget) when a record is given."""
+    out = {name: FAMILY_ROWS[name] for name in rows}
+    if tuned_record is None:
+        return out
+    from gan_transfer.benchmark.tune_family import KIND_ROWS, family_tuned_settings, tuned_row
+
+    for kind, name in KIND_ROWS.items():
+        if name in out:
+            out[name] = tuned_row(out[name], family_tuned_settings(tuned_record, family, kind, size, timesteps))
+    return out
+
+
 def run_family(family: str | TaskFamily, size: int, timesteps: int, out: str | os.PathLike, n_layouts: int = 20,
                seeds: int = 5, rows: Sequence[str] = tuple(FAMILY_ROWS), progress: bool = False,
-               log: Any = None) -> FamilyRun:
+               log: Any = None, tuned_record: str | os.PathLike | None = None) -> FamilyRun:
     """Run (or resume) every row on one family at one size; one result file per row and seed.
 
     :param family: a family, a registered name or ``FILE.py:NAME``.
@@ -362,6 +380,8 @@ def run_family(family: str | TaskFamily, size: int, timesteps: int, out: str | o
     :param rows: rows of :data:`FAMILY_ROWS`.
     :param progress: progress bars.
     :param log: ``print``-like callable for a line per row, or ``None``.
+    :param tuned_record: a families tuned-baselines record (``tune-baselines --family``): the learning rows take
+        the settings chosen there for this family, size and budget (``None``: the tuned-vanilla settings).
     :return: a :class:`FamilyRun`.
     """
     from gan_transfer.locking import lock_folder
@@ -374,15 +394,17 @@ def run_family(family: str | TaskFamily, size: int, timesteps: int, out: str | o
     if isinstance(n_layouts, bool) or not isinstance(n_layouts, int) or n_layouts < 1:
         raise ValueError(f"n_layouts is {n_layouts!r}; expected at least 1")
     grid = evaluation_grid(timesteps)
+    specs = resolved_rows(family, size, timesteps, rows, tuned_record)  # a missing search fails before any work
     folder = check_output_dir(family_folder(out, family, size), "families results folder")
     layouts = held_out_layouts(family, size, n_layouts)
     ids = [layout_id(x) for x in layouts]
     t0 = time.perf_counter()
     result = FamilyRun(folder, family, int(size), ids, grid)
     with lock_folder(folder, "families results folder"):
-        hashes = {}
+        hashes = result.hashes
+        result.labels.update({name: specs[name].label for name in rows})
         for name in rows:
-            row = FAMILY_ROWS[name]
+            row = specs[name]
             chash = hashes[name] = config_hash(family, row, timesteps, grid, ids)
             missing = [s for s in range(seeds) if read_row_result(result_path(folder, name, s), chash) is None]
             result.reused += [(name, s) for s in range(seeds) if s not in missing]
@@ -397,8 +419,9 @@ def run_family(family: str | TaskFamily, size: int, timesteps: int, out: str | o
                     f"{time.perf_counter() - t1:.1f} s")
         config = {"family": family.describe(), "size": int(size), "timesteps": int(timesteps), "seeds": int(seeds),
                   "n_layouts": len(ids), "split": bool(family.is_split(size)), "layout_ids": ids,
-                  "grid": [int(t) for t in grid], "rows": {n: {"label": FAMILY_ROWS[n].label, "config_hash": hashes[n],
-                                                               "settings": FAMILY_ROWS[n].settings()} for n in rows}}
+                  "grid": [int(t) for t in grid], "rows": {n: {"label": specs[n].label, "config_hash": hashes[n],
+                                                               "settings": specs[n].settings()} for n in rows},
+                  "tuned_record": None if tuned_record is None else str(tuned_record)}
         write_text_atomic(folder / "config.json", json.dumps(config, indent=2, sort_keys=True, default=str) + "\n")
     result.seconds = time.perf_counter() - t0
     return result
@@ -407,7 +430,8 @@ def run_family(family: str | TaskFamily, size: int, timesteps: int, out: str | o
 def run_families(preset: FamiliesPreset = FAMILIES_PRESET, out: str | os.PathLike = "runs/benchmark/families",
                  families: Sequence[str] | None = None, n_layouts: int | None = None, seeds: int | None = None,
                  timesteps: int | None = None, rows: Sequence[str] | None = None, publish: bool = False,
-                 report: bool = True, progress: bool = False, log: Any = None) -> list[FamilyRun]:
+                 report: bool = True, progress: bool = False, log: Any = None,
+                 tuned_record: str | os.PathLike | None = None) -> list[FamilyRun]:
     """Run (or resume) the preset: every family and size, then the cross-family report.
 
     :param preset: the preset.
@@ -419,6 +443,9 @@ def run_families(preset: FamiliesPreset = FAMILIES_PRESET, out: str | os.PathLik
     :param rows: override the rows.
     :param publish: allow ``out`` inside the published results (:mod:`gan_transfer.publishing`).
     :param report: write the cross-family report and plots.
+    :param progress: progress bars.
+    :param log: ``print``-like callable for a line per row, or ``None``.
+    :param tuned_record: a families tuned-baselines record for the learning rows (:func:`run_family`).
     :return: one :class:`FamilyRun` per entry.
     """
     from gan_transfer.publishing import check_publish
@@ -441,8 +468,10 @@ def run_families(preset: FamiliesPreset = FAMILIES_PRESET, out: str | os.PathLik
     resolved = [(resolve_family(e.family), e) for e in entries]
     for fam, e in resolved:  # every entry checked before any work
         check_rows(fam, e.size, rows)
+    for fam, e in resolved:  # a tuned record missing a search fails before any work
+        resolved_rows(fam, e.size, int(timesteps or e.timesteps), rows, tuned_record)
     runs = [run_family(fam, e.size, int(timesteps or e.timesteps), out, n_layouts or preset.n_layouts,
-                       seeds or preset.seeds, rows, progress, log) for fam, e in resolved]
+                       seeds or preset.seeds, rows, progress, log, tuned_record) for fam, e in resolved]
     if report:
         from gan_transfer.benchmark.families_report import write_families_report
 
@@ -469,7 +498,7 @@ def run_from_args(args: Any) -> int:
             raise ValueError(f"{flag} does not apply to --preset families (its grid and rows are its own)")
     runs = run_families(out=args.out or "runs/benchmark/families", families=args.family, n_layouts=args.n_maps,
                         seeds=args.seeds, timesteps=args.timesteps, rows=list(args.methods) if args.methods else None,
-                        publish=args.publish, progress=not args.quiet, log=print)
+                        publish=args.publish, progress=not args.quiet, log=print, tuned_record=args.tuned_record)
     for run in runs:
         print(f"{run.family.name} {run.size}x{run.size}  {run.folder} ({len(run.computed)} row x seed results "
               f"computed, {len(run.reused)} reused, {run.seconds:.0f} s)")

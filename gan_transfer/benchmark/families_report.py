@@ -50,14 +50,16 @@ def paired_ratio(num: np.ndarray, den: np.ndarray, n_boot: int, seed: int = 0) -
 
 def load_family(run: Any, rows: Sequence[str]) -> dict[str, dict[str, np.ndarray]]:
     """Every row's ``[M, S]`` regrets (success and return) of one family's folder, from its result files."""
-    from gan_transfer.benchmark.families import FAMILY_ROWS, config_hash, read_row_result, result_path
+    from gan_transfer.benchmark.families import read_row_result, result_path
     from gan_transfer.families import exact
 
     model = run.family.exact_model(run.layout_ids)
     opt_success, opt_return = exact.optimal_value(model, "success"), exact.optimal_value(model, "return")
     out: dict[str, dict[str, np.ndarray]] = {}
     for name in rows:
-        chash = config_hash(run.family, FAMILY_ROWS[name], int(run.grid[-1]), run.grid, run.layout_ids)
+        chash = run.hashes.get(name)
+        if chash is None:
+            continue
         per_seed = []
         for s in range(1000):
             res = read_row_result(result_path(run.folder, name, s), chash)
@@ -104,14 +106,15 @@ def write_families_report(out: str | Path, runs: Sequence[Any], rows: Sequence[s
     :param n_boot: bootstrap replicates.
     :return: the report's path.
     """
-    from gan_transfer.benchmark.families import FAMILY_ROWS, YARDSTICK
+    from gan_transfer.benchmark.families import YARDSTICK
 
     out = Path(out)
     lines = ["# Families benchmark", "",
              "Regret of the greedy policy's exact success within the family's step limit (area between the optimum "
              "and the curve over the evaluation grid, per step of the budget; lower is better), MiniGrid's return "
              "regret beside it; ratios over the MODEL-BASED yardstick with 95 % paired bootstrap intervals over "
-             "layouts. The Q-learning rows use the tuned-vanilla settings, not settings tuned per family.", ""]
+             "layouts. Each row's label says whether its Q-learning settings were tuned on the family's validation "
+             "layouts (tune-baselines --family) or are the tuned-vanilla settings of FrozenLake.", ""]
     csv = ["family,size,row,layouts,seeds,budget,regret_success,regret_return,final_fraction,ratio,ratio_low,"
            "ratio_high,seconds_per_seed"]
     plot: list[tuple[str, str, tuple[float, float, float]]] = []
@@ -132,7 +135,7 @@ def write_families_report(out: str | Path, runs: Sequence[Any], rows: Sequence[s
             if ref is not None and ref["success"].shape == d["success"].shape:
                 ratio = paired_ratio(d["success"], ref["success"], n_boot)
             text = "n/a" if not np.isfinite(ratio[0]) else f"{ratio[0]:.2f} [{ratio[1]:.2f}, {ratio[2]:.2f}]"
-            lines.append(f"| {FAMILY_ROWS[name].label} | {n_seeds} | {d['success'].mean():.4f} | "
+            lines.append(f"| {run.labels.get(name, name)} | {n_seeds} | {d['success'].mean():.4f} | "
                          f"{d['return'].mean():.4f} | {d['final'].mean():.3f} | {text} | {d['seconds']:.1f} |")
             csv.append(f"{run.family.name},{run.size},{name},{len(run.layout_ids)},{n_seeds},{budget},"
                        f"{d['success'].mean():.6g},{d['return'].mean():.6g},{d['final'].mean():.6g},{ratio[0]:.6g},"

@@ -1,0 +1,227 @@
+"""The prior-free baselines tuned on a task family's validation layouts, per family, size and budget.
+
+``gan-transfer tune-baselines --family NAME`` (:func:`run_tune_family`) searches each baseline kind (epsilon-greedy
+Q-learning, optimistic initial values, UCB; :data:`~gan_transfer.benchmark.tuned.BASELINE_KINDS`) on the family's
+*validation* layouts with the grids, fixed settings, inheritance and choice rule of FrozenLake's search
+(:mod:`gan_transfer.benchmark.tune_q`: :data:`~gan_transfer.benchmark.tune_q.BASE_GRID`,
+:data:`~gan_transfer.benchmark.tune_q.FIXED`, :data:`~gan_transfer.benchmark.tune_q.INHERITED`,
+:func:`~gan_transfer.benchmark.tune_q.choose`), each candidate scored by the families benchmark's regret of the exact
+success (:func:`gan_transfer.benchmark.families_report.run_regret`). A family too small for three sets (unsplit)
+is tuned on all of its layouts, which are also its test layouts: the record says so (``"split": false``).
+
+The record (default ``runs/tune_baselines/tuned_family_baselines.json``) is a file of its own, keyed by family (its
+:meth:`~gan_transfer.families.base.TaskFamily.describe`), size and budget; FrozenLake's record
+(:data:`~gan_transfer.benchmark.tuned.RECORD`) is never written by it. A search of the same key is replaced, the
+others are kept. Candidate runs are kept in ``<work>/<family>_<size>_T<budget>/`` so an interrupted search resumes.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from gan_transfer.benchmark.families import (
+    FAMILY_ROWS,
+    FamilyRow,
+    config_hash,
+    evaluation_grid,
+    read_row_result,
+    resolve_family,
+    result_path,
+    run_row,
+    write_row_result,
+)
+from gan_transfer.benchmark.families_report import run_regret
+from gan_transfer.benchmark.tune_q import INHERITED, RULE, candidates, choose, parse_grid
+from gan_transfer.benchmark.tuned import BASELINE_KINDS
+from gan_transfer.families import exact
+from gan_transfer.families.base import TaskFamily, layout_id
+from gan_transfer.outputs import check_output_dir, check_output_file, write_text_atomic
+
+FAMILY_TUNED_FORMAT = "gan_transfer.tuned_family_baselines"
+FAMILY_TUNED_FORMAT_VERSION = 1
+#: where the record goes by default
+DEFAULT_RECORD = Path("runs") / "tune_baselines" / "tuned_family_baselines.json"
+#: the families benchmark row of each baseline kind
+KIND_ROWS: Mapping[str, str] = {"vanilla": "vanilla", "optimistic": "optimistic", "ucb": "ucb"}
+
+
+def validation_layouts(family: TaskFamily, size: int, n: int) -> tuple[list[tuple[str, ...]], bool]:
+    """The layouts the search runs on: ``n`` of the validation set, or all of an unsplit family's.
+
+    :return: ``(layouts, split)``.
+    """
+    if not family.is_split(size):
+        return list(family.layout_set(size, "all", 0)), False
+    return list(family.layout_set(size, "validation", n)), True
+
+
+def read_family_record(path: str | os.PathLike) -> dict[str, Any]:
+    """A family tuning record, its format checked (an empty one when the file does not exist)."""
+    from gan_transfer.jsonio import read_json
+
+    path = Path(path)
+    if not path.exists():
+        return {"format": FAMILY_TUNED_FORMAT, "format_version": FAMILY_TUNED_FORMAT_VERSION, "searches": []}
+    rec = read_json(path, "families tuned-baselines record", max_bytes=16 << 20)
+    if not isinstance(rec, dict) or rec.get("format") != FAMILY_TUNED_FORMAT \
+            or rec.get("format_version") != FAMILY_TUNED_FORMAT_VERSION or not isinstance(rec.get("searches"), list):
+        raise ValueError(f"{path}: not a families tuned-baselines record ({FAMILY_TUNED_FORMAT!r} version "
+                         f"{FAMILY_TUNED_FORMAT_VERSION} with a list 'searches')")
+    return rec
+
+
+def family_tuned_settings(record: str | os.PathLike, family: TaskFamily, kind: str, size: int,
+                          budget: int) -> dict[str, Any]:
+    """The settings chosen for one baseline kind on one family, size and budget.
+
+    :raises ValueError: an unknown kind, or a key the record holds no search of (naming the command to run).
+    """
+    if kind not in BASELINE_KINDS:
+        raise ValueError(f"unknown baseline kind {kind!r}; expected one of {BASELINE_KINDS}")
+    rec = read_family_record(record)
+    desc = family.describe()
+    for s in rec["searches"]:
+        if s.get("family") == desc and int(s.get("size", -1)) == size and int(s.get("budget", -1)) == budget:
+            return dict(s["baseline_kinds"][kind]["chosen"]["settings"])
+    raise ValueError(f"the record {record} holds no search of task family {family.name!r} at {size}x{size} and "
+                     f"{budget:,} timesteps (or of another version of its source); run `gan-transfer tune-baselines "
+                     f"--family {family.name} --sizes {size} --budget {budget}`")
+
+
+def tuned_row(row: FamilyRow, settings: Mapping[str, Any]) -> FamilyRow:
+    """A learning row with the given Q-learning settings (its configuration hash covers them)."""
+    from dataclasses import replace
+
+    spec = replace(row.spec, q_overrides=tuple(sorted(settings.items())))
+    return replace(row, spec=spec, label=f"{row.label.split(' (')[0]} (tuned on validation layouts)")
+
+
+def _candidate_row(kind: str, cand: Any) -> FamilyRow:
+    from dataclasses import replace
+
+    base = FAMILY_ROWS[KIND_ROWS[kind]]
+    return replace(base, name=cand.name, spec=replace(base.spec, name=cand.name, q_overrides=cand.settings))
+
+
+def _search_kind(family: TaskFamily, kind: str, grid: Mapping[str, Sequence[Any]], inherited: Mapping[str, Any],
+                 layouts: list, ids: list[str], seeds: int, budget: int, work: Path, opt: np.ndarray,
+                 log: Any) -> dict[str, Any]:
+    cands = list(candidates(kind, grid, inherited))
+    tgrid = evaluation_grid(budget)
+    regrets, rows = [], []
+    for c in cands:
+        row = _candidate_row(kind, c)
+        chash = config_hash(family, row, budget, tgrid, ids)
+        per_seed = {s: read_row_result(result_path(work, c.name, s), chash) for s in range(seeds)}
+        missing = [s for s, r in per_seed.items() if r is None]
+        if missing:
+            for s, arrays in run_row(family, row, layouts, missing, tgrid).items():
+                write_row_result(result_path(work, c.name, s), chash, ids, tgrid, arrays)
+                per_seed[s] = arrays
+        succ = np.stack([per_seed[s]["success"] for s in range(seeds)], axis=1)  # [M, S, T]
+        m = succ.shape[0]
+        regret = run_regret(tgrid, succ.reshape(m * seeds, -1), np.repeat(opt, seeds)).reshape(m, seeds)
+        regrets.append(regret)
+        rows.append({"name": c.name, "searched": dict(c.searched), "settings": dict(c.settings),
+                     "regret": round(float(regret.mean()), 6),
+                     "final_fraction_of_optimum": round(float((succ[:, :, -1] / opt[:, None]).mean()), 6)})
+        if log is not None:
+            log(f"{family.name} {kind} {c.name}: regret {regret.mean():.4f}")
+    chosen, diffs = choose(regrets)
+    for r, d in zip(rows, diffs):
+        r["regret_minus_lowest"] = {"mean": round(d.value, 6), "low": round(d.low, 6), "high": round(d.high, 6)}
+    return {"grid": {k: list(v) for k, v in grid.items()}, "inherited": dict(inherited),
+            "chosen": {"name": cands[chosen].name, "settings": dict(cands[chosen].settings)}, "candidates": rows}
+
+
+def run_tune_family(family: str | TaskFamily, size: int, budget: int, record: str | os.PathLike = DEFAULT_RECORD,
+                    work: str | os.PathLike | None = None, n_layouts: int = 10, seeds: int = 2,
+                    grid: str | Mapping[str, Any] | None = None, publish: bool = False,
+                    log: Any = None) -> dict[str, Any]:
+    """Search every baseline kind on one family at one size and budget; write (or update) the record.
+
+    :param family: a family, a registered name or ``FILE.py:NAME``.
+    :param size: the layouts' side.
+    :param budget: the timesteps of every run.
+    :param record: the record's file (default under ``runs/``).
+    :param work: the candidates' runs (default ``<record's folder>/work``).
+    :param n_layouts: validation layouts (an unsplit family: all of its layouts).
+    :param seeds: seeds per layout.
+    :param grid: JSON text or a mapping replacing kinds of the default grid (:func:`~gan_transfer.benchmark.
+        tune_q.parse_grid`).
+    :param publish: allow the record inside the published results or the package.
+    :return: the search written.
+    """
+    from gan_transfer.publishing import check_publish
+
+    family = resolve_family(family)
+    size = family.check_size(size)
+    for label, value in (("budget", budget), ("n_layouts", n_layouts), ("seeds", seeds)):
+        if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+            raise ValueError(f"{label} is {value!r}; expected a positive integer")
+    record = Path(record)
+    check_publish(record, publish, "tuned-baselines record")
+    check_output_file(record, "tuned-baselines record")
+    rec = read_family_record(record)  # a damaged record fails before any work
+    grids = parse_grid(grid, size)
+    layouts, split = validation_layouts(family, size, n_layouts)
+    ids = [layout_id(x) for x in layouts]
+    work_dir = check_output_dir(Path(work) if work is not None else record.parent / "work", "tuning work folder")
+    work_dir = work_dir / f"{family.name}_{size}_T{budget}"
+    opt = exact.optimal_value(family.exact_model(layouts), "success")
+    kinds: dict[str, Any] = {"vanilla": _search_kind(family, "vanilla", grids["vanilla"], {}, layouts, ids, seeds,
+                                                     budget, work_dir, opt, log)}
+    for kind in BASELINE_KINDS[1:]:
+        inherited = {k: kinds["vanilla"]["chosen"]["settings"][k] for k in INHERITED[kind]}
+        kinds[kind] = _search_kind(family, kind, grids[kind], inherited, layouts, ids, seeds, budget, work_dir, opt,
+                                   log)
+    desc = family.describe()
+    search = {"family": desc, "family_name": family.name, "size": size, "budget": budget, "split": split,
+              "layouts": "the family's validation set" if split else
+              "all of the family's layouts (unsplit: they are also its test layouts)",
+              "layout_ids": ids, "seeds": seeds, "rule": RULE, "baseline_kinds": kinds}
+    searches = [s for s in rec["searches"] if not (s.get("family") == desc and s.get("size") == size
+                                                   and s.get("budget") == budget)]
+    rec["searches"] = [*searches, search]
+    record.parent.mkdir(parents=True, exist_ok=True)
+    write_text_atomic(record, json.dumps(rec, indent=1, sort_keys=True, default=str) + "\n")
+    return search
+
+
+def default_budget(family: TaskFamily, size: int) -> int:
+    """The families preset's budget of a family at a size (:data:`~gan_transfer.benchmark.families.FAMILIES_PRESET`).
+
+    :raises ValueError: a family and size the preset does not hold (pass a budget).
+    """
+    from gan_transfer.benchmark.families import FAMILIES_PRESET
+
+    for e in FAMILIES_PRESET.entries:
+        if e.family.split(":")[-1] == family.name and e.size == size:
+            return e.timesteps
+    raise ValueError(f"the families preset holds no budget of task family {family.name!r} at {size}x{size}: pass "
+                     "--budget")
+
+
+def run_from_args(args: Any) -> int:
+    """``gan-transfer tune-baselines --family NAME``: every size given (default the family's), then the choices."""
+    if args.eval_every is not None or args.prior_4x4 is not None:
+        raise ValueError("--eval-every and --prior-4x4 do not apply to --family (the families benchmark's grid, the "
+                         "family's own validation layouts)")
+    family = resolve_family(args.family)
+    record = Path(args.record) if args.record is not None else DEFAULT_RECORD
+    for size in args.sizes or family.sizes:
+        budget = args.budget or default_budget(family, size)
+        search = run_tune_family(family, size, budget, record, args.work, args.n_maps, args.seeds, args.grid,
+                                 args.publish, log=None if args.quiet else print)
+        where = "validation layouts" if search["split"] else "all layouts (unsplit)"
+        for kind, found in search["baseline_kinds"].items():
+            print(f"{family.name} {size}x{size} T={budget:,} on {len(search['layout_ids'])} {where}: {kind} -> "
+                  f"{found['chosen']['name']}")
+    print(f"record   {record}")
+    return 0
