@@ -158,3 +158,15 @@ def test_command_line_checks_before_work_and_never_overwrites(tmp_path, capsys):
     assert main([*args, "--out", str(out)]) == 2
     assert "--overwrite" in capsys.readouterr().err
     load_family_prior(out / "family_LavaGapS5", get_family("LavaGapS5"))
+
+
+def test_plan_on_the_true_layouts_belief_is_its_q_star_on_frozen_lake():
+    family = get_family("FrozenLake")
+    layout = family.layout_set(8, "train", 1)[0]
+    truth = layout_knowledge(family, [layout])[0]
+    belief = np.eye(2)[np.where(truth == 1, 1, 0)]  # frozen, hole (the start and goal are frozen-like: known)
+    codes = family.knowledge(8).codes[0]
+    model = family.exact_model([layout])
+    expected = optimal_q_tables(model, 0.99, tol=1e-12, stationary_reward=True)[0]
+    got = plan_on_belief(family, 8, codes, belief, ("frozen", "hole"), tol=1e-12)
+    np.testing.assert_allclose(got[~model.terminal[0]], expected[~model.terminal[0]], atol=1e-8)

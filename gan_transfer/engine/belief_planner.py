@@ -7,11 +7,13 @@ taken to depend only on the tile of the cell it enters (MiniGrid's moves, Frozen
 ``Q(s, a) = sum_j sum_k b_c(k) p_k(s, a, j) (r_k(s, a, j) + gamma [s'_k not terminal] V(s'_k))``
 
 where ``c`` is the cell outcome ``j`` enters when unknown cells are the family's free tile, and row ``k`` is read
-from the family's own model (:meth:`~gan_transfer.families.base.TaskFamily.exact_model`'s builder) of the layout
-with every unknown cell of tile ``k`` except the acting state's own cell, which is free (an agent acts only in a
-cell it stands on). Rewards are the outcomes' own, unscaled, as the yardstick's (the discount makes the plan take
-the shortest way). With a belief that is one-hot on the free tile this is the yardstick's plan
-(:class:`~gan_transfer.engine.components.ModelBasedPlanner` on a MiniGrid family).
+from the family's own model builder on the layout with unknown cells free except ``c``, of tile ``k`` (the acting
+state's own cell is never ``c``: an agent acts only on a cell it stands on, and an outcome that stays in it, or
+enters a known cell, is the same for every ``k``). A tile the family's rules refuse at ``c`` whatever the other
+unknown cells are (FrozenLake's: a hole that cuts every way to the goal) gets no weight. Rewards are the
+outcomes' own, unscaled, as the yardstick's (the discount makes the plan take the shortest way). With a belief
+one-hot on the free tile this is the yardstick's plan (:class:`~gan_transfer.engine.components.ModelBasedPlanner` on
+a MiniGrid family).
 
 :class:`BeliefPlanner` is the engine component: it plans each run on the belief its ``belief`` callable gives for
 the run's knowledge, and replans a run at an episode end after it learnt a cell, and at once when it learns a cell
@@ -84,6 +86,29 @@ def _belief_kernel(next_states, probs, rewards, next_terminal, weights, gamma, t
             break
 
 
+def _basis_model(family: TaskFamily, layouts: list[tuple[str, ...]]) -> tuple[Any, np.ndarray]:
+    """The model of the basis layouts by the family's own builder, and which of them its rules admit.
+
+    A basis layout the builder refuses (FrozenLake's: one whose holes cut every way to the goal) holds a tile no
+    layout of the family can hold there, whatever the unknown cells are: it gets no weight (its rows are layout
+    0's).
+    """
+    try:
+        return family._build_model(layouts), np.ones(len(layouts), dtype=bool)
+    except ValueError:
+        pass
+    possible = np.ones(len(layouts), dtype=bool)
+    for i, rows in enumerate(layouts):
+        try:
+            family._build_model([rows])
+        except ValueError:
+            if i == 0:
+                raise
+            possible[i] = False
+    kept = [rows if ok else layouts[0] for rows, ok in zip(layouts, possible)]
+    return family._build_model(kept), possible
+
+
 def plan_on_belief(family: TaskFamily, size: int, codes: np.ndarray, belief: np.ndarray, classes: tuple[str, ...],
                    gamma: float = 0.99, value: np.ndarray | None = None, tol: float = 1e-8,
                    max_iterations: int = 100_000) -> np.ndarray:
@@ -112,47 +137,50 @@ def plan_on_belief(family: TaskFamily, size: int, codes: np.ndarray, belief: np.
         raise ValueError("belief must hold finite non-negative probabilities summing to 1 per cell")
     base = np.array(list("".join(family.assumed_layout(codes, size))))  # known as known, unknown free
     unknown_code = len(family.knowledge_codes) - 1
-    unknown = np.flatnonzero(codes == unknown_code)
-    unknown = unknown[base[unknown] != "S"]
+    unknown = np.flatnonzero((codes == unknown_code) & (base != "S"))
     letters = class_letters(family, classes)
-    owners = [-1, *unknown.tolist()]  # -1: a state in a known cell
-    layouts = []
-    for letter in letters:
-        for u in owners:
+    n_classes = len(letters)
+
+    def rows_of(cells: np.ndarray) -> tuple[str, ...]:
+        return tuple("".join(cells[i * size:(i + 1) * size]) for i in range(size))
+
+    # layout 0: unknown cells free; then one layout per (class, unknown cell): that cell of that class
+    basis = [rows_of(base)]
+    index = np.zeros((n_classes, n_cells), dtype=np.int64)
+    for k, letter in enumerate(letters):
+        if letter == family.free_tile:
+            continue
+        for c in unknown.tolist():
             cells = base.copy()
-            cells[unknown] = letter
-            if u >= 0:
-                cells[u] = family.free_tile
-            layouts.append(family.check_layout(tuple("".join(cells[i * size:(i + 1) * size]) for i in range(size))))
-    model = family._build_model(layouts)  # the family's rules; not model.check(): a basis layout may be unsolvable
+            cells[c] = letter
+            index[k, c] = len(basis)
+            basis.append(rows_of(cells))
+    model, possible = _basis_model(family, basis)
     n_states, n_actions = model.n_states, model.n_actions
-    per_cell = n_states // n_cells
-    cell_of_state = np.arange(n_states) // per_cell
-    owner_index = np.zeros(n_cells, dtype=np.int64)
-    owner_index[unknown] = np.arange(1, len(unknown) + 1)
-    which = owner_index[cell_of_state]  # [S] the basis layout of each state's own cell
-    n_owner = len(owners)
-    lay = np.arange(len(letters))[None, :] * n_owner + which[:, None]  # [S, K]
-    s_idx = np.arange(n_states)[:, None]
-    ns = model.next_states[lay, s_idx]  # [S, K, A, J]
-    pr = model.probs[lay, s_idx]
-    rw = model.rewards[lay, s_idx]
-    term = model.terminal[lay[:, :, None, None], ns]
-    free_rows = np.array([letter == family.free_tile for letter in letters])
-    free_k = int(np.flatnonzero(free_rows)[0]) if free_rows.any() else 0
-    entered = cell_of_state[ns[:, free_k]]  # [S, A, J] the cell each outcome enters with unknown cells free
-    weights = np.zeros((n_states, n_actions, ns.shape[-1], len(letters)))
+    cell_of_state = np.arange(n_states) // (n_states // n_cells)
+    n_out = model.next_states.shape[-1]
+    entered = cell_of_state[model.next_states[0]]  # [S, A, J] the cell each outcome enters, unknown cells free
     is_unknown = np.zeros(n_cells, dtype=bool)
     is_unknown[unknown] = True
-    own = entered == cell_of_state[:, None, None]
-    weights[:] = belief[entered]
-    weights[~is_unknown[entered] | own] = np.eye(len(letters))[free_k]  # outcomes agree across k: any weight
+    varies = is_unknown[entered] & (entered != cell_of_state[:, None, None])  # its tile decides the outcome
+    lay = np.where(varies[..., None], index[:, entered].transpose(1, 2, 3, 0), 0)  # [S, A, J, K]
+    s_i = np.arange(n_states)[:, None, None, None]
+    a_i = np.arange(n_actions)[None, :, None, None]
+    j_i = np.arange(n_out)[None, None, :, None]
+    ns = model.next_states[lay, s_i, a_i, j_i]
+    pr = model.probs[lay, s_i, a_i, j_i]
+    rw = model.rewards[lay, s_i, a_i, j_i]
+    term = model.terminal[lay, ns]
+    weights = np.where(varies[..., None], belief[entered], 0.0) * possible[lay]  # impossible tiles: no weight
+    total = weights.sum(axis=-1, keepdims=True)
+    fixed = np.zeros(n_classes)
+    fixed[0] = 1.0  # an outcome that does not vary reads layout 0 in every class: any one weight
+    weights = np.where(total > 0, weights / np.where(total > 0, total, 1.0), fixed)
     v = np.zeros(n_states) if value is None else np.array(value, dtype=np.float64)
     out = np.zeros((n_states, n_actions))
-    _belief_kernel(np.ascontiguousarray(ns.transpose(0, 2, 3, 1), dtype=np.int64),
-                   np.ascontiguousarray(pr.transpose(0, 2, 3, 1), dtype=np.float64),
-                   np.ascontiguousarray(rw.transpose(0, 2, 3, 1), dtype=np.float64),
-                   np.ascontiguousarray(term.transpose(0, 2, 3, 1)), np.ascontiguousarray(weights),
+    _belief_kernel(np.ascontiguousarray(ns, dtype=np.int64), np.ascontiguousarray(pr, dtype=np.float64),
+                   np.ascontiguousarray(rw, dtype=np.float64), np.ascontiguousarray(term),
+                   np.ascontiguousarray(weights),
                    float(gamma), float(tol), int(max_iterations), v, out)
     return out
 

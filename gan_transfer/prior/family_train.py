@@ -9,11 +9,14 @@ distribution of a cell's tile given the knowledge, under the masks' distribution
 marginals that the exact-posterior planner plans on, which is what a prior could at best learn. A
 discriminator would add a second estimate of the same quantity at the price of an unstable game; it is not used.
 
-Layouts: the family's ``train`` set at every size (an unsplit family, which has no sets: its layouts with index
-``i % 5 != 4``), validation: the ``validation`` set (unsplit: the rest). Settings are chosen on validation
-layouts: each candidate width is trained with the same seed and the one of lowest validation log-loss (mean
-cross-entropy per unknown cell, nats) is kept; the record of every candidate is saved in the checkpoint's JSON.
-The test set is never read. Same arguments, same seed -> the same bytes (one torch thread).
+Layouts: the family's ``train`` set at every size, minus every layout whose content is in the validation set or
+in the first :data:`HELD_OUT_TEST` of the test set (the sets' seed ranges are disjoint, their contents need not
+be); validation: the ``validation`` set. An unsplit family, which has no sets: its layouts with index
+``i % 5 != 4`` train, the rest validate (it is evaluated on all of its layouts, so its test is in-sample).
+Settings are chosen on validation layouts: each candidate width is trained with the same seed and the one of
+lowest validation log-loss (mean cross-entropy per unknown cell, nats) is kept; the record of every candidate is
+saved in the checkpoint's JSON. The test set's layouts are read only to be kept out of training. Same arguments,
+same seed -> the same bytes (one torch thread).
 
 ``gan-transfer train-family-prior --family NAME|FILE.py:NAME --out runs/prior/NAME`` trains and saves one
 (:func:`run`; ``--help`` lists the settings and their defaults, the shipped priors' own).
@@ -22,6 +25,7 @@ The test set is never read. Same arguments, same seed -> the same bytes (one tor
 from __future__ import annotations
 
 import argparse
+import re
 import time
 from collections.abc import Sequence
 from pathlib import Path
@@ -38,6 +42,10 @@ from gan_transfer.prior.family_networks import BeliefNetwork
 from gan_transfer.prior.family_prior import FORMAT, FORMAT_VERSION, MAX_DEPTH, MAX_WIDTH, FamilyPrior
 from gan_transfer.version import __version__
 
+#: the first layouts of the test set whose contents are kept out of training (seed ranges are disjoint, contents
+#: need not be: MiniGrid's S9N2 has a few hundred distinct layouts, so its sets share most of them)
+HELD_OUT_TEST = 100
+
 
 def _int(value: Any, name: str, low: int, high: int) -> int:
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or not low <= value <= high:
@@ -46,7 +54,8 @@ def _int(value: Any, name: str, low: int, high: int) -> int:
 
 
 def family_sets(family: TaskFamily, size: int, n_train: int, n_validation: int) -> tuple[list[Layout], list[Layout]]:
-    """The training and validation layouts of one size (module docs; the test set is never drawn)."""
+    """The training and validation layouts of one size, at most ``n_train`` and ``n_validation`` (module docs; the
+    test set is never drawn)."""
     if not family.is_split(size):
         layouts = family.all_layouts(size)
         train = [x for i, x in enumerate(layouts) if i % 5 != 4][:n_train]
@@ -54,8 +63,20 @@ def family_sets(family: TaskFamily, size: int, n_train: int, n_validation: int) 
         if not validation:
             validation = layouts[-1:]
         return train, validation
-    train = family.layout_set(size, "train", n_train)
-    return train, family.layout_set(size, "validation", n_validation, exclude=train)
+    validation = _up_to(family, size, "validation", n_validation, ())
+    held_out = validation + _up_to(family, size, "test", HELD_OUT_TEST, ())  # contents never trained on
+    return _up_to(family, size, "train", n_train, held_out), validation
+
+
+def _up_to(family: TaskFamily, size: int, name: str, n: int, exclude: Sequence[Layout]) -> list[Layout]:
+    """The first ``n`` layouts of a set, or all it holds where it holds fewer (MiniGrid's S9N2 has 456 in train)."""
+    try:
+        return family.layout_set(size, name, n, exclude=exclude)
+    except ValueError as err:
+        found = re.search(r"holds only (\d+) distinct", str(err))
+        if found is None or int(found.group(1)) == 0:
+            raise
+        return family.layout_set(size, name, int(found.group(1)), exclude=exclude)
 
 
 def knowledge_examples(family: TaskFamily, layouts: Sequence[Layout], per_layout: int, seed: int,
