@@ -113,19 +113,25 @@ def _log_loss(net: BeliefNetwork, data: list[tuple[torch.Tensor, torch.Tensor]])
     return total / max(count, 1)
 
 
-def fit_network(train: list[tuple[torch.Tensor, torch.Tensor]], n_codes: int, n_classes: int, width: int, depth: int,
-                epochs: int, batch_size: int, lr: float, seed: int) -> tuple[BeliefNetwork, list[float]]:
-    """Train a belief network by cross-entropy on the unknown cells (a small loop of its own).
+def fit_network(train: list[tuple[torch.Tensor, torch.Tensor]], validation: list[tuple[torch.Tensor, torch.Tensor]],
+                n_codes: int, n_classes: int, width: int, depth: int, epochs: int, batch_size: int, lr: float,
+                seed: int) -> tuple[BeliefNetwork, list[float], list[float], int]:
+    """Train a belief network by cross-entropy on the unknown cells (a small loop of its own), keeping the epoch of
+    lowest validation log-loss.
 
     :param train: per size, ``(planes, targets)``.
-    :return: the network and its mean training loss per epoch.
+    :param validation: the same of the validation layouts.
+    :return: the network at its best epoch, the mean training loss and the validation log-loss per epoch, and
+        the best epoch (1-based).
     """
     torch.manual_seed(seed)
     net = BeliefNetwork(n_codes, n_classes, width, depth)
     opt = torch.optim.Adam(net.parameters(), lr=lr)
     gen = torch.Generator().manual_seed(seed)
-    losses = []
-    for _ in range(epochs):
+    losses, val_losses = [], []
+    best_state, best_epoch = None, 0
+    for epoch_index in range(epochs):
+        net.train()
         batches = [(i, idx) for i, (planes, _) in enumerate(train)
                    for idx in torch.randperm(len(planes), generator=gen).split(batch_size)]
         order = torch.randperm(len(batches), generator=gen).tolist()
@@ -139,7 +145,18 @@ def fit_network(train: list[tuple[torch.Tensor, torch.Tensor]], n_codes: int, n_
             opt.step()
             epoch.append(float(loss.detach()))
         losses.append(float(np.mean(epoch)))
-    return net.eval(), losses
+        net.eval()
+        val_losses.append(_log_loss(net, validation))
+        if best_state is None or val_losses[-1] < min(val_losses[:-1]):
+            best_state = {k: v.detach().clone() for k, v in net.state_dict().items()}
+            best_epoch = epoch_index + 1
+    assert best_state is not None
+    net.load_state_dict(best_state)
+    return net.eval(), losses, val_losses, best_epoch
+
+
+def _transposed(codes: np.ndarray, size: int) -> np.ndarray:
+    return codes.reshape(len(codes), size, size).transpose(0, 2, 1).reshape(len(codes), -1).copy()
 
 
 def check_training_arguments(family: TaskFamily, sizes: Sequence[int] | None, n_train: int, n_validation: int,
@@ -172,7 +189,8 @@ def check_training_arguments(family: TaskFamily, sizes: Sequence[int] | None, n_
 def train_family_prior(family: TaskFamily, sizes: Sequence[int] | None = None, n_train: int = 1000,
                        n_validation: int = 50, masks_per_layout: int = 24, mask_max_timesteps: int = 2000,
                        widths: Sequence[int] = (16, 32), depth: int = 6, epochs: int = 8, batch_size: int = 128,
-                       lr: float = 3e-3, seed: int = 0, command: str = "") -> FamilyPrior:
+                       lr: float = 3e-3, seed: int = 0, augment_transpose: bool = False,
+                       command: str = "") -> FamilyPrior:
     """Train a family's layout prior on its training layouts, choosing the width on its validation layouts.
 
     :param family: the task family.
@@ -187,6 +205,8 @@ def train_family_prior(family: TaskFamily, sizes: Sequence[int] | None = None, n
     :param batch_size: masks per step.
     :param lr: Adam's step size.
     :param seed: seed of the masks and of training.
+    :param augment_transpose: also train on every training mask and layout transposed (only right for a family
+        whose layouts are as likely as their transposes, e.g. MiniGrid's crossings; validation is never augmented).
     :param command: the command that trained it, recorded in the JSON.
     :return: the chosen prior, its metadata holding the provenance and the selection record.
     :raises ValueError: for a bad argument, before any work.
@@ -207,6 +227,8 @@ def train_family_prior(family: TaskFamily, sizes: Sequence[int] | None = None, n
             ids[name][str(s)] = [layout_id(x) for x in layouts]
             codes, truth = knowledge_examples(family, layouts, masks_per_layout, seed * 1000 + s * 10 + salt,
                                               mask_max_timesteps)
+            if augment_transpose and name == "train":
+                codes, truth = (np.concatenate([x, _transposed(x, s)]) for x in (codes, truth))
             raw[name].append((s, codes, truth))
     seen = set()
     for _, codes, truth in raw["train"]:
@@ -221,11 +243,13 @@ def train_family_prior(family: TaskFamily, sizes: Sequence[int] | None = None, n
     build_s = time.perf_counter() - start
     record, best = [], None
     for width in widths:
-        net, losses = fit_network(data["train"], len(family.knowledge_codes), len(classes), width, depth, epochs,
-                                  batch_size, lr, seed)
-        val = _log_loss(net, data["validation"])
-        record.append({"width": width, "validation_log_loss": round(val, 6), "train_loss": [round(x, 6)
-                                                                                          for x in losses]})
+        net, losses, val_losses, best_epoch = fit_network(data["train"], data["validation"],
+                                                          len(family.knowledge_codes), len(classes), width, depth,
+                                                          epochs, batch_size, lr, seed)
+        val = min(val_losses)
+        record.append({"width": width, "validation_log_loss": round(val, 6), "best_epoch": best_epoch,
+                       "validation_log_loss_per_epoch": [round(x, 6) for x in val_losses],
+                       "train_loss": [round(x, 6) for x in losses]})
         if best is None or val < best[0]:
             best = (val, width, net)
     assert best is not None
@@ -236,10 +260,12 @@ def train_family_prior(family: TaskFamily, sizes: Sequence[int] | None = None, n
         "training": {"method": "cross-entropy on simulated knowledge masks (no discriminator)",
                      "n_train": n_train, "n_validation": n_validation, "masks_per_layout": masks_per_layout,
                      "mask_max_timesteps": mask_max_timesteps, "epochs": epochs, "batch_size": batch_size,
-                     "lr": lr, "seed": seed, "command": command, "package_version": __version__,
+                     "lr": lr, "seed": seed, "augment_transpose": bool(augment_transpose), "command": command,
+                     "package_version": __version__,
                      "seconds": round(time.perf_counter() - start, 1), "build_seconds": round(build_s, 1)},
         "train_layout_ids": ids["train"], "validation_layout_ids": ids["validation"],
-        "selection": {"metric": "validation log-loss (nats per unknown cell)", "candidates": record,
+        "selection": {"metric": "validation log-loss (nats per unknown cell); the width of the lowest, each "
+                                "candidate at its best epoch", "candidates": record,
                       "chosen_width": best[1]},
     }
     return FamilyPrior(best[2], meta)
@@ -259,6 +285,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--depth", type=int, default=6, help="residual blocks")
     p.add_argument("--epochs", type=int, default=8, help="passes over the training masks")
     p.add_argument("--seed", type=int, default=0, help="seed of the masks and of training")
+    p.add_argument("--augment-transpose", action="store_true",
+                   help="also train on the transposed masks and layouts (for a family whose layouts are as likely "
+                        "as their transposes, as MiniGrid's crossings)")
     p.add_argument("--overwrite", action="store_true", help="replace an existing checkpoint")
     p.add_argument("--publish", action="store_true",
                    help="allow --out inside the package (gan_transfer/prior/pretrained: replacing a shipped prior, "
@@ -283,7 +312,7 @@ def run(args: argparse.Namespace, command: str) -> int:
         raise ValueError(f"{stem}.safetensors/.json exist; pass --overwrite to replace them")
     kwargs = dict(sizes=args.sizes, n_train=args.n_train, n_validation=args.n_validation,
                   masks_per_layout=args.masks_per_layout, widths=tuple(args.widths), depth=args.depth,
-                  epochs=args.epochs, seed=args.seed, command=command)
+                  epochs=args.epochs, seed=args.seed, augment_transpose=args.augment_transpose, command=command)
     check_training_arguments(family, args.sizes, args.n_train, args.n_validation, args.masks_per_layout, 2000,
                              args.widths, args.depth, args.epochs, 128, 3e-3, args.seed)  # before any work
     prior = train_family_prior(family, **kwargs)
@@ -302,7 +331,8 @@ def command_line(args: argparse.Namespace, prog: str = "gan-transfer train-famil
         parts += ["--sizes", *map(str, args.sizes)]
     parts += ["--n-train", str(args.n_train), "--n-validation", str(args.n_validation), "--masks-per-layout",
               str(args.masks_per_layout), "--widths", *map(str, args.widths), "--depth", str(args.depth),
-              "--epochs", str(args.epochs), "--seed", str(args.seed)]
+              "--epochs", str(args.epochs), "--seed", str(args.seed)] + (
+                  ["--augment-transpose"] if args.augment_transpose else [])
     return " ".join(parts) + (" --publish" if args.publish else "")
 
 
