@@ -132,3 +132,11 @@ def test_tune_family_record_and_rows(tmp_path):
         fb.run_family(FAMILY, 9, 400, tmp_path / "bench2", n_layouts=1, seeds=1, rows=("vanilla",),
                       tuned_record=record)
     assert not (tmp_path / "bench2").exists()
+
+
+def test_first_reach():
+    from gan_transfer.benchmark.families_report import first_reach
+
+    grid = np.array([0, 10, 20, 30])
+    assert first_reach(grid, np.array([0.0, 0.5, 0.95, 1.0])) == 20
+    assert first_reach(grid, np.array([0.0, 0.5, 0.6, 0.7])) is None

@@ -20,6 +20,15 @@ from gan_transfer.outputs import write_text_atomic
 
 #: rows whose regret is compared with the yardstick's in the plain-words verdict
 POSTERIOR_ROWS = ("psrl", "posterior_planner")
+#: the model-free rows whose best sets the budget rule (reach :data:`BUDGET_FRACTION` of the optimum)
+MODEL_FREE_ROWS = ("vanilla", "optimistic", "ucb")
+BUDGET_FRACTION = 0.9
+
+
+def first_reach(grid: np.ndarray, curve: np.ndarray, fraction: float = BUDGET_FRACTION) -> int | None:
+    """The first grid point at which a mean curve (success / optimum) reaches ``fraction``; ``None`` if never."""
+    hit = np.flatnonzero(curve >= fraction)
+    return int(grid[hit[0]]) if hit.size else None
 
 
 def run_regret(grid: np.ndarray, curves: np.ndarray, optimum: np.ndarray) -> np.ndarray:
@@ -116,18 +125,19 @@ def write_families_report(out: str | Path, runs: Sequence[Any], rows: Sequence[s
              "layouts. Each row's label says whether its Q-learning settings were tuned on the family's validation "
              "layouts (tune-baselines --family) or are the tuned-vanilla settings of FrozenLake.", ""]
     csv = ["family,size,row,layouts,seeds,budget,regret_success,regret_return,final_fraction,ratio,ratio_low,"
-           "ratio_high,seconds_per_seed"]
+           "ratio_high,seconds_per_seed,reaches_0.9_at"]
     plot: list[tuple[str, str, tuple[float, float, float]]] = []
-    curves: dict[str, dict[str, np.ndarray]] = {}
+    curves: dict[str, tuple[np.ndarray, dict[str, np.ndarray]]] = {}
     for run in runs:
         data = load_family(run, rows)
         key = f"{run.family.name} {run.size}x{run.size}"
-        curves[key] = {name: d["curve"] for name, d in data.items()}
+        curves[key] = (run.grid, {name: d["curve"] for name, d in data.items()})
         budget = int(run.grid[-1])
         lines += [f"## {key}", "", f"{len(run.layout_ids)} held-out layouts, budget {budget:,} steps, grid of "
                   f"{len(run.grid)} points. Folder `{run.folder}`.", "",
                   "| row | seeds | regret (success) | regret (return) | final success / optimum | regret / "
-                  "yardstick's [95 %] | s per seed |", "|---|---|---|---|---|---|---|"]
+                  f"yardstick's [95 %] | s per seed | mean reaches {BUDGET_FRACTION} of the optimum at |",
+                  "|---|---|---|---|---|---|---|---|"]
         ref = data.get(YARDSTICK)
         for name, d in data.items():
             n_seeds = d["success"].shape[1]
@@ -135,14 +145,26 @@ def write_families_report(out: str | Path, runs: Sequence[Any], rows: Sequence[s
             if ref is not None and ref["success"].shape == d["success"].shape:
                 ratio = paired_ratio(d["success"], ref["success"], n_boot)
             text = "n/a" if not np.isfinite(ratio[0]) else f"{ratio[0]:.2f} [{ratio[1]:.2f}, {ratio[2]:.2f}]"
+            reach = first_reach(run.grid, d["curve"])
+            when = "not within the budget" if reach is None else f"{reach:,}"
             lines.append(f"| {run.labels.get(name, name)} | {n_seeds} | {d['success'].mean():.4f} | "
-                         f"{d['return'].mean():.4f} | {d['final'].mean():.3f} | {text} | {d['seconds']:.1f} |")
+                         f"{d['return'].mean():.4f} | {d['final'].mean():.3f} | {text} | {d['seconds']:.1f} | "
+                         f"{when} |")
             csv.append(f"{run.family.name},{run.size},{name},{len(run.layout_ids)},{n_seeds},{budget},"
                        f"{d['success'].mean():.6g},{d['return'].mean():.6g},{d['final'].mean():.6g},{ratio[0]:.6g},"
-                       f"{ratio[1]:.6g},{ratio[2]:.6g},{d['seconds']:.3g}")
+                       f"{ratio[1]:.6g},{ratio[2]:.6g},{d['seconds']:.3g},{'' if reach is None else reach}")
             if name in POSTERIOR_ROWS and np.isfinite(ratio[0]):
                 plot.append((key, name, ratio))
         lines.append("")
+        free = {n: first_reach(run.grid, data[n]["curve"]) for n in MODEL_FREE_ROWS if n in data}
+        reached = [t for t in free.values() if t is not None]
+        if free and not reached:
+            lines.append(f"- Budget: no model-free row's mean reaches {BUDGET_FRACTION} of the optimum within "
+                         f"{budget:,} steps, so this budget is shorter than the rule's (the best model-free row at "
+                         f"{BUDGET_FRACTION} of the optimum); the Q-learning rows' figures are of a short budget.")
+        elif reached:
+            lines.append(f"- Budget: the best model-free row's mean reaches {BUDGET_FRACTION} of the optimum at step "
+                         f"{min(reached):,} of {budget:,}.")
         for name in POSTERIOR_ROWS:
             if name in data and ref is not None and ref["success"].shape == data[name]["success"].shape:
                 lines.append("- " + _verdict(name, paired_ratio(data[name]["success"], ref["success"], n_boot)))
@@ -155,7 +177,7 @@ def write_families_report(out: str | Path, runs: Sequence[Any], rows: Sequence[s
 
 
 def _plots(out: Path, ratios: list[tuple[str, str, tuple[float, float, float]]],
-           curves: dict[str, dict[str, np.ndarray]]) -> None:
+           curves: dict[str, tuple[np.ndarray, dict[str, np.ndarray]]]) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -173,11 +195,12 @@ def _plots(out: Path, ratios: list[tuple[str, str, tuple[float, float, float]]],
     plt.close(fig)
     n = max(1, len(curves))
     fig, axes = plt.subplots(1, n, figsize=(3.2 * n, 2.8), squeeze=False)
-    for ax, (key, rows) in zip(axes[0], curves.items()):
+    for ax, (key, (grid, rows)) in zip(axes[0], curves.items()):
         for name, curve in rows.items():
-            ax.plot(np.arange(len(curve)), curve, label=name)
+            ax.plot(grid, curve, label=name)
+        ax.set_xscale("symlog", linthresh=100)
         ax.set_title(key, fontsize=8)
-        ax.set_xlabel("evaluation point")
+        ax.set_xlabel("timesteps (linear to 100, then log)")
     axes[0][0].set_ylabel("success / optimum")
     axes[0][-1].legend(fontsize=6)
     fig.tight_layout()
