@@ -170,3 +170,23 @@ def test_plan_on_the_true_layouts_belief_is_its_q_star_on_frozen_lake():
     expected = optimal_q_tables(model, 0.99, tol=1e-12, stationary_reward=True)[0]
     got = plan_on_belief(family, 8, codes, belief, ("frozen", "hole"), tol=1e-12)
     np.testing.assert_allclose(got[~model.terminal[0]], expected[~model.terminal[0]], atol=1e-8)
+
+
+def test_the_env_names_its_family_and_a_prior_of_another_is_refused(tmp_path, gap_prior):
+    import gymnasium as gym
+
+    from gan_transfer.families.registration import register_envs
+    from gan_transfer.prior.family_shipped import family_of_env, resolve_family_prior, shipped_family_priors
+
+    register_envs()
+    env = gym.make("gan_transfer/LavaCrossingS9N1-v0", layout_seed=0)
+    assert family_of_env(env) == "LavaCrossingS9N1"
+    gap_prior.save(tmp_path / "gap")
+    with pytest.raises(ValueError, match="trained on task family 'LavaGapS5'.*of task family 'LavaCrossingS9N1'"):
+        resolve_family_prior(tmp_path / "gap", family_of_env(env))
+    assert resolve_family_prior(tmp_path / "gap", "LavaGapS5").family_name == "LavaGapS5"
+    assert "LavaGapS5" not in shipped_family_priors()
+    with pytest.raises(ValueError, match="no shipped layout prior for task family 'LavaGapS5'"):
+        resolve_family_prior("conditional", "LavaGapS5")
+    with pytest.raises(ValueError, match="needs the env's family"):
+        resolve_family_prior("conditional", None)
