@@ -140,3 +140,11 @@ def test_first_reach():
     grid = np.array([0, 10, 20, 30])
     assert first_reach(grid, np.array([0.0, 0.5, 0.95, 1.0])) == 20
     assert first_reach(grid, np.array([0.0, 0.5, 0.6, 0.7])) is None
+
+
+def test_family_outside_preset_needs_sizes(tmp_path):
+    with pytest.raises(ValueError, match="pass the sizes"):
+        fb.run_families(out=tmp_path, families=["FrozenLake"], n_layouts=1, seeds=1, timesteps=100)
+    (run,) = fb.run_families(out=tmp_path, families=["FrozenLake"], sizes=[4], n_layouts=1, seeds=1, timesteps=100,
+                             rows=("model_based",), report=False)
+    assert run.size == 4 and run.family.name == "FrozenLake"

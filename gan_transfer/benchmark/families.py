@@ -431,7 +431,8 @@ def run_families(preset: FamiliesPreset = FAMILIES_PRESET, out: str | os.PathLik
                  families: Sequence[str] | None = None, n_layouts: int | None = None, seeds: int | None = None,
                  timesteps: int | None = None, rows: Sequence[str] | None = None, publish: bool = False,
                  report: bool = True, progress: bool = False, log: Any = None,
-                 tuned_record: str | os.PathLike | None = None) -> list[FamilyRun]:
+                 tuned_record: str | os.PathLike | None = None,
+                 sizes: Sequence[int] | None = None) -> list[FamilyRun]:
     """Run (or resume) the preset: every family and size, then the cross-family report.
 
     :param preset: the preset.
@@ -446,6 +447,7 @@ def run_families(preset: FamiliesPreset = FAMILIES_PRESET, out: str | os.PathLik
     :param progress: progress bars.
     :param log: ``print``-like callable for a line per row, or ``None``.
     :param tuned_record: a families tuned-baselines record for the learning rows (:func:`run_family`).
+    :param sizes: only these sizes (a family outside the preset runs at these; required when it has several).
     :return: one :class:`FamilyRun` per entry.
     """
     from gan_transfer.publishing import check_publish
@@ -458,10 +460,15 @@ def run_families(preset: FamiliesPreset = FAMILIES_PRESET, out: str | os.PathLik
         wanted = set(families)
         entries = [e for e in entries if e.family in wanted or e.family.split(":")[-1] in wanted]
         extra = [f for f in families if not any(f in (e.family, e.family.split(":")[-1]) for e in preset.entries)]
-        for f in extra:  # a family not in the preset: at each of its sizes, the preset's largest budget
+        for f in extra:  # a family not in the preset: at the sizes given (or its only one), the largest budget
             fam = resolve_family(f)
+            if sizes is None and len(fam.sizes) != 1:
+                raise ValueError(f"task family {fam.name!r} is not in the preset and supports sizes "
+                                 f"{list(fam.sizes)}: pass the sizes to run (--sizes)")
             budget = max(e.timesteps for e in preset.entries)
-            entries += [FamilyEntry(f, s, budget) for s in fam.sizes if s >= 6 or len(fam.sizes) == 1]
+            entries += [FamilyEntry(f, fam.check_size(s), budget) for s in (sizes or fam.sizes)]
+    if sizes is not None:
+        entries = [e for e in entries if e.size in set(sizes)]
     if not entries:
         raise ValueError(f"no family of the preset {preset.name!r} matches {list(families or [])}")
     rows = tuple(preset.rows if rows is None else rows)
@@ -487,18 +494,19 @@ def preset_summary(preset: FamiliesPreset = FAMILIES_PRESET) -> dict[str, Any]:
 def run_from_args(args: Any) -> int:
     """``gan-transfer benchmark --preset families``: the preset (or its ``--family`` entries), then the report.
 
-    Reads ``--out`` (default ``runs/benchmark/families``), ``--family``, ``--seeds``, ``--n-maps`` (layouts per
-    family), ``--timesteps``, ``--methods`` (rows of :data:`FAMILY_ROWS`), ``--publish`` and ``--quiet``; every
-    other benchmark flag is refused.
+    Reads ``--out`` (default ``runs/benchmark/families``), ``--family``, ``--sizes``, ``--seeds``, ``--n-maps``
+    (layouts per family), ``--timesteps``, ``--methods`` (rows of :data:`FAMILY_ROWS`), ``--tuned-record``,
+    ``--publish`` and ``--quiet``; the flags of other presets are refused.
     """
     for flag, value in (("--mixture-prior", args.mixture_prior), ("--extra-prior", args.extra_prior),
                         ("--cross-check", args.cross_check or None), ("--eval-every", args.eval_every),
-                        ("--sizes", args.sizes), ("--compare", args.compare)):
+                        ("--compare", args.compare)):
         if value is not None:
             raise ValueError(f"{flag} does not apply to --preset families (its grid and rows are its own)")
     runs = run_families(out=args.out or "runs/benchmark/families", families=args.family, n_layouts=args.n_maps,
                         seeds=args.seeds, timesteps=args.timesteps, rows=list(args.methods) if args.methods else None,
-                        publish=args.publish, progress=not args.quiet, log=print, tuned_record=args.tuned_record)
+                        publish=args.publish, progress=not args.quiet, log=print, tuned_record=args.tuned_record,
+                        sizes=args.sizes)
     for run in runs:
         print(f"{run.family.name} {run.size}x{run.size}  {run.folder} ({len(run.computed)} row x seed results "
               f"computed, {len(run.reused)} reused, {run.seconds:.0f} s)")
