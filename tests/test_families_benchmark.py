@@ -148,3 +148,14 @@ def test_family_outside_preset_needs_sizes(tmp_path):
     (run,) = fb.run_families(out=tmp_path, families=["FrozenLake"], sizes=[4], n_layouts=1, seeds=1, timesteps=100,
                              rows=("model_based",), report=False)
     assert run.size == 4 and run.family.name == "FrozenLake"
+
+
+def test_layout_cache_overflow_keeps_the_call():
+    from gan_transfer.engine.family_posterior import _LayoutCache
+
+    family = get_family(FAMILY)
+    layouts = family.layout_set(9, "test", 3)
+    cache = _LayoutCache(family, limit=2)
+    cache.model(layouts[:2])
+    model = cache.model([layouts[0], layouts[2]])  # over the limit: the call's cached layout is kept
+    np.testing.assert_array_equal(model.next_states, family.exact_model([layouts[0], layouts[2]]).next_states)

@@ -105,9 +105,9 @@ class _LayoutCache:
             first = [ids.index(i) for i in missing]
             built = self.family.exact_model([layouts[j] for j in first])
             self.template = built
-            if len(self.arrays) + len(missing) > self.limit:
-                self.arrays.clear()
-                self.values.clear()
+            if len(self.arrays) + len(missing) > self.limit:  # full: keep only the layouts of this call
+                self.arrays = {i: self.arrays[i] for i in ids if i in self.arrays}
+                self.values = {i: self.values[i] for i in ids if i in self.values}
             for j, key in enumerate(missing):
                 self.arrays[key] = (built.next_states[j], built.probs[j], built.rewards[j], built.terminal[j],
                                     built.success[j], built.start[j])
