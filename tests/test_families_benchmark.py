@@ -32,6 +32,10 @@ def test_tiny_run_resumes_and_reports(tmp_path):
     assert res["success"].shape == (2, len(run.grid)) and res["success"].max() <= 1
     again = fb.run_family(FAMILY, 9, 300, tmp_path, n_layouts=2, seeds=1, rows=("vanilla", "model_based"))
     assert again.computed == [] and len(again.reused) == 2
+    import json
+
+    config = json.loads((run.folder / "config.json").read_text())  # the earlier call's rows are kept
+    assert set(config["rows"]) == {"vanilla", "model_based", "psrl", "posterior_planner"}
     report = (tmp_path / "report.md").read_text()
     assert "LavaCrossingS9N2 9x9" in report and "yardstick" in report
     assert (tmp_path / "families_ratios.png").stat().st_size > 0

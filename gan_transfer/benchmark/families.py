@@ -417,14 +417,27 @@ def run_family(family: str | TaskFamily, size: int, timesteps: int, out: str | o
             if log is not None:
                 log(f"{family.name} {size}x{size} {name}: {len(missing)} seeds x {len(ids)} layouts, "
                     f"{time.perf_counter() - t1:.1f} s")
-        config = {"family": family.describe(), "size": int(size), "timesteps": int(timesteps), "seeds": int(seeds),
+        config = {"family": family.describe(), "size": int(size), "timesteps": int(timesteps),
                   "n_layouts": len(ids), "split": bool(family.is_split(size)), "layout_ids": ids,
-                  "grid": [int(t) for t in grid], "rows": {n: {"label": specs[n].label, "config_hash": hashes[n],
-                                                               "settings": specs[n].settings()} for n in rows},
-                  "tuned_record": None if tuned_record is None else str(tuned_record)}
+                  "grid": [int(t) for t in grid],
+                  "rows": {n: {"label": specs[n].label, "config_hash": hashes[n], "settings": specs[n].settings(),
+                               "seeds": int(seeds), "tuned_record": None if tuned_record is None else str(tuned_record)}
+                           for n in rows}}
+        config["rows"] = {**_earlier_rows(folder / "config.json", config), **config["rows"]}
         write_text_atomic(folder / "config.json", json.dumps(config, indent=2, sort_keys=True, default=str) + "\n")
     result.seconds = time.perf_counter() - t0
     return result
+
+
+def _earlier_rows(path: Path, config: Mapping[str, Any]) -> dict[str, Any]:
+    """The rows an earlier call recorded in the same folder (same family, layouts, grid and budget), to keep them."""
+    from gan_transfer.jsonio import read_json
+
+    if not path.exists():
+        return {}
+    old = read_json(path, "families config", max_bytes=16 << 20)
+    same = isinstance(old, dict) and all(old.get(k) == config[k] for k in ("family", "layout_ids", "grid", "timesteps"))
+    return dict(old.get("rows", {})) if same and isinstance(old.get("rows"), dict) else {}
 
 
 def run_families(preset: FamiliesPreset = FAMILIES_PRESET, out: str | os.PathLike = "runs/benchmark/families",

@@ -92,6 +92,12 @@ def load_family(run: Any, rows: Sequence[str]) -> dict[str, dict[str, np.ndarray
     return out
 
 
+def _common(row: dict[str, np.ndarray], ref: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+    """The two rows' ``[M, S]`` success regrets on the seeds both ran (seeds ``0 .. S - 1``)."""
+    n = min(row["success"].shape[1], ref["success"].shape[1])
+    return row["success"][:, :n], ref["success"][:, :n]
+
+
 def _verdict(name: str, ratio: tuple[float, float, float]) -> str:
     r, lo, hi = ratio
     if not np.isfinite(hi):
@@ -142,8 +148,8 @@ def write_families_report(out: str | Path, runs: Sequence[Any], rows: Sequence[s
         for name, d in data.items():
             n_seeds = d["success"].shape[1]
             ratio = (np.nan, np.nan, np.nan)
-            if ref is not None and ref["success"].shape == d["success"].shape:
-                ratio = paired_ratio(d["success"], ref["success"], n_boot)
+            if ref is not None:
+                ratio = paired_ratio(*_common(d, ref), n_boot)
             text = "n/a" if not np.isfinite(ratio[0]) else f"{ratio[0]:.2f} [{ratio[1]:.2f}, {ratio[2]:.2f}]"
             reach = first_reach(run.grid, d["curve"])
             when = "not within the budget" if reach is None else f"{reach:,}"
@@ -166,8 +172,10 @@ def write_families_report(out: str | Path, runs: Sequence[Any], rows: Sequence[s
             lines.append(f"- Budget: the best model-free row's mean reaches {BUDGET_FRACTION} of the optimum at step "
                          f"{min(reached):,} of {budget:,}.")
         for name in POSTERIOR_ROWS:
-            if name in data and ref is not None and ref["success"].shape == data[name]["success"].shape:
-                lines.append("- " + _verdict(name, paired_ratio(data[name]["success"], ref["success"], n_boot)))
+            if name in data and ref is not None:
+                a, b = _common(data[name], ref)
+                lines.append("- " + _verdict(name, paired_ratio(a, b, n_boot))
+                             + (f" (on the {a.shape[1]} seeds both ran)" if a.shape != ref["success"].shape else ""))
         lines.append("")
     write_text_atomic(out / "summary.csv", "\n".join(csv) + "\n")
     _plots(out, plot, curves)
