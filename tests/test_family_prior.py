@@ -190,3 +190,21 @@ def test_the_env_names_its_family_and_a_prior_of_another_is_refused(tmp_path, ga
         resolve_family_prior("conditional", "LavaGapS5")
     with pytest.raises(ValueError, match="needs the env's family"):
         resolve_family_prior("conditional", None)
+
+
+def test_every_shipped_family_prior_loads_and_serves_its_family():
+    from gan_transfer.prior.family_shipped import resolve_family_prior, shipped_family_priors
+
+    shipped = shipped_family_priors()
+    assert {"LavaCrossingS9N2", "SimpleCrossingS9N2"} <= set(shipped)
+    for name in shipped:
+        prior = resolve_family_prior("conditional", name)
+        family = get_family(name)
+        prior.check_family(family, family.sizes[0])
+        meta = prior.metadata
+        assert meta["training"]["command"].startswith(f"gan-transfer train-family-prior --family {name} ")
+        assert meta["train_layout_ids"] and meta["validation_layout_ids"] and meta["selection"]["candidates"]
+        held_out = {"".join(x) for x in family.layout_set(family.sizes[0], "test", 20)}
+        assert not held_out & set(meta["train_layout_ids"][str(family.sizes[0])])
+        belief = prior.belief(family.knowledge(family.sizes[0], 2).codes)
+        np.testing.assert_allclose(belief.sum(axis=-1), 1.0, atol=1e-12)

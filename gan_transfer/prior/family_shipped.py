@@ -19,14 +19,12 @@ from typing import Any
 from gan_transfer.families.base import TaskFamily
 from gan_transfer.prior.paths import METADATA_SUFFIX
 
-#: the package's folder of shipped priors
-PRETRAINED = "gan_transfer.prior.pretrained"
 _ENV_ID = re.compile(r"^gan_transfer/(?P<family>[A-Za-z0-9_]+)-v\d+$")
 
 
 def shipped_family_priors() -> dict[str, Path]:
     """Family name -> the stem of its shipped layout prior."""
-    folder = Path(str(resources.files(PRETRAINED)))
+    folder = Path(str(resources.files("gan_transfer.prior").joinpath("pretrained")))
     return {p.name[len("family_"):-len(METADATA_SUFFIX)]: p.with_suffix("")
             for p in sorted(folder.glob(f"family_*{METADATA_SUFFIX}"))}
 
