@@ -56,7 +56,9 @@ def main() -> None:
     rows = {"yardstick": lambda: ModelBasedPlanner(gamma=0.99),
             "prior": lambda: BeliefPlanner(prior.belief, prior.classes, gamma=0.99)}
     if not args.no_exact:
-        rows["exact"] = lambda: BeliefPlanner(lambda c: posterior_marginals(family, size, c)[0], classes, gamma=0.99)
+        rng = np.random.default_rng(0)  # an estimate's draws where the marginals are not exact (the example's)
+        rows["exact"] = lambda: BeliefPlanner(lambda c: posterior_marginals(family, size, c, rng)[0], classes,
+                                              gamma=0.99)
     regret, seconds = {}, {}
     for name, make in rows.items():
         t0 = time.perf_counter()
