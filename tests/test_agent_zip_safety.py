@@ -440,13 +440,21 @@ def test_refusing_a_bomb_raises_peak_memory_by_under_100_mb(zips, tmp_path):
     bombs = _bombs(zips, tmp_path)
     code = """
 import resource, sys
+def _peak_kb():
+    # VmHWM is this process's own peak (a fresh count after exec); ru_maxrss keeps the peak of the process that
+    # forked it, so a child of a large pytest process would read the parent's figure
+    try:
+        with open("/proc/self/status") as status:
+            return next(int(line.split()[1]) for line in status if line.startswith("VmHWM:"))
+    except OSError:
+        return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
 import gymnasium as gym
 import gan_transfer
 from gan_transfer import GANQLearning, QLearning
 classes = {"QLearning": QLearning, "GANQLearning": GANQLearning}
 env = gym.make("RandomisedFrozenLake-v0", map_seed=3)
 GANQLearning.load(sys.argv[1], env=env).learn(10)  # warm every code path a load and a learn take
-before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+before = _peak_kb()
 for arg in sys.argv[2:]:
     name, path = arg.split("=", 1)
     try:
@@ -455,7 +463,7 @@ for arg in sys.argv[2:]:
         pass
     else:
         raise SystemExit("loaded " + path)
-after = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+after = _peak_kb()
 print(after - before)
 """
     args = [f"{cls.__name__}={path}" for path, _, cls in bombs.values()]

@@ -178,21 +178,29 @@ def test_bombs_are_refused_by_every_loader_and_by_from_tensors(tmp_path: Path) -
 
 _MEASURE = r"""
 import json, resource, sys
+def _peak_kb():
+    # VmHWM is this process's own peak (a fresh count after exec); ru_maxrss keeps the peak of the process that
+    # forked it, so a child of a large pytest process would read the parent's figure
+    try:
+        with open("/proc/self/status") as status:
+            return next(int(line.split()[1]) for line in status if line.startswith("VmHWM:"))
+    except OSError:
+        return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
 from gan_transfer.prior.conditional_gan import load_any_prior
 load_any_prior(sys.argv[1])  # a real checkpoint first: the lazy imports of a load are not counted
-start = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+start = _peak_kb()
 raised = {}
 for path in sys.argv[2:]:
-    before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    before = _peak_kb()
     try:
         load_any_prior(path)
     except ValueError:
         pass
     else:
         sys.exit(f"{path} was loaded")
-    raised[path] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - before
+    raised[path] = _peak_kb() - before
 unit = 1 if sys.platform == "darwin" else 1024  # ru_maxrss is bytes on macOS, kB on Linux
-total = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - start
+total = _peak_kb() - start
 print(json.dumps({"total_mb": total * unit / 2**20, "per_bomb_mb": {k: v * unit / 2**20 for k, v in raised.items()}}))
 """
 

@@ -139,9 +139,17 @@ def test_bombs_are_refused_naming_the_file(name: str, reference: Path, tmp_path:
 
 _MEASURE = r"""
 import json, resource, sys
+def _peak_kb():
+    # VmHWM is this process's own peak (a fresh count after exec); ru_maxrss keeps the peak of the process that
+    # forked it, so a child of a large pytest process would read the parent's figure
+    try:
+        with open("/proc/self/status") as status:
+            return next(int(line.split()[1]) for line in status if line.startswith("VmHWM:"))
+    except OSError:
+        return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
 from gan_transfer.dataset import load_dataset
 load_dataset(sys.argv[1])  # a real dataset first: the lazy imports of a load are not counted
-start = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+start = _peak_kb()
 for path in sys.argv[2:]:
     try:
         load_dataset(path)
@@ -150,7 +158,7 @@ for path in sys.argv[2:]:
     else:
         sys.exit(f"{path} was loaded")
 unit = 1 if sys.platform == "darwin" else 1024  # ru_maxrss is bytes on macOS, kB on Linux
-print(json.dumps({"total_mb": (resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - start) * unit / 2**20}))
+print(json.dumps({"total_mb": (_peak_kb() - start) * unit / 2**20}))
 """
 
 

@@ -178,6 +178,14 @@ def test_a_crafted_agent_zip_is_refused_naming_the_file_and_writes_nothing(
 
 _PROBE = """
 import resource, sys
+def _peak_kb():
+    # VmHWM is this process's own peak (a fresh count after exec); ru_maxrss keeps the peak of the process that
+    # forked it, so a child of a large pytest process would read the parent's figure
+    try:
+        with open("/proc/self/status") as status:
+            return next(int(line.split()[1]) for line in status if line.startswith("VmHWM:"))
+    except OSError:
+        return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
 import gymnasium as gym
 import gan_transfer
 from gan_transfer import GANQLearning, QLearning
@@ -187,7 +195,7 @@ try:
     print("LOADED")
 except ValueError as err:
     print("ValueError")
-print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss // 1024)
+print(_peak_kb() // 1024)
 """
 
 

@@ -175,4 +175,6 @@ def test_learning_on_continues_the_evaluation_grid(tmp_path):
     model = QLearning(env, tensorboard_log=str(tmp_path), eval_freq=400, seed=0).learn(1000, tb_log_name="go")
     model.learn(1000, tb_log_name="go", reset_num_timesteps=False)
     steps = [e.step for e in read_events(tmp_path / "go_1", n_files=2).Scalars("eval/exact_success")]
-    assert steps == [0, 400, 800, 1200, 1600, 2000]
+    # the two files' events come back in the files' name order, which a busy machine can swap within one second;
+    # what matters is that each grid point is written once
+    assert sorted(steps) == [0, 400, 800, 1200, 1600, 2000]
