@@ -1101,6 +1101,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             if isinstance(getattr(args, "family", None), str):  # --family, resolved once, here (FILE.py:NAME runs)
                 from gan_transfer.families.loader import resolve_family
 
+                args.family_spec = args.family  # as given (a FILE.py:NAME), for the commands a run records
                 args.family = resolve_family(args.family)
             return int(args.func(args) or 0)
         except KeyboardInterrupt:
