@@ -747,18 +747,18 @@ def _setup_train_any_size_prior(sub: argparse._SubParsersAction) -> None:
 
 
 def _cmd_train_family_prior(args: argparse.Namespace) -> int:
-    from gan_transfer.prior import family_train
+    from gan_transfer.prior import family_cli
 
-    return family_train.run(args, family_train.command_line(args))
+    return family_cli.run(args, family_cli.command_line(args))
 
 
 def _setup_train_family_prior(sub: argparse._SubParsersAction) -> None:
-    from gan_transfer.prior import family_train
+    from gan_transfer.prior import family_cli
 
     p = sub.add_parser("train-family-prior",
                        help="train a task family's layout prior (a belief over unknown cells, planned on with the "
                             "family's rules) on its training layouts")
-    family_train.add_arguments(p)
+    family_cli.add_arguments(p)
     p.set_defaults(func=_cmd_train_family_prior)
 
 

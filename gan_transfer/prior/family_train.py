@@ -19,16 +19,14 @@ saved in the checkpoint's JSON. The test set's layouts are read only to be kept 
 same seed -> the same bytes (one torch thread).
 
 ``gan-transfer train-family-prior --family NAME|FILE.py:NAME --out runs/prior/NAME`` trains and saves one
-(:func:`run`; ``--help`` lists the settings and their defaults, the shipped priors' own).
+(:func:`gan_transfer.prior.family_cli.run`; ``--help`` lists the settings and their defaults, the shipped priors' own).
 """
 
 from __future__ import annotations
 
-import argparse
 import re
 import time
 from collections.abc import Sequence
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -269,81 +267,3 @@ def train_family_prior(family: TaskFamily, sizes: Sequence[int] | None = None, n
                       "chosen_width": best[1]},
     }
     return FamilyPrior(best[2], meta)
-
-
-def add_arguments(p: argparse.ArgumentParser) -> None:
-    """The options of ``gan-transfer train-family-prior`` (defaults: the shipped priors' settings)."""
-    p.add_argument("--family", required=True, help="a registered family name, or FILE.py:NAME (code you trust)")
-    p.add_argument("--out", required=True,
-                   help="output folder (writes <out>/family_<FAMILY>.safetensors and .json, e.g. runs/prior/NAME)")
-    p.add_argument("--sizes", type=int, nargs="+", default=None, help="sides to serve (default: all of the family's)")
-    p.add_argument("--n-train", type=int, default=1000, help="training layouts per size")
-    p.add_argument("--n-validation", type=int, default=50, help="validation layouts per size")
-    p.add_argument("--masks-per-layout", type=int, default=24, help="simulated knowledge masks per layout")
-    p.add_argument("--widths", type=int, nargs="+", default=[16, 32],
-                   help="candidate widths, the one of lowest validation log-loss kept")
-    p.add_argument("--depth", type=int, default=6, help="residual blocks")
-    p.add_argument("--epochs", type=int, default=8, help="passes over the training masks")
-    p.add_argument("--seed", type=int, default=0, help="seed of the masks and of training")
-    p.add_argument("--augment-transpose", action="store_true",
-                   help="also train on the transposed masks and layouts (for a family whose layouts are as likely "
-                        "as their transposes, as MiniGrid's crossings)")
-    p.add_argument("--overwrite", action="store_true", help="replace an existing checkpoint")
-    p.add_argument("--publish", action="store_true",
-                   help="allow --out inside the package (gan_transfer/prior/pretrained: replacing a shipped prior, "
-                        "for maintainers; default: refused)")
-
-
-def checkpoint_stem(out: str | Path, family: TaskFamily) -> Path:
-    """The checkpoint's stem in an output folder: ``<out>/family_<name>``."""
-    return Path(out) / f"family_{family.name}"
-
-
-def run(args: argparse.Namespace, command: str) -> int:
-    """Check every argument and the output, then train and save (``gan-transfer train-family-prior``)."""
-    from gan_transfer.families.loader import resolve_family
-    from gan_transfer.prior.paths import checkpoint_paths
-    from gan_transfer.publishing import check_publish
-
-    family = resolve_family(args.family) if isinstance(args.family, str) else args.family
-    check_publish(args.out, args.publish, "--out")
-    stem = checkpoint_stem(args.out, family)
-    if any(p.exists() for p in checkpoint_paths(stem)) and not args.overwrite:
-        raise ValueError(f"{stem}.safetensors/.json exist; pass --overwrite to replace them")
-    kwargs = dict(sizes=args.sizes, n_train=args.n_train, n_validation=args.n_validation,
-                  masks_per_layout=args.masks_per_layout, widths=tuple(args.widths), depth=args.depth,
-                  epochs=args.epochs, seed=args.seed, augment_transpose=args.augment_transpose, command=command)
-    check_training_arguments(family, args.sizes, args.n_train, args.n_validation, args.masks_per_layout, 2000,
-                             args.widths, args.depth, args.epochs, 128, 3e-3, args.seed)  # before any work
-    prior = train_family_prior(family, **kwargs)
-    tensor_path, _ = prior.save(stem)
-    t = prior.metadata["training"]
-    print(f"family prior {tensor_path}: width {prior.metadata['width']} chosen on validation log-loss "
-          f"{[c['validation_log_loss'] for c in prior.metadata['selection']['candidates']]}, {t['seconds']} s")
-    return 0
-
-
-def command_line(args: argparse.Namespace, prog: str = "gan-transfer train-family-prior") -> str:
-    """The command that reproduces a run (recorded in the checkpoint's JSON)."""
-    family = args.family if isinstance(args.family, str) else getattr(args, "family_spec", args.family.name)
-    parts = [prog, "--family", str(family), "--out", str(args.out)]
-    if args.sizes:
-        parts += ["--sizes", *map(str, args.sizes)]
-    parts += ["--n-train", str(args.n_train), "--n-validation", str(args.n_validation), "--masks-per-layout",
-              str(args.masks_per_layout), "--widths", *map(str, args.widths), "--depth", str(args.depth),
-              "--epochs", str(args.epochs), "--seed", str(args.seed)] + (
-                  ["--augment-transpose"] if args.augment_transpose else [])
-    return " ".join(parts) + (" --publish" if args.publish else "")
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m gan_transfer.prior.family_train``: the same as ``gan-transfer train-family-prior``."""
-    p = argparse.ArgumentParser(prog="python -m gan_transfer.prior.family_train",
-                                description="Train a task family's layout prior on its training layouts.")
-    add_arguments(p)
-    args = p.parse_args(argv)
-    return run(args, command_line(args))
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())
