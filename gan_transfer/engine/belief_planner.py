@@ -133,8 +133,9 @@ def plan_on_belief(family: TaskFamily, size: int, codes: np.ndarray, belief: np.
     belief = np.asarray(belief, dtype=np.float64)
     if belief.shape != (n_cells, len(classes)):
         raise ValueError(f"belief has shape {belief.shape}; expected ({n_cells}, {len(classes)})")
-    if not np.all(np.isfinite(belief)) or belief.min() < 0 or not np.allclose(belief.sum(axis=1), 1.0, atol=1e-4):
+    if not np.all(np.isfinite(belief)) or belief.min() < -1e-9 or not np.allclose(belief.sum(axis=1), 1.0, atol=1e-4):
         raise ValueError("belief must hold finite non-negative probabilities summing to 1 per cell")
+    belief = np.clip(belief, 0.0, None)  # an estimate's rounding (-1e-17) is no probability
     base = np.array(list("".join(family.assumed_layout(codes, size))))  # known as known, unknown free
     unknown_code = len(family.knowledge_codes) - 1
     unknown = np.flatnonzero((codes == unknown_code) & (base != "S"))
