@@ -1,0 +1,71 @@
+"""The cross-family report of the families benchmark, rebuilt from finished family folders.
+
+``gan-transfer benchmark --preset families`` writes the report of the families of one call; families run with
+different budgets (MiniGrid at 50,000 steps, the example family at 20,000) are separate calls. This script reads
+every ``<family>_<size>/`` folder under ``SOURCE`` (their ``config.json`` gives the family, size, budget, grid and
+layouts; their run files are read as untrusted input and checked against the rows' configuration hashes) and
+writes one ``report.md``, ``summary.csv`` and the plots over all of them into ``--out``::
+
+    python benchmarks/families_report.py benchmarks/results/families \\
+        --family examples/clustered_lake.py:ClusteredLake --out runs/benchmark/families_report
+
+A family is code: a folder of a family that is not registered is read only when that family is named by
+``--family`` here (never loaded from the folder). Writing into ``benchmarks/results/`` needs ``--publish``.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from gan_transfer.benchmark.families import FAMILY_ROWS, FamilyRun, config_hash, evaluation_grid, resolve_family
+from gan_transfer.benchmark.families_report import write_families_report
+from gan_transfer.jsonio import read_json
+from gan_transfer.publishing import check_publish
+
+
+def family_run(folder: Path, named: dict[str, object]) -> FamilyRun:
+    """The finished run in ``folder``, its rows' hashes recomputed from its configuration."""
+    config = read_json(folder / "config.json", "a families benchmark config")
+    name = config["family"]["family"]
+    family = named.get(name) or resolve_family(name)
+    if family.describe() != config["family"]:
+        raise ValueError(f"{folder}/config.json was made by another version of family {name!r} "
+                         f"(source sha256 {config['family'].get('source_sha256')}, now "
+                         f"{family.describe().get('source_sha256')})")
+    timesteps, size, ids = int(config["timesteps"]), int(config["size"]), [str(i) for i in config["layout_ids"]]
+    grid = evaluation_grid(timesteps)
+    if [int(t) for t in grid] != [int(t) for t in config["grid"]]:
+        raise ValueError(f"{folder}/config.json: its evaluation grid is not the preset's for {timesteps:,} steps")
+    run = FamilyRun(folder, family, size, ids, grid)
+    run.hashes = {n: config_hash(family, row, timesteps, grid, ids) for n, row in FAMILY_ROWS.items()}
+    run.labels = {n: row.label for n, row in FAMILY_ROWS.items()}
+    return run
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
+                                     formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    parser.add_argument("source", type=Path, help="the folder holding the <family>_<size>/ folders")
+    parser.add_argument("--family", action="append", default=[],
+                        help="a family that is not registered, as FILE.py:NAME (code you choose to run)")
+    parser.add_argument("--out", type=Path, default=Path("runs/benchmark/families_report"),
+                        help="where the report, summary.csv and the plots go")
+    parser.add_argument("--publish", action="store_true", help="allow writing into benchmarks/results/")
+    parser.add_argument("--n-boot", type=int, default=2000, help="bootstrap replicates of each interval")
+    args = parser.parse_args(argv)
+    try:
+        check_publish(args.out, args.publish, "--out")
+        named = {f.name: f for f in (resolve_family(text) for text in args.family)}
+        folders = sorted(p for p in args.source.iterdir() if (p / "config.json").is_file() and (p / "runs").is_dir())
+        if not folders:
+            raise ValueError(f"{args.source} holds no <family>_<size>/ folder with config.json and runs/")
+        runs = [family_run(folder, named) for folder in folders]
+    except (ValueError, OSError, KeyError) as err:
+        parser.error(str(err))
+    args.out.mkdir(parents=True, exist_ok=True)
+    print(write_families_report(args.out, runs, tuple(FAMILY_ROWS), args.n_boot))
+
+
+if __name__ == "__main__":
+    main()
