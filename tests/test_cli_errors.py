@@ -64,6 +64,11 @@ BAD = {
         (["--torch-threads", "-1"], "--torch-threads"), (["--masks-per-map", "1e9"], "--masks-per-map"),
         (["--sizes", "4,x"], "--sizes"), (["--sizes", ""], "--sizes"), (["--n-maps", "100000"], "--n-maps"),
     ],
+    "train-family-prior": [
+        (["--epochs", "0"], "--epochs"), (["--widths", "0"], "--widths"), (["--n-train", "0"], "--n-train"),
+        (["--masks-per-layout", "1e9"], "--masks-per-layout"), (["--seed", "-1"], "--seed"),
+        (["--sizes", "100"], "--sizes"), (["--n-train", "100000", "--masks-per-layout", "1000"], "--n-train"),
+    ],
     "train-mixture-prior": [
         (["--components", "1e6"], "--components"), (["--components", "0"], "--components"),
         (["--reg-covar", "0"], "--reg-covar"), (["--max-iter", "0"], "--max-iter"), (["--n-init", "0"], "--n-init"),
@@ -92,6 +97,7 @@ BASE = {
     "train-conditional-prior": ["--dataset", "missing-dataset", "--quiet", "--out", OUT],
     "train-any-size-prior": ["--out", OUT],
     "train-mixture-prior": ["--dataset", "missing-dataset", "--out", OUT],
+    "train-family-prior": ["--family", "LavaCrossingS9N2", "--out", OUT],
     "tune": ["--dataset", "missing-dataset", "--quiet", "--work", OUT],
     "tune-baselines": ["--quiet", "--work", OUT, "--record", f"{OUT}.json"],
 }

@@ -11,7 +11,9 @@ import argparse
 from collections.abc import Sequence
 from pathlib import Path
 
+from gan_transfer.argtypes import bounded_int, map_size
 from gan_transfer.families.base import TaskFamily
+from gan_transfer.prior.family_limits import MAX_DEPTH, MAX_TRAINING_MASKS, MAX_WIDTH
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -19,15 +21,19 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--family", required=True, help="a registered family name, or FILE.py:NAME (code you trust)")
     p.add_argument("--out", required=True,
                    help="output folder (writes <out>/family_<FAMILY>.safetensors and .json, e.g. runs/prior/NAME)")
-    p.add_argument("--sizes", type=int, nargs="+", default=None, help="sides to serve (default: all of the family's)")
-    p.add_argument("--n-train", type=int, default=1000, help="training layouts per size")
-    p.add_argument("--n-validation", type=int, default=50, help="validation layouts per size")
-    p.add_argument("--masks-per-layout", type=int, default=24, help="simulated knowledge masks per layout")
-    p.add_argument("--widths", type=int, nargs="+", default=[16, 32],
+    p.add_argument("--sizes", type=map_size(), nargs="+", default=None,
+                   help="sides to serve (default: all of the family's)")
+    p.add_argument("--n-train", type=bounded_int(1, 100_000, "count"), default=1000, help="training layouts per size")
+    p.add_argument("--n-validation", type=bounded_int(1, 100_000, "count"), default=50,
+                   help="validation layouts per size")
+    p.add_argument("--masks-per-layout", type=bounded_int(1, 1000, "count"), default=24,
+                   help="simulated knowledge masks per layout")
+    p.add_argument("--widths", type=bounded_int(1, MAX_WIDTH, "width"), nargs="+", default=[16, 32],
                    help="candidate widths, the one of lowest validation log-loss kept")
-    p.add_argument("--depth", type=int, default=6, help="residual blocks")
-    p.add_argument("--epochs", type=int, default=8, help="passes over the training masks")
-    p.add_argument("--seed", type=int, default=0, help="seed of the masks and of training")
+    p.add_argument("--depth", type=bounded_int(0, MAX_DEPTH, "depth"), default=6, help="residual blocks")
+    p.add_argument("--epochs", type=bounded_int(1, 10_000, "count"), default=8, help="passes over the training masks")
+    p.add_argument("--seed", type=bounded_int(0, 2**31 - 1, "seed"), default=0,
+                   help="seed of the masks and of training")
     p.add_argument("--augment-transpose", action="store_true",
                    help="also train on the transposed masks and layouts (for a family whose layouts are as likely "
                         "as their transposes, as MiniGrid's crossings)")
@@ -51,6 +57,12 @@ def run(args: argparse.Namespace, command: str) -> int:
 
     family = resolve_family(args.family) if isinstance(args.family, str) else args.family
     check_publish(args.out, args.publish, "--out")
+    n_sizes = len(args.sizes) if args.sizes else len(family.sizes)
+    n_masks = args.n_train * args.masks_per_layout * n_sizes * (2 if args.augment_transpose else 1)
+    if n_masks > MAX_TRAINING_MASKS:
+        doubled = " x 2 (--augment-transpose)" if args.augment_transpose else ""
+        raise ValueError(f"--n-train x --masks-per-layout x sizes{doubled} is {n_masks:,} training masks; at most "
+                         f"{MAX_TRAINING_MASKS:,} (memory)")
     stem = checkpoint_stem(args.out, family)
     if any(p.exists() for p in checkpoint_paths(stem)) and not args.overwrite:
         raise ValueError(f"{stem}.safetensors/.json exist; pass --overwrite to replace them")

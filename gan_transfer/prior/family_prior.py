@@ -26,14 +26,13 @@ import torch
 
 from gan_transfer.families.base import TaskFamily
 from gan_transfer.prior.checkpoint import TensorLayout, check_format, load_checkpoint, save_checkpoint, tensor_specs
+from gan_transfer.prior.family_limits import MAX_CODES, MAX_DEPTH, MAX_WIDTH  # noqa: F401 (re-exported)
 from gan_transfer.prior.family_networks import BeliefNetwork, belief_params
 from gan_transfer.prior.limits import MAX_MAP_SIZE, check_params, get_field, int_field
 
 #: what ``metadata["format"]`` says of a family prior
 FORMAT = "gan_transfer.family_prior"
 FORMAT_VERSION = 1
-#: the caps of a checkpoint's declared architecture
-MAX_WIDTH, MAX_DEPTH, MAX_CODES = 512, 32, 32
 #: most layout ids a checkpoint's JSON may list (per set)
 MAX_IDS = 100_000
 
