@@ -22,6 +22,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 import torch as th
+from peak_memory import PEAK_KB
 from safetensors.torch import save as save_safetensors
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.utils import ConstantSchedule, LinearSchedule
@@ -438,16 +439,8 @@ def test_bombs_are_refused_before_allocation(zips, tmp_path):
 def test_refusing_a_bomb_raises_peak_memory_by_under_100_mb(zips, tmp_path):
     """Measured in a fresh process: ru_maxrss before and after refusing every bomb (after one real load)."""
     bombs = _bombs(zips, tmp_path)
-    code = """
+    code = PEAK_KB + """
 import resource, sys
-def _peak_kb():
-    # VmHWM is this process's own peak (a fresh count after exec); ru_maxrss keeps the peak of the process that
-    # forked it, so a child of a large pytest process would read the parent's figure
-    try:
-        with open("/proc/self/status") as status:
-            return next(int(line.split()[1]) for line in status if line.startswith("VmHWM:"))
-    except OSError:
-        return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
 import gymnasium as gym
 import gan_transfer
 from gan_transfer import GANQLearning, QLearning

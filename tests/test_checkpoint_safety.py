@@ -20,6 +20,7 @@ from typing import Any
 
 import pytest
 import torch
+from peak_memory import PEAK_KB
 
 from gan_transfer.prior import PolicyGAN, load_prior
 from gan_transfer.prior.checkpoint import checkpoint_paths, save_checkpoint, tensor_specs
@@ -176,16 +177,8 @@ def test_bombs_are_refused_by_every_loader_and_by_from_tensors(tmp_path: Path) -
         MixturePrior.from_tensors(mixture.to_tensors(), meta, source="agent.zip:prior")
 
 
-_MEASURE = r"""
+_MEASURE = PEAK_KB + r"""
 import json, resource, sys
-def _peak_kb():
-    # VmHWM is this process's own peak (a fresh count after exec); ru_maxrss keeps the peak of the process that
-    # forked it, so a child of a large pytest process would read the parent's figure
-    try:
-        with open("/proc/self/status") as status:
-            return next(int(line.split()[1]) for line in status if line.startswith("VmHWM:"))
-    except OSError:
-        return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
 from gan_transfer.prior.conditional_gan import load_any_prior
 load_any_prior(sys.argv[1])  # a real checkpoint first: the lazy imports of a load are not counted
 start = _peak_kb()

@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from numpy.lib import format as npy_format
+from peak_memory import PEAK_KB
 
 from gan_transfer.dataset import build_dataset, load_dataset
 from gan_transfer.dataset.build import MAX_LOAD_BYTES
@@ -137,16 +138,8 @@ def test_bombs_are_refused_naming_the_file(name: str, reference: Path, tmp_path:
     assert "dataset.npz" in str(err.value)
 
 
-_MEASURE = r"""
+_MEASURE = PEAK_KB + r"""
 import json, resource, sys
-def _peak_kb():
-    # VmHWM is this process's own peak (a fresh count after exec); ru_maxrss keeps the peak of the process that
-    # forked it, so a child of a large pytest process would read the parent's figure
-    try:
-        with open("/proc/self/status") as status:
-            return next(int(line.split()[1]) for line in status if line.startswith("VmHWM:"))
-    except OSError:
-        return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
 from gan_transfer.dataset import load_dataset
 load_dataset(sys.argv[1])  # a real dataset first: the lazy imports of a load are not counted
 start = _peak_kb()

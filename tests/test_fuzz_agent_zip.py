@@ -19,6 +19,7 @@ from typing import Any
 
 import gymnasium as gym
 import pytest
+from peak_memory import PEAK_KB
 
 import gan_transfer  # noqa: F401  (registers the env)
 from gan_transfer import GANQLearning, QLearning
@@ -176,16 +177,8 @@ def test_a_crafted_agent_zip_is_refused_naming_the_file_and_writes_nothing(
     assert sorted(p.name for p in tmp_path.rglob("*")) == before
 
 
-_PROBE = """
+_PROBE = PEAK_KB + """
 import resource, sys
-def _peak_kb():
-    # VmHWM is this process's own peak (a fresh count after exec); ru_maxrss keeps the peak of the process that
-    # forked it, so a child of a large pytest process would read the parent's figure
-    try:
-        with open("/proc/self/status") as status:
-            return next(int(line.split()[1]) for line in status if line.startswith("VmHWM:"))
-    except OSError:
-        return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
 import gymnasium as gym
 import gan_transfer
 from gan_transfer import GANQLearning, QLearning
