@@ -277,6 +277,7 @@ class GANQLearning(QLearning):
         #: the discriminator term of the current ``learn`` (a query gives it the newly conditioned discriminator)
         self._term: DiscriminatorTerm | None = None
         if _init_setup_model:
+            self._check_frozen_lake_env()
             loaded = fit_size(loaded, int(self.observation_space.n))  # an any-size prior at this env's side
             self._check_prior_size(loaded)
             if own_l2:
@@ -305,6 +306,20 @@ class GANQLearning(QLearning):
         return as_kwargs(THESIS_Q, THESIS_PRIOR_TERM)
 
     # ----------------------------------------------------------------- the prior and the parts
+
+    def _check_frozen_lake_env(self) -> None:
+        """Refuse an env whose table is not FrozenLake's (4 actions) before a prior is fitted to it."""
+        from gan_transfer.prior.family_shipped import family_of_env
+
+        n_actions = getattr(self.action_space, "n", None)
+        if n_actions is None or int(n_actions) == 4:
+            return
+        family, actions = family_of_env(self.env), f"{int(n_actions)} actions"
+        what = f"task family {family!r} ({actions})" if family else f"an env with {actions}"
+        raise ValueError(f"GANQLearning's priors serve FrozenLake maps (4 actions); this env is {what}. A MiniGrid "
+                         "family's layout prior ships (gan_transfer.prior.family_shipped.resolve_family_prior), but "
+                         "GANQLearning does not use it yet: use QLearning here, or the families benchmark's rows "
+                         "(gan-transfer benchmark --preset families)")
 
     def _attach_prior(self, prior: Any) -> None:
         """Make ``prior`` this agent's (new, loaded, or rebuilt after ``set_parameters``)."""
