@@ -12,8 +12,7 @@ line's parser does) does not import torch.
 
 from __future__ import annotations
 
-import importlib
-from typing import Any
+from gan_transfer.lazy import lazy_exports
 
 #: exported name -> the module that defines it
 _EXPORTS = {
@@ -27,16 +26,7 @@ _EXPORTS = {
 }
 
 
-def __getattr__(name: str) -> Any:
-    if name in _EXPORTS:
-        value = getattr(importlib.import_module(_EXPORTS[name]), name)
-        globals()[name] = value  # later look-ups skip this function
-        return value
-    raise AttributeError(f"module 'gan_transfer.benchmark' has no attribute {name!r}")
-
-
-def __dir__() -> list[str]:
-    return sorted({*globals(), *_EXPORTS})
+__getattr__, __dir__ = lazy_exports(__name__, _EXPORTS, globals())
 
 
 __all__ = ["METHOD_SPECS", "PRESETS", "BenchmarkResult", "MethodSpec", "Preset", "cross_check", "run_benchmark"]

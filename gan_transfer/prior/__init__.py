@@ -6,8 +6,7 @@ command line's parser) does not import torch; ``from gan_transfer.prior import P
 
 from __future__ import annotations
 
-import importlib
-from typing import Any
+from gan_transfer.lazy import lazy_exports
 
 #: exported name -> the module that defines it
 _EXPORTS = {
@@ -22,16 +21,7 @@ _EXPORTS = {
 }
 
 
-def __getattr__(name: str) -> Any:
-    if name in _EXPORTS:
-        value = getattr(importlib.import_module(_EXPORTS[name]), name)
-        globals()[name] = value  # later look-ups skip this function
-        return value
-    raise AttributeError(f"module 'gan_transfer.prior' has no attribute {name!r}")
-
-
-def __dir__() -> list[str]:
-    return sorted({*globals(), *_EXPORTS})
+__getattr__, __dir__ = lazy_exports(__name__, _EXPORTS, globals())
 
 
 __all__ = ["LOSSES", "NumpyDiscriminator", "PolicyGAN", "check_disjoint", "default_prior_path", "load_any_prior",
