@@ -948,7 +948,7 @@ def _setup_tune_baselines(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--seeds", type=at.positive_int(MAX_SEEDS), default=TUNE_BASELINES_SEEDS,
                    help="seeds per candidate")
     p.add_argument("--grid", default=None,
-                   help='JSON {family: {setting: [values]}} replacing families of the default grid, e.g. '
+                   help='JSON {baseline kind: {setting: [values]}} replacing kinds of the default grid, e.g. '
                         '\'{"ucb": {"ucb_bonus": [0.1, 0.3]}}\' (default: none, the default grid as it is)')
     p.add_argument("--work", default=None, help="folder of the runs, reused on a rerun (default runs/tune_baselines)")
     p.add_argument("--record", default=None,

@@ -329,7 +329,7 @@ def run_tune_q(
     :param eval_every: timesteps between exact evaluations (default: the plan's for the size).
     :param n_maps: validation maps per size.
     :param seeds: seeds per candidate.
-    :param grid: JSON text or a mapping ``{family: {setting: [values]}}`` replacing families of the default grid.
+    :param grid: JSON text or a mapping ``{baseline kind: {setting: [values]}}`` replacing kinds of the default grid.
     :param work: folder of the runs, reused on a rerun (default ``runs/tune_baselines``).
     :param record: the record (default ``<work>/tuned_baselines.json``; the package's own,
         :data:`~gan_transfer.benchmark.tuned.RECORD`, which the ``*_sized`` rows read by default, only with
