@@ -18,7 +18,14 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from gan_transfer.benchmark.families import FAMILY_ROWS, FamilyRun, config_hash, evaluation_grid, resolve_family
+from gan_transfer.benchmark.families import (
+    FAMILY_ROWS,
+    FamilyRun,
+    config_hash,
+    evaluation_grid,
+    resolve_family,
+    resolved_rows,
+)
 from gan_transfer.benchmark.families_report import write_families_report
 from gan_transfer.jsonio import read_json
 from gan_transfer.publishing import check_publish
@@ -38,8 +45,13 @@ def family_run(folder: Path, named: dict[str, object]) -> FamilyRun:
     if [int(t) for t in grid] != [int(t) for t in config["grid"]]:
         raise ValueError(f"{folder}/config.json: its evaluation grid is not the preset's for {timesteps:,} steps")
     run = FamilyRun(folder, family, size, ids, grid)
-    run.hashes = {n: config_hash(family, row, timesteps, grid, ids) for n, row in FAMILY_ROWS.items()}
-    run.labels = {n: row.label for n, row in FAMILY_ROWS.items()}
+    recorded = config.get("rows")
+    if not isinstance(recorded, dict):
+        raise ValueError(f"{folder}/config.json: its 'rows' is not a mapping of the rows it ran")
+    # the rows the folder ran (a family without a layout prior has no prior row to resolve)
+    rows = resolved_rows(family, size, timesteps, [n for n in FAMILY_ROWS if n in recorded])
+    run.hashes = {n: config_hash(family, row, timesteps, grid, ids) for n, row in rows.items()}
+    run.labels = {n: row.label for n, row in rows.items()}
     return run
 
 

@@ -163,3 +163,58 @@ def test_layout_cache_overflow_keeps_the_call():
     cache.model(layouts[:2])
     model = cache.model([layouts[0], layouts[2]])  # over the limit: the call's cached layout is kept
     np.testing.assert_array_equal(model.next_states, family.exact_model([layouts[0], layouts[2]]).next_states)
+
+
+def test_prior_row_runs_and_reports_its_targets(tmp_path):
+    rows = ("model_based", "psrl", "posterior_planner", "prior")
+    (run,) = fb.run_families(out=tmp_path, families=[FAMILY], n_layouts=2, seeds=1, timesteps=300, rows=rows)
+    assert ("prior", 0) in run.computed
+    res = fb.read_row_result(fb.result_path(run.folder, "prior", 0), run.hashes["prior"])
+    assert res["success"].shape == (2, len(run.grid)) and res["success"][:, -1].min() > 0
+    import json
+
+    config = json.loads((run.folder / "config.json").read_text())
+    assert config["rows"]["prior"]["settings"]["prior_tensors_sha256"] and config["rows"]["prior"]["prior_checkpoint"]
+    report = (tmp_path / "report.md").read_text()
+    assert "The layout prior's regret is" in report and "x the exact-posterior planner's" in report
+    assert "Targets" in report
+    header, *lines = (tmp_path / "summary.csv").read_text().splitlines()
+    assert header.endswith("ratio_posterior_planner,ratio_posterior_planner_low,ratio_posterior_planner_high,"
+                           "ratio_psrl,ratio_psrl_low,ratio_psrl_high")
+    prior_line = next(line for line in lines if ",prior," in line).split(",")
+    assert len(prior_line) == len(header.split(",")) and float(prior_line[-6]) > 0
+
+
+def test_prior_row_hash_covers_the_prior_content():
+    from dataclasses import replace
+
+    family = get_family(FAMILY)
+    grid = fb.evaluation_grid(100)
+    with pytest.raises(ValueError, match="no layout prior yet"):
+        fb.config_hash(family, fb.FAMILY_ROWS["prior"], 100, grid, ["x"])
+    row = fb.resolved_rows(family, 9, 100, ["prior"])["prior"]
+    assert row.prior_sha256 and len(row.prior_sha256) == 64
+    retrained = replace(row, prior_sha256="0" * 64)
+    assert fb.config_hash(family, row, 100, grid, ["x"]) != fb.config_hash(family, retrained, 100, grid, ["x"])
+    with pytest.raises(ValueError, match="changed since the row was resolved"):
+        fb.run_row(family, retrained, family.layout_set(9, "test", 1), [0], grid)
+
+
+def test_example_family_prior_found_beside_its_file():
+    family = fb.resolve_family(fb.EXAMPLE_FAMILY)
+    stem, prior = fb.family_layout_prior(family, 6)
+    assert stem.name == "family_ClusteredLake" and stem.parent.name == "examples" and 6 in prior.sizes
+
+
+def test_family_without_a_prior_is_named_before_work(tmp_path):
+    with pytest.raises(ValueError, match="row 'prior' needs a layout prior of task family 'FrozenLake'"):
+        fb.run_families(out=tmp_path / "fl", families=["FrozenLake"], sizes=[4], n_layouts=1, seeds=1,
+                        timesteps=100, rows=("model_based", "prior"))
+    assert not (tmp_path / "fl" / "FrozenLake_4").exists()
+    with pytest.raises(ValueError, match=r"row 'prior': .* serves sizes \[9\]; size 11"):  # a size it lacks
+        fb.family_layout_prior(get_family(FAMILY), 11)
+
+
+def test_preset_runs_the_prior_row_after_the_exact_posterior_planner():
+    rows = list(fb.FAMILIES_PRESET.rows)
+    assert rows.index("prior") == rows.index("posterior_planner") + 1

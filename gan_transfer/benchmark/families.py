@@ -17,7 +17,12 @@ The rows (:data:`FAMILY_ROWS`):
 - ``psrl``: posterior sampling with the family's conditional sampler
   (:class:`~gan_transfer.engine.family_posterior.FamilyPosteriorSampling`);
 - ``posterior_planner``: the yardstick's planner on the conditional marginals
-  (:class:`~gan_transfer.engine.family_posterior.PosteriorMeanPlanner`).
+  (:class:`~gan_transfer.engine.family_posterior.PosteriorMeanPlanner`);
+- ``prior``: the family's learnt layout prior planned on, the same planner on the prior's belief
+  (:class:`~gan_transfer.engine.belief_planner.BeliefPlanner`): the shipped prior of a MiniGrid family
+  (:func:`~gan_transfer.prior.family_shipped.resolve_family_prior`), or for a family written in a file the
+  checkpoint ``family_<name>`` beside that file (the example's ``examples/family_ClusteredLake``). Its
+  configuration hash covers the checkpoint's ``tensors_sha256``, so a retrained prior never reuses old results.
 
 Every run is evaluated exactly (:func:`gan_transfer.families.exact.evaluate_greedy`) on the grid of
 :func:`evaluation_grid`: every 10 steps for the first 2,000, then log-spaced to the budget. The figure of merit is
@@ -28,6 +33,7 @@ success and the curve, per step), MiniGrid's return beside it (:mod:`gan_transfe
 from __future__ import annotations
 
 import hashlib
+import inspect
 import json
 import os
 import time
@@ -43,6 +49,7 @@ from gan_transfer import presets
 from gan_transfer.benchmark.methods import engine_settings
 from gan_transfer.benchmark.specs import MethodSpec, spec_settings
 from gan_transfer.engine import Component, KnowledgeTracking, ModelBasedPlanner, run_lockstep
+from gan_transfer.engine.belief_planner import BeliefPlanner
 from gan_transfer.engine.family_posterior import (
     FamilyPosteriorSampling,
     PosteriorMeanPlanner,
@@ -59,6 +66,8 @@ FAMILY_RESULT_FORMAT = 1
 EXAMPLE_FAMILY = "examples/clustered_lake.py:ClusteredLake"
 #: posterior draws behind each plan of the exact-posterior planner
 MEAN_PLANNER_DRAWS = 32
+#: the row of the family's learnt layout prior
+PRIOR_ROW = "prior"
 
 
 @dataclass(frozen=True)
@@ -71,6 +80,8 @@ class FamilyRow:
         ``"psrl"`` or ``"posterior_mean"``.
     :param spec: a learning row's settings (:class:`~gan_transfer.benchmark.specs.MethodSpec`).
     :param needs: what the row needs of a family, for the error before any work.
+    :param prior: the ``prior`` row's checkpoint (its stem), set per family by :func:`resolved_rows`.
+    :param prior_sha256: that checkpoint's ``tensors_sha256`` (its configuration hash covers it).
     """
 
     name: str
@@ -78,6 +89,8 @@ class FamilyRow:
     planner: str | None = None
     spec: MethodSpec | None = None
     needs: str = "exact_model"
+    prior: str | None = None
+    prior_sha256: str | None = None
 
     def settings(self) -> dict[str, Any]:
         """The row's settings as plain data (its configuration hash covers them)."""
@@ -86,6 +99,11 @@ class FamilyRow:
         out: dict[str, Any] = {"planner": self.planner, **dict(presets.MODEL_BASED)}
         if self.planner == "posterior_mean":
             out["n_draws"] = MEAN_PLANNER_DRAWS
+        if self.planner == "prior":
+            if self.prior_sha256 is None:
+                raise ValueError(f"row {self.name!r} has no layout prior yet: its prior is the family's, found by "
+                                 "resolved_rows(family, ...)")
+            out["prior_tensors_sha256"] = self.prior_sha256
         return out
 
 
@@ -106,6 +124,9 @@ def _rows() -> dict[str, FamilyRow]:
         FamilyRow("posterior_planner", "exact-posterior planner: the yardstick's planner on the conditional "
                   f"marginals ({MEAN_PLANNER_DRAWS} draws), epsilon {eps}", planner="posterior_mean",
                   needs="a conditional sampler (tile_knowledge)"),
+        FamilyRow(PRIOR_ROW, "layout prior: the yardstick's planner on the family's learnt layout prior's belief, "
+                  f"epsilon {eps}", planner="prior", needs="a layout prior (shipped, or family_<name> beside the "
+                  "family's file)"),
     )}
 
 
@@ -220,6 +241,39 @@ def check_rows(family: TaskFamily, size: int, rows: Sequence[str]) -> None:
                              "unknown cell is assumed to be)")
         if row.planner in ("psrl", "posterior_mean"):
             check_family_posterior(family, size, name)
+        if row.planner == "prior":
+            family_layout_prior(family, size, name)
+
+
+def family_layout_prior(family: TaskFamily, size: int, row: str = PRIOR_ROW) -> tuple[Path, Any]:
+    """The ``prior`` row's layout prior of a family: its shipped one, else ``family_<name>`` beside the family's file.
+
+    :param family: the family.
+    :param size: the layouts' side (the prior must serve it).
+    :param row: the row's name, for the error.
+    :return: ``(checkpoint stem, loaded FamilyPrior)`` (its tensors checked against their ``tensors_sha256``).
+    :raises ValueError: naming the row and what is missing (no prior, or one that does not serve the family or size).
+    """
+    from gan_transfer.prior.family_shipped import resolve_family_prior, shipped_family_priors
+    from gan_transfer.prior.paths import METADATA_SUFFIX
+
+    shipped = shipped_family_priors()
+    if family.name in shipped:
+        stem, which = shipped[family.name], "conditional"
+    else:
+        source = inspect.getsourcefile(type(family))
+        stem = Path(source).resolve().parent / f"family_{family.name}" if source else Path(f"family_{family.name}")
+        which = str(stem)
+        if not Path(f"{stem}{METADATA_SUFFIX}").is_file():
+            raise ValueError(f"row {row!r} needs a layout prior of task family {family.name!r}: none is shipped "
+                             f"(shipped: {sorted(shipped)}) and there is no {stem.name}{METADATA_SUFFIX} beside the "
+                             f"family's file (train one with gan-transfer train-family-prior --family ...)")
+    try:
+        prior = resolve_family_prior(which, family)
+        prior.check_family(family, size)
+    except ValueError as err:
+        raise ValueError(f"row {row!r}: {err}") from None
+    return Path(stem), prior
 
 
 def held_out_layouts(family: TaskFamily, size: int, n: int) -> list[tuple[str, ...]]:
@@ -237,7 +291,7 @@ def config_hash(family: TaskFamily, row: FamilyRow, timesteps: int, grid: np.nda
     return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
 
-def _components(row: FamilyRow) -> list[Component]:
+def _components(row: FamilyRow, family: TaskFamily) -> list[Component]:
     gamma = presets.MODEL_BASED["gamma"]
     if row.planner == "discovered":
         return [KnowledgeTracking(), ModelBasedPlanner(gamma=gamma)]
@@ -245,6 +299,16 @@ def _components(row: FamilyRow) -> list[Component]:
         return [KnowledgeTracking(), FamilyPosteriorSampling(gamma=gamma)]
     if row.planner == "posterior_mean":
         return [KnowledgeTracking(), PosteriorMeanPlanner(gamma=gamma, n_draws=MEAN_PLANNER_DRAWS)]
+    if row.planner == "prior":
+        from gan_transfer.prior.family_prior import load_family_prior
+
+        if row.prior is None:
+            raise ValueError(f"row {row.name!r} has no layout prior yet: resolve it with resolved_rows(family, ...)")
+        prior = load_family_prior(row.prior, family)
+        if prior.metadata.get("tensors_sha256") != row.prior_sha256:
+            raise ValueError(f"row {row.name!r}: the layout prior {row.prior} changed since the row was resolved "
+                             f"(tensors_sha256 {prior.metadata.get('tensors_sha256')}, expected {row.prior_sha256})")
+        return [KnowledgeTracking(), BeliefPlanner(prior.belief, prior.classes, gamma=gamma)]
     return []
 
 
@@ -266,8 +330,8 @@ def run_row(family: TaskFamily, row: FamilyRow, layouts: Sequence[Sequence[str]]
         settings = {"gamma": presets.MODEL_BASED["gamma"], "epsilon": eps, "td": False}
         q_init = None
     res = run_lockstep(list(layouts), np.tile(np.arange(n), len(seeds)), np.repeat(seeds, n), timesteps, timesteps,
-                       q_init=q_init, components=[*_components(row), evaluation], family=family, progress=progress,
-                       progress_desc=row.name, **settings)
+                       q_init=q_init, components=[*_components(row, family), evaluation], family=family,
+                       progress=progress, progress_desc=row.name, **settings)
     seconds = (time.perf_counter() - t0) / len(seeds)
     return {s: {"success": evaluation.success[i * n:(i + 1) * n], "returns": evaluation.returns[i * n:(i + 1) * n],
                 "episodes": res.episodes[i * n:(i + 1) * n], "seconds": np.array(seconds)}
@@ -354,8 +418,15 @@ def family_folder(out: str | os.PathLike, family: TaskFamily, size: int) -> Path
 
 def resolved_rows(family: TaskFamily, size: int, timesteps: int, rows: Sequence[str],
                   tuned_record: str | os.PathLike | None = None) -> dict[str, FamilyRow]:
-    """The rows to run: the learning rows with the settings tuned for (family, size, budget) when a record is given."""
+    """The rows to run: the ``prior`` row with the family's layout prior (:func:`family_layout_prior`), and the
+    learning rows with the settings tuned for (family, size, budget) when a record is given."""
+    from dataclasses import replace
+
     out = {name: FAMILY_ROWS[name] for name in rows}
+    for name, row in out.items():
+        if row.planner == "prior":
+            stem, prior = family_layout_prior(family, size, name)
+            out[name] = replace(row, prior=str(stem), prior_sha256=str(prior.metadata["tensors_sha256"]))
     if tuned_record is None:
         return out
     from gan_transfer.benchmark.tune_family import KIND_ROWS, family_tuned_settings, tuned_row
@@ -421,7 +492,8 @@ def run_family(family: str | TaskFamily, size: int, timesteps: int, out: str | o
                   "n_layouts": len(ids), "split": bool(family.is_split(size)), "layout_ids": ids,
                   "grid": [int(t) for t in grid],
                   "rows": {n: {"label": specs[n].label, "config_hash": hashes[n], "settings": specs[n].settings(),
-                               "seeds": int(seeds), "tuned_record": None if tuned_record is None else str(tuned_record)}
+                               "seeds": int(seeds), "tuned_record": None if tuned_record is None else str(tuned_record),
+                               **({"prior_checkpoint": specs[n].prior} if specs[n].prior is not None else {})}
                            for n in rows}}
         config["rows"] = {**_earlier_rows(folder / "config.json", config), **config["rows"]}
         write_text_atomic(folder / "config.json", json.dumps(config, indent=2, sort_keys=True, default=str) + "\n")
