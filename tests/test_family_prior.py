@@ -208,13 +208,3 @@ def test_every_shipped_family_prior_loads_and_serves_its_family():
         assert not held_out & set(meta["train_layout_ids"][str(family.sizes[0])])
         belief = prior.belief(family.knowledge(family.sizes[0], 2).codes)
         np.testing.assert_allclose(belief.sum(axis=-1), 1.0, atol=1e-12)
-
-
-def test_gan_q_learning_refuses_a_minigrid_env_with_a_clear_error() -> None:
-    import gymnasium as gym
-
-    from gan_transfer import GANQLearning
-
-    env = gym.make("gan_transfer/LavaCrossingS9N2-v0", layout_seed=3)
-    with pytest.raises(ValueError, match=r"task family 'LavaCrossingS9N2' \(3 actions\).*does not use it yet"):
-        GANQLearning(env, prior="conditional")

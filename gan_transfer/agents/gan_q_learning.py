@@ -36,12 +36,13 @@ import numpy as np
 from stable_baselines3.common.type_aliases import GymEnv
 
 from gan_transfer.agents import conditional as cond
+from gan_transfer.agents import family_conditional as fc
 from gan_transfer.agents import serialization as ser
 from gan_transfer.agents.conditional import ConditionalQuery, QueryRecord
 from gan_transfer.agents.prior_terms import TERM_RECORD, DiscriminatorTerm, L2Pull, StepTerm, TermRecord
 from gan_transfer.agents.q_learning import QLearning, check_env_given
 from gan_transfer.agents.search import SEARCH_RECORD, GlobalSearch, SearchRecord, check_sample_counts, check_scoring
-from gan_transfer.callbacks.writer import write_scalars
+from gan_transfer.callbacks.writer import has_tensorboard, write_scalars
 from gan_transfer.hyperparameters import (
     MAX_EPISODES,
     check_bool,
@@ -215,13 +216,23 @@ class GANQLearning(QLearning):
         **kwargs: Any,
     ) -> None:
         check_env_given(type(self).__name__, env, _init_setup_model)
+        # an env of a task family (not FrozenLake's own) takes the family's layout prior (family_conditional.py);
+        # every other env goes on as before. SB3's load path finds the family from the zip's prior.
+        family = fc.env_family(env) if _init_setup_model else None
+        if family is not None and family.name == fc.FROZEN_LAKE:
+            family = None
+        family_prior = None
+        if family is not None:
+            family_prior = self._family_prior(env, family, prior, prior_update, init, kwargs)
+            prior_update = None
+            kwargs = {**fc.FAMILY_PRIOR_Q, **kwargs}  # the families benchmark's prior row, unless told otherwise
         # SB3's load path (_init_setup_model=False) loads no prior: it comes from the zip's tensors
         loaded = None
-        if _init_setup_model:
+        if _init_setup_model and family is None:
             from gan_transfer.prior.registry import load_any_prior
 
             loaded = load_any_prior(prior)
-        conditional = bool(getattr(loaded, "conditional", False))
+        conditional = bool(getattr(loaded, "conditional", False)) or family is not None
         any_size = bool(getattr(loaded, "any_size", False))
         if requery_on_change is None:  # each conditional prior's benchmarked method (cond_any, cond_pull)
             requery_on_change = (CONDITIONAL_ANY_SIZE if any_size else CONDITIONAL)["requery_on_change"]
@@ -276,7 +287,12 @@ class GANQLearning(QLearning):
         self._query: ConditionalQuery | None = None
         #: the discriminator term of the current ``learn`` (a query gives it the newly conditioned discriminator)
         self._term: DiscriminatorTerm | None = None
-        if _init_setup_model:
+        #: with a task family's layout prior: the family, and the knowledge and plan (else ``None``)
+        self._family: Any = None
+        self._planner: fc.FamilyPlanner | None = None
+        if family_prior is not None:
+            self._setup_family(family, family_prior)
+        elif _init_setup_model:
             self._check_frozen_lake_env()
             loaded = fit_size(loaded, int(self.observation_space.n))  # an any-size prior at this env's side
             self._check_prior_size(loaded)
@@ -308,18 +324,86 @@ class GANQLearning(QLearning):
     # ----------------------------------------------------------------- the prior and the parts
 
     def _check_frozen_lake_env(self) -> None:
-        """Refuse an env whose table is not FrozenLake's (4 actions) before a prior is fitted to it."""
-        from gan_transfer.prior.family_shipped import family_of_env
-
+        """Refuse an env whose table is not FrozenLake's (4 actions) and that names no task family, before a
+        FrozenLake prior is fitted to it (a family env took its family's layout prior already)."""
         n_actions = getattr(self.action_space, "n", None)
         if n_actions is None or int(n_actions) == 4:
             return
-        family, actions = family_of_env(self.env), f"{int(n_actions)} actions"
-        what = f"task family {family!r} ({actions})" if family else f"an env with {actions}"
-        raise ValueError(f"GANQLearning's priors serve FrozenLake maps (4 actions); this env is {what}. A MiniGrid "
-                         "family's layout prior ships (gan_transfer.prior.family_shipped.resolve_family_prior), but "
-                         "GANQLearning does not use it yet: use QLearning here, or the families benchmark's rows "
-                         "(gan-transfer benchmark --preset families)")
+        raise ValueError(f"GANQLearning's FrozenLake priors serve FrozenLake maps (4 actions); this env has "
+                         f"{int(n_actions)} actions and names no task family (a registered id "
+                         "gan_transfer/<family>-v0, or a 'family' attribute holding the TaskFamily), so no layout "
+                         "prior serves it: use QLearning here")
+
+    # ----------------------------------------------------------------- a task family's layout prior
+
+    @staticmethod
+    def _family_prior(env: Any, family: Any, prior: Any, prior_update: str | None, init: str,
+                      kwargs: dict[str, Any]) -> Any:
+        """The layout prior of an env of a task family, with every setting that does not apply refused first."""
+        given = [name for name in fc.TD_ARGUMENTS if name in kwargs]
+        if given:
+            raise ValueError(f"with a task family's layout prior GANQLearning plans and makes no TD update: "
+                             f"{given} do not apply (its settings are gamma and the exploration_* schedule)")
+        if prior_update not in ("auto", None) or init != "zeros":
+            raise ValueError(f"with a task family's layout prior GANQLearning plans on the prior's belief: "
+                             f"prior_update={prior_update!r} and init={init!r} (the FrozenLake priors' "
+                             "discriminator term and global search) do not apply")
+        space = getattr(env, "observation_space", None)
+        if space is not None:
+            size = fc.family_size(family, int(space.n))
+        elif len(family.sizes) == 1:  # an env id: SB3 makes the env later; the family has one size
+            size = int(family.sizes[0])
+        else:
+            raise ValueError(f"task family {family.name!r} has several sizes: pass the env, not its id")
+        return fc.resolve_prior(prior, family, size)
+
+    def _setup_family(self, family: Any, prior: Any) -> None:
+        """A new family agent: store the prior and the initial knowledge as tensors, and make the first plan."""
+        n_states, n_actions = self._table_shape("a task family's layout prior")
+        size = fc.family_size(family, n_states)
+        if n_actions != family.n_actions:
+            raise ValueError(f"the env has {n_actions} actions; task family {family.name!r} has {family.n_actions}")
+        prior.check_family(family, size)
+        self._plan_record = fc.PlanRecord()
+        self._prior_metadata = dict(prior.metadata)
+        for name, tensor in fc.prior_tensors(prior).items():
+            self._add_tensor(_PRIOR_PREFIX + name, tensor)
+        for name, tensor in fc.initial_tensors(family, size).items():
+            self._add_tensor(fc.PREFIX + name, tensor)
+        self._setup_model()
+        self._attach_family(family, prior)
+        self._planner.plan()  # the table the agent starts from: the plan on the prior's belief
+
+    def _attach_family(self, family: Any, prior: Any) -> None:
+        """Make ``prior`` this agent's, on its stored knowledge (new, loaded, or after ``set_parameters``)."""
+        n_states = int(self.observation_space.n)
+        size = fc.family_size(family, n_states)
+        prior.check_family(family, size)
+        if not hasattr(self, "_plan_record"):  # a zip saved without it (exclude=...): no plan made yet
+            self._plan_record = fc.PlanRecord()
+        self.prior, self._family, self.conditional = prior, family, True
+        self._query, self._term = None, None
+        self._planner = fc.FamilyPlanner(family, size, prior, self.extra_tensors.as_dict(fc.PREFIX), self.q_table,
+                                         self.gamma, self._plan_record)
+
+    def _loaded_family(self, prior: Any) -> Any:
+        """The family of a loaded family agent: its env's, or the registered family its prior names."""
+        from gan_transfer.families.registry import FAMILIES, get_family
+
+        family = self._family
+        if family is None and self.env is not None:
+            family = fc.env_family(self.env)
+        if family is None or family.name == fc.FROZEN_LAKE and prior.family_name != fc.FROZEN_LAKE:
+            if prior.family_name not in FAMILIES:
+                raise ValueError(f"the agent's layout prior is of task family {prior.family_name!r}, which is not "
+                                 "registered: load it with env= an env of that family (carrying the family object)")
+            family = get_family(prior.family_name)
+        return family
+
+    @property
+    def family_plans(self) -> int:
+        """Plans made on a task family's layout prior so far (0 without one)."""
+        return self._plan_record.plans if self._planner is not None else 0
 
     def _attach_prior(self, prior: Any) -> None:
         """Make ``prior`` this agent's (new, loaded, or rebuilt after ``set_parameters``)."""
@@ -371,7 +455,10 @@ class GANQLearning(QLearning):
 
     @property
     def knowledge(self) -> np.ndarray | None:
-        """Tile codes learnt so far (frozen 0, hole 1, goal 2, unknown 3); ``None`` without a conditional prior."""
+        """Tile codes learnt so far (frozen 0, hole 1, goal 2, unknown 3); with a task family's layout prior, one
+        code per cell (the family's ``knowledge_codes``); ``None`` without a conditional prior."""
+        if self._planner is not None:
+            return self._planner.knowledge
         return None if self._query is None else self._query.knowledge
 
     @property
@@ -427,7 +514,7 @@ class GANQLearning(QLearning):
     # ----------------------------------------------------------------- storage
 
     def _excluded_save_params(self) -> list[str]:
-        return [*super()._excluded_save_params(), "prior", "_query", "_term"]
+        return [*super()._excluded_save_params(), "prior", "_query", "_term", "_family", "_planner"]
 
     @classmethod
     def _saved_attributes(cls) -> dict[str, ser.Codec]:
@@ -456,6 +543,7 @@ class GANQLearning(QLearning):
             "_term_record": TERM_RECORD,
             "_search_record": SEARCH_RECORD,
             "_query_record": cond.QUERY_RECORD,
+            "_plan_record": fc.PLAN_RECORD,  # a family agent's only
             "_prior_metadata": ser.PlainDict(),
             "_prior_name": ser.Str(),
         }
@@ -468,6 +556,13 @@ class GANQLearning(QLearning):
 
         tensors = {k: v.clone() for k, v in self.extra_tensors.as_dict(_PRIOR_PREFIX).items()}
         fmt = self._prior_metadata.get("format")
+        from gan_transfer.prior.family_prior import FORMAT as FAMILY_FORMAT
+
+        if fmt == FAMILY_FORMAT:  # a task family's layout prior, with the agent's knowledge and plan
+            prior = fc.prior_from_tensors(tensors, self._prior_metadata, "the agent's layout prior (metadata and "
+                                                                           "prior tensors)")
+            self._attach_family(self._loaded_family(prior), prior)
+            return
         classes = prior_classes()
         if fmt is not None and fmt not in classes:
             raise ValueError(f"the agent's prior has format {fmt!r}; known prior formats are {sorted(classes)}")
@@ -492,6 +587,8 @@ class GANQLearning(QLearning):
         """
         from gan_transfer.benchmark.priors import prior_id
 
+        if self._planner is not None:
+            return self._family_hyperparameters()
         hp = super().hyperparameters()
         hp.update(prior=self._prior_name, prior_id=prior_id(self.prior) if self.prior is not None else "none",
                   prior_format=str(self._prior_metadata.get("format", "unknown")), conditional=self.conditional,
@@ -515,12 +612,25 @@ class GANQLearning(QLearning):
                 hp["proposal_mode"] = self.proposal_mode
         return hp
 
+    def _family_hyperparameters(self) -> dict[str, float | int | str | bool]:
+        """A family agent's settings: :class:`QLearning`'s but the TD ones (it makes no TD update), its prior's
+        name, id and format, and the family's name."""
+        hp = super().hyperparameters()
+        for key in ("learning_rate", "failure_penalty"):
+            hp.pop(key, None)
+        hp.update(td=False, prior=self._prior_name, prior_id=fc.family_prior_id(self.prior),
+                  prior_format=str(self._prior_metadata.get("format", "unknown")), conditional=True,
+                  family=self._family.name, prior_update="none")
+        return hp
+
     def initialisation(self) -> dict[str, float | str]:
-        """Where the table starts: global search's best sample, a conditional prior's first proposal, or
-        :meth:`QLearning.initialisation`'s.
+        """Where the table starts: global search's best sample, a conditional prior's first proposal, a task family
+        prior's plan, or :meth:`QLearning.initialisation`'s.
 
         :return: ``{"init": ...}`` (with ``q_init_value`` for a value).
         """
+        if getattr(self, "_planner", None) is not None:
+            return {"init": "plan"}
         if self.init == "global_search":
             return {"init": "global_search"}
         if self.conditional and self.proposal_init:
@@ -538,6 +648,33 @@ class GANQLearning(QLearning):
             self._query.end_episodes(infos, dones)
             if self._query.due(self._episodes_seen):
                 self.requery()
+
+    def _exact_evaluator(self) -> Any:
+        """A family agent's exact evaluation uses the family's exact model (:class:`fc.FamilyEvaluator`)."""
+        if self._planner is None:
+            return super()._exact_evaluator()
+        self._resolve_eval_freq()
+        if not self.eval_freq or not has_tensorboard(self.logger):
+            return None
+        return fc.FamilyEvaluator(self._family, self.env)
+
+    def _evaluate_exactly(self) -> int:
+        """A family agent's exact evaluation: ``eval/exact_success`` and its fraction of the layout's optimum by the
+        family's exact model (no ``policy/map`` image: it draws FrozenLake maps only)."""
+        if self._planner is None:
+            return super()._evaluate_exactly()
+        step = int(self.num_timesteps)
+        values = self._evaluator.evaluate(self.q_table)
+        write_scalars(self.logger, values, step)
+        self.exact_evaluations.append((step, values))
+        return (step // self.eval_freq + 1) * self.eval_freq
+
+    def _collect(self, callback: Any, total_timesteps: int, log_interval: int | None) -> None:
+        if self._planner is None:
+            super()._collect(callback, total_timesteps, log_interval)
+            return
+        self._planner.gamma = self.gamma  # the setting as it is now
+        fc.collect(self, self._planner, callback, total_timesteps, log_interval)
 
     def _before_training(self, total_timesteps: int) -> None:
         if self._query is not None:

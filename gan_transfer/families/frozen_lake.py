@@ -174,6 +174,9 @@ class FrozenLakeFamily(TaskFamily):
     def make_env(self, layout: Sequence[str] | str, **kwargs: Any) -> gym.Env:
         """``gym.make("RandomisedFrozenLake-v0", desc=layout, ...)`` with the family's reward, slip and limit.
 
+        The env carries the family as its ``family`` attribute (the id is FrozenLake's for every subclass), so
+        ``GANQLearning(env, prior=<path>)`` finds a subclass's family from the env.
+
         :param layout: the map.
         :param kwargs: more arguments of ``gym.make`` (``render_mode``, ...).
         """
@@ -181,7 +184,9 @@ class FrozenLakeFamily(TaskFamily):
 
         rows = self.check_layout(layout)
         kwargs.setdefault("max_episode_steps", self.max_steps(len(rows)))
-        return gym.make(self.env_ids[0], desc=list(rows), reward=self.reward, is_slippery=self.is_slippery, **kwargs)
+        env = gym.make(self.env_ids[0], desc=list(rows), reward=self.reward, is_slippery=self.is_slippery, **kwargs)
+        env.family = self
+        return env
 
     def conditional_sampler(self, size: int) -> ConditionalSampler | None:
         """Posterior draws of maps: known tiles kept, unknown ones frozen with ``p``, redrawn until connected.
