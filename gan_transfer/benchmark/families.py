@@ -581,13 +581,20 @@ def run_from_args(args: Any) -> int:
 
     Reads ``--out`` (default ``runs/benchmark/families``), ``--family``, ``--sizes``, ``--seeds``, ``--n-maps``
     (layouts per family), ``--timesteps``, ``--methods`` (rows of :data:`FAMILY_ROWS`), ``--tuned-record``,
-    ``--publish`` and ``--quiet``; the flags of other presets are refused.
+    ``--publish`` and ``--quiet``; the flags of other presets are refused. With ``--cross-check N``: the families
+    cross-check instead, on N layouts per family
+    (:func:`gan_transfer.benchmark.families_crosscheck.run_from_args`).
     """
     for flag, value in (("--mixture-prior", args.mixture_prior), ("--extra-prior", args.extra_prior),
-                        ("--cross-check", args.cross_check or None), ("--eval-every", args.eval_every),
-                        ("--compare", args.compare)):
+                        ("--eval-every", args.eval_every), ("--compare", args.compare),
+                        *((("--n-maps", args.n_maps),) if args.cross_check else ())):
         if value is not None:
-            raise ValueError(f"{flag} does not apply to --preset families (its grid and rows are its own)")
+            raise ValueError(f"{flag} does not apply to --preset families{' --cross-check' * bool(args.cross_check)} "
+                             "(its grid and rows are its own)")
+    if args.cross_check:
+        from gan_transfer.benchmark.families_crosscheck import run_from_args as run_crosscheck
+
+        return run_crosscheck(args)
     runs = run_families(out=args.out or "runs/benchmark/families", families=args.family, n_layouts=args.n_maps,
                         seeds=args.seeds, timesteps=args.timesteps, rows=list(args.methods) if args.methods else None,
                         publish=args.publish, progress=not args.quiet, log=print, tuned_record=args.tuned_record,
