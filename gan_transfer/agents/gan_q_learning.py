@@ -21,6 +21,15 @@ own module with its own state:
   (``prior_update``) uses the conditional discriminator under the knowledge of the latest query. The
   knowledge assumes one map per agent (``resample="never"``).
 
+On an env of a task family (a MiniGrid crossing ``gym.make("gan_transfer/<family>-v0")``, or a family of the
+user's, e.g. ``FrozenLakeFamily`` subclasses' ``make_env``), the prior is the family's layout prior
+(:mod:`gan_transfer.agents.family_conditional`): ``prior="conditional"`` takes the family's shipped one and
+``prior=<path>`` one trained with ``gan-transfer train-family-prior``. The agent is then the families benchmark's
+``prior`` row: it tracks its knowledge of the layout by the family's rule, plans with the family's rules on the
+prior's belief under that knowledge (at the start, at once on a newly found wall, lava or hole, and at the end of an
+episode that taught it something), acts epsilon-greedy on the plan (0.05 throughout, gamma 0.99) and makes no TD
+update. The package's own FrozenLake envs keep the FrozenLake priors above.
+
 The gradient of the discriminator runs in numpy (the prior's ``numpy_discriminator``), so torch
 stays out of the step loop. The prior travels inside the agent's zip as tensors plus JSON metadata,
 and so do the conditional agent's knowledge and proposal; ``load`` rebuilds the prior without the
@@ -136,11 +145,25 @@ class GANQLearning(QLearning):
     :data:`gan_transfer.presets.CONDITIONAL_ANY_SIZE` (the any-size conditional prior, ``prior="conditional"``)
     and :data:`gan_transfer.presets.CONDITIONAL` (the 4x4-only one, ``prior="conditional_4x4"``).
 
-    :param env: the environment (Discrete spaces; the prior's map size).
+    On an env of a task family (its registered id ``gan_transfer/<family>-v0``, MiniGrid wrapper envs included,
+    or a ``family`` attribute holding the :class:`~gan_transfer.families.base.TaskFamily`), the prior is the
+    family's layout prior and the agent plans on it (module docs; :mod:`gan_transfer.agents.family_conditional`):
+    its knowledge of the layout tracked by the family's rule from every transition, its table the family's rules
+    planned on the prior's belief under that knowledge (at the start, at once on a newly found cell that is not the
+    free tile, at the end of an episode that changed its knowledge), epsilon-greedy acting and no TD update. Its
+    defaults are the families benchmark's prior row's (:data:`gan_transfer.presets.MODEL_BASED`: epsilon 0.05
+    throughout, gamma 0.99); its settings are ``gamma``, the ``exploration_*`` schedule, ``seed``,
+    ``tensorboard_log`` (``eval/exact_success`` by the family's exact model, no ``policy/map``) and ``eval_freq``;
+    a TD setting (``learning_rate``, ``failure_penalty``, ``q_init``, ``exploration``, ``l2_*``), ``prior_update``
+    or ``init="global_search"`` is a ``ValueError``.
+
+    :param env: the environment (Discrete spaces; the prior's map size), or an env of a task family.
     :param prior: a checkpoint path (its JSON says whether it is conditional), ``"default"`` (the shipped
         4x4 prior), ``"conditional"`` (the shipped experience-conditioned prior for every map size),
         ``"conditional_4x4"`` (the 4x4-only one), a ``PolicyGAN`` or a
-        ``ConditionalPolicyGAN``.
+        ``ConditionalPolicyGAN``. On an env of a task family: ``"conditional"`` (the family's shipped layout
+        prior), the path of a family prior's checkpoint, or a ``FamilyPrior``; a prior of another family, or a
+        family with no shipped prior, is a ``ValueError`` naming both.
     :param policy: ``"QTablePolicy"``.
     :param prior_update: ``"auto"`` (default): ``"pair"`` with an unconditional prior, ``None`` with a
         conditional one (its default is the benchmark's ``cond_pull``: start from the prior's proposal
