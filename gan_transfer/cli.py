@@ -658,7 +658,10 @@ def _setup_benchmark(sub: argparse._SubParsersAction) -> None:
                    help="instead: run every --methods row (default vanilla,vanilla_tuned) with the SB3 agent and the "
                         "lockstep engine on N held-out maps x --seeds (default 3) x --timesteps (default 20000); "
                         "exit 1 when a row's paired difference of final success has a 95 %% interval that excludes 0 "
-                        "and exceeds 0.05; no verdict (exit 0) below 10 paired runs (N x seeds); default 0: off")
+                        "and exceeds 0.05; no verdict (exit 0) below 10 paired runs (N x seeds); default 0: off. "
+                        "--preset families: N held-out layouts per family x --seeds (default 2), rows --methods "
+                        "(default vanilla,optimistic,ucb,prior), each at a mid-learning budget found on the engine; "
+                        "outputs in <out>/crosscheck/")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     p.set_defaults(func=_cmd_benchmark)
 

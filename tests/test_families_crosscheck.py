@@ -129,3 +129,13 @@ def test_bad_input_refused_before_any_work(tmp_path):
     assert not (tmp_path / "crosscheck").exists()
     assert main(["benchmark", "--preset", "families", "--cross-check", "5", "--n-maps", "3",
                  "--out", str(tmp_path)]) != 0
+
+
+def test_one_run_serves_the_ladder_only_where_the_budget_changes_nothing(lake):
+    family, layouts, _ = lake
+    rows = resolved_rows(family, SIZE, 1000, ["ucb", "optimistic", "prior"])
+    assert fcc.budget_free(rows["ucb"]) and fcc.budget_free(rows["prior"]) and not fcc.budget_free(rows["optimistic"])
+    from gan_transfer.benchmark.families import run_row
+
+    long = run_row(family, rows["ucb"], layouts[:2], [5], np.array([100, 300]))[5]["success"][:, 0]
+    np.testing.assert_array_equal(long, fcc.engine_final_success(family, rows["ucb"], layouts[:2], [5], 100)[:, 0])

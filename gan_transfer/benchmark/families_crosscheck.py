@@ -57,7 +57,7 @@ from gan_transfer.benchmark.families import (
     resolved_rows,
     run_row,
 )
-from gan_transfer.benchmark.methods import JobConfig
+from gan_transfer.benchmark.methods import JobConfig, engine_settings
 from gan_transfer.benchmark.metrics import bootstrap_difference
 from gan_transfer.families import exact
 from gan_transfer.families.base import TaskFamily, layout_id
@@ -124,7 +124,8 @@ def mid_learning_budget(family: TaskFamily, row: FamilyRow, layouts: Sequence[Se
     """The ladder's budget at which the row's engine runs are mid-learning (module docs).
 
     Runs the ladder in ascending order on seeds ``LADDER_SEED_OFFSET ..`` and stops after the first budget past
-    :data:`MID_LEARNING`'s upper end.
+    :data:`MID_LEARNING`'s upper end; a row whose runs do not depend on the budget (:func:`budget_free`) is one run
+    evaluated at every budget.
 
     :param family: the family.
     :param row: the (resolved) row.
@@ -137,15 +138,33 @@ def mid_learning_budget(family: TaskFamily, row: FamilyRow, layouts: Sequence[Se
     seeds = [LADDER_SEED_OFFSET + k for k in range(n_seeds)]
     low, high = MID_LEARNING
     found: dict[int, float] = {}
-    for budget in sorted(int(b) for b in ladder):
-        final = engine_final_success(family, row, layouts, seeds, budget)
-        found[budget] = float((final / np.maximum(optimum[:, None], 1e-12)).mean())
-        if found[budget] > high:
-            break
+    budgets = sorted(int(b) for b in ladder)
+    scale = np.maximum(optimum[:, None], 1e-12)
+    if budget_free(row):  # one run evaluated at every budget is the runs of each budget
+        res = run_row(family, row, layouts, seeds, np.array(budgets, dtype=np.int64))
+        for k, budget in enumerate(budgets):
+            found[budget] = float((np.stack([res[s]["success"][:, k] for s in seeds], axis=1) / scale).mean())
+            if found[budget] > high:
+                break
+    else:
+        for budget in budgets:
+            found[budget] = float((engine_final_success(family, row, layouts, seeds, budget) / scale).mean())
+            if found[budget] > high:
+                break
     inside = [b for b, f in found.items() if low <= f <= high]
     if not inside:
         return None, found
     return min(inside, key=lambda b: (abs(found[b] - 0.5), b)), found
+
+
+def budget_free(row: FamilyRow) -> bool:
+    """Whether the row's runs do not depend on the budget (no schedule): a run's state after ``b`` steps is then a
+    run of budget ``b`` (UCB and the planning rows; epsilon-greedy rows decay their epsilon over the budget)."""
+    if row.spec is None:
+        return True
+    from gan_transfer.engine import EpsilonSchedule
+
+    return not isinstance(engine_settings(row.spec)["epsilon"], EpsilonSchedule)
 
 
 def engine_final_success(family: TaskFamily, row: FamilyRow, layouts: Sequence[Sequence[str]], seeds: Sequence[int],
