@@ -207,6 +207,7 @@ class KnowledgeTracking(Component):
         if run.family is not None:
             run.knowledge = run.family.knowledge(run.size, run.n_runs)
             self._free = _free_codes(run.family)
+            self._before = np.empty_like(np.asarray(run.knowledge.codes))
             return
         starts = np.unique(run.model.start)
         start = int(starts[0]) if len(starts) == 1 else None
@@ -214,11 +215,15 @@ class KnowledgeTracking(Component):
 
     def step(self, run: RunState) -> None:
         if run.family is not None:
-            before = run.knowledge.codes.copy()
-            run.learnt = np.asarray(run.knowledge.observe(run.state, run.next_state, run.reward, run.terminated),
-                                    dtype=bool)
-            changed = (run.knowledge.codes != before) & ~np.isin(run.knowledge.codes, self._free)
-            run.found_hole = run.learnt & changed.any(axis=1)
+            before = self._before
+            np.copyto(before, run.knowledge.codes)
+            run.learnt = learnt = np.asarray(run.knowledge.observe(run.state, run.next_state, run.reward,
+                                                                   run.terminated), dtype=bool)
+            run.found_hole = found = np.zeros(learnt.shape, dtype=bool)
+            if learnt.any():  # a run that learnt nothing found nothing: compare only the runs that learnt
+                runs = np.flatnonzero(learnt)
+                codes = np.asarray(run.knowledge.codes)[runs]
+                found[runs] = ((codes != before[runs]) & ~np.isin(codes, self._free)).any(axis=1)
             return
         codes, rows, nxt = run.knowledge.codes, run.rows, run.next_state
         before = codes[rows, nxt]

@@ -21,7 +21,6 @@ import numpy as np
 
 FLOOR, WALL, LAVA, GOAL, UNKNOWN = 0, 1, 2, 3, 4
 KNOWLEDGE_CODES = ("floor", "wall", "lava", "goal", "unknown")
-_DIRECTIONS = np.array([(1, 0), (0, 1), (-1, 0), (0, -1)])
 
 
 class CellKnowledge:
@@ -40,6 +39,7 @@ class CellKnowledge:
         self.size, self.n_runs, self.assume_frame = int(size), int(n_runs), bool(assume_frame)
         self.n_cells = self.size * self.size
         self.codes = np.empty((self.n_runs, self.n_cells), dtype=np.int8)
+        self._rows = np.arange(self.n_runs)
         self.reset()
 
     def reset(self, runs: np.ndarray | None = None) -> None:
@@ -65,29 +65,25 @@ class CellKnowledge:
         :param runs: ``[n]`` run indices (default: every run, in order).
         :return: ``[n]`` bool, whether the run learnt a cell it did not know.
         """
-        rows = np.arange(self.n_runs) if runs is None else np.asarray(runs, dtype=np.int64).reshape(-1)
+        rows = self._rows if runs is None else np.asarray(runs, dtype=np.int64).reshape(-1)
         s = np.asarray(states, dtype=np.int64).reshape(-1)
         nxt = np.asarray(next_states, dtype=np.int64).reshape(-1)
         r = np.asarray(rewards, dtype=np.float64).reshape(-1)
         term = np.asarray(terminated, dtype=bool).reshape(-1)
         if not (len(s) == len(nxt) == len(r) == len(term) == len(rows)):
             raise ValueError("states, next_states, rewards, terminated and runs must have one entry per run")
-        n_states = self.n_cells * 4
-        if s.size and (min(s.min(), nxt.min()) < 0 or max(s.max(), nxt.max()) >= n_states):
-            raise ValueError(f"states must lie in 0..{n_states - 1}")
-        cell, direction, cell2 = s // 4, s % 4, nxt // 4
-        forward = direction == nxt % 4
-        blocked = forward & (cell == cell2)
-        front = (cell // self.size + _DIRECTIONS[direction, 1]) * self.size + cell % self.size + _DIRECTIONS[
-            direction, 0]
-        target = np.where(blocked, front, cell2)
-        code = np.where(blocked, WALL, np.where(term, np.where(r > 0.0, GOAL, LAVA), FLOOR)).astype(np.int8)
-        before_here = self.codes[rows, cell].copy()
-        before_target = self.codes[rows, np.clip(target, 0, self.n_cells - 1)].copy()
-        self.codes[rows, cell] = FLOOR
-        ahead = forward & (target >= 0) & (target < self.n_cells)  # a forward step: the target cell is learnt
-        self.codes[rows[ahead], target[ahead]] = code[ahead]
-        return (before_here != FLOOR) | (ahead & (before_target != code))
+        if runs is not None:
+            if rows.size and (rows.min() < -self.n_runs or rows.max() >= self.n_runs):
+                raise ValueError(f"runs must index the {self.n_runs} runs")
+            rows = rows % self.n_runs  # numpy's negative indices
+        from gan_transfer.families.minigrid_observe import observe_kernel
+
+        # compiled: a forward step learns the cell ahead (a wall when blocked, else what was entered), every step
+        # the acting cell (floor); see the module's docs for the rules
+        learnt = np.empty(len(rows), dtype=bool)
+        if not observe_kernel(self.codes, rows, s, nxt, r, term, self.size, learnt):
+            raise ValueError(f"states must lie in 0..{self.n_cells * 4 - 1}")
+        return learnt
 
     def one_hot(self) -> np.ndarray:
         """``[n_runs, n_cells, 5]`` float32 one-hot knowledge (floor, wall, lava, goal, unknown)."""
