@@ -26,12 +26,21 @@ from __future__ import annotations
 
 import numpy as np
 
+from gan_transfer.engine import step_kernels
 from gan_transfer.envs.model import MapModel, evaluate_greedy, step_rewards
 from gan_transfer.families import exact
 from gan_transfer.families.sparse_model import SparseModel
 
 #: what one step gives back: ``(next_state, reward, terminated, at_goal)``, each ``[R]``
 Outcome = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]
+#: what one compiled step gives back: ``(action, next_state, reward, terminated, at_goal, ended)``, each ``[R]``
+Transition = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]
+
+
+def _outputs(n: int) -> Transition:
+    """Fresh arrays of one step's transition (a component may keep the previous step's)."""
+    return (np.empty(n, dtype=np.int64), np.empty(n, dtype=np.int64), np.empty(n), np.empty(n, dtype=bool),
+            np.empty(n, dtype=bool), np.empty(n, dtype=bool))
 
 
 class MapDynamics:
@@ -46,8 +55,11 @@ class MapDynamics:
 
     def __init__(self, model: MapModel, reward: str, max_steps: int) -> None:
         self.model, self.max_steps = model, int(max_steps)
-        self.goal_reward = step_rewards(reward, model.size, self.max_steps)
+        self.goal_reward = np.ascontiguousarray(step_rewards(reward, model.size, self.max_steps), dtype=np.float64)
         self.start = model.start
+        self._outcomes = np.ascontiguousarray(model.outcomes, dtype=np.int64)
+        self._goal = np.ascontiguousarray(model.goal, dtype=bool)
+        self._terminal = np.ascontiguousarray(model.terminal, dtype=bool)
 
     def step(self, rows: np.ndarray, state: np.ndarray, action: np.ndarray, u: np.ndarray,
              ep_t: np.ndarray) -> Outcome:
@@ -56,6 +68,17 @@ class MapDynamics:
         nxt = m.outcomes[rows, state, action, (u * 3.0).astype(np.int64)]
         at_goal = m.goal[rows, nxt]
         return nxt, np.where(at_goal, self.goal_reward[ep_t - 1], 0.0), m.terminal[rows, nxt], at_goal
+
+    def act(self, q: np.ndarray, state: np.ndarray, keys: np.ndarray, t: int, epsilon: float,
+            ep_t: np.ndarray, max_steps: int) -> Transition:
+        """Step ``t`` of every run, compiled: its draws, epsilon-greedy action on ``q`` and outcome (``ep_t``: the
+        episode's step, 1-based; ``ended`` at ``max_steps``). The same numbers as
+        :func:`~gan_transfer.engine.streams.stream_uniforms`, :func:`~gan_transfer.updates.epsilon_greedy` and
+        :meth:`step` (:mod:`gan_transfer.engine.step_kernels`)."""
+        out = _outputs(len(state))
+        step_kernels.map_step(keys, np.uint64(3 * t), q, state, float(epsilon), ep_t, int(max_steps), self._outcomes,
+                              self._goal, self._terminal, self.goal_reward, *out)
+        return out
 
     def evaluate(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``([R] success probability, [R] inverse-steps return)`` of each run's greedy policy, exactly."""
@@ -73,7 +96,7 @@ class SparseDynamics:
         self.model = model
         self.n_actions, self.max_steps = model.n_actions, model.max_steps
         self.start = model.start
-        self.step_scale = np.asarray(model.step_scale, dtype=np.float64)
+        self.step_scale = np.ascontiguousarray(model.step_scale, dtype=np.float64)
         probs = np.asarray(model.probs, dtype=np.float64)
         self.single = probs.shape[-1] == 1  # a deterministic world (MiniGrid): no draw needed
         cum = np.cumsum(probs, axis=-1)
@@ -81,6 +104,23 @@ class SparseDynamics:
         k = np.arange(probs.shape[-1])
         last = (probs.shape[-1] - 1) - np.argmax((probs > 0)[..., ::-1], axis=-1)
         self.cumulative = np.where(k >= last[..., None], np.inf, cum)
+        self._next_states = np.ascontiguousarray(model.next_states, dtype=np.int64)
+        self._rewards = np.ascontiguousarray(model.rewards, dtype=np.float64)
+        self._terminal = np.ascontiguousarray(model.terminal, dtype=bool)
+        self._success = np.ascontiguousarray(model.success, dtype=bool)
+        self._cumulative = np.ascontiguousarray(self.cumulative, dtype=np.float64)
+
+    def act(self, q: np.ndarray, state: np.ndarray, keys: np.ndarray, t: int, epsilon: float,
+            ep_t: np.ndarray, max_steps: int) -> Transition:
+        """Step ``t`` of every run, compiled: its draws, epsilon-greedy action on ``q`` and outcome (``ep_t``: the
+        episode's step, 1-based; ``ended`` at ``max_steps``). The same numbers as
+        :func:`~gan_transfer.engine.streams.stream_uniforms`, :func:`~gan_transfer.updates.epsilon_greedy` and
+        :meth:`step` (:mod:`gan_transfer.engine.step_kernels`)."""
+        out = _outputs(len(state))
+        step_kernels.sparse_step(keys, np.uint64(3 * t), q, state, float(epsilon), ep_t, int(max_steps),
+                                 self._next_states, self._cumulative, self.single, self._rewards, self.step_scale,
+                                 self._terminal, self._success, *out)
+        return out
 
     def step(self, rows: np.ndarray, state: np.ndarray, action: np.ndarray, u: np.ndarray,
              ep_t: np.ndarray) -> Outcome:

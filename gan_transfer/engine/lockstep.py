@@ -42,6 +42,7 @@ from typing import Any
 
 import numpy as np
 
+from gan_transfer.engine import step_kernels
 from gan_transfer.engine.components import Component, KnowledgeTracking, PriorTerm
 from gan_transfer.engine.dynamics import MapDynamics, SparseDynamics, run_model
 from gan_transfer.engine.exploration import UCBExploration
@@ -369,6 +370,12 @@ def _settings(learning_rate: Any, gamma: float, failure_penalty: float, explorat
     return settings
 
 
+def _compiled(q: np.ndarray, state: np.ndarray, keys: np.ndarray) -> bool:
+    """Whether the compiled step applies: C-ordered float64 tables, int64 states and uint64 keys (else numpy's)."""
+    return (q.dtype == np.float64 and q.flags.c_contiguous and state.dtype == np.int64 and keys.dtype == np.uint64
+            and state.ndim == 1 and keys.ndim == 1)
+
+
 def _loop(run: RunState, curves: _Curves, comps: list[Component], dynamics: MapDynamics | SparseDynamics,
           learning_rate: float, gamma: float, epsilon: float | EpsilonSchedule, max_steps: int, penalty: float,
           td: bool, bar: Any, ucb: UCBExploration | None = None) -> None:
@@ -379,23 +386,29 @@ def _loop(run: RunState, curves: _Curves, comps: list[Component], dynamics: MapD
     ep_t = np.zeros(run.n_runs, dtype=np.int64)
     ep_ret = np.zeros(run.n_runs)
     timesteps, eval_every = run.timesteps, run.eval_every
+    compiled = _compiled(q, state, keys)
     for t in range(timesteps):
         eps = epsilon(t, timesteps) if isinstance(epsilon, EpsilonSchedule) else float(epsilon)
-        u = stream_uniforms(keys, t * DRAWS_PER_STEP, DRAWS_PER_STEP)
-        action = epsilon_greedy(np.argmax(q[rows, state], axis=1), u[:, 0], (u[:, 1] * n_actions).astype(np.int64),
-                                eps)
         ep_t += 1
-        nxt, r, term, at_goal = world(rows, state, action, u[:, 2], ep_t)
-        ended = term | (ep_t >= max_steps)
-        if td and ucb is None:
-            target = td_target(r, q[rows, nxt].max(axis=1), gamma, bootstrap_weight(term))
-            q_sa = td_update(q[rows, state, action], target, learning_rate)
-        elif td:  # UCB: the k-th visit's step size and bonus, the bootstrapped value bounded by v_max
-            alpha, bonus = ucb.step_sizes(rows, state, action)
-            next_max = np.minimum(q[rows, nxt].max(axis=1), ucb.bound)
-            q_sa = td_update(q[rows, state, action], td_target(r + bonus, next_max, gamma, bootstrap_weight(term)),
-                             alpha)
-        if td:
+        if compiled:  # the same draws, action and outcome as the expressions below (engine.step_kernels)
+            action, nxt, r, term, at_goal, ended = dynamics.act(q, state, keys, t, eps, ep_t, max_steps)
+        else:
+            u = stream_uniforms(keys, t * DRAWS_PER_STEP, DRAWS_PER_STEP)
+            action = epsilon_greedy(np.argmax(q[rows, state], axis=1), u[:, 0],
+                                    (u[:, 1] * n_actions).astype(np.int64), eps)
+            nxt, r, term, at_goal = world(rows, state, action, u[:, 2], ep_t)
+            ended = term | (ep_t >= max_steps)
+        if td and ucb is None and compiled:  # the TD step and failure penalty below, compiled
+            step_kernels.td_step(q, state, action, nxt, r, term, ended, at_goal, gamma, learning_rate, penalty)
+        elif td:
+            if ucb is None:
+                target = td_target(r, q[rows, nxt].max(axis=1), gamma, bootstrap_weight(term))
+                q_sa = td_update(q[rows, state, action], target, learning_rate)
+            else:  # UCB: the k-th visit's step size and bonus, the bootstrapped value bounded by v_max
+                alpha, bonus = ucb.step_sizes(rows, state, action)
+                next_max = np.minimum(q[rows, nxt].max(axis=1), ucb.bound)
+                q_sa = td_update(q[rows, state, action],
+                                 td_target(r + bonus, next_max, gamma, bootstrap_weight(term)), alpha)
             if penalty:
                 q_sa = penalise_failure(q_sa, penalty, ended, at_goal)
             q[rows, state, action] = q_sa
