@@ -171,10 +171,22 @@ class FamiliesPreset:
 
 _MINIGRID = ("LavaCrossingS9N2", "LavaCrossingS9N3", "LavaCrossingS11N5", "SimpleCrossingS9N2",
              "SimpleCrossingS9N3", "SimpleCrossingS11N5")
-#: the budgets are a first choice, not yet the one at which the best prior-free row reaches 0.9 of the optimum
+#: the rungs the budget rule picks from
+BUDGET_LADDER = (100_000, 300_000, 1_000_000)
+#: how each entry's budget was chosen (the preset's entries below follow it)
+BUDGET_RULE = ("the smallest rung of 100k, 300k, 1M timesteps at which the best prior-free model-free row (Q-learning, "
+               "optimistic, UCB with the tuned-vanilla settings, probed on 10 validation layouts) ends at 0.9 of the "
+               "optimum or more; capped at 300k, the largest the whole preset affords within 60 minutes on 2 cores "
+               "(LavaCrossing: no row reaches 0.9 of the optimum by 300k, and the tuned-vanilla Q-learning is at 0.6 "
+               "of it at 1M on LavaCrossingS9N2)")
+#: the budgets of :data:`BUDGET_RULE` (benchmarks/results/families/README.md gives the probe)
 FAMILIES_PRESET = FamiliesPreset("families", entries=(
-    *(FamilyEntry(name, 11 if "S11" in name else 9, 100_000) for name in _MINIGRID),
-    FamilyEntry(EXAMPLE_FAMILY, 6, 50_000), FamilyEntry(EXAMPLE_FAMILY, 8, 100_000)))
+    *(FamilyEntry(name, 11 if "S11" in name else 9, 100_000 if name.startswith("SimpleCrossingS9") else 300_000)
+      for name in _MINIGRID),
+    FamilyEntry(EXAMPLE_FAMILY, 6, 100_000), FamilyEntry(EXAMPLE_FAMILY, 8, 300_000)))
+#: the families tuned-baselines record that ships in the package: ``tune-baselines --family`` of every entry of
+#: :data:`FAMILIES_PRESET` at its budget (benchmarks/results/tune_baselines/families/ holds the candidates' runs)
+SHIPPED_FAMILY_RECORD = Path(__file__).resolve().with_name("tuned_family_baselines.json")
 
 
 def evaluation_grid(timesteps: int, fine_until: int = 2000, fine_every: int = 10, n_log: int = 40) -> np.ndarray:
@@ -416,10 +428,33 @@ def family_folder(out: str | os.PathLike, family: TaskFamily, size: int) -> Path
     return Path(out) / f"{family.name}_{int(size)}"
 
 
+def effective_record(family: TaskFamily, size: int, timesteps: int,
+                     tuned_record: str | os.PathLike | None) -> str | os.PathLike | None:
+    """The tuned-baselines record the learning rows read: the one given, else the shipped one where it holds a search
+    of (family, size, budget), else ``None`` (the tuned-vanilla settings, which the rows' labels say)."""
+    from gan_transfer.benchmark.tune_family import holds_search
+
+    if tuned_record is not None:
+        return tuned_record
+    if SHIPPED_FAMILY_RECORD.exists() and holds_search(SHIPPED_FAMILY_RECORD, family, size, timesteps):
+        return SHIPPED_FAMILY_RECORD
+    return None
+
+
+def _record_name(family: TaskFamily, size: int, timesteps: int, tuned_record: str | os.PathLike | None) -> str | None:
+    """How config.json names the record the learning rows read (the shipped one by its package path)."""
+    record = effective_record(family, size, timesteps, tuned_record)
+    if record is None:
+        return None
+    if Path(record) == SHIPPED_FAMILY_RECORD:
+        return "gan_transfer/benchmark/tuned_family_baselines.json (shipped)"
+    return str(record)
+
+
 def resolved_rows(family: TaskFamily, size: int, timesteps: int, rows: Sequence[str],
                   tuned_record: str | os.PathLike | None = None) -> dict[str, FamilyRow]:
     """The rows to run: the ``prior`` row with the family's layout prior (:func:`family_layout_prior`), and the
-    learning rows with the settings tuned for (family, size, budget) when a record is given."""
+    learning rows with the settings tuned for (family, size, budget) in the record of :func:`effective_record`."""
     from dataclasses import replace
 
     out = {name: FAMILY_ROWS[name] for name in rows}
@@ -427,6 +462,7 @@ def resolved_rows(family: TaskFamily, size: int, timesteps: int, rows: Sequence[
         if row.planner == "prior":
             stem, prior = family_layout_prior(family, size, name)
             out[name] = replace(row, prior=str(stem), prior_sha256=str(prior.metadata["tensors_sha256"]))
+    tuned_record = effective_record(family, size, timesteps, tuned_record)
     if tuned_record is None:
         return out
     from gan_transfer.benchmark.tune_family import KIND_ROWS, family_tuned_settings, tuned_row
@@ -452,7 +488,9 @@ def run_family(family: str | TaskFamily, size: int, timesteps: int, out: str | o
     :param progress: progress bars.
     :param log: ``print``-like callable for a line per row, or ``None``.
     :param tuned_record: a families tuned-baselines record (``tune-baselines --family``): the learning rows take
-        the settings chosen there for this family, size and budget (``None``: the tuned-vanilla settings).
+        the settings chosen there for this family, size and budget (a search missing from it is an error). ``None``:
+        the shipped record (:data:`SHIPPED_FAMILY_RECORD`) where it holds this family, size and budget, else the
+        tuned-vanilla settings (the rows' labels say which).
     :return: a :class:`FamilyRun`.
     """
     from gan_transfer.locking import lock_folder
@@ -492,7 +530,7 @@ def run_family(family: str | TaskFamily, size: int, timesteps: int, out: str | o
                   "n_layouts": len(ids), "split": bool(family.is_split(size)), "layout_ids": ids,
                   "grid": [int(t) for t in grid],
                   "rows": {n: {"label": specs[n].label, "config_hash": hashes[n], "settings": specs[n].settings(),
-                               "seeds": int(seeds), "tuned_record": None if tuned_record is None else str(tuned_record),
+                               "seeds": int(seeds), "tuned_record": _record_name(family, size, timesteps, tuned_record),
                                **({"prior_checkpoint": specs[n].prior} if specs[n].prior is not None else {})}
                            for n in rows}}
         config["rows"] = {**_earlier_rows(folder / "config.json", config), **config["rows"]}

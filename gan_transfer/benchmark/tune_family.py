@@ -76,6 +76,13 @@ def read_family_record(path: str | os.PathLike) -> dict[str, Any]:
     return rec
 
 
+def holds_search(record: str | os.PathLike, family: TaskFamily, size: int, budget: int) -> bool:
+    """Whether a family tuning record holds a search of this family (its describe()), size and budget."""
+    desc = family.describe()
+    return any(s.get("family") == desc and int(s.get("size", -1)) == size and int(s.get("budget", -1)) == budget
+               for s in read_family_record(record)["searches"])
+
+
 def family_tuned_settings(record: str | os.PathLike, family: TaskFamily, kind: str, size: int,
                           budget: int) -> dict[str, Any]:
     """The settings chosen for one baseline kind on one family, size and budget.
