@@ -386,7 +386,11 @@ def _loop(run: RunState, curves: _Curves, comps: list[Component], dynamics: MapD
     ep_t = np.zeros(run.n_runs, dtype=np.int64)
     ep_ret = np.zeros(run.n_runs)
     timesteps, eval_every = run.timesteps, run.eval_every
-    compiled = _compiled(q, state, keys)
+    compiled = _compiled(q, state, keys) and start.dtype == np.int64 and episodes.dtype == np.int64
+    done_buffer = np.empty(run.n_runs, dtype=np.int64)
+    # a component that keeps the base class's hook has nothing to do there: it is not called
+    steppers = [c for c in comps if type(c).step is not Component.step]
+    enders = [c for c in comps if type(c).end_episodes is not Component.end_episodes]
     for t in range(timesteps):
         eps = epsilon(t, timesteps) if isinstance(epsilon, EpsilonSchedule) else float(epsilon)
         ep_t += 1
@@ -415,19 +419,29 @@ def _loop(run: RunState, curves: _Curves, comps: list[Component], dynamics: MapD
         if comps:
             run.t, run.state, run.action, run.next_state = t, state, action, nxt
             run.reward, run.terminated, run.ended, run.at_goal = r, term, ended, at_goal
-            for c in comps:
+            for c in steppers:
                 c.step(run)
-        ep_ret += r
-        done = np.flatnonzero(ended)
-        if done.size:
-            curves.record_episodes(done, ep_ret[done])
-            episodes[done] += 1
-            ep_ret[done] = 0.0
-            ep_t[done] = 0
-            nxt = nxt.copy()
-            nxt[done] = start[done]
-            for c in comps:
-                c.end_episodes(run, done)
+        if compiled:  # the bookkeeping below, compiled
+            state = np.empty_like(state)
+            n_done = step_kernels.end_step(ended, r, ep_ret, ep_t, episodes, curves.recent, start, nxt, state,
+                                           done_buffer)
+            if n_done and enders:
+                done = done_buffer[:n_done].copy()
+                for c in enders:
+                    c.end_episodes(run, done)
+            nxt = state
+        else:
+            ep_ret += r
+            done = np.flatnonzero(ended)
+            if done.size:
+                curves.record_episodes(done, ep_ret[done])
+                episodes[done] += 1
+                ep_ret[done] = 0.0
+                ep_t[done] = 0
+                nxt = nxt.copy()
+                nxt[done] = start[done]
+                for c in enders:
+                    c.end_episodes(run, done)
         state = nxt
         if (t + 1) % eval_every == 0:
             run.state = state

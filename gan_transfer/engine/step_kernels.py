@@ -114,3 +114,26 @@ def td_step(q, state, action, nxt, reward, term, ended, at_goal, gamma, learning
         if penalty != 0.0:
             q_sa = q_sa - penalty * (1.0 * ended[r]) * (1.0 - 1.0 * at_goal[r])
         q[r, state[r], action[r]] = q_sa
+
+
+@numba.njit(cache=True)
+def end_step(ended, reward, ep_ret, ep_t, episodes, recent, start, nxt, state, done):  # pragma: no cover
+    """The episodes' bookkeeping after the components' step, in place: each run's return adds the step's reward;
+    a run whose episode ended records its return in its ring ``recent`` (slot ``episodes % window``), counts the
+    episode, restarts its return and step count, and starts again at ``start``. ``state`` gets every run's next
+    state (``nxt``, or ``start`` where the episode ended); ``done`` the ended runs in order. Returns how many."""
+    window = recent.shape[1]
+    n_done = 0
+    for r in range(ended.shape[0]):
+        ep_ret[r] += reward[r]
+        if ended[r]:
+            recent[r, episodes[r] % window] = ep_ret[r]
+            episodes[r] += 1
+            ep_ret[r] = 0.0
+            ep_t[r] = 0
+            state[r] = start[r]
+            done[n_done] = r
+            n_done += 1
+        else:
+            state[r] = nxt[r]
+    return n_done
