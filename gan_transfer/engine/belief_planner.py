@@ -222,12 +222,15 @@ class BeliefPlanner(Component):
         self._planned[runs] = codes
 
     def step(self, run: RunState) -> None:
+        found = run.found_hole is not None and bool(run.found_hole.any())
+        if not found and not run.ended.any():  # no episode ended and no cell found: no replan is due
+            return
         codes = np.asarray(run.knowledge.codes)
         due = run.ended.copy()
         if due.any():
             ended = np.flatnonzero(due)
             due[ended] = (codes[ended] != self._planned[ended]).any(axis=1)
-        if run.found_hole is not None:
+        if found:
             due |= run.found_hole
         runs = np.flatnonzero(due)
         if runs.size:

@@ -404,6 +404,8 @@ class ModelBasedPlanner(Component):
         run.q[:] = self._plan(run, run.rows)
 
     def step(self, run: RunState) -> None:
+        if not run.found_hole.any():  # nothing found this step: the plans stand
+            return
         found = np.flatnonzero(run.found_hole)
         if found.size:
             run.q[found] = self._plan_family(run, found) if self._family_plan else self._plan(run, found)

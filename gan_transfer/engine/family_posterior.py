@@ -197,8 +197,11 @@ class FamilyPosteriorSampling(_FamilyPlanner):
         self._planned_codes[runs] = np.asarray(run.knowledge.codes)[runs]
 
     def step(self, run: RunState) -> None:
+        learnt = run.learnt is not None and bool(run.learnt.any())
+        if not learnt and not run.ended.any():  # no episode ended and nothing learnt: no redraw is due
+            return
         due = self._due(run)
-        if run.learnt is not None and run.learnt.any():
+        if learnt:
             learnt = np.flatnonzero(run.learnt)
             codes = np.asarray(run.knowledge.codes)[learnt]
             unknown = len(run.family.knowledge_codes) - 1
@@ -316,8 +319,11 @@ class PosteriorMeanPlanner(_FamilyPlanner):
         self._planned_codes[runs] = np.asarray(run.knowledge.codes)[runs]
 
     def step(self, run: RunState) -> None:
+        found = run.found_hole is not None and bool(run.found_hole.any())
+        if not found and not run.ended.any():  # no episode ended and no cell found: no replan is due
+            return
         due = self._due(run)
-        if run.found_hole is not None:
+        if found:
             due |= run.found_hole
         runs = np.flatnonzero(due)
         if runs.size:
