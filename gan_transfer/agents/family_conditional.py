@@ -15,6 +15,9 @@ benchmark's ``prior`` row, one transition at a time:
   knowledge since the last plan (each plan starts from the last one's values);
 - it acts epsilon-greedy on that table and makes no TD update.
 
+The knowledge is of one layout per agent (a VecEnv's envs all on the same layout share it), as the engine's row
+has one per run.
+
 Its state lives where the agent saves it: the knowledge and the knowledge of the last plan are tensors of the
 agent's tensor store (``extra.family.knowledge``, ``extra.family.planned``; this module works on views of them),
 the plan is the agent's Q-table and the count of plans a :class:`PlanRecord`. The prior travels as its tensors
