@@ -413,7 +413,7 @@ def run_from_args(args: Any) -> int:
     checks, folder = run_families_crosscheck(
         out=out, families=args.family, sizes=args.sizes, rows=tuple(args.methods) if args.methods else CROSSCHECK_ROWS,
         n_layouts=int(args.cross_check), seeds=int(args.seeds or DEFAULT_SEEDS), timesteps=args.timesteps,
-        tuned_record=args.tuned_record, publish=args.publish, log=None if args.quiet else print)
+        tuned_record=args.tuned_record, publish=args.publish, log=print)
     print(format_family_checks(checks))
     print(f"\ncross-check   {folder} ({time.perf_counter() - t0:.0f} s)")
     failed = [f"{c.family} {c.size}x{c.size} {c.row}" for c in checks if not c.passed]
