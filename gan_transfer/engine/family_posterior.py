@@ -32,6 +32,7 @@ by ``(salt, the run's stream key, d)``, and each run's sampler call is its own.
 from __future__ import annotations
 
 import hashlib
+import math
 from typing import Any, ClassVar
 
 import numba
@@ -217,28 +218,61 @@ class FamilyPosteriorSampling(_FamilyPlanner):
 
 
 @numba.njit(cache=True)
-def _mean_model_kernel(next_states, probs, rewards, terminal, gamma, tol, max_iterations,
-                       value, out):  # pragma: no cover - compiled
+def _mean_model_terms(next_states, probs, rewards, terminal, ptr, factor, reward, target, bootstrap,
+                      count):  # pragma: no cover - compiled
+    """The mean model's terms of each ``(s, a)``, in the sweep's order (draw, then outcome), compacted.
+
+    A draw terminal at ``s`` and an outcome of probability 0 add nothing: they are left out. A term is
+    ``factor * (reward + [bootstrap] gamma V(target))`` with ``factor = pr / n_draws`` as the sweep computes it
+    (``weight * pr``); consecutive equal terms are stored once with their ``count`` (the sweep adds the same value
+    ``count`` times, in order). Returns the number of terms; ``ptr[s * n_actions + a]`` starts each pair's.
+    """
     n_draws, n_states, n_actions, n_out = next_states.shape
     weight = 1.0 / n_draws
+    n = 0
+    for s in range(n_states):
+        for a in range(n_actions):
+            ptr[s * n_actions + a] = n
+            first = n
+            for lay in range(n_draws):
+                if terminal[lay, s]:
+                    continue
+                for k in range(n_out):
+                    pr = probs[lay, s, a, k]
+                    if pr == 0.0:
+                        continue
+                    f = weight * pr
+                    s2 = next_states[lay, s, a, k]
+                    r = rewards[lay, s, a, k]
+                    boot = not terminal[lay, s2]
+                    same = n > first and factor[n - 1] == f and reward[n - 1] == r and target[n - 1] == s2
+                    if same and bootstrap[n - 1] == boot and math.copysign(1.0, r) == math.copysign(1.0, reward[n - 1]):
+                        count[n - 1] += 1
+                        continue
+                    factor[n], reward[n], target[n], bootstrap[n], count[n] = f, r, s2, boot, 1
+                    n += 1
+    ptr[n_states * n_actions] = n
+    return n
+
+
+@numba.njit(cache=True)
+def _mean_model_kernel(ptr, factor, reward, target, bootstrap, count, n_actions, gamma, tol, max_iterations,
+                       value, out):  # pragma: no cover - compiled
+    """Gauss-Seidel value iteration on the compacted terms: the sums of the original sweep, term for term."""
+    n_states = value.shape[0]
     for _ in range(max_iterations):
         change = 0.0
         for s in range(n_states):
             best = -np.inf
             for a in range(n_actions):
                 q = 0.0
-                for lay in range(n_draws):
-                    if terminal[lay, s]:
-                        continue
-                    for k in range(n_out):
-                        pr = probs[lay, s, a, k]
-                        if pr == 0.0:
-                            continue
-                        s2 = next_states[lay, s, a, k]
-                        gain = rewards[lay, s, a, k]
-                        if not terminal[lay, s2]:
-                            gain += gamma * value[s2]
-                        q += weight * pr * gain
+                for j in range(ptr[s * n_actions + a], ptr[s * n_actions + a + 1]):
+                    gain = reward[j]
+                    if bootstrap[j]:
+                        gain += gamma * value[target[j]]
+                    term = factor[j] * gain
+                    for _repeat in range(count[j]):
+                        q += term
                 out[s, a] = q
                 if q > best:
                     best = q
@@ -262,10 +296,17 @@ def mean_model_q(model: Any, gamma: float, value: np.ndarray | None = None, tol:
     gamma = check_range(gamma, "gamma", 0.0, 1.0, high_open=True)
     v = np.zeros(model.n_states) if value is None else np.array(value, dtype=np.float64)
     out = np.zeros((model.n_states, model.n_actions))
-    _mean_model_kernel(np.ascontiguousarray(model.next_states, dtype=np.int64),
-                       np.ascontiguousarray(model.probs, dtype=np.float64),
-                       np.ascontiguousarray(model.rewards, dtype=np.float64), np.ascontiguousarray(model.terminal),
-                       float(gamma), float(tol), int(max_iterations), v, out)
+    next_states = np.ascontiguousarray(model.next_states, dtype=np.int64)
+    size = next_states.size
+    ptr = np.empty(model.n_states * model.n_actions + 1, dtype=np.int64)
+    factor, reward = np.empty(size), np.empty(size)
+    target, bootstrap, count = np.empty(size, dtype=np.int64), np.empty(size, dtype=np.bool_), np.empty(size, np.int64)
+    _mean_model_terms(next_states, np.ascontiguousarray(model.probs, dtype=np.float64),
+                      np.ascontiguousarray(model.rewards, dtype=np.float64),
+                      np.ascontiguousarray(model.terminal, dtype=np.bool_), ptr, factor, reward, target, bootstrap,
+                      count)
+    _mean_model_kernel(ptr, factor, reward, target, bootstrap, count, int(model.n_actions), float(gamma), float(tol),
+                       int(max_iterations), v, out)
     return out
 
 
