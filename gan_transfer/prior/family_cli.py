@@ -1,6 +1,6 @@
 """The command line of the task-family layout prior: ``gan-transfer train-family-prior`` (no torch at import).
 
-:func:`add_arguments` defines its options (their defaults are the shipped priors' settings), :func:`run` checks
+:func:`add_arguments` defines its options (the shipped priors' own: their JSONs' commands), :func:`run` checks
 every argument and the output (``--overwrite``, ``--publish`` for the package's folder) before any work, then
 trains with :func:`gan_transfer.prior.family_train.train_family_prior` and saves the checkpoint.
 """
@@ -17,7 +17,7 @@ from gan_transfer.prior.family_limits import MAX_DEPTH, MAX_TRAINING_MASKS, MAX_
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    """The options of ``gan-transfer train-family-prior`` (defaults: the shipped priors' settings)."""
+    """The options of ``gan-transfer train-family-prior`` (the shipped priors' own settings: their JSONs' commands)."""
     p.add_argument("--family", required=True, help="a registered family name, or FILE.py:NAME (code you trust)")
     p.add_argument("--out", required=True,
                    help="output folder (writes <out>/family_<FAMILY>.safetensors and .json, e.g. runs/prior/NAME)")
@@ -34,6 +34,19 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--epochs", type=bounded_int(1, 10_000, "count"), default=8, help="passes over the training masks")
     p.add_argument("--seed", type=bounded_int(0, 2**31 - 1, "seed"), default=0,
                    help="seed of the masks and of training")
+    p.add_argument("--planner-runs", type=bounded_int(0, 100, "count"), default=0,
+                   help="yardstick-planner runs per layout whose knowledge states join the explorers' masks "
+                        "(training and validation layouts; 0: none)")
+    p.add_argument("--refine-runs", type=bounded_int(0, 100, "count"), default=0,
+                   help="after a width's first training, its own planner's runs per training layout whose states "
+                        "join the training masks, then --refine-epochs more epochs (a candidate of its own)")
+    p.add_argument("--refine-epochs", type=bounded_int(0, 10_000, "count"), default=0,
+                   help="epochs of the refinement (with --refine-runs)")
+    p.add_argument("--select-by", choices=("log_loss", "planning_regret"), default="log_loss",
+                   help="what chooses among the candidates on validation layouts: their log-loss, or the regret of "
+                        "the planner on their belief (default: %(default)s)")
+    p.add_argument("--validation-runs", type=bounded_int(1, 100, "count"), default=4,
+                   help="planner runs per validation layout of --select-by planning_regret")
     p.add_argument("--augment-transpose", action="store_true",
                    help="also train on the transposed masks and layouts (for a family whose layouts are as likely "
                         "as their transposes, as MiniGrid's crossings)")
@@ -57,25 +70,33 @@ def run(args: argparse.Namespace, command: str) -> int:
 
     family = resolve_family(args.family) if isinstance(args.family, str) else args.family
     check_publish(args.out, args.publish, "--out")
-    n_sizes = len(args.sizes) if args.sizes else len(family.sizes)
-    n_masks = args.n_train * args.masks_per_layout * n_sizes * (2 if args.augment_transpose else 1)
+    sizes = args.sizes if args.sizes else family.sizes
+    # a planner run keeps at most one state per cell it learns, and its start: side * side + 1
+    n_masks = sum(args.n_train * (args.masks_per_layout + (s * s + 1) * (args.planner_runs + args.refine_runs))
+                  for s in sizes) * (2 if args.augment_transpose else 1)
     if n_masks > MAX_TRAINING_MASKS:
         doubled = " x 2 (--augment-transpose)" if args.augment_transpose else ""
-        raise ValueError(f"--n-train x --masks-per-layout x sizes{doubled} is {n_masks:,} training masks; at most "
+        raise ValueError(f"--n-train x (--masks-per-layout + (side x side + 1) x (--planner-runs + --refine-runs)), "
+                         f"summed over sizes{doubled}, is {n_masks:,} training masks; at most "
                          f"{MAX_TRAINING_MASKS:,} (memory)")
     stem = checkpoint_stem(args.out, family)
     if any(p.exists() for p in checkpoint_paths(stem)) and not args.overwrite:
         raise ValueError(f"{stem}.safetensors/.json exist; pass --overwrite to replace them")
     kwargs = dict(sizes=args.sizes, n_train=args.n_train, n_validation=args.n_validation,
                   masks_per_layout=args.masks_per_layout, widths=tuple(args.widths), depth=args.depth,
-                  epochs=args.epochs, seed=args.seed, augment_transpose=args.augment_transpose, command=command)
+                  epochs=args.epochs, seed=args.seed, augment_transpose=args.augment_transpose,
+                  planner_runs=args.planner_runs, refine_runs=args.refine_runs, refine_epochs=args.refine_epochs,
+                  select_by=args.select_by, validation_runs=args.validation_runs, command=command)
     check_training_arguments(family, args.sizes, args.n_train, args.n_validation, args.masks_per_layout, 2000,
-                             args.widths, args.depth, args.epochs, 128, 3e-3, args.seed)  # before any work
+                             args.widths, args.depth, args.epochs, 128, 3e-3, args.seed, args.planner_runs,
+                             args.refine_runs, args.refine_epochs, args.select_by,
+                             args.validation_runs)  # before any work
     prior = train_family_prior(family, **kwargs)
     tensor_path, _ = prior.save(stem)
     t = prior.metadata["training"]
-    print(f"family prior {tensor_path}: width {prior.metadata['width']} chosen on validation log-loss "
-          f"{[c['validation_log_loss'] for c in prior.metadata['selection']['candidates']]}, {t['seconds']} s")
+    key = "validation_planning_regret" if args.select_by == "planning_regret" else "validation_log_loss"
+    print(f"family prior {tensor_path}: width {prior.metadata['width']} chosen on {key.replace('_', ' ')} "
+          f"{[c[key] for c in prior.metadata['selection']['candidates']]}, {t['seconds']} s")
     return 0
 
 
@@ -87,8 +108,14 @@ def command_line(args: argparse.Namespace, prog: str = "gan-transfer train-famil
         parts += ["--sizes", *map(str, args.sizes)]
     parts += ["--n-train", str(args.n_train), "--n-validation", str(args.n_validation), "--masks-per-layout",
               str(args.masks_per_layout), "--widths", *map(str, args.widths), "--depth", str(args.depth),
-              "--epochs", str(args.epochs), "--seed", str(args.seed)] + (
-                  ["--augment-transpose"] if args.augment_transpose else [])
+              "--epochs", str(args.epochs), "--seed", str(args.seed)]
+    if args.planner_runs:
+        parts += ["--planner-runs", str(args.planner_runs)]
+    if args.refine_runs or args.refine_epochs:
+        parts += ["--refine-runs", str(args.refine_runs), "--refine-epochs", str(args.refine_epochs)]
+    if args.select_by != "log_loss":
+        parts += ["--select-by", args.select_by, "--validation-runs", str(args.validation_runs)]
+    parts += ["--augment-transpose"] if args.augment_transpose else []
     return " ".join(parts) + (" --publish" if args.publish else "")
 
 

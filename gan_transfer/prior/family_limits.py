@@ -2,8 +2,9 @@
 
 A checkpoint's width and depth are checked against :data:`MAX_WIDTH` and :data:`MAX_DEPTH` before any network is
 built; :data:`MAX_TRAINING_MASKS` bounds the simulated knowledge masks of one training run (``n_train x
-masks_per_layout x sizes``, doubled with transposition), about 40 times the shipped priors' largest set, so that a
-training set cannot grow without bound from its arguments.
+masks_per_layout x sizes``, doubled with transposition; a planner run counted as the most states it can keep, one
+per cell plus its start), about 40 times the shipped priors' largest set, so that a training set cannot grow without
+bound from its arguments.
 """
 
 #: widest belief network, deepest (residual blocks), most knowledge codes

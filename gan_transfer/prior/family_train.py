@@ -36,6 +36,7 @@ from gan_transfer.dataset.family import simulate_family_knowledge
 from gan_transfer.families import exact
 from gan_transfer.families.base import Layout, TaskFamily, layout_id
 from gan_transfer.families.sampling import layout_knowledge
+from gan_transfer.prior.family_masks import planner_examples, planning_regret
 from gan_transfer.prior.family_networks import BeliefNetwork
 from gan_transfer.prior.family_prior import FORMAT, FORMAT_VERSION, MAX_DEPTH, MAX_WIDTH, FamilyPrior
 from gan_transfer.version import __version__
@@ -113,17 +114,20 @@ def _log_loss(net: BeliefNetwork, data: list[tuple[torch.Tensor, torch.Tensor]])
 
 def fit_network(train: list[tuple[torch.Tensor, torch.Tensor]], validation: list[tuple[torch.Tensor, torch.Tensor]],
                 n_codes: int, n_classes: int, width: int, depth: int, epochs: int, batch_size: int, lr: float,
-                seed: int) -> tuple[BeliefNetwork, list[float], list[float], int]:
+                seed: int, init: BeliefNetwork | None = None) -> tuple[BeliefNetwork, list[float], list[float], int]:
     """Train a belief network by cross-entropy on the unknown cells (a small loop of its own), keeping the epoch of
     lowest validation log-loss.
 
     :param train: per size, ``(planes, targets)``.
     :param validation: the same of the validation layouts.
+    :param init: a network to go on training (default: a new one, drawn from ``seed``).
     :return: the network at its best epoch, the mean training loss and the validation log-loss per epoch, and
         the best epoch (1-based).
     """
     torch.manual_seed(seed)
     net = BeliefNetwork(n_codes, n_classes, width, depth)
+    if init is not None:
+        net.load_state_dict(init.state_dict())
     opt = torch.optim.Adam(net.parameters(), lr=lr)
     gen = torch.Generator().manual_seed(seed)
     losses, val_losses = [], []
@@ -159,7 +163,9 @@ def _transposed(codes: np.ndarray, size: int) -> np.ndarray:
 
 def check_training_arguments(family: TaskFamily, sizes: Sequence[int] | None, n_train: int, n_validation: int,
                              masks_per_layout: int, mask_max_timesteps: int, widths: Sequence[int], depth: int,
-                             epochs: int, batch_size: int, lr: float, seed: int) -> dict[str, Any]:
+                             epochs: int, batch_size: int, lr: float, seed: int, planner_runs: int = 0,
+                             refine_runs: int = 0, refine_epochs: int = 0, select_by: str = "log_loss",
+                             validation_runs: int = 4) -> dict[str, Any]:
     """The checked arguments of :func:`train_family_prior` (a ``ValueError`` naming the first bad one)."""
     if not isinstance(family, TaskFamily):
         raise ValueError(f"family must be a TaskFamily, got {type(family).__name__}")
@@ -177,27 +183,60 @@ def check_training_arguments(family: TaskFamily, sizes: Sequence[int] | None, n_
     batch_size, seed = _int(batch_size, "batch_size", 1, 1_000_000), _int(seed, "seed", 0, 2**31 - 1)
     if isinstance(lr, bool) or not isinstance(lr, (int, float)) or not 0 < lr <= 1:
         raise ValueError(f"lr is {lr!r}; expected a number in (0, 1]")
+    planner_runs, refine_runs = _int(planner_runs, "planner_runs", 0, 100), _int(refine_runs, "refine_runs", 0, 100)
+    refine_epochs = _int(refine_epochs, "refine_epochs", 0, 10_000)
+    if (refine_runs > 0) != (refine_epochs > 0):
+        raise ValueError(f"refine_runs is {refine_runs} and refine_epochs {refine_epochs}; give both or neither")
+    if select_by not in SELECTION_METRICS:
+        raise ValueError(f"select_by is {select_by!r}; expected one of {list(SELECTION_METRICS)}")
+    validation_runs = _int(validation_runs, "validation_runs", 1, 100)
     if len(family.knowledge_codes) < 2:
         raise ValueError(f"task family {family.name!r} names no knowledge codes")
     return {"sizes": sizes, "n_train": n_train, "n_validation": n_validation, "masks_per_layout": masks_per_layout,
             "mask_max_timesteps": mask_max_timesteps, "widths": widths, "depth": depth, "epochs": epochs,
-            "batch_size": batch_size, "seed": seed}
+            "batch_size": batch_size, "seed": seed, "planner_runs": planner_runs, "refine_runs": refine_runs,
+            "refine_epochs": refine_epochs, "select_by": select_by, "validation_runs": validation_runs}
+
+
+#: what a candidate is chosen by: its validation log-loss, or its planner's regret on the validation layouts
+SELECTION_METRICS = {
+    "log_loss": "validation log-loss (nats per unknown cell); the candidate of the lowest, each at its best epoch",
+    "planning_regret": "validation planning regret: the mean regret of the BeliefPlanner on the candidate's belief "
+                       "(epsilon 0.05, gamma 0.99, regret = optimum's exact success minus the greedy policy's, "
+                       "averaged over every 20 steps to mask_max_timesteps) on the validation layouts, "
+                       "validation_runs seeds each; the candidate of the lowest, the yardstick's (unknown cells "
+                       "free) on the same runs beside it",
+}
+
+
+def _examples(family: TaskFamily, layouts: Sequence[Layout], size: int, seed: int, masks_per_layout: int,
+              mask_max_timesteps: int, planner_runs: int, transpose: bool) -> tuple[np.ndarray, np.ndarray]:
+    """The explorers' masks of the layouts, then the yardstick planner's states (:mod:`family_masks`), transposed
+    copies after them if asked."""
+    codes, truth = knowledge_examples(family, layouts, masks_per_layout, seed, mask_max_timesteps)
+    if planner_runs:
+        more = planner_examples(family, layouts, planner_runs, seed, mask_max_timesteps)
+        codes, truth = np.concatenate([codes, more[0]]), np.concatenate([truth, more[1]])
+    if transpose:
+        codes, truth = (np.concatenate([x, _transposed(x, size)]) for x in (codes, truth))
+    return codes, truth
 
 
 def train_family_prior(family: TaskFamily, sizes: Sequence[int] | None = None, n_train: int = 1000,
                        n_validation: int = 50, masks_per_layout: int = 24, mask_max_timesteps: int = 2000,
                        widths: Sequence[int] = (16, 32), depth: int = 6, epochs: int = 8, batch_size: int = 128,
-                       lr: float = 3e-3, seed: int = 0, augment_transpose: bool = False,
-                       command: str = "") -> FamilyPrior:
-    """Train a family's layout prior on its training layouts, choosing the width on its validation layouts.
+                       lr: float = 3e-3, seed: int = 0, augment_transpose: bool = False, planner_runs: int = 0,
+                       refine_runs: int = 0, refine_epochs: int = 0, select_by: str = "log_loss",
+                       validation_runs: int = 4, command: str = "") -> FamilyPrior:
+    """Train a family's layout prior on its training layouts, choosing the candidate on its validation layouts.
 
     :param family: the task family.
     :param sizes: the sides to serve (default: all of the family's).
     :param n_train: training layouts per size (an unsplit family: at most its own).
     :param n_validation: validation layouts per size.
-    :param masks_per_layout: simulated knowledge masks per layout.
-    :param mask_max_timesteps: the longest simulated exploration.
-    :param widths: candidate widths (chosen by validation log-loss).
+    :param masks_per_layout: simulated explorers' knowledge masks per layout.
+    :param mask_max_timesteps: the longest simulated exploration (and the planners' runs' length).
+    :param widths: candidate widths.
     :param depth: residual blocks.
     :param epochs: passes over the training masks.
     :param batch_size: masks per step.
@@ -205,65 +244,120 @@ def train_family_prior(family: TaskFamily, sizes: Sequence[int] | None = None, n
     :param seed: seed of the masks and of training.
     :param augment_transpose: also train on every training mask and layout transposed (only right for a family
         whose layouts are as likely as their transposes, e.g. MiniGrid's crossings; validation is never augmented).
+    :param planner_runs: yardstick-planner runs per layout whose knowledge states join the explorers' masks, of
+        the training and of the validation layouts (:mod:`gan_transfer.prior.family_masks`; 0: none).
+    :param refine_runs: after the first training of a width, its own planner's runs per training layout whose
+        states join the training masks, and training goes on ``refine_epochs`` epochs; the refined network is a
+        candidate of its own beside the first (0: no refinement).
+    :param refine_epochs: the refinement's epochs (with ``refine_runs``).
+    :param select_by: ``"log_loss"`` or ``"planning_regret"`` (:data:`SELECTION_METRICS`).
+    :param validation_runs: planner runs per validation layout of the planning regret.
     :param command: the command that trained it, recorded in the JSON.
     :return: the chosen prior, its metadata holding the provenance and the selection record.
     :raises ValueError: for a bad argument, before any work.
     """
-    c = check_training_arguments(family, sizes, n_train, n_validation, masks_per_layout, mask_max_timesteps, widths,
-                                 depth, epochs, batch_size, lr, seed)
+    checked = check_training_arguments(family, sizes, n_train, n_validation, masks_per_layout, mask_max_timesteps,
+                                       widths, depth, epochs, batch_size, lr, seed, planner_runs, refine_runs,
+                                       refine_epochs, select_by, validation_runs)
     sizes, n_train, n_validation, masks_per_layout, mask_max_timesteps, widths, depth, epochs, batch_size, seed = (
-        c["sizes"], c["n_train"], c["n_validation"], c["masks_per_layout"], c["mask_max_timesteps"], c["widths"],
-        c["depth"], c["epochs"], c["batch_size"], c["seed"])
+        checked["sizes"], checked["n_train"], checked["n_validation"], checked["masks_per_layout"],
+        checked["mask_max_timesteps"], checked["widths"], checked["depth"], checked["epochs"], checked["batch_size"],
+        checked["seed"])
+    planner_runs, refine_runs, refine_epochs = checked["planner_runs"], checked["refine_runs"], checked["refine_epochs"]
+    validation_runs, select_by = checked["validation_runs"], checked["select_by"]
     start = time.perf_counter()
     torch.set_num_threads(1)
-    unknown = len(family.knowledge_codes) - 1
+    n_codes, unknown = len(family.knowledge_codes), len(family.knowledge_codes) - 1
     raw: dict[str, list[tuple[int, np.ndarray, np.ndarray]]] = {"train": [], "validation": []}
     ids: dict[str, dict[str, list[str]]] = {"train": {}, "validation": {}}
+    sets: dict[str, dict[int, list[Layout]]] = {"train": {}, "validation": {}}
     for s in sizes:
         train_layouts, val_layouts = family_sets(family, s, n_train, n_validation)
         for name, layouts, salt in (("train", train_layouts, 0), ("validation", val_layouts, 1)):
             ids[name][str(s)] = [layout_id(x) for x in layouts]
-            codes, truth = knowledge_examples(family, layouts, masks_per_layout, seed * 1000 + s * 10 + salt,
-                                              mask_max_timesteps)
-            if augment_transpose and name == "train":
-                codes, truth = (np.concatenate([x, _transposed(x, s)]) for x in (codes, truth))
+            sets[name][s] = layouts
+            codes, truth = _examples(family, layouts, s, seed * 1000 + s * 10 + salt, masks_per_layout,
+                                     mask_max_timesteps, planner_runs, augment_transpose and name == "train")
             raw[name].append((s, codes, truth))
     seen = set()
     for _, codes, truth in raw["train"]:
         seen.update(np.unique(truth[codes == unknown]).tolist())
     classes = tuple(c for i, c in enumerate(family.knowledge_codes[:-1]) if i in seen) or (
         family.knowledge_codes[0],)
-    class_of_code = np.zeros(len(family.knowledge_codes), dtype=np.int64)
+    class_of_code = np.zeros(n_codes, dtype=np.int64)
     for k, c in enumerate(classes):
         class_of_code[family.knowledge_codes.index(c)] = k
-    data = {name: [(_planes(c, len(family.knowledge_codes), s), _targets(c, t, class_of_code, unknown, s))
-                   for s, c, t in raw[name]] for name in raw}
+    data = {name: [(_planes(c, n_codes, s), _targets(c, t, class_of_code, unknown, s)) for s, c, t in raw[name]]
+            for name in raw}
     build_s = time.perf_counter() - start
-    record, best = [], None
-    for width in widths:
-        net, losses, val_losses, best_epoch = fit_network(data["train"], data["validation"],
-                                                          len(family.knowledge_codes), len(classes), width, depth,
-                                                          epochs, batch_size, lr, seed)
-        val = min(val_losses)
-        record.append({"width": width, "validation_log_loss": round(val, 6), "best_epoch": best_epoch,
-                       "validation_log_loss_per_epoch": [round(x, 6) for x in val_losses],
-                       "train_loss": [round(x, 6) for x in losses]})
-        if best is None or val < best[0]:
-            best = (val, width, net)
-    assert best is not None
-    meta = {
+    meta: dict[str, Any] = {
         "format": FORMAT, "format_version": FORMAT_VERSION, "family": family.name,
         "family_describe": family.describe(), "knowledge_codes": list(family.knowledge_codes),
-        "classes": list(classes), "sizes": list(sizes), "width": best[1], "depth": depth,
+        "classes": list(classes), "sizes": list(sizes), "width": widths[0], "depth": depth}
+
+    def as_prior(net: BeliefNetwork, width: int) -> FamilyPrior:
+        return FamilyPrior(net, {**meta, "width": width})
+
+    def regret(belief: Any) -> np.ndarray:  # the validation runs' regrets, every size's runs in a row
+        return np.concatenate([planning_regret(family, sets["validation"][s], validation_runs, seed + 7,
+                                               mask_max_timesteps, belief, classes if belief else ())
+                               for s in sizes])
+
+    yardstick = regret(None) if select_by == "planning_regret" else None
+    record, best = [], None
+    for width in widths:
+        net, losses, val_losses, best_epoch = fit_network(data["train"], data["validation"], n_codes, len(classes),
+                                                          width, depth, epochs, batch_size, lr, seed)
+        rounds = [(net, {"width": width, "round": 1, "best_epoch": best_epoch, "losses": losses,
+                         "val_losses": val_losses})]
+        if refine_runs:
+            extra = []
+            for s in sizes:
+                codes, truth = planner_examples(family, sets["train"][s], refine_runs, seed * 1000 + s * 10 + 2,
+                                                mask_max_timesteps, as_prior(net, width).belief, classes)
+                if augment_transpose:
+                    codes, truth = (np.concatenate([x, _transposed(x, s)]) for x in (codes, truth))
+                extra.append((_planes(codes, n_codes, s), _targets(codes, truth, class_of_code, unknown, s)))
+            more = [(torch.cat([p, q]), torch.cat([t, u])) for (p, t), (q, u) in zip(data["train"], extra)]
+            net2, losses2, val_losses2, best2 = fit_network(more, data["validation"], n_codes, len(classes), width,
+                                                            depth, refine_epochs, batch_size, lr, seed + 1, init=net)
+            rounds.append((net2, {"width": width, "round": 2, "best_epoch": best2, "losses": losses2,
+                                  "val_losses": val_losses2, "refine_masks": int(sum(len(p) for p, _ in extra))}))
+        for candidate, info in rounds:
+            entry = {"width": info["width"], "validation_log_loss": round(min(info["val_losses"]), 6),
+                     "best_epoch": info["best_epoch"],
+                     "validation_log_loss_per_epoch": [round(x, 6) for x in info["val_losses"]],
+                     "train_loss": [round(x, 6) for x in info["losses"]]}
+            if refine_runs:
+                entry["round"] = info["round"]
+                if "refine_masks" in info:
+                    entry["refine_masks"] = info["refine_masks"]
+            score = entry["validation_log_loss"]
+            if yardstick is not None:
+                r = regret(as_prior(candidate, width).belief)
+                entry["validation_planning_regret"] = round(float(r.mean()), 6)
+                entry["validation_regret_vs_yardstick"] = round(float(r.mean() / max(yardstick.mean(), 1e-12)), 4)
+                score = float(r.mean())
+            record.append(entry)
+            if best is None or score < best[0]:
+                best = (score, width, candidate, len(record) - 1)
+    assert best is not None
+    selection: dict[str, Any] = {"metric": SELECTION_METRICS[select_by], "candidates": record,
+                                 "chosen_width": best[1], "chosen_candidate": best[3]}
+    if yardstick is not None:
+        selection["validation_yardstick_regret"] = round(float(yardstick.mean()), 6)
+        selection["validation_runs"] = int(len(yardstick))
+    meta.update({
+        "width": best[1],
         "training": {"method": "cross-entropy on simulated knowledge masks (no discriminator)",
                      "n_train": n_train, "n_validation": n_validation, "masks_per_layout": masks_per_layout,
                      "mask_max_timesteps": mask_max_timesteps, "epochs": epochs, "batch_size": batch_size,
-                     "lr": lr, "seed": seed, "augment_transpose": bool(augment_transpose), "command": command,
+                     "lr": lr, "seed": seed, "augment_transpose": bool(augment_transpose),
+                     "planner_runs": planner_runs, "refine_runs": refine_runs, "refine_epochs": refine_epochs,
+                     "select_by": select_by, "validation_runs": validation_runs, "command": command,
                      "package_version": __version__,
                      "seconds": round(time.perf_counter() - start, 1), "build_seconds": round(build_s, 1)},
         "train_layout_ids": ids["train"], "validation_layout_ids": ids["validation"],
-        "selection": {"metric": "validation log-loss (nats per unknown cell); the width of the lowest, each "
-                                "candidate at its best epoch", "candidates": record,
-                      "chosen_width": best[1]},
-    }
+        "selection": selection,
+    })
     return FamilyPrior(best[2], meta)
