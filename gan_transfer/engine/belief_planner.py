@@ -210,6 +210,7 @@ class BeliefPlanner(Component):
             raise ValueError("BeliefPlanner runs on a task family (run_lockstep(..., family=...))")
         self.plans = np.zeros(run.n_runs, dtype=np.int64)
         self._planned = np.array(run.knowledge.codes, copy=True)
+        self._stale = np.zeros(run.n_runs, dtype=bool)  # the codes may differ from the planned ones
         self._replan(run, run.rows)
 
     def _replan(self, run: RunState, runs: np.ndarray) -> None:
@@ -220,16 +221,24 @@ class BeliefPlanner(Component):
             run.q[i] = plan_on_belief(run.family, run.size, codes[j], beliefs[j], self.classes, self.gamma, start)
             self.plans[i] += 1
         self._planned[runs] = codes
+        self._stale[runs] = False
 
     def step(self, run: RunState) -> None:
+        if run.changed is None:  # the tracker does not say which runs' codes changed: compare them all
+            self._stale[:] = True
+        else:
+            self._stale |= run.changed
         found = run.found_hole is not None and bool(run.found_hole.any())
         if not found and not run.ended.any():  # no episode ended and no cell found: no replan is due
             return
-        codes = np.asarray(run.knowledge.codes)
         due = run.ended.copy()
         if due.any():
             ended = np.flatnonzero(due)
-            due[ended] = (codes[ended] != self._planned[ended]).any(axis=1)
+            stale = ended[self._stale[ended]]  # a run whose codes did not change since its plan: not due
+            due[ended] = False
+            if stale.size:
+                codes = np.asarray(run.knowledge.codes)
+                due[stale] = (codes[stale] != self._planned[stale]).any(axis=1)
         if found:
             due |= run.found_hole
         runs = np.flatnonzero(due)

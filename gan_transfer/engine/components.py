@@ -26,6 +26,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
+from gan_transfer.engine import step_kernels
 from gan_transfer.engine.state import RunState
 from gan_transfer.engine.streams import noise_seed
 from gan_transfer.envs.knowledge import FROZEN, GOAL, HOLE, UNKNOWN, KnowledgeTracker
@@ -208,6 +209,9 @@ class KnowledgeTracking(Component):
             run.knowledge = run.family.knowledge(run.size, run.n_runs)
             self._free = _free_codes(run.family)
             self._before = np.empty_like(np.asarray(run.knowledge.codes))
+            # int8 codes: the compiled comparison (free_mask[code + 128]: the code plans as the free tile)
+            self._free_mask = np.zeros(256, dtype=bool)
+            self._free_mask[self._free[(self._free >= -128) & (self._free < 128)] + 128] = True
             return
         starts = np.unique(run.model.start)
         start = int(starts[0]) if len(starts) == 1 else None
@@ -220,9 +224,16 @@ class KnowledgeTracking(Component):
             run.learnt = learnt = np.asarray(run.knowledge.observe(run.state, run.next_state, run.reward,
                                                                    run.terminated), dtype=bool)
             run.found_hole = found = np.zeros(learnt.shape, dtype=bool)
+            codes = run.knowledge.codes
+            if isinstance(codes, np.ndarray) and codes.dtype == np.int8 and codes.flags.c_contiguous \
+                    and learnt.shape == (run.n_runs,):
+                run.changed = np.empty(run.n_runs, dtype=bool)
+                step_kernels.knowledge_changes(codes, before, learnt, self._free_mask, run.changed, found)
+                return
+            run.changed = None  # not known: a planner compares the codes themselves
             if learnt.any():  # a run that learnt nothing found nothing: compare only the runs that learnt
                 runs = np.flatnonzero(learnt)
-                codes = np.asarray(run.knowledge.codes)[runs]
+                codes = np.asarray(codes)[runs]
                 found[runs] = ((codes != before[runs]) & ~np.isin(codes, self._free)).any(axis=1)
             return
         codes, rows, nxt = run.knowledge.codes, run.rows, run.next_state

@@ -136,6 +136,7 @@ class _FamilyPlanner(Component):
         self._keys = _salted(run.keys, self.salt)
         self.samples = np.zeros(run.n_runs, dtype=np.int64)
         self._planned_codes = np.array(run.knowledge.codes, copy=True)
+        self._stale = np.zeros(run.n_runs, dtype=bool)  # the codes may differ from the planned ones
         self.cache = _LayoutCache(run.family)
 
     def _draw(self, run: RunState, i: int, n: int) -> list[tuple[str, ...]]:
@@ -144,12 +145,22 @@ class _FamilyPlanner(Component):
         codes = np.repeat(np.asarray(run.knowledge.codes[i : i + 1]), n, axis=0)
         return self.sampler(codes, rng)
 
+    def _track(self, run: RunState) -> None:
+        """Note the runs whose codes changed at this step (all of them when the tracker does not say)."""
+        if run.changed is None:
+            self._stale[:] = True
+        else:
+            self._stale |= run.changed
+
     def _due(self, run: RunState) -> np.ndarray:
-        codes = np.asarray(run.knowledge.codes)
         due = run.ended.copy()
         if self.resample == "on_new_knowledge" and due.any():
             ended = np.flatnonzero(due)
-            due[ended] = (codes[ended] != self._planned_codes[ended]).any(axis=1)
+            stale = ended[self._stale[ended]]  # a run whose codes did not change since its plan: not due
+            due[ended] = False
+            if stale.size:
+                codes = np.asarray(run.knowledge.codes)
+                due[stale] = (codes[stale] != self._planned_codes[stale]).any(axis=1)
         return due
 
 
@@ -196,8 +207,10 @@ class FamilyPosteriorSampling(_FamilyPlanner):
             self.layouts[int(i)] = drawn[j]
         self._sample_codes[runs] = full
         self._planned_codes[runs] = np.asarray(run.knowledge.codes)[runs]
+        self._stale[runs] = False
 
     def step(self, run: RunState) -> None:
+        self._track(run)
         learnt = run.learnt is not None and bool(run.learnt.any())
         if not learnt and not run.ended.any():  # no episode ended and nothing learnt: no redraw is due
             return
@@ -358,8 +371,10 @@ class PosteriorMeanPlanner(_FamilyPlanner):
             run.q[i] = mean_model_q(model, self.gamma, start)
             self.plans[i] += 1
         self._planned_codes[runs] = np.asarray(run.knowledge.codes)[runs]
+        self._stale[runs] = False
 
     def step(self, run: RunState) -> None:
+        self._track(run)
         found = run.found_hole is not None and bool(run.found_hole.any())
         if not found and not run.ended.any():  # no episode ended and no cell found: no replan is due
             return

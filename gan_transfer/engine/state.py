@@ -44,6 +44,8 @@ class RunState:
     :param family: the task family of the runs' layouts (``None``: FrozenLake maps through ``MapModel``).
     :param size: the side of every run's layout.
     :param learnt: ``[R]`` whether this step taught the run a cell it did not know (with knowledge).
+    :param changed: ``[R]`` whether this step changed the run's knowledge codes (on a family, where the tracker
+        knows it; ``None``: not known, compare the codes).
     :ivar rows: ``arange(R)``, for fancy indexing one entry per run.
     """
 
@@ -68,6 +70,7 @@ class RunState:
     family: Any = None
     size: int = 0
     learnt: np.ndarray | None = None
+    changed: np.ndarray | None = None
     rows: np.ndarray = field(init=False, repr=False)
 
     def __post_init__(self) -> None:

@@ -137,3 +137,18 @@ def end_step(ended, reward, ep_ret, ep_t, episodes, recent, start, nxt, state, d
         else:
             state[r] = nxt[r]
     return n_done
+
+
+@numba.njit(cache=True)
+def knowledge_changes(codes, before, learnt, free, changed, found):  # pragma: no cover - compiled
+    """Which runs' knowledge codes changed since ``before`` (``changed``), and which of the runs that ``learnt`` now
+    hold a changed cell whose code is not free (``found``; ``free[code + 128]`` says which int8 codes are free)."""
+    for r in range(codes.shape[0]):
+        c, f = False, False
+        for j in range(codes.shape[1]):
+            if codes[r, j] != before[r, j]:
+                c = True
+                if learnt[r] and not free[np.int64(codes[r, j]) + 128]:
+                    f = True
+                    break
+        changed[r], found[r] = c, f
