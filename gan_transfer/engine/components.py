@@ -228,7 +228,7 @@ class KnowledgeTracking(Component):
             if isinstance(codes, np.ndarray) and codes.dtype == np.int8 and codes.flags.c_contiguous \
                     and learnt.shape == (run.n_runs,):
                 run.changed = np.empty(run.n_runs, dtype=bool)
-                step_kernels.knowledge_changes(codes, before, learnt, self._free_mask, run.changed, found)
+                step_kernels._knowledge_changes(codes, before, learnt, self._free_mask, run.changed, found)
                 return
             run.changed = None  # not known: a planner compares the codes themselves
             if learnt.any():  # a run that learnt nothing found nothing: compare only the runs that learnt

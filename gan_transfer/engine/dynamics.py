@@ -76,7 +76,7 @@ class MapDynamics:
         :func:`~gan_transfer.engine.streams.stream_uniforms`, :func:`~gan_transfer.updates.epsilon_greedy` and
         :meth:`step` (:mod:`gan_transfer.engine.step_kernels`)."""
         out = _outputs(len(state))
-        step_kernels.map_step(keys, np.uint64(3 * t), q, state, float(epsilon), ep_t, int(max_steps), self._outcomes,
+        step_kernels._map_step(keys, np.uint64(3 * t), q, state, float(epsilon), ep_t, int(max_steps), self._outcomes,
                               self._goal, self._terminal, self.goal_reward, *out)
         return out
 
@@ -117,7 +117,7 @@ class SparseDynamics:
         :func:`~gan_transfer.engine.streams.stream_uniforms`, :func:`~gan_transfer.updates.epsilon_greedy` and
         :meth:`step` (:mod:`gan_transfer.engine.step_kernels`)."""
         out = _outputs(len(state))
-        step_kernels.sparse_step(keys, np.uint64(3 * t), q, state, float(epsilon), ep_t, int(max_steps),
+        step_kernels._sparse_step(keys, np.uint64(3 * t), q, state, float(epsilon), ep_t, int(max_steps),
                                  self._next_states, self._cumulative, self.single, self._rewards, self.step_scale,
                                  self._terminal, self._success, *out)
         return out

@@ -403,7 +403,7 @@ def _loop(run: RunState, curves: _Curves, comps: list[Component], dynamics: MapD
             nxt, r, term, at_goal = world(rows, state, action, u[:, 2], ep_t)
             ended = term | (ep_t >= max_steps)
         if td and ucb is None and compiled:  # the TD step and failure penalty below, compiled
-            step_kernels.td_step(q, state, action, nxt, r, term, ended, at_goal, gamma, learning_rate, penalty)
+            step_kernels._td_step(q, state, action, nxt, r, term, ended, at_goal, gamma, learning_rate, penalty)
         elif td:
             if ucb is None:
                 target = td_target(r, q[rows, nxt].max(axis=1), gamma, bootstrap_weight(term))
@@ -423,7 +423,7 @@ def _loop(run: RunState, curves: _Curves, comps: list[Component], dynamics: MapD
                 c.step(run)
         if compiled:  # the bookkeeping below, compiled
             state = np.empty_like(state)
-            n_done = step_kernels.end_step(ended, r, ep_ret, ep_t, episodes, curves.recent, start, nxt, state,
+            n_done = step_kernels._end_step(ended, r, ep_ret, ep_t, episodes, curves.recent, start, nxt, state,
                                            done_buffer)
             if n_done and enders:
                 done = done_buffer[:n_done].copy()

@@ -59,7 +59,7 @@ def _act(q, r, s, key, counter, epsilon, n_actions):  # pragma: no cover - compi
 
 
 @numba.njit(cache=True)
-def map_step(keys, counter, q, state, epsilon, ep_t, max_steps, outcomes, goal, terminal, goal_reward,
+def _map_step(keys, counter, q, state, epsilon, ep_t, max_steps, outcomes, goal, terminal, goal_reward,
              action, nxt, reward, term, at_goal, ended):  # pragma: no cover - compiled
     """FrozenLake's step of every run (``ep_t`` already counts it); the outputs are written in place."""
     n_actions = np.float64(q.shape[2])
@@ -74,7 +74,7 @@ def map_step(keys, counter, q, state, epsilon, ep_t, max_steps, outcomes, goal, 
 
 
 @numba.njit(cache=True)
-def sparse_step(keys, counter, q, state, epsilon, ep_t, max_steps, next_states, cumulative, single, rewards,
+def _sparse_step(keys, counter, q, state, epsilon, ep_t, max_steps, next_states, cumulative, single, rewards,
                 step_scale, terminal, success, action, nxt, reward, term, at_goal, ended):  # pragma: no cover
     """A task family's step of every run (``ep_t`` already counts it); the outputs are written in place."""
     n_actions = np.float64(q.shape[2])
@@ -95,7 +95,7 @@ def sparse_step(keys, counter, q, state, epsilon, ep_t, max_steps, next_states, 
 
 
 @numba.njit(cache=True)
-def td_step(q, state, action, nxt, reward, term, ended, at_goal, gamma, learning_rate,
+def _td_step(q, state, action, nxt, reward, term, ended, at_goal, gamma, learning_rate,
             penalty):  # pragma: no cover - compiled
     """Every run's TD step (and failure penalty when ``penalty`` is not 0), in place."""
     for r in range(q.shape[0]):
@@ -117,7 +117,7 @@ def td_step(q, state, action, nxt, reward, term, ended, at_goal, gamma, learning
 
 
 @numba.njit(cache=True)
-def end_step(ended, reward, ep_ret, ep_t, episodes, recent, start, nxt, state, done):  # pragma: no cover
+def _end_step(ended, reward, ep_ret, ep_t, episodes, recent, start, nxt, state, done):  # pragma: no cover
     """The episodes' bookkeeping after the components' step, in place: each run's return adds the step's reward;
     a run whose episode ended records its return in its ring ``recent`` (slot ``episodes % window``), counts the
     episode, restarts its return and step count, and starts again at ``start``. ``state`` gets every run's next
@@ -140,7 +140,7 @@ def end_step(ended, reward, ep_ret, ep_t, episodes, recent, start, nxt, state, d
 
 
 @numba.njit(cache=True)
-def knowledge_changes(codes, before, learnt, free, changed, found):  # pragma: no cover - compiled
+def _knowledge_changes(codes, before, learnt, free, changed, found):  # pragma: no cover - compiled
     """Which runs' knowledge codes changed since ``before`` (``changed``), and which of the runs that ``learnt`` now
     hold a changed cell whose code is not free (``found``; ``free[code + 128]`` says which int8 codes are free)."""
     for r in range(codes.shape[0]):

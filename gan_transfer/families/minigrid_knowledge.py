@@ -76,12 +76,12 @@ class CellKnowledge:
             if rows.size and (rows.min() < -self.n_runs or rows.max() >= self.n_runs):
                 raise ValueError(f"runs must index the {self.n_runs} runs")
             rows = rows % self.n_runs  # numpy's negative indices
-        from gan_transfer.families.minigrid_observe import observe_kernel
+        from gan_transfer.families.minigrid_observe import _observe_kernel
 
         # compiled: a forward step learns the cell ahead (a wall when blocked, else what was entered), every step
         # the acting cell (floor); see the module's docs for the rules
         learnt = np.empty(len(rows), dtype=bool)
-        if not observe_kernel(self.codes, rows, s, nxt, r, term, self.size, learnt):
+        if not _observe_kernel(self.codes, rows, s, nxt, r, term, self.size, learnt):
             raise ValueError(f"states must lie in 0..{self.n_cells * 4 - 1}")
         return learnt
 

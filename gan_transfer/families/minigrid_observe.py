@@ -18,7 +18,7 @@ _DY = np.array([0, 1, 0, -1], dtype=np.int64)
 
 
 @numba.njit(cache=True)
-def observe_kernel(codes, rows, states, next_states, rewards, terminated, size, learnt):  # pragma: no cover
+def _observe_kernel(codes, rows, states, next_states, rewards, terminated, size, learnt):  # pragma: no cover
     """Learn one transition of each run in place; ``False`` (nothing written) when a state is out of range."""
     n = rows.shape[0]
     n_cells = size * size
