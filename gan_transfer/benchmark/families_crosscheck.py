@@ -67,8 +67,9 @@ from gan_transfer.outputs import check_output_dir, write_text_atomic
 CROSSCHECK_ROWS = ("vanilla", "optimistic", "ucb", PRIOR_ROW)
 #: the engine's mean final success / optimum a cross-check budget must reach (both ends included)
 MID_LEARNING = (0.2, 0.8)
-#: the budgets tried for a learning row (ascending)
-LEARNING_LADDER = (1_000, 2_000, 5_000, 10_000, 20_000, 50_000, 100_000)
+#: the budgets tried for a learning row (ascending; capped at 50,000 so that the SB3 agents of the whole preset's
+#: cross-check take minutes: MiniGrid's env steps at a few thousand steps/s)
+LEARNING_LADDER = (1_000, 2_000, 5_000, 10_000, 20_000, 50_000)
 #: the budgets tried for the planning ``prior`` row (it solves a layout in tens to hundreds of steps)
 PLANNING_LADDER = (10, 20, 30, 50, 100, 200, 500)
 #: the ladder's engine runs use seeds ``LADDER_SEED_OFFSET + k``, not the compared ones
