@@ -107,7 +107,7 @@ def test_cli_writes_the_table_and_raw_runs_and_fails_on_a_disagreement(tmp_path,
     summary = json.loads((folder / "crosscheck.json").read_text())
     (check,) = summary["checks"]
     assert check["budget"] in check["ladder"] or str(check["budget"]) in check["ladder"]
-    assert check["paired_runs"] == 10 and check["passed"]
+    assert check["paired_runs"] == 10 and check["passed"] and check["settings"]["learn"]
     lines = (folder / "runs.csv").read_text().splitlines()
     assert lines[0].startswith("family,size,row,budget,layout_id,seed") and len(lines) == 11
     assert "| ClusteredLake 4x4 | optimistic |" in (folder / "crosscheck.md").read_text()

@@ -92,6 +92,7 @@ class FamilyCheck:
     :param budget: the mid-learning budget (``None``: none of the ladder's).
     :param check: the paired comparison (``None`` without a budget).
     :param seconds: wall-clock seconds of the agent runs and of the engine runs (ladder included).
+    :param settings: the row's settings (:meth:`~gan_transfer.benchmark.families.FamilyRow.settings`) and label.
     """
 
     family: str
@@ -104,6 +105,7 @@ class FamilyCheck:
     budget: int | None = None
     check: CrossCheck | None = None
     seconds: dict[str, float] = field(default_factory=dict)
+    settings: dict[str, Any] = field(default_factory=dict)
 
     @property
     def passed(self) -> bool:
@@ -252,7 +254,8 @@ def cross_check_family(family: TaskFamily, size: int, rows: Mapping[str, FamilyR
         ladder = (ladders or {}).get(name) or (PLANNING_LADDER if row.spec is None else LEARNING_LADDER)
         t0 = time.perf_counter()
         budget, found = mid_learning_budget(family, row, layouts, len(seed_list), ladder, optimum)
-        result = FamilyCheck(family.name, int(size), name, ids, seed_list, optimum, found, budget)
+        result = FamilyCheck(family.name, int(size), name, ids, seed_list, optimum, found, budget,
+                             settings={"label": row.label, **row.settings()})
         if budget is not None:
             engine = engine_final_success(family, row, layouts, seed_list, budget)
             t1 = time.perf_counter()
@@ -305,10 +308,11 @@ def write_crosscheck(out: str | os.PathLike, checks: Sequence[FamilyCheck], seco
                 "engine_mean": None if c.check is None else float(c.check.engine.mean()),
                 "difference": None if c.check is None else [c.check.difference.value, c.check.difference.low,
                                                             c.check.difference.high],
-                "passed": c.passed, "verdict": c.verdict, "seconds": c.seconds} for c in checks]
-    write_text_atomic(folder / "crosscheck.json", json.dumps({"tolerance": TOLERANCE, "min_paired_runs":
-                                                              MIN_PAIRED_RUNS, "mid_learning": list(MID_LEARNING),
-                                                              "seconds": seconds, "checks": summary}, indent=2) + "\n")
+                "passed": c.passed, "verdict": c.verdict, "seconds": c.seconds, "settings": c.settings}
+               for c in checks]
+    document = {"tolerance": TOLERANCE, "min_paired_runs": MIN_PAIRED_RUNS, "mid_learning": list(MID_LEARNING),
+                "seconds": seconds, "checks": summary}
+    write_text_atomic(folder / "crosscheck.json", json.dumps(document, indent=2, default=str) + "\n")
     csv = ["family,size,row,budget,layout_id,seed,optimum,sb3_success,engine_success"]
     for c in checks:
         if c.check is None:
