@@ -388,6 +388,8 @@ def _loop(run: RunState, curves: _Curves, comps: list[Component], dynamics: MapD
     timesteps, eval_every = run.timesteps, run.eval_every
     compiled = _compiled(q, state, keys) and start.dtype == np.int64 and episodes.dtype == np.int64
     done_buffer = np.empty(run.n_runs, dtype=np.int64)
+    compiled_ucb = compiled and ucb is not None and ucb.counts.dtype == np.int64 and ucb.counts.flags.c_contiguous \
+        and ucb.counts.shape == q.shape
     # a component that keeps the base class's hook has nothing to do there: it is not called
     steppers = [c for c in comps if type(c).step is not Component.step]
     enders = [c for c in comps if type(c).end_episodes is not Component.end_episodes]
@@ -404,6 +406,9 @@ def _loop(run: RunState, curves: _Curves, comps: list[Component], dynamics: MapD
             ended = term | (ep_t >= max_steps)
         if td and ucb is None and compiled:  # the TD step and failure penalty below, compiled
             step_kernels._td_step(q, state, action, nxt, r, term, ended, at_goal, gamma, learning_rate, penalty)
+        elif td and compiled_ucb:  # UCB's TD step and failure penalty below, compiled
+            step_kernels._ucb_td_step(q, ucb.counts, state, action, nxt, r, term, ended, at_goal, gamma, ucb.horizon,
+                                      ucb.bonus, ucb.bound, penalty)
         elif td:
             if ucb is None:
                 target = td_target(r, q[rows, nxt].max(axis=1), gamma, bootstrap_weight(term))

@@ -152,3 +152,33 @@ def _knowledge_changes(codes, before, learnt, free, changed, found):  # pragma: 
                     f = True
                     break
         changed[r], found[r] = c, f
+
+
+@numba.njit(cache=True)
+def _ucb_td_step(q, counts, state, action, nxt, reward, term, ended, at_goal, gamma, horizon, bonus_scale, bound,
+                 penalty):  # pragma: no cover - compiled
+    """Every run's UCB TD step in place (:class:`~gan_transfer.engine.exploration.UCBExploration`'s rules): the
+    visit counted, :func:`~gan_transfer.updates.ucb_step`'s ``alpha_k`` and ``b_k`` (``x ** 0.5`` is numpy's
+    ``sqrt``), the bootstrapped value bounded by ``bound`` (a NaN propagating as numpy's ``minimum``)."""
+    for r in range(q.shape[0]):
+        s, a, s2 = state[r], action[r], nxt[r]
+        counts[r, s, a] += 1
+        visits = np.float64(counts[r, s, a])
+        alpha = (horizon + 1.0) / (horizon + visits)
+        bonus = bonus_scale * np.sqrt(horizon / visits)
+        top = q[r, s2, 0]
+        for b in range(1, q.shape[2]):
+            v = q[r, s2, b]
+            if v > top or v != v:
+                top = v
+            if top != top:
+                break
+        if top == top and not top < bound:
+            top = bound
+        bootstrap = 1.0 - 1.0 * term[r]
+        target = (reward[r] + bonus) + gamma * top * bootstrap
+        q_sa = q[r, s, a]
+        q_sa = q_sa + alpha * (target - q_sa)
+        if penalty != 0.0:
+            q_sa = q_sa - penalty * (1.0 * ended[r]) * (1.0 - 1.0 * at_goal[r])
+        q[r, s, a] = q_sa
