@@ -31,6 +31,7 @@ from typing import Any, ClassVar
 import numba
 import numpy as np
 
+from gan_transfer.engine import step_kernels
 from gan_transfer.engine.components import Component
 from gan_transfer.engine.state import RunState
 from gan_transfer.families.base import TaskFamily
@@ -231,14 +232,20 @@ class BeliefPlanner(Component):
         found = run.found_hole is not None and bool(run.found_hole.any())
         if not found and not run.ended.any():  # no episode ended and no cell found: no replan is due
             return
-        due = run.ended.copy()
-        if due.any():
-            ended = np.flatnonzero(due)
-            stale = ended[self._stale[ended]]  # a run whose codes did not change since its plan: not due
-            due[ended] = False
-            if stale.size:
-                codes = np.asarray(run.knowledge.codes)
-                due[stale] = (codes[stale] != self._planned[stale]).any(axis=1)
+        codes = run.knowledge.codes
+        if isinstance(codes, np.ndarray) and codes.dtype == self._planned.dtype and codes.shape == self._planned.shape \
+                and codes.flags.c_contiguous and run.ended.dtype == np.bool_:
+            due = np.empty(run.n_runs, dtype=bool)  # the comparison below, compiled
+            step_kernels._replan_due(run.ended, self._stale, codes, self._planned, due)
+        else:
+            due = run.ended.copy()
+            if due.any():
+                ended = np.flatnonzero(due)
+                stale = ended[self._stale[ended]]  # a run whose codes did not change since its plan: not due
+                due[ended] = False
+                if stale.size:
+                    codes = np.asarray(codes)
+                    due[stale] = (codes[stale] != self._planned[stale]).any(axis=1)
         if found:
             due |= run.found_hole
         runs = np.flatnonzero(due)

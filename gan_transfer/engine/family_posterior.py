@@ -38,6 +38,7 @@ from typing import Any, ClassVar
 import numba
 import numpy as np
 
+from gan_transfer.engine import step_kernels
 from gan_transfer.engine.components import Component
 from gan_transfer.engine.state import RunState
 from gan_transfer.hyperparameters import check_choice, check_int, check_range
@@ -153,6 +154,12 @@ class _FamilyPlanner(Component):
             self._stale |= run.changed
 
     def _due(self, run: RunState) -> np.ndarray:
+        codes, planned = run.knowledge.codes, self._planned_codes
+        if self.resample == "on_new_knowledge" and isinstance(codes, np.ndarray) and codes.dtype == planned.dtype \
+                and codes.shape == planned.shape and codes.flags.c_contiguous and run.ended.dtype == np.bool_:
+            due = np.empty(run.n_runs, dtype=bool)  # the comparison below, compiled
+            step_kernels._replan_due(run.ended, self._stale, codes, planned, due)
+            return due
         due = run.ended.copy()
         if self.resample == "on_new_knowledge" and due.any():
             ended = np.flatnonzero(due)

@@ -182,3 +182,17 @@ def _ucb_td_step(q, counts, state, action, nxt, reward, term, ended, at_goal, ga
         if penalty != 0.0:
             q_sa = q_sa - penalty * (1.0 * ended[r]) * (1.0 - 1.0 * at_goal[r])
         q[r, s, a] = q_sa
+
+
+@numba.njit(cache=True)
+def _replan_due(ended, stale, codes, planned, due):  # pragma: no cover - compiled
+    """``due[r]``: run ``r``'s episode ended and its codes differ from its planned ones (compared only where they
+    changed since the plan, ``stale``)."""
+    for r in range(ended.shape[0]):
+        d = False
+        if ended[r] and stale[r]:
+            for j in range(codes.shape[1]):
+                if codes[r, j] != planned[r, j]:
+                    d = True
+                    break
+        due[r] = d
