@@ -1,8 +1,9 @@
 """The lockstep engine's results pinned bit for bit: every families row and the FrozenLake paths, on small cases.
 
 The digests were recorded from the code before the engine's per-step cost was cut (the families benchmark's
-planner rows); any change of a random draw, its order, a Q table, an episode count or an evaluation number
-changes a digest. Run ``python tests/test_family_rows_identity.py`` to print the digests of the current code.
+planner rows; the two proposal and prior-term cases from that code too, added later); any change of a random draw,
+its order, a Q table, an episode count or an evaluation number changes a digest. Run
+``python tests/test_family_rows_identity.py`` to print the digests of the current code.
 
 The evaluation numbers come from exact linear solves (LAPACK): another numpy build or CPU may round them
 differently, so a digest mismatch on another machine is first to be checked against the code of the recording.
@@ -32,6 +33,8 @@ from gan_transfer.engine import (
     KnowledgeTracking,
     ModelBasedPlanner,
     PosteriorSampling,
+    PriorTerm,
+    ProposalPull,
     UCBExploration,
     l2_pull,
     run_lockstep,
@@ -111,6 +114,19 @@ def _maps(**kwargs: Any) -> Callable[[], str]:
     return run
 
 
+def _propose(codes: np.ndarray, seed: int, previous: np.ndarray | None) -> np.ndarray:
+    """A deterministic stand-in for a conditional prior's proposal: known holes low, the rest by the seed."""
+    base = np.random.default_rng(seed % 2**32).random((1, codes.shape[1], 4))
+    return np.where((codes == 1)[..., None], -0.5, base) + (0.0 if previous is None else 0.1 * previous)
+
+
+def _pulled() -> str:
+    pull = ProposalPull(_propose, beta=0.1, mode="pair", requery_every=2, requery_on_change=True)
+    term = PriorTerm(lambda q, codes: q - 0.3 * (codes[..., None] == 0), mode="row", beta=0.05, max_step=0.01,
+                     warmup_episodes=1, refresh_every=3, condition=pull)
+    return _maps(components=[KnowledgeTracking(), pull, term])()
+
+
 def _frozen_lake_family() -> str:
     family = get_family("FrozenLake")
     res = run_lockstep(MAPS, [0, 1, 2, 0], [0, 0, 0, 3], 2000, 500, epsilon=0.05, td=False,
@@ -136,6 +152,9 @@ CASES: dict[str, Callable[[], str]] = {
     "maps-psrl": lambda: _maps(epsilon=0.05, td=False, components=[KnowledgeTracking(), PosteriorSampling()])(),
     "maps-l2": lambda: _maps(components=[l2_pull(np.full((16, 4), 0.3), "pair", 0.1, warmup_episodes=2)])(),
     "frozen_lake_family": _frozen_lake_family,
+    "maps-proposal-conditioned-term": _pulled,
+    "maps-prior-term-whole": lambda: _maps(components=[PriorTerm(lambda q: 0.1 * q, "whole", 0.1,
+                                                                 warmup_episodes=3)])(),
 }
 
 RECORDED = {
@@ -165,6 +184,8 @@ RECORDED = {
     'maps-psrl': 'dbf6319a02a841da3898',
     'maps-ucb': 'd0d52a4762a7c8c6fd90',
     'maps-vanilla': '0be47abb3f476556dda3',
+    'maps-proposal-conditioned-term': '06a0461f1a73d69e8c00',
+    'maps-prior-term-whole': '3f7a03191d5530e587c9',
     'maps-vanilla-8x8-schedule-penalty': 'd0c66d83ef6712819b6e',
 }
 
