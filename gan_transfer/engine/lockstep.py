@@ -18,7 +18,10 @@ benchmark runs every method on this engine: a method is a list of components
   ``bootstrap_weight``, ``td_update``, ``failure_penalty``; the components use ``warmed_up``,
   ``apply_prior_step``, ``l2_gradient``). Each step: act, TD step and failure penalty (``td=True``),
   then every component's ``step`` in the order given, then the episode bookkeeping and the
-  components' ``end_episodes``.
+  components' ``end_episodes`` (a component that keeps the base class's no-op hook is not called). The draws, the
+  action, the outcome, the TD step and the bookkeeping run compiled (:mod:`gan_transfer.engine.step_kernels`), the
+  rules' arithmetic in the same order, so the numbers are those of the numpy expressions (kept for tables of
+  another dtype or layout).
 - Random streams (:mod:`gan_transfer.engine.streams`): each run owns a splitmix64 counter stream
   keyed by ``(seed, map id)``; draw ``j`` of step ``t`` is a pure function of the key, ``t`` and ``j``.
   Results therefore do not depend on the batch layout except through the components' batched calls
