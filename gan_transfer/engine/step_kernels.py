@@ -143,12 +143,15 @@ def _end_step(ended, reward, ep_ret, ep_t, episodes, recent, start, nxt, state, 
 def _knowledge_changes(codes, before, learnt, free, changed, found):  # pragma: no cover - compiled
     """Which runs' knowledge codes changed since ``before`` (``changed``), and which of the runs that ``learnt`` now
     hold a changed cell whose code is not free (``found``; ``free[code + 128]`` says which int8 codes are free)."""
+    n = codes.shape[1]
     for r in range(codes.shape[0]):
-        c, f = False, False
-        for j in range(codes.shape[1]):
-            if codes[r, j] != before[r, j]:
-                c = True
-                if learnt[r] and not free[np.int64(codes[r, j]) + 128]:
+        diff = 0
+        for j in range(n):  # no early exit: the loop vectorises
+            diff |= codes[r, j] ^ before[r, j]
+        c, f = diff != 0, False
+        if c and learnt[r]:
+            for j in range(n):
+                if codes[r, j] != before[r, j] and not free[np.int64(codes[r, j]) + 128]:
                     f = True
                     break
         changed[r], found[r] = c, f
