@@ -11,9 +11,11 @@ run by the lockstep engine on the family's held-out ``test`` layouts (an unsplit
 
 Regret: the mean over the evaluation grid (every ``--eval-every`` steps to ``--timesteps``) of the optimum's exact
 success minus the greedy policy's, per run; ratios of row means with a paired 95 % interval (normal, over runs).
-Not the families benchmark's row (that is the ``families`` preset's); a quick check.
+Not the families benchmark's row (that is the ``families`` preset's); a quick check. At 2,000 steps the planners'
+regrets are small (0.02-0.03) and vary much from run to run: 10 layouts x 2 seeds gave intervals of +-0.45 on the
+ratios, so the defaults are 50 layouts x 4 seeds (about +-0.07).
 
-    python benchmarks/check_family_prior.py --family LavaCrossingS9N2 --prior gan_transfer/prior/pretrained/...
+    python benchmarks/check_family_prior.py --family LavaCrossingS9N3 --prior gan_transfer/prior/pretrained/family_...
 """
 
 from __future__ import annotations
@@ -37,8 +39,8 @@ def main() -> None:
     p.add_argument("--family", required=True, help="a registered family name or FILE.py:NAME")
     p.add_argument("--prior", required=True, help="the prior's checkpoint")
     p.add_argument("--size", type=int, default=None, help="layout side (default: the family's first)")
-    p.add_argument("--n-layouts", type=int, default=10, help="test layouts (default: %(default)s)")
-    p.add_argument("--seeds", type=int, default=2, help="seeds per layout (default: %(default)s)")
+    p.add_argument("--n-layouts", type=int, default=50, help="test layouts (default: %(default)s)")
+    p.add_argument("--seeds", type=int, default=4, help="seeds per layout (default: %(default)s)")
     p.add_argument("--timesteps", type=int, default=2000, help="budget (default: %(default)s)")
     p.add_argument("--eval-every", type=int, default=20, help="evaluation interval (default: %(default)s)")
     p.add_argument("--no-exact", action="store_true", help="skip the exact-marginals row")
