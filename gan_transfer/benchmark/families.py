@@ -175,10 +175,11 @@ _MINIGRID = ("LavaCrossingS9N2", "LavaCrossingS9N3", "LavaCrossingS11N5", "Simpl
 BUDGET_LADDER = (100_000, 300_000, 1_000_000)
 #: how each entry's budget was chosen (the preset's entries below follow it)
 BUDGET_RULE = ("the smallest rung of 100k, 300k, 1M timesteps at which the best prior-free model-free row (Q-learning, "
-               "optimistic, UCB with the tuned-vanilla settings, probed on 10 validation layouts) ends at 0.9 of the "
-               "optimum or more; capped at 300k, the largest the whole preset affords within 60 minutes on 2 cores "
-               "(LavaCrossing: no row reaches 0.9 of the optimum by 300k, and the tuned-vanilla Q-learning is at 0.6 "
-               "of it at 1M on LavaCrossingS9N2)")
+               "optimistic, UCB with the tuned-vanilla settings, probed on 10 validation layouts before the tuning) "
+               "ends at 0.9 of the optimum or more, capped at 300k, the most the whole preset affords within 60 "
+               "minutes on 2 cores. LavaCrossing is at the cap: none of the probe's rows reached 0.9 of the optimum "
+               "by 300k (the tuned-vanilla Q-learning is at 0.6 of it at 1M on LavaCrossingS9N2); tuned at 300k on "
+               "validation layouts, the optimistic row does")
 #: the budgets of :data:`BUDGET_RULE` (benchmarks/results/families/README.md gives the probe)
 FAMILIES_PRESET = FamiliesPreset("families", entries=(
     *(FamilyEntry(name, 11 if "S11" in name else 9, 100_000 if name.startswith("SimpleCrossingS9") else 300_000)
