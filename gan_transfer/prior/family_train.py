@@ -3,20 +3,25 @@
 How the belief is learnt: **supervised cross-entropy on simulated knowledge masks**, no discriminator. For each
 training layout, agents explore it with the family's own knowledge rule
 (:func:`gan_transfer.dataset.family.simulate_family_knowledge`: half uniformly random, half epsilon-greedy on the
-layout's Q*, for a log-uniform number of steps), and the network is trained to predict every cell the agent
+layout's Q*, for a log-uniform number of steps), optionally joined by the knowledge states of planners that know
+only what they saw (``planner_runs``: the yardstick's; ``refine_runs``: the prior's own planner after a first
+training; :mod:`gan_transfer.prior.family_masks`), and the network is trained to predict every cell the agent
 does not know from what it does (the true tile is the target). The minimiser of this loss is the conditional
-distribution of a cell's tile given the knowledge, under the masks' distribution: the exact-posterior
-marginals that the exact-posterior planner plans on, which is what a prior could at best learn. A
+distribution of a cell's tile given the knowledge, under the masks' distribution: on states whose unknown cells
+say nothing more of the layout (a random walker's, a planner's) that is the family's posterior, the marginals the
+exact-posterior planner plans on; the Q*-greedy half's knowledge depends on the layout beyond what it shows (it
+goes to the gap), which is why the planners' states help (the shipped priors' README gives the figures). A
 discriminator would add a second estimate of the same quantity at the price of an unstable game; it is not used.
 
 Layouts: the family's ``train`` set at every size, minus every layout whose content is in the validation set or
 in the first :data:`HELD_OUT_TEST` of the test set (the sets' seed ranges are disjoint, their contents need not
 be); validation: the ``validation`` set. An unsplit family, which has no sets: its layouts with index
 ``i % 5 != 4`` train, the rest validate (it is evaluated on all of its layouts, so its test is in-sample).
-Settings are chosen on validation layouts: each candidate width is trained with the same seed and the one of
-lowest validation log-loss (mean cross-entropy per unknown cell, nats) is kept; the record of every candidate is
-saved in the checkpoint's JSON. The test set's layouts are read only to be kept out of training. Same arguments,
-same seed -> the same bytes (one torch thread).
+Settings are chosen on validation layouts: each candidate width (and, with ``refine_runs``, its refined network)
+is trained with the same seed and the one of lowest validation log-loss (mean cross-entropy per unknown cell,
+nats), or with ``select_by="planning_regret"`` of lowest regret of the planner on its belief on the validation
+layouts, is kept; the record of every candidate is saved in the checkpoint's JSON. The test set's layouts are
+read only to be kept out of training. Same arguments, same seed -> the same bytes (one torch thread).
 
 ``gan-transfer train-family-prior --family NAME|FILE.py:NAME --out runs/prior/NAME`` trains and saves one
 (:func:`gan_transfer.prior.family_cli.run`; ``--help`` lists the settings and their defaults, the shipped priors' own).
