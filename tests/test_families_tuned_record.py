@@ -53,3 +53,17 @@ def test_an_explicit_record_without_the_search_is_an_error(tmp_path):
     family = resolve_family(entry.family)
     with pytest.raises(ValueError, match="holds no search"):
         resolved_rows(family, entry.size, 1234, LEARNING_ROWS, tuned_record=SHIPPED_FAMILY_RECORD)
+
+
+def test_the_preset_leaves_out_the_rows_an_entry_skips_unless_named(tmp_path):
+    from gan_transfer.benchmark.families import EXAMPLE_FAMILY, run_families
+
+    lines: list[str] = []
+    runs = run_families(out=tmp_path, families=[EXAMPLE_FAMILY], sizes=[8], n_layouts=1, seeds=1, timesteps=20,
+                        rows=None, report=False, log=lines.append)
+    assert [r.size for r in runs] == [8]
+    assert "posterior_planner" not in runs[0].hashes and "psrl" in runs[0].hashes
+    assert any("posterior_planner: left out by the preset" in line for line in lines)
+    named = run_families(out=tmp_path / "named", families=[EXAMPLE_FAMILY], sizes=[8], n_layouts=1, seeds=1,
+                         timesteps=20, rows=["model_based", "posterior_planner"], report=False)
+    assert set(named[0].hashes) == {"model_based", "posterior_planner"}

@@ -142,11 +142,13 @@ class FamilyEntry:
     :param family: a registered name or ``FILE.py:NAME``.
     :param size: the layouts' side.
     :param timesteps: the budget of every run.
+    :param skip: rows the preset leaves out of this entry by default (run when named with ``rows``), each with why.
     """
 
     family: str
     size: int
     timesteps: int
+    skip: tuple[tuple[str, str], ...] = ()
 
 
 @dataclass(frozen=True)
@@ -171,6 +173,9 @@ class FamiliesPreset:
 
 _MINIGRID = ("LavaCrossingS9N2", "LavaCrossingS9N3", "LavaCrossingS11N5", "SimpleCrossingS9N2",
              "SimpleCrossingS9N3", "SimpleCrossingS11N5")
+#: why the preset leaves the exact-posterior planner out of the example family at 8x8
+EXAMPLE_8X8_SAMPLER = ("the example's particle-filter sampler ran 50 minutes on it and then found no particle that "
+                       "agreed with a run's knowledge (a ValueError, as it should rather than return a wrong map)")
 #: the rungs the budget rule picks from
 BUDGET_LADDER = (100_000, 300_000, 1_000_000)
 #: how each entry's budget was chosen (the preset's entries below follow it)
@@ -184,7 +189,8 @@ BUDGET_RULE = ("the smallest rung of 100k, 300k, 1M timesteps at which the best 
 FAMILIES_PRESET = FamiliesPreset("families", entries=(
     *(FamilyEntry(name, 11 if "S11" in name else 9, 100_000 if name.startswith("SimpleCrossingS9") else 300_000)
       for name in _MINIGRID),
-    FamilyEntry(EXAMPLE_FAMILY, 6, 100_000), FamilyEntry(EXAMPLE_FAMILY, 8, 300_000)))
+    FamilyEntry(EXAMPLE_FAMILY, 6, 100_000),
+    FamilyEntry(EXAMPLE_FAMILY, 8, 300_000, skip=(("posterior_planner", EXAMPLE_8X8_SAMPLER),))))
 #: the families tuned-baselines record that ships in the package: ``tune-baselines --family`` of every entry of
 #: :data:`FAMILIES_PRESET` at its budget (benchmarks/results/tune_baselines/families/ holds the candidates' runs)
 SHIPPED_FAMILY_RECORD = Path(__file__).resolve().with_name("tuned_family_baselines.json")
@@ -595,14 +601,26 @@ def run_families(preset: FamiliesPreset = FAMILIES_PRESET, out: str | os.PathLik
         entries = [e for e in entries if e.size in set(sizes)]
     if not entries:
         raise ValueError(f"no family of the preset {preset.name!r} matches {list(families or [])}")
+    named = rows is not None
     rows = tuple(preset.rows if rows is None else rows)
     resolved = [(resolve_family(e.family), e) for e in entries]
+
+    def entry_rows(e: FamilyEntry) -> tuple[str, ...]:  # rows named by the caller are all run
+        skipped = {name for name, _ in e.skip}
+        return rows if named else tuple(r for r in rows if r not in skipped)
+
     for fam, e in resolved:  # every entry checked before any work
-        check_rows(fam, e.size, rows)
+        check_rows(fam, e.size, entry_rows(e))
     for fam, e in resolved:  # a tuned record missing a search fails before any work
-        resolved_rows(fam, e.size, int(timesteps or e.timesteps), rows, tuned_record)
-    runs = [run_family(fam, e.size, int(timesteps or e.timesteps), out, n_layouts or preset.n_layouts,
-                       seeds or preset.seeds, rows, progress, log, tuned_record) for fam, e in resolved]
+        resolved_rows(fam, e.size, int(timesteps or e.timesteps), entry_rows(e), tuned_record)
+    runs = []
+    for fam, e in resolved:
+        if log is not None:
+            for name, why in e.skip if not named else ():
+                log(f"{fam.name} {e.size}x{e.size} {name}: left out by the preset ({why}; name it with rows / "
+                    "--methods to run it)")
+        runs.append(run_family(fam, e.size, int(timesteps or e.timesteps), out, n_layouts or preset.n_layouts,
+                               seeds or preset.seeds, entry_rows(e), progress, log, tuned_record))
     if report:
         from gan_transfer.benchmark.families_report import write_families_report
 

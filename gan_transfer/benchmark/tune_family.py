@@ -106,7 +106,13 @@ def tuned_row(row: FamilyRow, settings: Mapping[str, Any]) -> FamilyRow:
     from dataclasses import replace
 
     spec = replace(row.spec, q_overrides=tuple(sorted(settings.items())))
-    return replace(row, spec=spec, label=f"{row.label.split(' (')[0]} (tuned on validation layouts)")
+    label = _TUNED_LABELS[row.name].format(**settings) if row.name in _TUNED_LABELS else row.label.split(" (")[0]
+    return replace(row, spec=spec, label=f"{label} (tuned on validation layouts)")
+
+
+#: a tuned learning row's label names the value chosen where the untuned one names its default
+_TUNED_LABELS: Mapping[str, str] = {"optimistic": "Q-learning from optimistic initial values {q_init_value:g}",
+                                    "ucb": "UCB Q-learning, bonus {ucb_bonus:g}"}
 
 
 def _candidate_row(kind: str, cand: Any) -> FamilyRow:
