@@ -42,7 +42,6 @@ from gan_transfer.engine.belief_planner import plan_on_belief
 from gan_transfer.engine.components import _free_codes
 from gan_transfer.families.base import TaskFamily
 from gan_transfer.presets import MODEL_BASED
-from gan_transfer.updates import explores
 
 #: the package's own FrozenLake family: its envs keep GANQLearning's FrozenLake priors
 FROZEN_LAKE = "FrozenLake"
@@ -318,7 +317,7 @@ def collect(agent: Any, planner: FamilyPlanner, callback: BaseCallback, total_ti
     action drawn only when the agent explores; the greedy action the first among ties), with the planner's
     :meth:`FamilyPlanner.observe` in place of the TD step.
     """
-    from gan_transfer.agents.q_learning import _share_locals
+    from gan_transfer.agents.q_learning import _share_locals, end_step, epsilon_greedy_actions, landing
 
     env, rng, eps_box = agent.env, agent._rng, agent.policy.exploration_box
     rows, n_actions, n_envs = list(agent.q_table), agent.q_table.shape[1], env.num_envs
@@ -329,33 +328,18 @@ def collect(agent: Any, planner: FamilyPlanner, callback: BaseCallback, total_ti
     while agent.num_timesteps < total_timesteps:
         agent._current_progress_remaining = progress = 1.0 - agent.num_timesteps / total_timesteps
         eps_box[0] = eps = agent.exploration_schedule(progress)
-        chosen = []
-        for s in states:
-            if explores(rng.random(), eps):
-                chosen.append(int(rng.integers(n_actions)))
-            else:
-                row = rows[s].tolist()
-                chosen.append(row.index(max(row)))
+        chosen = epsilon_greedy_actions(states, rows, rng, eps, n_actions)
         actions = np.array(chosen)
         new_obs, rewards, dones, infos = env.step(actions)
         agent.num_timesteps += n_envs
         next_states, ended, paid = new_obs.tolist(), dones.tolist(), rewards.tolist()
         for i, s in enumerate(states):
-            if ended[i]:
-                nxt = int(infos[i]["terminal_observation"])
-                terminated = not infos[i].get("TimeLimit.truncated", False)
-            else:
-                nxt, terminated = next_states[i], False
+            nxt, terminated = landing(i, ended, next_states, infos)
             planner.observe(s, nxt, paid[i], terminated, ended[i])
         if agent.num_timesteps >= next_eval:
             next_eval = agent._evaluate_exactly()
         states = next_states
-        callback.update_locals(locals())
-        if not callback.on_step():
-            if True in ended:
-                agent._end_episodes(infos, dones, log_interval)
+        if not end_step(agent, callback, locals(), ended, infos, dones, log_interval):
             break
-        if True in ended:
-            agent._end_episodes(infos, dones, log_interval)
     agent._last_obs = new_obs
     agent.exploration_rate = eps_box[0]

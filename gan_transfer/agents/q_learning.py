@@ -155,6 +155,39 @@ def _share_locals(callback: BaseCallback, frame_locals: dict[str, Any]) -> None:
     callback.locals = frame_locals
 
 
+def epsilon_greedy_actions(states: list[int], rows: list[np.ndarray], rng: np.random.Generator, eps: float,
+                           n_actions: int) -> list[int]:
+    """Each env's action: a random one with probability ``eps`` (drawn only then, so one env draws what
+    ``rng.random(1)`` and ``rng.integers(n, size=1)`` drew), else the first greedy one among ties (as np.argmax)."""
+    chosen = []
+    for s in states:
+        if explores(rng.random(), eps):
+            chosen.append(int(rng.integers(n_actions)))
+        else:
+            row = rows[s].tolist()
+            chosen.append(row.index(max(row)))
+    return chosen
+
+
+def landing(i: int, ended: list[bool], next_states: list[int], infos: list[dict]) -> tuple[int, bool]:
+    """Env ``i``'s next state and whether it terminated: at an episode's end the real last state (a time limit's
+    truncation bootstraps from it; a termination does not)."""
+    if ended[i]:
+        return int(infos[i]["terminal_observation"]), not infos[i].get("TimeLimit.truncated", False)
+    return next_states[i], False
+
+
+def end_step(agent: Any, callback: BaseCallback, frame_locals: dict[str, Any], ended: list[bool], infos: list[dict],
+             dones: np.ndarray, log_interval: int | None) -> bool:
+    """SB3's callback protocol after a step (``frame_locals``: the loop's ``locals()``, see :func:`_share_locals`),
+    then the ended episodes' bookkeeping. :return: ``False`` when a callback stops training."""
+    callback.update_locals(frame_locals)
+    go_on = callback.on_step()
+    if True in ended:
+        agent._end_episodes(infos, dones, log_interval)
+    return go_on
+
+
 def check_env_given(name: str, env: Any, init_setup_model: bool) -> None:
     """An agent built for use needs an env; only SB3's ``load`` builds one without (``_init_setup_model=False``)."""
     if init_setup_model and env is None:
@@ -985,13 +1018,7 @@ class QLearning(BaseAlgorithm):
         while self.num_timesteps < total_timesteps:
             self._current_progress_remaining = progress = 1.0 - self.num_timesteps / total_timesteps
             eps_box[0] = eps = 0.0 if ucb else self.exploration_schedule(progress)
-            chosen = []
-            for s in states:
-                if explores(rng.random(), eps):
-                    chosen.append(int(rng.integers(n_actions)))
-                else:
-                    row = rows[s].tolist()
-                    chosen.append(row.index(max(row)))  # the first index among ties, as np.argmax
+            chosen = epsilon_greedy_actions(states, rows, rng, eps, n_actions)
             actions = np.array(chosen)
             new_obs, rewards, dones, infos = env.step(actions)
             self.num_timesteps += n_envs
@@ -1000,12 +1027,7 @@ class QLearning(BaseAlgorithm):
             next_states, ended, paid = new_obs.tolist(), dones.tolist(), rewards.tolist()
             for i, s in enumerate(states):
                 a, r = chosen[i], paid[i]
-                if ended[i]:
-                    # truncation (time limit) bootstraps from the real last state; termination does not
-                    nxt = int(infos[i]["terminal_observation"])
-                    terminated = not infos[i].get("TimeLimit.truncated", False)
-                else:
-                    nxt, terminated = next_states[i], False
+                nxt, terminated = landing(i, ended, next_states, infos)
                 if ucb:
                     counts[s, a] = k = counts[s, a] + 1
                     alpha, bonus = ucb_step(k, horizon, bonus_scale)
@@ -1022,13 +1044,8 @@ class QLearning(BaseAlgorithm):
             if self.num_timesteps >= next_eval:
                 next_eval = self._evaluate_exactly()
             states = next_states
-            callback.update_locals(locals())
-            if not callback.on_step():
-                if True in ended:
-                    self._end_episodes(infos, dones, log_interval)
+            if not end_step(self, callback, locals(), ended, infos, dones, log_interval):
                 break
-            if True in ended:
-                self._end_episodes(infos, dones, log_interval)
         table.release()
         if ucb:
             counts.release()
