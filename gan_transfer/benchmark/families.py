@@ -448,9 +448,8 @@ def effective_record(family: TaskFamily, size: int, timesteps: int,
     return None
 
 
-def _record_name(family: TaskFamily, size: int, timesteps: int, tuned_record: str | os.PathLike | None) -> str | None:
+def _record_name(record: str | os.PathLike | None) -> str | None:
     """How config.json names the record the learning rows read (the shipped one by its package path)."""
-    record = effective_record(family, size, timesteps, tuned_record)
     if record is None:
         return None
     if Path(record) == SHIPPED_FAMILY_RECORD:
@@ -510,6 +509,7 @@ def run_family(family: str | TaskFamily, size: int, timesteps: int, out: str | o
     if isinstance(n_layouts, bool) or not isinstance(n_layouts, int) or n_layouts < 1:
         raise ValueError(f"n_layouts is {n_layouts!r}; expected at least 1")
     grid = evaluation_grid(timesteps)
+    tuned_record = effective_record(family, size, timesteps, tuned_record)  # the record read, once
     specs = resolved_rows(family, size, timesteps, rows, tuned_record)  # a missing search fails before any work
     folder = check_output_dir(family_folder(out, family, size), "families results folder")
     layouts = held_out_layouts(family, size, n_layouts)
@@ -537,7 +537,7 @@ def run_family(family: str | TaskFamily, size: int, timesteps: int, out: str | o
                   "n_layouts": len(ids), "split": bool(family.is_split(size)), "layout_ids": ids,
                   "grid": [int(t) for t in grid],
                   "rows": {n: {"label": specs[n].label, "config_hash": hashes[n], "settings": specs[n].settings(),
-                               "seeds": int(seeds), "tuned_record": _record_name(family, size, timesteps, tuned_record),
+                               "seeds": int(seeds), "tuned_record": _record_name(tuned_record),
                                **({"prior_checkpoint": specs[n].prior} if specs[n].prior is not None else {})}
                            for n in rows}}
         config["rows"] = {**_earlier_rows(folder / "config.json", config), **config["rows"]}
