@@ -12,6 +12,11 @@ differing hash.
 
 ``python benchmarks/check_trainer_identity.py`` compares (exit status 1 on a difference);
 ``--write`` records the hashes instead (only when the training code is meant to change its numbers).
+
+Hashes hold on one machine only: torch's CPU kernels (``ATEN_CPU_CAPABILITY``, MKL's code path) change the last
+bits of float32 sums. The test suite therefore compares the values themselves, within :data:`RTOL`/:data:`ATOL`,
+with ``tests/data/trainer_reference.npz`` (every tensor and the loss log; ``--write-values`` records it), and
+the loss log's lengths exactly; the hashes are for refactors checked bit for bit on one machine.
 """
 
 from __future__ import annotations
@@ -28,6 +33,9 @@ import numpy as np
 import torch
 
 REFERENCE = Path(__file__).resolve().parents[1] / "tests" / "data" / "trainer_hashes.json"
+VALUES = REFERENCE.with_name("trainer_reference.npz")
+#: float32 training over a few hundred steps: the kernels' rounding grows to ~3e-6 relative (tensors), ~1e-6 (losses)
+RTOL, ATOL = 1e-4, 1e-5
 
 
 @dataclass
@@ -80,6 +88,12 @@ def _record(prior: Any) -> dict[str, Any]:
             "history_lengths": {k: len(v) for k, v in prior.history.items()}}
 
 
+def _values(prior: Any) -> dict[str, np.ndarray]:
+    out = {f"tensor:{k}": t.detach().cpu().numpy().copy() for k, t in sorted(prior.to_tensors().items())}
+    out.update({f"history:{k}": np.asarray(v, dtype=np.float64) for k, v in prior.history.items()})
+    return out
+
+
 def train_policy_gan(data: SmallDataset) -> Any:
     """A small Policy GAN, 20 epochs (with held-out tables for ``d_test``)."""
     from gan_transfer.prior.policy_gan import PolicyGAN
@@ -110,10 +124,11 @@ def train_grid() -> Any:
 PRIORS = ("policy_gan", "conditional", "grid")
 
 
-def compute(names: tuple[str, ...] = PRIORS) -> dict[str, Any]:
+def compute(names: tuple[str, ...] = PRIORS, values: bool = False) -> dict[str, Any]:
     """Train the named priors (one torch thread, global seed 0 before each) and return their hashes.
 
     :param names: some of :data:`PRIORS`.
+    :param values: return each prior's tensors and loss log as arrays (``{name: {key: array}}``) instead.
     """
     unknown = sorted(set(names) - set(PRIORS))
     if unknown:
@@ -126,7 +141,8 @@ def compute(names: tuple[str, ...] = PRIORS) -> dict[str, Any]:
     try:
         for name in names:
             torch.manual_seed(0)
-            out[name] = _record(trainers[name]())
+            prior = trainers[name]()
+            out[name] = _values(prior) if values else _record(prior)
     finally:
         torch.set_num_threads(previous)
     return out
@@ -149,10 +165,43 @@ def differences(found: dict[str, Any], reference: dict[str, Any]) -> list[str]:
     return lines
 
 
+def value_differences(found: dict[str, dict[str, np.ndarray]], reference: dict[str, dict[str, np.ndarray]],
+                      rtol: float = RTOL, atol: float = ATOL) -> list[str]:
+    """Every prior and entry whose values differ from the reference beyond the tolerance (shapes exactly)."""
+    lines = []
+    for name in sorted(set(found) | set(reference)):
+        a, b = found.get(name, {}), reference.get(name, {})
+        for key in sorted(set(a) | set(b)):
+            if key not in a or key not in b:
+                lines.append(f"{name}: {key} {'missing from this run' if key not in a else 'not in the reference'}")
+            elif a[key].shape != b[key].shape:
+                lines.append(f"{name}: {key} has shape {a[key].shape}, the reference {b[key].shape}")
+            elif not np.allclose(a[key], b[key], rtol=rtol, atol=atol):
+                worst = float(np.max(np.abs(a[key].astype(np.float64) - b[key])))
+                lines.append(f"{name}: {key} differs beyond rtol {rtol}, atol {atol} (largest {worst:.3g})")
+    return lines
+
+
+def load_values(path: Path = VALUES) -> dict[str, dict[str, np.ndarray]]:
+    """The recorded values, per prior (read without pickles)."""
+    out: dict[str, dict[str, np.ndarray]] = {}
+    with np.load(path, allow_pickle=False) as data:
+        for key in data.files:
+            name, entry = key.split("/", 1)
+            out.setdefault(name, {})[entry] = data[key]
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--write", action="store_true", help=f"record the hashes in {REFERENCE} instead of comparing")
+    p.add_argument("--write-values", action="store_true", help=f"record the values in {VALUES} (the suite's)")
     args = p.parse_args(argv)
+    if args.write_values:
+        found = compute(values=True)
+        np.savez_compressed(VALUES, **{f"{n}/{k}": v for n, entries in found.items() for k, v in entries.items()})
+        print(f"wrote {VALUES}")
+        return 0
     found = compute()
     if args.write:
         REFERENCE.parent.mkdir(parents=True, exist_ok=True)

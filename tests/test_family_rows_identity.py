@@ -1,19 +1,21 @@
-"""The lockstep engine's results pinned bit for bit: every families row and the FrozenLake paths, on small cases.
+"""The lockstep engine's results pinned: every families row and the FrozenLake paths, on small cases.
 
-The digests were recorded from the code before the engine's per-step cost was cut (the families benchmark's
-planner rows; the two proposal and prior-term cases from that code too, added later); any change of a random draw,
-its order, a Q table, an episode count or an evaluation number changes a digest. Run
-``python tests/test_family_rows_identity.py`` to print the digests of the current code.
-
-The evaluation numbers come from exact linear solves (LAPACK): another numpy build or CPU may round them
-differently, so a digest mismatch on another machine is first to be checked against the code of the recording.
+What is exact on every CPU is compared exactly: the episode counts, the timesteps, the integer outputs and each
+final table's greedy actions (planners' ties are settled by the package's tie rule, :mod:`gan_transfer.ties`, so
+no action rests on the last bit of a solve). Floats (Q values, exact evaluation numbers, shaped returns) come from
+linear solves and BLAS products whose last bits depend on the CPU's kernel, and are compared within
+:data:`RTOL`/:data:`ATOL`. The reference is ``tests/data/identity_reference.npz``; it was recorded from the code
+before the engine's per-step cost was cut, then re-recorded once when the tie rule came in (the cases the rule
+does not touch gave the old bit-for-bit digests on the recording machine). ``python
+tests/test_family_rows_identity.py --record`` re-records it (only when the algorithm is meant to change);
+bit-for-bit checks for a refactor on one machine: ``python benchmarks/check_bit_identity.py``.
 """
 
 from __future__ import annotations
 
-import hashlib
 import sys
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -50,30 +52,30 @@ ROWS = ("vanilla", "optimistic", "ucb", "model_based", "psrl", "posterior_planne
 FAMILY_CASES = {"lava": ("LavaCrossingS9N2", 9, 3, (0, 1), 1500), "lake": (EXAMPLE_FAMILY, 6, 2, (0, 1), 600)}
 
 
-def _digest(*arrays: Any) -> str:
-    h = hashlib.sha256()
-    for a in arrays:
-        a = np.ascontiguousarray(np.asarray(a))
-        h.update(str((a.dtype.str, a.shape)).encode())
-        h.update(a.tobytes())
-    return h.hexdigest()[:20]
+#: float tolerance: float64 solves and sums differ by ~1e-15 relative across BLAS kernels
+RTOL, ATOL = 1e-9, 1e-12
+REFERENCE = Path(__file__).resolve().parent / "data" / "identity_reference.npz"
+Arrays = dict[str, np.ndarray]
 
 
-def _result_digest(res: Any, *more: Any) -> str:
-    extra = [np.asarray(res.extra[k]) for k in sorted(res.extra) if k != "nonfinite_runs"]
-    return _digest(res.timesteps, res.success, res.shaped, res.online, res.episodes, res.q_tables,
-                   np.array([res.prior_calls, res.prior_step_max]), *extra, *more)
+def _result_arrays(res: Any, **more: Any) -> Arrays:
+    out = {"timesteps": res.timesteps, "success": res.success, "shaped": res.shaped, "online": res.online,
+           "episodes": res.episodes, "q_tables": res.q_tables, "greedy": np.argmax(res.q_tables, axis=-1),
+           "prior": np.array([res.prior_calls, res.prior_step_max])}
+    out.update({f"extra_{k}": np.asarray(res.extra[k]) for k in sorted(res.extra) if k != "nonfinite_runs"})
+    out.update(more)
+    return {k: np.asarray(v) for k, v in out.items()}
 
 
-def _family_row(case: str, row: str) -> str:
+def _family_row(case: str, row: str) -> Arrays:
     name, size, n, seeds, budget = FAMILY_CASES[case]
     family = resolve_family(name)
     layouts = held_out_layouts(family, size, n)
     out = run_row(family, FAMILY_ROWS[row], layouts, list(seeds), evaluation_grid(budget))
-    return _digest(*[out[s][k] for s in seeds for k in ("success", "returns", "episodes")])
+    return {f"{k}_{s}": np.asarray(out[s][k]) for s in seeds for k in ("success", "returns", "episodes")}
 
 
-def _family_engine(case: str, row: str) -> str:
+def _family_engine(case: str, row: str) -> Arrays:
     """A planner row through the engine itself: its tables, episode counts and outputs (``known`` included)."""
     from gan_transfer.engine.family_posterior import FamilyPosteriorSampling, PosteriorMeanPlanner
 
@@ -84,10 +86,10 @@ def _family_engine(case: str, row: str) -> str:
     layouts = held_out_layouts(family, size, n)
     res = run_lockstep(layouts, np.tile(np.arange(n), len(seeds)), np.repeat(seeds, n), budget, budget // 3,
                        gamma=0.99, epsilon=0.1, td=False, components=[KnowledgeTracking(), planner], family=family)
-    return _result_digest(res)
+    return _result_arrays(res)
 
 
-def _belief_row() -> str:
+def _belief_row() -> Arrays:
     family = get_family("LavaCrossingS9N2")
     layouts = held_out_layouts(family, 9, 3)
     grid = evaluation_grid(1000)
@@ -101,16 +103,16 @@ def _belief_row() -> str:
     planner = BeliefPlanner(belief, ("floor", "wall", "lava"), gamma=0.99)
     res = run_lockstep(layouts, np.tile(np.arange(3), 2), np.repeat([0, 1], 3), 1000, 1000, gamma=0.99,
                        epsilon=0.1, td=False, components=[KnowledgeTracking(), planner, evaluation], family=family)
-    return _result_digest(res, evaluation.success, evaluation.returns)
+    return _result_arrays(res, eval_success=evaluation.success, eval_returns=evaluation.returns)
 
 
-def _maps(**kwargs: Any) -> Callable[[], str]:
-    def run() -> str:
+def _maps(**kwargs: Any) -> Callable[[], Arrays]:
+    def run() -> Arrays:
         rest = dict(kwargs)
         maps, timesteps = rest.pop("maps", MAPS), rest.pop("timesteps", 2000)
         n = len(maps)
         res = run_lockstep(maps, np.tile(np.arange(n), 2), np.repeat([0, 7], n), timesteps, 500, **rest)
-        return _result_digest(res)
+        return _result_arrays(res)
     return run
 
 
@@ -120,23 +122,24 @@ def _propose(codes: np.ndarray, seed: int, previous: np.ndarray | None) -> np.nd
     return np.where((codes == 1)[..., None], -0.5, base) + (0.0 if previous is None else 0.1 * previous)
 
 
-def _pulled() -> str:
+def _pulled() -> Arrays:
     pull = ProposalPull(_propose, beta=0.1, mode="pair", requery_every=2, requery_on_change=True)
     term = PriorTerm(lambda q, codes: q - 0.3 * (codes[..., None] == 0), mode="row", beta=0.05, max_step=0.01,
                      warmup_episodes=1, refresh_every=3, condition=pull)
     return _maps(components=[KnowledgeTracking(), pull, term])()
 
 
-def _frozen_lake_family() -> str:
+def _frozen_lake_family() -> Arrays:
     family = get_family("FrozenLake")
     res = run_lockstep(MAPS, [0, 1, 2, 0], [0, 0, 0, 3], 2000, 500, epsilon=0.05, td=False,
                        components=[KnowledgeTracking(), ModelBasedPlanner()], family=family)
     q = run_lockstep(MAPS, [0, 1, 2, 0], [0, 0, 0, 3], 2000, 500, epsilon=0.1, family=family)
-    return _result_digest(res) + _result_digest(q)
+    planned, learnt = _result_arrays(res), _result_arrays(q)
+    return {**{f"planner_{k}": v for k, v in planned.items()}, **{f"td_{k}": v for k, v in learnt.items()}}
 
 
-#: each case's digest, from the code before the per-step cost was cut
-CASES: dict[str, Callable[[], str]] = {
+#: each case's arrays
+CASES: dict[str, Callable[[], Arrays]] = {
     **{f"{case}-{row}": (lambda c=case, r=row: _family_row(c, r)) for case in FAMILY_CASES for row in ROWS},
     **{f"{case}-{row}-engine": (lambda c=case, r=row: _family_engine(c, r)) for case in FAMILY_CASES
        for row in ("model_based", "psrl", "posterior_planner")},
@@ -157,53 +160,74 @@ CASES: dict[str, Callable[[], str]] = {
                                                                  warmup_episodes=3)])(),
 }
 
-RECORDED = {
-    'frozen_lake_family': 'db744855bf0b08fc93bfae62a3b836522102f0e1',
-    'lake-model_based': '8624dd6faf8ccf0aef24',
-    'lake-model_based-engine': '43a3456b2de6f0fd568b',
-    'lake-optimistic': 'c7c206bf383d0d62c0f4',
-    'lake-posterior_planner': '3d14adffb3b602f0090b',
-    'lake-posterior_planner-engine': 'f00ceebc8b52489f265a',
-    'lake-psrl': 'edf832e2189c286a688d',
-    'lake-psrl-engine': 'e36e588cd41e543c28ec',
-    'lake-ucb': '0ed9584e28935443db0f',
-    'lake-vanilla': 'fa4902c578779e0d628d',
-    'lava-belief_planner': '1b53e158ebf536c447b9',
-    'lava-model_based': '25aeaabcfc27147e084a',
-    'lava-model_based-engine': 'd7b1db6e2d9d124d1e04',
-    'lava-optimistic': '18474365bd40fff40d02',
-    'lava-posterior_planner': '7bb51e4b8d8da4d67c56',
-    'lava-posterior_planner-engine': 'bc5ca288563b25a42b45',
-    'lava-psrl': '76dc53122993a144d2a3',
-    'lava-psrl-engine': '13d0431d7187f1277442',
-    'lava-ucb': '864a13e886e698af9de0',
-    'lava-vanilla': '7967464eb04bdb266314',
-    'maps-l2': '91158a86f04af73cafd6',
-    'maps-model_based': '433d4d9ca883e829ce00',
-    'maps-optimistic': '8b39bfb10e259ccf6bf2',
-    'maps-psrl': 'dbf6319a02a841da3898',
-    'maps-ucb': 'd0d52a4762a7c8c6fd90',
-    'maps-vanilla': '0be47abb3f476556dda3',
-    'maps-proposal-conditioned-term': '06a0461f1a73d69e8c00',
-    'maps-prior-term-whole': '3f7a03191d5530e587c9',
-    'maps-vanilla-8x8-schedule-penalty': 'd0c66d83ef6712819b6e',
-}
 
 
 #: the cases of a second or more (the example family's particle sampler behind every posterior draw)
 SLOW = {"lake-posterior_planner", "lake-posterior_planner-engine"}
 
 
+def compare(case: str, found: Arrays, reference: Arrays) -> list[str]:
+    """Every difference of a case's arrays from the reference: names, dtypes, shapes, exact integers, floats."""
+    lines = []
+    for name in sorted(set(found) | set(reference)):
+        if name not in found or name not in reference:
+            lines.append(f"{case}/{name}: {'missing' if name not in found else 'not in the reference'}")
+            continue
+        a, b = found[name], reference[name]
+        if a.dtype != b.dtype or a.shape != b.shape:
+            lines.append(f"{case}/{name}: {a.dtype}{a.shape} against the reference's {b.dtype}{b.shape}")
+        elif a.dtype.kind == "f":
+            if not np.allclose(a, b, rtol=RTOL, atol=ATOL, equal_nan=True):
+                worst = float(np.nanmax(np.abs(a - b))) if a.size else 0.0
+                lines.append(f"{case}/{name}: floats differ beyond rtol {RTOL}, atol {ATOL} (largest {worst:.3g})")
+        elif not np.array_equal(a, b):
+            lines.append(f"{case}/{name}: {int(np.sum(a != b))} of {a.size} values differ")
+    return lines
+
+
+def load_reference() -> dict[str, Arrays]:
+    """The recorded arrays, per case (read without pickles)."""
+    out: dict[str, Arrays] = {}
+    with np.load(REFERENCE, allow_pickle=False) as data:
+        for key in data.files:
+            case, name = key.split("/", 1)
+            out.setdefault(case, {})[name] = data[key]
+    return out
+
+
+@pytest.fixture(scope="module")
+def reference() -> dict[str, Arrays]:
+    return load_reference()
+
+
 @pytest.mark.parametrize("case", [pytest.param(c, marks=pytest.mark.slow) if c in SLOW else c for c in sorted(CASES)])
-def test_results_are_bit_identical_to_the_recording(case: str) -> None:
-    assert case in RECORDED, f"no recorded digest for {case}"
-    assert CASES[case]() == RECORDED[case]
+def test_results_match_the_recording(case: str, reference: dict[str, Arrays]) -> None:
+    assert case in reference, f"no recorded arrays for {case}"
+    assert compare(case, CASES[case](), reference[case]) == []
 
 
-def test_every_case_has_a_recording() -> None:
-    assert set(RECORDED) == set(CASES)
+def test_compare_names_what_changed() -> None:
+    base = {"episodes": np.array([3, 4]), "q": np.array([0.5, 0.25])}
+    assert compare("c", base, base) == []
+    assert compare("c", {**base, "q": base["q"] * (1 + 1e-12)}, base) == []  # a last-bit difference is tolerated
+    assert compare("c", {**base, "q": base["q"] + 1e-6}, base) == ["c/q: floats differ beyond rtol 1e-09, atol "
+                                                                    "1e-12 (largest 1e-06)"]
+    assert compare("c", {**base, "episodes": np.array([3, 5])}, base) == ["c/episodes: 1 of 2 values differ"]
+    assert compare("c", {"episodes": base["episodes"]}, base) == ["c/q: missing"]
+
+
+def _record() -> None:
+    arrays = {f"{case}/{name}": value for case in sorted(CASES) for name, value in CASES[case]().items()}
+    REFERENCE.parent.mkdir(parents=True, exist_ok=True)
+    np.savez_compressed(REFERENCE, **arrays)
+    print(f"wrote {REFERENCE} ({len(CASES)} cases, {len(arrays)} arrays)")
 
 
 if __name__ == "__main__":
-    for name in sorted(CASES) if len(sys.argv) < 2 else sys.argv[1:]:
-        print(f"    {name!r}: {CASES[name]()!r},", flush=True)
+    if sys.argv[1:] == ["--record"]:
+        _record()
+    else:
+        recorded = load_reference()
+        failed = [line for case in sorted(CASES) for line in compare(case, CASES[case](), recorded.get(case, {}))]
+        print("\n".join(failed) or f"all {len(CASES)} cases match the recording")
+        sys.exit(1 if failed else 0)

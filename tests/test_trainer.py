@@ -171,15 +171,25 @@ def test_fit_checkpoint_holds_the_training_record(tmp_path: Path) -> None:
 
 
 @pytest.mark.parametrize("name", ["policy_gan", "conditional", "grid"])
-def test_short_runs_match_the_reference_hashes(name: str) -> None:
-    """Each prior's tensors and loss log after a short seeded run, byte for byte as before the shared loop."""
+def test_short_runs_match_the_reference_values(name: str) -> None:
+    """Each prior's tensors and loss log after a short seeded run, within float32 kernels' rounding of the record."""
     script = _identity_script()
-    reference = json.loads((ROOT / "tests" / "data" / "trainer_hashes.json").read_text())
-    found = script.compute((name,))
-    assert script.differences(found, {name: reference[name]}) == []
+    found = script.compute((name,), values=True)
+    assert script.value_differences(found, {name: script.load_values()[name]}) == []
 
 
-def test_differences_names_what_changed() -> None:
+def test_value_differences_name_what_changed() -> None:
+    script = _identity_script()
+    reference = {"grid": {"tensor:w": np.ones(3, np.float32), "history:d_loss": np.array([0.5, 0.25])}}
+    close = {"grid": {"tensor:w": np.ones(3, np.float32) * (1 + 1e-6), "history:d_loss": np.array([0.5, 0.25])}}
+    assert script.value_differences(close, reference) == []
+    changed = {"grid": {"tensor:w": np.array([1, 1, 1.01], np.float32), "history:d_loss": np.array([0.5])}}
+    assert script.value_differences(changed, reference) == [
+        "grid: history:d_loss has shape (1,), the reference (2,)",
+        "grid: tensor:w differs beyond rtol 0.0001, atol 1e-05 (largest 0.01)"]
+
+
+def test_hash_differences_name_what_changed() -> None:
     script = _identity_script()
     reference = json.loads((ROOT / "tests" / "data" / "trainer_hashes.json").read_text())
     changed = json.loads(json.dumps(reference))

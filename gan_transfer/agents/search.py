@@ -17,6 +17,7 @@ from stable_baselines3.common.vec_env import VecEnv
 from gan_transfer.agents import serialization as ser
 from gan_transfer.envs.model import evaluate_greedy
 from gan_transfer.hyperparameters import MAX_EPISODES, check_int, check_sample_count
+from gan_transfer.ties import first_best
 
 SCORINGS = ("rollouts", "exact")
 
@@ -138,7 +139,8 @@ class GlobalSearch:
             steps = 0
         else:
             scores, steps = rollout_scores(env, tables, self.episodes)
-        best = int(np.argmax(scores))
+        # exact scores are solves' sums (their last bits vary with the CPU); rollout scores are counts
+        best = int(first_best(scores)) if self.scoring == "exact" else int(np.argmax(scores))
         self.record.done = True
         self.record.timesteps += steps
         self.record.result = {"best_score": float(scores[best]), "mean_score": float(np.mean(scores)),

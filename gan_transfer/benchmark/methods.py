@@ -37,6 +37,7 @@ from gan_transfer.engine import (
     run_lockstep,
 )
 from gan_transfer.envs.model import MapModel, build_model, evaluate_greedy
+from gan_transfer.ties import first_best
 
 
 @dataclass(frozen=True)
@@ -152,7 +153,7 @@ def _searched_start(spec: MethodSpec, model: MapModel, seeds: list[int], cfg: Jo
             before_s[rows], before_r[rows] = res["success"], res["shaped"]
         else:
             exact = evaluate_greedy(model, tables, "sparse", cfg.max_steps, cross=True)  # [M, N]
-            q_init[rows] = tables[np.argmax(exact, axis=1)]
+            q_init[rows] = tables[first_best(exact)]  # exact scores: ties within the tolerance to the first
     return q_init, offsets, (before_s, before_r)
 
 

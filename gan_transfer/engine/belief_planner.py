@@ -36,6 +36,7 @@ from gan_transfer.engine.components import Component
 from gan_transfer.engine.state import RunState
 from gan_transfer.families.base import TaskFamily
 from gan_transfer.hyperparameters import check_range
+from gan_transfer.ties import settle_ties
 
 #: a belief callable: knowledge codes ``[n, n_cells]`` -> ``[n, n_cells, n_classes]`` probabilities
 BeliefFn = Callable[[np.ndarray], np.ndarray]
@@ -184,7 +185,7 @@ def plan_on_belief(family: TaskFamily, size: int, codes: np.ndarray, belief: np.
                    np.ascontiguousarray(rw, dtype=np.float64), np.ascontiguousarray(term),
                    np.ascontiguousarray(weights),
                    float(gamma), float(tol), int(max_iterations), v, out)
-    return out
+    return settle_ties(out)
 
 
 class BeliefPlanner(Component):

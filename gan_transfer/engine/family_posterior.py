@@ -42,6 +42,7 @@ from gan_transfer.engine import step_kernels
 from gan_transfer.engine.components import Component
 from gan_transfer.engine.state import RunState
 from gan_transfer.hyperparameters import check_choice, check_int, check_range
+from gan_transfer.ties import settle_ties
 
 #: when a run redraws (or replans) at an episode end
 RESAMPLE_RULES = ("on_new_knowledge", "every_episode")
@@ -327,7 +328,7 @@ def mean_model_q(model: Any, gamma: float, value: np.ndarray | None = None, tol:
                       count)
     _mean_model_kernel(ptr, factor, reward, target, bootstrap, count, int(model.n_actions), float(gamma), float(tol),
                        int(max_iterations), v, out)
-    return out
+    return settle_ties(out)
 
 
 class PosteriorMeanPlanner(_FamilyPlanner):

@@ -71,6 +71,7 @@ from gan_transfer.envs.knowledge import FROZEN, GOAL, HOLE, UNKNOWN
 from gan_transfer.envs.model import build_model
 from gan_transfer.hyperparameters import check_choice, check_int, check_range
 from gan_transfer.rng import GOLDEN, splitmix64_mix
+from gan_transfer.ties import settle_ties
 
 #: when a run redraws its map at an episode end
 RESAMPLE_RULES = ("on_new_knowledge", "every_episode")
@@ -176,7 +177,8 @@ def plan_q_tables(boards: np.ndarray, outcomes: np.ndarray, gamma: float = 0.99,
     :param gamma: the discount, in [0, 1).
     :param policy: ``[n, n_states]`` a policy to start from (e.g. the run's previous plan); default 0.
     :param max_iterations: bound on the iterations (policy iteration ends long before).
-    :return: ``(q [n, n_states, 4], policy [n, n_states], iterations)``.
+    :return: ``(q [n, n_states, 4], policy [n, n_states], iterations)``, ``q``'s ties settled
+        (:mod:`gan_transfer.ties`; the policy is policy iteration's own, a warm start).
     """
     gamma = check_range(gamma, "gamma", 0.0, 1.0, high_open=True)
     n, n_states = boards.shape
@@ -206,7 +208,7 @@ def plan_q_tables(boards: np.ndarray, outcomes: np.ndarray, gamma: float = 0.99,
         new_pi = np.where(better, q_a.argmax(axis=2), p_a)
         pi[active] = new_pi
         active = active[better.any(axis=1)]
-    return q, pi, iterations
+    return settle_ties(q), pi, iterations
 
 
 def _stream_keys(run_keys: np.ndarray, salt: str) -> np.ndarray:

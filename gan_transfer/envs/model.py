@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from gan_transfer.envs.maps import Map, map_id, validate_map
+from gan_transfer.ties import settle_ties
 
 N_ACTIONS = 4
 LEFT, DOWN, RIGHT, UP = 0, 1, 2, 3
@@ -286,7 +287,7 @@ def optimal_q_tables(
     Only ``"sparse"`` is supported: the inverse-steps reward depends on the step count, which a
     stationary Q-table cannot see.
 
-    :return: ``[n_maps, n_states, 4]``.
+    :return: ``[n_maps, n_states, 4]``, ties settled (:mod:`gan_transfer.ties`).
     """
     if reward != "sparse":
         raise ValueError(
@@ -304,6 +305,6 @@ def optimal_q_tables(
         q *= (~model.terminal)[:, :, None]
         new_value = q.max(axis=-1)
         if np.max(np.abs(new_value - value)) < tol:
-            return q
+            return settle_ties(q)
         value = new_value
-    return q
+    return settle_ties(q)

@@ -24,6 +24,7 @@ import numba
 import numpy as np
 
 from gan_transfer.families.sparse_model import SparseModel
+from gan_transfer.ties import settle_ties
 
 OBJECTIVES = ("return", "success")
 
@@ -318,7 +319,7 @@ def optimal_q_tables(model: SparseModel, gamma: float = 0.95, tol: float = 1e-10
     :param tol: the sweeps stop when no state's value changes by more than this.
     :param max_iterations: sweeps at most.
     :param stationary_reward: use the unscaled rewards when the scale varies with the step.
-    :return: ``[n_layouts, n_states, n_actions]``.
+    :return: ``[n_layouts, n_states, n_actions]``, ties settled (:mod:`gan_transfer.ties`).
     """
     if not 0.0 <= float(gamma) < 1.0:
         raise ValueError(f"discount is {gamma}; value iteration needs 0 <= gamma < 1")
@@ -333,4 +334,4 @@ def optimal_q_tables(model: SparseModel, gamma: float = 0.95, tol: float = 1e-10
     out = np.zeros((model.n_layouts, model.n_states, model.n_actions))
     _value_iteration_kernel(next_states, probs, np.ascontiguousarray(rewards), terminal, float(gamma), float(tol),
                             int(max_iterations), out)
-    return out
+    return settle_ties(out)
