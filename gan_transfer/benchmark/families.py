@@ -46,6 +46,16 @@ from typing import Any
 import numpy as np
 
 from gan_transfer import presets
+from gan_transfer.benchmark.family_results import (  # noqa: F401 - the run files' API, also reached from here
+    MAX_RESULT_BYTES,
+    RowExpect,
+    check_family_config,
+    read_row_result,
+    result_path,
+    reusable_row_result,
+    row_expect,
+    write_row_result,
+)
 from gan_transfer.benchmark.methods import engine_settings
 from gan_transfer.benchmark.specs import MethodSpec, spec_settings
 from gan_transfer.engine import Component, KnowledgeTracking, ModelBasedPlanner, run_lockstep
@@ -58,7 +68,7 @@ from gan_transfer.engine.family_posterior import (
 from gan_transfer.engine.state import RunState
 from gan_transfer.families import exact
 from gan_transfer.families.base import TaskFamily, layout_id
-from gan_transfer.outputs import atomic_write, check_output_dir, write_text_atomic
+from gan_transfer.outputs import check_output_dir, write_text_atomic
 
 #: the file format of a families result (bumped when its arrays change)
 FAMILY_RESULT_FORMAT = 1
@@ -357,51 +367,6 @@ def run_row(family: TaskFamily, row: FamilyRow, layouts: Sequence[Sequence[str]]
             for i, s in enumerate(seeds)}
 
 
-def result_path(folder: Path, row: str, seed: int) -> Path:
-    """Where ``(row, seed)``'s result lives in a family's folder."""
-    return Path(folder) / "runs" / f"{row}__seed{int(seed)}.npz"
-
-
-_ARRAYS = ("success", "returns", "episodes", "seconds", "grid", "layout_ids", "config_hash")
-MAX_RESULT_BYTES = 64 * 2**20
-
-
-def write_row_result(path: Path, chash: str, ids: Sequence[str], grid: np.ndarray, arrays: Mapping[str, Any]) -> None:
-    """One result file, atomically (a kill leaves no partial file)."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    atomic_write(path, lambda fh: np.savez_compressed(
-        fh, config_hash=np.array(chash), layout_ids=np.array(list(ids)), grid=np.asarray(grid, dtype=np.int64),
-        success=np.asarray(arrays["success"], dtype=np.float64), returns=np.asarray(arrays["returns"], np.float64),
-        episodes=np.asarray(arrays["episodes"], dtype=np.int64), seconds=np.asarray(arrays["seconds"], np.float64)))
-
-
-def read_row_result(path: Path, chash: str | None = None) -> dict[str, np.ndarray] | None:
-    """A result file, checked (no pickles, bounded, shapes and values); ``None`` when missing.
-
-    :param chash: the configuration hash it must carry (``None``: not compared).
-    :raises ValueError: a damaged file, or one of another configuration (never silently mixed).
-    """
-    from gan_transfer.dataset.safe_npz import NpzReader
-
-    if not Path(path).exists():
-        return None
-    with NpzReader(path, max_bytes=MAX_RESULT_BYTES) as npz:
-        if npz.names != set(_ARRAYS):
-            raise ValueError(f"result file {str(path)!r} holds {sorted(npz.names)}; expected {sorted(_ARRAYS)}")
-        out = {name: npz.read(name) for name in _ARRAYS}
-    if chash is not None and str(out["config_hash"]) != chash:
-        raise ValueError(f"result file {str(path)!r} was made with another configuration (hash "
-                         f"{out['config_hash']}, expected {chash}); use another folder or remove it")
-    m, t = len(out["layout_ids"]), len(out["grid"])
-    for name in ("success", "returns"):
-        a = out[name]
-        if a.shape != (m, t) or not np.all(np.isfinite(a)):
-            raise ValueError(f"result file {str(path)!r}: {name} has shape {a.shape}; expected finite [{m}, {t}]")
-    if out["success"].min() < -1e-9 or out["success"].max() > 1 + 1e-9:
-        raise ValueError(f"result file {str(path)!r}: success outside [0, 1]")
-    return out
-
-
 @dataclass
 class FamilyRun:
     """What :func:`run_family` returns.
@@ -416,6 +381,7 @@ class FamilyRun:
     :param seconds: wall-clock seconds of this call.
     :param hashes: each row's configuration hash.
     :param labels: each row's label.
+    :param expect: what its run files must hold (layouts, grid, bounds), for the report's reading.
     """
 
     folder: Path
@@ -428,6 +394,7 @@ class FamilyRun:
     seconds: float = 0.0
     hashes: dict[str, str] = field(default_factory=dict)
     labels: dict[str, str] = field(default_factory=dict)
+    expect: RowExpect | None = None
 
 
 def family_folder(out: str | os.PathLike, family: TaskFamily, size: int) -> Path:
@@ -516,45 +483,40 @@ def run_family(family: str | TaskFamily, size: int, timesteps: int, out: str | o
     ids = [layout_id(x) for x in layouts]
     t0 = time.perf_counter()
     result = FamilyRun(folder, family, int(size), ids, grid)
+    same = json.loads(json.dumps({"family": family.describe(), "size": int(size), "timesteps": int(timesteps),
+                                  "layout_ids": ids, "grid": [int(t) for t in grid]}, sort_keys=True, default=str))
     with lock_folder(folder, "families results folder"):
+        earlier = check_family_config(folder / "config.json", same)  # a damaged or foreign config.json: before work
+        expect = row_expect(family, layouts, ids, grid)
         hashes = result.hashes
         result.labels.update({name: specs[name].label for name in rows})
+        todo: dict[str, list[int]] = {}
+        for name in rows:  # every run file checked before any work: a damaged one is recomputed, a foreign one refused
+            chash = hashes[name] = config_hash(family, specs[name], timesteps, grid, ids)
+            todo[name] = [s for s in range(seeds)
+                          if reusable_row_result(result_path(folder, name, s), chash, expect) is None]
+            result.reused += [(name, s) for s in range(seeds) if s not in todo[name]]
         for name in rows:
-            row = specs[name]
-            chash = hashes[name] = config_hash(family, row, timesteps, grid, ids)
-            missing = [s for s in range(seeds) if read_row_result(result_path(folder, name, s), chash) is None]
-            result.reused += [(name, s) for s in range(seeds) if s not in missing]
+            missing = todo[name]
             if not missing:
                 continue
             t1 = time.perf_counter()
-            for s, arrays in run_row(family, row, layouts, missing, grid, progress).items():
-                write_row_result(result_path(folder, name, s), chash, ids, grid, arrays)
+            for s, arrays in run_row(family, specs[name], layouts, missing, grid, progress).items():
+                write_row_result(result_path(folder, name, s), hashes[name], ids, grid, arrays)
                 result.computed.append((name, s))
             if log is not None:
                 log(f"{family.name} {size}x{size} {name}: {len(missing)} seeds x {len(ids)} layouts, "
                     f"{time.perf_counter() - t1:.1f} s")
-        config = {"family": family.describe(), "size": int(size), "timesteps": int(timesteps),
-                  "n_layouts": len(ids), "split": bool(family.is_split(size)), "layout_ids": ids,
-                  "grid": [int(t) for t in grid],
+        config = {**same, "n_layouts": len(ids), "split": bool(family.is_split(size)),
                   "rows": {n: {"label": specs[n].label, "config_hash": hashes[n], "settings": specs[n].settings(),
                                "seeds": int(seeds), "tuned_record": _record_name(tuned_record),
                                **({"prior_checkpoint": specs[n].prior} if specs[n].prior is not None else {})}
                            for n in rows}}
-        config["rows"] = {**_earlier_rows(folder / "config.json", config), **config["rows"]}
+        config["rows"] = {**earlier, **config["rows"]}
         write_text_atomic(folder / "config.json", json.dumps(config, indent=2, sort_keys=True, default=str) + "\n")
+        result.expect = expect
     result.seconds = time.perf_counter() - t0
     return result
-
-
-def _earlier_rows(path: Path, config: Mapping[str, Any]) -> dict[str, Any]:
-    """The rows an earlier call recorded in the same folder (same family, layouts, grid and budget), to keep them."""
-    from gan_transfer.jsonio import read_json
-
-    if not path.exists():
-        return {}
-    old = read_json(path, "families config", max_bytes=16 << 20)
-    same = isinstance(old, dict) and all(old.get(k) == config[k] for k in ("family", "layout_ids", "grid", "timesteps"))
-    return dict(old.get("rows", {})) if same and isinstance(old.get("rows"), dict) else {}
 
 
 def run_families(preset: FamiliesPreset = FAMILIES_PRESET, out: str | os.PathLike = "runs/benchmark/families",

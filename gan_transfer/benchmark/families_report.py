@@ -72,11 +72,12 @@ def paired_ratio(num: np.ndarray, den: np.ndarray, n_boot: int, seed: int = 0) -
 
 def load_family(run: Any, rows: Sequence[str]) -> dict[str, dict[str, np.ndarray]]:
     """Every row's ``[M, S]`` regrets (success and return) of one family's folder, from its result files."""
-    from gan_transfer.benchmark.families import read_row_result, result_path
-    from gan_transfer.families import exact
+    from gan_transfer.benchmark.family_results import read_row_result, result_path, row_expect
 
-    model = run.family.exact_model(run.layout_ids)
-    opt_success, opt_return = exact.optimal_value(model, "success"), exact.optimal_value(model, "return")
+    expect = getattr(run, "expect", None)
+    if expect is None:  # a run not made by run_family (the report's script): its bounds from the family's model
+        expect = row_expect(run.family, list(run.layout_ids), run.layout_ids, run.grid)
+    opt_success, opt_return = expect.success_max, expect.return_max
     out: dict[str, dict[str, np.ndarray]] = {}
     for name in rows:
         chash = run.hashes.get(name)
@@ -84,7 +85,8 @@ def load_family(run: Any, rows: Sequence[str]) -> dict[str, dict[str, np.ndarray
             continue
         per_seed = []
         for s in range(1000):
-            res = read_row_result(result_path(run.folder, name, s), chash)
+            # a damaged file is refused naming it (a run of the benchmark recomputes it)
+            res = read_row_result(result_path(run.folder, name, s), chash, expect)
             if res is None:
                 break
             per_seed.append(res)

@@ -30,9 +30,10 @@ from gan_transfer.benchmark.families import (
     FamilyRow,
     config_hash,
     evaluation_grid,
-    read_row_result,
     resolve_family,
     result_path,
+    reusable_row_result,
+    row_expect,
     run_row,
     write_row_result,
 )
@@ -127,11 +128,13 @@ def _search_kind(family: TaskFamily, kind: str, grid: Mapping[str, Sequence[Any]
                  log: Any) -> dict[str, Any]:
     cands = list(candidates(kind, grid, inherited))
     tgrid = evaluation_grid(budget)
+    expect = row_expect(family, layouts, ids, tgrid)
     regrets, rows = [], []
     for c in cands:
         row = _candidate_row(kind, c)
         chash = config_hash(family, row, budget, tgrid, ids)
-        per_seed = {s: read_row_result(result_path(work, c.name, s), chash) for s in range(seeds)}
+        # a damaged candidate file is recomputed (named in a warning), one of another configuration refused
+        per_seed = {s: reusable_row_result(result_path(work, c.name, s), chash, expect) for s in range(seeds)}
         missing = [s for s, r in per_seed.items() if r is None]
         if missing:
             for s, arrays in run_row(family, row, layouts, missing, tgrid).items():
