@@ -7,6 +7,8 @@ its last line. Writability is proved the only reliable way, by creating and remo
 the nearest folder that exists; nothing is created otherwise. :func:`atomic_write` writes a file as a
 temporary file in the same folder and renames it, so a kill leaves the old file or the new one, never
 part of one, and a failed write (a full disk, an error while filling it) leaves no temporary file.
+:func:`atomic_write_all` writes files that belong together (a checkpoint's pair) so that a failed write leaves
+none of them changed.
 
 Every file the package writes is written this way (records, reports, CSVs, plots, run files, dataset
 chunks and files, checkpoints, agent zips), with three exceptions: TensorBoard's
@@ -20,7 +22,7 @@ from __future__ import annotations
 
 import os
 import tempfile
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import BinaryIO
 
@@ -108,6 +110,41 @@ def atomic_write(path: str | os.PathLike, write: Callable[[BinaryIO], None]) -> 
         raise
     _fsync_folder(path.parent)
     return path
+
+
+def atomic_write_all(files: Sequence[tuple[str | os.PathLike, Callable[[BinaryIO], None]]]) -> list[Path]:
+    """Write files that belong together (a checkpoint's ``.safetensors`` and ``.json``): all or none.
+
+    Every file is filled and flushed as a temporary file beside its target first; only when all are complete
+    are they renamed, in order. A failed write (a full disk, an error while filling one) leaves no temporary
+    file and none of the targets changed, so a crash while writing leaves the old files or, once the renames
+    (which need no space) are done, the new ones. The one window left is between two renames; write the file
+    that vouches for the others (a checkpoint's JSON, which holds its tensors' sha256) last, so that a kill in
+    it leaves a pair its reader refuses rather than one it trusts.
+
+    :param files: ``(path, write)`` pairs, ``write(fh)`` filling the open binary file handle.
+    :return: the paths, in order.
+    """
+    done: list[tuple[Path, str]] = []
+    try:
+        for path, write in files:
+            path = Path(path)
+            fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+            done.append((path, tmp))
+            with os.fdopen(fd, "wb") as fh:
+                write(fh)
+                fh.flush()
+                os.fsync(fh.fileno())
+            os.chmod(tmp, 0o644)  # mkstemp makes it private; a results file is meant to be read
+        for path, tmp in done:
+            os.replace(tmp, path)
+    except BaseException:
+        for _, tmp in done:
+            Path(tmp).unlink(missing_ok=True)
+        raise
+    for folder in dict.fromkeys(path.parent for path, _ in done):
+        _fsync_folder(folder)
+    return [path for path, _ in done]
 
 
 def _fsync_folder(folder: Path) -> None:

@@ -12,7 +12,10 @@ is tuned on all of its layouts, which are also its test layouts: the record says
 The record (default ``runs/tune_baselines/tuned_family_baselines.json``) is a file of its own, keyed by family (its
 :meth:`~gan_transfer.families.base.TaskFamily.describe`), size and budget; FrozenLake's record
 (:data:`~gan_transfer.benchmark.tuned.RECORD`) is never written by it. A search of the same key is replaced, the
-others are kept. Candidate runs are kept in ``<work>/<family>_<size>_T<budget>/`` so an interrupted search resumes.
+others are kept: the record is read, merged and written under its folder's lock (:mod:`gan_transfer.locking`), so
+two searches of two families into one record both survive; a second search of the same family, size and budget
+fails at once on its work folder's lock. Candidate runs are kept in ``<work>/<family>_<size>_T<budget>/`` so an
+interrupted search resumes.
 """
 
 from __future__ import annotations
@@ -42,12 +45,15 @@ from gan_transfer.benchmark.tune_q import INHERITED, RULE, candidates, choose, p
 from gan_transfer.benchmark.tuned import BASELINE_KINDS
 from gan_transfer.families import exact
 from gan_transfer.families.base import TaskFamily, layout_id
+from gan_transfer.locking import lock_folder
 from gan_transfer.outputs import check_output_dir, check_output_file, write_text_atomic
 
 FAMILY_TUNED_FORMAT = "gan_transfer.tuned_family_baselines"
 FAMILY_TUNED_FORMAT_VERSION = 1
 #: where the record goes by default
 DEFAULT_RECORD = Path("runs") / "tune_baselines" / "tuned_family_baselines.json"
+#: seconds a search waits for another process to finish writing the record (a write takes milliseconds)
+RECORD_LOCK_WAIT = 120.0
 #: the families benchmark row of each baseline kind
 KIND_ROWS: Mapping[str, str] = {"vanilla": "vanilla", "optimistic": "optimistic", "ucb": "ucb"}
 
@@ -191,22 +197,25 @@ def run_tune_family(family: str | TaskFamily, size: int, budget: int, record: st
     work_dir = check_output_dir(Path(work) if work is not None else record.parent / "work", "tuning work folder")
     work_dir = work_dir / f"{family.name}_{size}_T{budget}"
     opt = exact.optimal_value(family.exact_model(layouts), "success")
-    kinds: dict[str, Any] = {"vanilla": _search_kind(family, "vanilla", grids["vanilla"], {}, layouts, ids, seeds,
-                                                     budget, work_dir, opt, log)}
-    for kind in BASELINE_KINDS[1:]:
-        inherited = {k: kinds["vanilla"]["chosen"]["settings"][k] for k in INHERITED[kind]}
-        kinds[kind] = _search_kind(family, kind, grids[kind], inherited, layouts, ids, seeds, budget, work_dir, opt,
-                                   log)
+    with lock_folder(work_dir, "tuning work folder"):  # one search per family, size and budget: a second fails at once
+        kinds: dict[str, Any] = {"vanilla": _search_kind(family, "vanilla", grids["vanilla"], {}, layouts, ids,
+                                                         seeds, budget, work_dir, opt, log)}
+        for kind in BASELINE_KINDS[1:]:
+            inherited = {k: kinds["vanilla"]["chosen"]["settings"][k] for k in INHERITED[kind]}
+            kinds[kind] = _search_kind(family, kind, grids[kind], inherited, layouts, ids, seeds, budget, work_dir,
+                                       opt, log)
     desc = family.describe()
     search = {"family": desc, "family_name": family.name, "size": size, "budget": budget, "split": split,
               "layouts": "the family's validation set" if split else
               "all of the family's layouts (unsplit: they are also its test layouts)",
               "layout_ids": ids, "seeds": seeds, "rule": RULE, "baseline_kinds": kinds}
-    searches = [s for s in rec["searches"] if not (s.get("family") == desc and s.get("size") == size
-                                                   and s.get("budget") == budget)]
-    rec["searches"] = [*searches, search]
-    record.parent.mkdir(parents=True, exist_ok=True)
-    write_text_atomic(record, json.dumps(rec, indent=1, sort_keys=True, default=str) + "\n")
+    # read, merge and write under the record folder's lock: a search another process wrote meanwhile is kept
+    with lock_folder(record.parent, "tuned-baselines record folder", wait=RECORD_LOCK_WAIT):
+        rec = read_family_record(record)
+        searches = [s for s in rec["searches"] if not (isinstance(s, dict) and s.get("family") == desc
+                                                       and s.get("size") == size and s.get("budget") == budget)]
+        rec["searches"] = [*searches, search]
+        write_text_atomic(record, json.dumps(rec, indent=1, sort_keys=True, default=str) + "\n")
     return search
 
 

@@ -32,7 +32,7 @@ from safetensors.torch import load as load_safetensors_bytes
 from safetensors.torch import save as save_safetensors_bytes
 
 from gan_transfer.jsonio import parse_json, read_json
-from gan_transfer.outputs import atomic_write
+from gan_transfer.outputs import atomic_write_all
 from gan_transfer.prior.limits import MAX_MAP_ID_BYTES
 from gan_transfer.prior.paths import METADATA_SUFFIX, TENSORS_SUFFIX, checkpoint_paths  # noqa: F401 (re-exported)
 
@@ -253,13 +253,9 @@ def decode_ids(codes: torch.Tensor, source: str = "map ids tensor") -> list[str]
     return [bytes(row).decode("ascii") for row in arr]
 
 
-def _atomic_write(path: Path, data: bytes) -> None:
-    """The package's one atomic writer (:func:`gan_transfer.outputs.atomic_write`): flushed, renamed, no temp left."""
-    atomic_write(path, lambda fh: fh.write(data))
-
-
 def save_checkpoint(tensors: dict[str, torch.Tensor], metadata: dict, path: str | os.PathLike) -> tuple[Path, Path]:
-    """Write ``tensors`` and ``metadata`` (plus the tensor file's sha256) atomically.
+    """Write ``tensors`` and ``metadata`` (plus the tensor file's sha256) atomically, both or neither
+    (:func:`gan_transfer.outputs.atomic_write_all`).
 
     :param tensors: name -> tensor (moved to the CPU and made contiguous here).
     :param metadata: JSON-able dict; the key ``tensors_sha256`` is set by this function.
@@ -272,8 +268,10 @@ def save_checkpoint(tensors: dict[str, torch.Tensor], metadata: dict, path: str 
     meta = dict(metadata)
     meta["tensors_sha256"] = hashlib.sha256(blob).hexdigest()
     text = json.dumps(meta, indent=2, sort_keys=True, allow_nan=False) + "\n"
-    _atomic_write(tensor_path, blob)
-    _atomic_write(meta_path, text.encode())
+    data = text.encode()
+    # both files complete before either replaces anything: a full disk leaves neither (never tensors without JSON);
+    # the JSON, which vouches for the tensors by their sha256, is renamed last
+    atomic_write_all([(tensor_path, lambda fh: fh.write(blob)), (meta_path, lambda fh: fh.write(data))])
     return tensor_path, meta_path
 
 

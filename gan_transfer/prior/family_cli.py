@@ -1,8 +1,9 @@
 """The command line of the task-family layout prior: ``gan-transfer train-family-prior`` (no torch at import).
 
 :func:`add_arguments` defines its options (the shipped priors' own: their JSONs' commands), :func:`run` checks
-every argument and the output (``--overwrite``, ``--publish`` for the package's folder) before any work, then
-trains with :func:`gan_transfer.prior.family_train.train_family_prior` and saves the checkpoint.
+every argument and the output (writable, ``--overwrite``, ``--publish`` for the package's folder) before any work,
+locks ``--out`` (:mod:`gan_transfer.locking`: a second run into it fails at once), then trains with
+:func:`gan_transfer.prior.family_train.train_family_prior` and saves the checkpoint's two files, both or neither.
 """
 
 from __future__ import annotations
@@ -13,6 +14,8 @@ from pathlib import Path
 
 from gan_transfer.argtypes import bounded_int, map_size
 from gan_transfer.families.base import TaskFamily
+from gan_transfer.locking import lock_folder
+from gan_transfer.outputs import check_output_dir, check_output_file
 from gan_transfer.prior.family_limits import MAX_DEPTH, MAX_TRAINING_MASKS, MAX_WIDTH
 
 
@@ -61,6 +64,16 @@ def checkpoint_stem(out: str | Path, family: TaskFamily) -> Path:
     return Path(out) / f"family_{family.name}"
 
 
+def _check_replace(stem: Path, overwrite: bool) -> None:
+    """Refuse to replace a checkpoint at ``stem`` unless ``overwrite``; half of one (a file without its pair, which
+    no loader accepts: left by an older version's crash) is not a checkpoint and is replaced."""
+    from gan_transfer.prior.paths import checkpoint_paths
+
+    if all(p.exists() for p in checkpoint_paths(stem)) and not overwrite:
+        raise ValueError(f"--out: the checkpoint {str(stem)}.safetensors/.json exists; pass --overwrite to replace "
+                         "it, or choose another --out")
+
+
 def run(args: argparse.Namespace, command: str) -> int:
     """Check every argument and the output, then train and save (``gan-transfer train-family-prior``)."""
     from gan_transfer.families.loader import resolve_family
@@ -80,8 +93,10 @@ def run(args: argparse.Namespace, command: str) -> int:
                          f"summed over sizes{doubled}, is {n_masks:,} training masks; at most "
                          f"{MAX_TRAINING_MASKS:,} (memory)")
     stem = checkpoint_stem(args.out, family)
-    if any(p.exists() for p in checkpoint_paths(stem)) and not args.overwrite:
-        raise ValueError(f"{stem}.safetensors/.json exist; pass --overwrite to replace them")
+    check_output_dir(args.out, "--out")  # a read-only folder, a file or /dev/null: refused before training
+    for path in checkpoint_paths(stem):
+        check_output_file(path, "--out")
+    _check_replace(stem, args.overwrite)
     kwargs = dict(sizes=args.sizes, n_train=args.n_train, n_validation=args.n_validation,
                   masks_per_layout=args.masks_per_layout, widths=tuple(args.widths), depth=args.depth,
                   epochs=args.epochs, seed=args.seed, augment_transpose=args.augment_transpose,
@@ -91,8 +106,11 @@ def run(args: argparse.Namespace, command: str) -> int:
                              args.widths, args.depth, args.epochs, 128, 3e-3, args.seed, args.planner_runs,
                              args.refine_runs, args.refine_epochs, args.select_by,
                              args.validation_runs)  # before any work
-    prior = train_family_prior(family, **kwargs)
-    tensor_path, _ = prior.save(stem)
+    with lock_folder(args.out, "family prior folder"):  # one writer: a second run into --out fails at once
+        _check_replace(stem, args.overwrite)  # under the lock: no other run wrote it since the check above
+        prior = train_family_prior(family, **kwargs)
+        _check_replace(stem, args.overwrite)  # another command (not locking) may have written it while this trained
+        tensor_path, _ = prior.save(stem)  # both files or neither (gan_transfer.outputs.atomic_write_all)
     t = prior.metadata["training"]
     key = "validation_planning_regret" if args.select_by == "planning_regret" else "validation_log_loss"
     print(f"family prior {tensor_path}: width {prior.metadata['width']} chosen on {key.replace('_', ' ')} "
