@@ -11,18 +11,32 @@ The layout prior's row (``prior``) is also compared with the exact-posterior pla
 report says in plain words whether its targets hold (:func:`prior_target_lines`). ``summary.csv`` gains those
 columns (every row's regret over ``posterior_planner``'s and ``psrl``'s) when a family of the report ran the prior
 row; a report without it keeps the columns it had.
+
+One writer: each family's part of the report is kept in its folder (:data:`SECTION_FILE`), and the root files
+(``report.md``, ``summary.csv``, the plots, each written atomically) are written under the root folder's lock from
+every family folder's part, so two benchmarks of two families into one folder leave a report of both.
 """
 
 from __future__ import annotations
 
+import json
+import warnings
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from gan_transfer.benchmark.figures import save_figure
 from gan_transfer.outputs import write_text_atomic
 
+#: each family folder's part of the root report, so a later benchmark of another family into the same folder
+#: reports both (:func:`write_families_report`)
+SECTION_FILE = "report_section.json"
+SECTION_FORMAT = "gan_transfer.families_report_section/1"
+MAX_SECTION_BYTES = 16 << 20
+#: seconds a benchmark waits for another to finish writing the root report (it takes seconds)
+REPORT_LOCK_WAIT = 300.0
 #: rows whose regret is compared with the yardstick's in the plain-words verdict
 POSTERIOR_ROWS = ("psrl", "posterior_planner")
 #: the model-free rows whose best sets the budget rule (reach :data:`BUDGET_FRACTION` of the optimum)
@@ -185,8 +199,84 @@ def prior_target_lines(over: dict[str, Ratio], room: dict[str, Ratio], example: 
     return lines
 
 
+def family_section(run: Any, data: dict[str, dict[str, np.ndarray]], n_boot: int) -> dict[str, Any]:
+    """One family's part of the report as plain data (:data:`SECTION_FILE` keeps it in the family's folder).
+
+    :param run: the family's :class:`~gan_transfer.benchmark.families.FamilyRun`.
+    :param data: its rows' regrets (:func:`load_family`).
+    :param n_boot: bootstrap replicates.
+    :return: ``{"key", "folder", "lines", "csv": [[row, prior columns]], "has_prior", "ratios", "grid", "curves"}``
+        (NaN as ``None``).
+    """
+    from gan_transfer.benchmark.families import EXAMPLE_FAMILY, YARDSTICK
+
+    key = f"{run.family.name} {run.size}x{run.size}"
+    budget = int(run.grid[-1])
+    lines = [f"## {key}", "", f"{len(run.layout_ids)} held-out layouts, budget {budget:,} steps, grid of "
+             f"{len(run.grid)} points. Folder `{run.folder}`.", "",
+             "| row | seeds | regret (success) | regret (return) | final success / optimum | regret / "
+             f"yardstick's [95 %] | s per seed | mean reaches {BUDGET_FRACTION} of the optimum at |",
+             "|---|---|---|---|---|---|---|---|"]
+    csv: list[list[str]] = []
+    plot: list[list[Any]] = []
+    ref = data.get(YARDSTICK)
+    for name, d in data.items():
+        n_seeds = d["success"].shape[1]
+        ratio = (np.nan, np.nan, np.nan)
+        if ref is not None:
+            ratio = paired_ratio(*_common(d, ref), n_boot)
+        text = "n/a" if not np.isfinite(ratio[0]) else f"{ratio[0]:.2f} [{ratio[1]:.2f}, {ratio[2]:.2f}]"
+        reach = first_reach(run.grid, d["curve"])
+        when = "not within the budget" if reach is None else f"{reach:,}"
+        lines.append(f"| {run.labels.get(name, name)} | {n_seeds} | {d['success'].mean():.4f} | "
+                     f"{d['return'].mean():.4f} | {d['final'].mean():.3f} | {text} | {d['seconds']:.1f} | "
+                     f"{when} |")
+        # the prior's columns are kept for every row: the report shows them when any family ran the prior row
+        csv.append([f"{run.family.name},{run.size},{name},{len(run.layout_ids)},{n_seeds},{budget},"
+                    f"{d['success'].mean():.6g},{d['return'].mean():.6g},{d['final'].mean():.6g},{ratio[0]:.6g},"
+                    f"{ratio[1]:.6g},{ratio[2]:.6g},{d['seconds']:.3g},{'' if reach is None else reach}",
+                    "".join(",{:.6g},{:.6g},{:.6g}".format(*(paired_ratio(*_common(d, data[r]), n_boot)
+                                                             if r in data else (np.nan,) * 3))
+                            for r in PRIOR_REFERENCES)])
+        if (name in POSTERIOR_ROWS or name == PRIOR_ROW) and np.isfinite(ratio[0]):
+            plot.append([key, name, *(_plain(v) for v in ratio)])
+    lines.append("")
+    free = {n: first_reach(run.grid, data[n]["curve"]) for n in MODEL_FREE_ROWS if n in data}
+    reached = [t for t in free.values() if t is not None]
+    if free and not reached:
+        lines.append(f"- Budget: no model-free row's mean reaches {BUDGET_FRACTION} of the optimum within "
+                     f"{budget:,} steps, so this budget is shorter than the rule's (the best model-free row at "
+                     f"{BUDGET_FRACTION} of the optimum); the Q-learning rows' figures are of a short budget.")
+    elif reached:
+        lines.append(f"- Budget: the best model-free row's mean reaches {BUDGET_FRACTION} of the optimum at step "
+                     f"{min(reached):,} of {budget:,}.")
+    for name in POSTERIOR_ROWS:
+        if name in data and ref is not None:
+            a, b = _common(data[name], ref)
+            lines.append("- " + _verdict(name, paired_ratio(a, b, n_boot))
+                         + (f" (on the {a.shape[1]} seeds both ran)" if a.shape != ref["success"].shape else ""))
+    if PRIOR_ROW in data:
+        refs = {r: data[r] for r in (YARDSTICK, *PRIOR_REFERENCES) if r in data}
+        over = {r: paired_ratio(*_common(data[PRIOR_ROW], d), n_boot) for r, d in refs.items()}
+        room = {r: paired_ratio(*_common(data[r], ref), n_boot) for r in POSTERIOR_ROWS
+                if r in data and ref is not None}
+        lines += prior_target_lines(over, room, run.family.name == EXAMPLE_FAMILY.split(":")[-1])
+    lines.append("")
+    return {"format": SECTION_FORMAT, "key": key, "family": run.family.name, "size": int(run.size),
+            "folder": Path(run.folder).name, "lines": lines, "csv": csv, "has_prior": PRIOR_ROW in data,
+            "ratios": plot, "grid": [int(t) for t in run.grid],
+            "curves": {name: [_plain(v) for v in d["curve"]] for name, d in data.items()}}
+
+
 def write_families_report(out: str | Path, runs: Sequence[Any], rows: Sequence[str], n_boot: int = 2000) -> Path:
-    """Write ``<out>/report.md``, ``<out>/summary.csv`` and ``<out>/families_ratios.png`` from the runs' folders.
+    """Write ``<out>/report.md``, ``<out>/summary.csv`` and the plots from the runs' folders, and every other family
+    folder of ``out`` that a families benchmark reported on before.
+
+    Each run's part is kept in its folder (:data:`SECTION_FILE`, when the folder is in ``out``); the root files are
+    then written under ``out``'s lock (:mod:`gan_transfer.locking`, waiting up to :data:`REPORT_LOCK_WAIT`) from
+    every part found, so two benchmarks of two families into one ``out`` leave a report of both, whichever ends
+    last. A family folder without a part (made by an older version), or with a damaged one, is named in the report
+    as not covered.
 
     :param out: the parent folder of the families' folders.
     :param runs: :class:`~gan_transfer.benchmark.families.FamilyRun` of each family (their result files are read).
@@ -194,11 +284,31 @@ def write_families_report(out: str | Path, runs: Sequence[Any], rows: Sequence[s
     :param n_boot: bootstrap replicates.
     :return: the report's path.
     """
-    from gan_transfer.benchmark.families import EXAMPLE_FAMILY, YARDSTICK
+    from gan_transfer.locking import lock_folder
 
     out = Path(out)
-    loaded = [load_family(run, rows) for run in runs]
-    with_prior = any(PRIOR_ROW in data for data in loaded)
+    sections = [family_section(run, load_family(run, rows), n_boot) for run in runs]
+    own = {Path(run.folder).resolve() for run in runs}
+    for run, section in zip(runs, sections):
+        if Path(run.folder).resolve().parent == out.resolve():
+            with lock_folder(run.folder, "families results folder", wait=REPORT_LOCK_WAIT):
+                write_text_atomic(Path(run.folder) / SECTION_FILE, json.dumps(section, indent=1) + "\n")
+    with lock_folder(out, "families report folder", wait=REPORT_LOCK_WAIT):  # the root files: one writer at a time
+        others, uncovered = _other_sections(out, own)
+        return _write_root(out, _ordered(sections, others), uncovered)
+
+
+def _ordered(sections: list[dict[str, Any]], others: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """This call's sections in its order, alone; with stored ones of other folders, all by folder name (the order
+    of the report's script, ``benchmarks/families_report.py``)."""
+    if not others:
+        return sections
+    return sorted([*sections, *others], key=lambda s: s["folder"])
+
+
+def _write_root(out: Path, sections: list[dict[str, Any]], uncovered: list[str]) -> Path:
+    """report.md, summary.csv and the two plots from the families' sections."""
+    with_prior = any(s["has_prior"] for s in sections)
     lines = ["# Families benchmark", "",
              "Regret of the greedy policy's exact success within the family's step limit (area between the optimum "
              "and the curve over the evaluation grid, per step of the budget; lower is better), MiniGrid's return "
@@ -210,57 +320,18 @@ def write_families_report(out: str | Path, runs: Sequence[Any], rows: Sequence[s
            + "".join(f",ratio_{r},ratio_{r}_low,ratio_{r}_high" for r in PRIOR_REFERENCES if with_prior)]
     plot: list[tuple[str, str, tuple[float, float, float]]] = []
     curves: dict[str, tuple[np.ndarray, dict[str, np.ndarray]]] = {}
-    for run, data in zip(runs, loaded):
-        key = f"{run.family.name} {run.size}x{run.size}"
-        curves[key] = (run.grid, {name: d["curve"] for name, d in data.items()})
-        budget = int(run.grid[-1])
-        lines += [f"## {key}", "", f"{len(run.layout_ids)} held-out layouts, budget {budget:,} steps, grid of "
-                  f"{len(run.grid)} points. Folder `{run.folder}`.", "",
-                  "| row | seeds | regret (success) | regret (return) | final success / optimum | regret / "
-                  f"yardstick's [95 %] | s per seed | mean reaches {BUDGET_FRACTION} of the optimum at |",
-                  "|---|---|---|---|---|---|---|---|"]
-        ref = data.get(YARDSTICK)
-        for name, d in data.items():
-            n_seeds = d["success"].shape[1]
-            ratio = (np.nan, np.nan, np.nan)
-            if ref is not None:
-                ratio = paired_ratio(*_common(d, ref), n_boot)
-            text = "n/a" if not np.isfinite(ratio[0]) else f"{ratio[0]:.2f} [{ratio[1]:.2f}, {ratio[2]:.2f}]"
-            reach = first_reach(run.grid, d["curve"])
-            when = "not within the budget" if reach is None else f"{reach:,}"
-            lines.append(f"| {run.labels.get(name, name)} | {n_seeds} | {d['success'].mean():.4f} | "
-                         f"{d['return'].mean():.4f} | {d['final'].mean():.3f} | {text} | {d['seconds']:.1f} | "
-                         f"{when} |")
-            csv.append(f"{run.family.name},{run.size},{name},{len(run.layout_ids)},{n_seeds},{budget},"
-                       f"{d['success'].mean():.6g},{d['return'].mean():.6g},{d['final'].mean():.6g},{ratio[0]:.6g},"
-                       f"{ratio[1]:.6g},{ratio[2]:.6g},{d['seconds']:.3g},{'' if reach is None else reach}"
-                       + "".join(",{:.6g},{:.6g},{:.6g}".format(*(paired_ratio(*_common(d, data[r]), n_boot)
-                                                                    if r in data else (np.nan,) * 3))
-                                 for r in PRIOR_REFERENCES if with_prior))
-            if (name in POSTERIOR_ROWS or name == PRIOR_ROW) and np.isfinite(ratio[0]):
-                plot.append((key, name, ratio))
-        lines.append("")
-        free = {n: first_reach(run.grid, data[n]["curve"]) for n in MODEL_FREE_ROWS if n in data}
-        reached = [t for t in free.values() if t is not None]
-        if free and not reached:
-            lines.append(f"- Budget: no model-free row's mean reaches {BUDGET_FRACTION} of the optimum within "
-                         f"{budget:,} steps, so this budget is shorter than the rule's (the best model-free row at "
-                         f"{BUDGET_FRACTION} of the optimum); the Q-learning rows' figures are of a short budget.")
-        elif reached:
-            lines.append(f"- Budget: the best model-free row's mean reaches {BUDGET_FRACTION} of the optimum at step "
-                         f"{min(reached):,} of {budget:,}.")
-        for name in POSTERIOR_ROWS:
-            if name in data and ref is not None:
-                a, b = _common(data[name], ref)
-                lines.append("- " + _verdict(name, paired_ratio(a, b, n_boot))
-                             + (f" (on the {a.shape[1]} seeds both ran)" if a.shape != ref["success"].shape else ""))
-        if PRIOR_ROW in data:
-            refs = {r: data[r] for r in (YARDSTICK, *PRIOR_REFERENCES) if r in data}
-            over = {r: paired_ratio(*_common(data[PRIOR_ROW], d), n_boot) for r, d in refs.items()}
-            room = {r: paired_ratio(*_common(data[r], ref), n_boot) for r in POSTERIOR_ROWS
-                    if r in data and ref is not None}
-            lines += prior_target_lines(over, room, run.family.name == EXAMPLE_FAMILY.split(":")[-1])
-        lines.append("")
+    for s in sections:
+        lines += s["lines"]
+        csv += [base + (prior if with_prior else "") for base, prior in s["csv"]]
+        plot += [(key, name, tuple(np.nan if v is None else float(v) for v in ratio))
+                 for key, name, *ratio in s["ratios"]]
+        curves[s["key"]] = (np.asarray(s["grid"], dtype=np.int64),
+                            {n: np.array([np.nan if v is None else v for v in c], dtype=float)
+                             for n, c in s["curves"].items()})
+    if uncovered:
+        lines += [f"Not covered: {', '.join(f'`{u}`' for u in uncovered)} (a family folder without a readable "
+                  f"{SECTION_FILE}: made by an older version, or damaged; rerun its family into this folder to "
+                  "include it).", ""]
     write_text_atomic(out / "summary.csv", "\n".join(csv) + "\n")
     _plots(out, plot, curves)
     plotted = "PSRL's, the exact-posterior planner's and the layout prior's" if with_prior else \
@@ -268,6 +339,66 @@ def write_families_report(out: str | Path, runs: Sequence[Any], rows: Sequence[s
     lines += [f"Plots: `families_ratios.png` ({plotted} regret over the yardstick's), "
               "`families_curves.png` (mean success / optimum over the grid).", ""]
     return write_text_atomic(out / "report.md", "\n".join(lines))
+
+
+def _plain(value: float) -> float | None:
+    """A float for JSON: ``None`` for NaN or infinity (strict JSON has neither)."""
+    return float(value) if np.isfinite(value) else None
+
+
+def _other_sections(out: Path, own: set[Path]) -> tuple[list[dict[str, Any]], list[str]]:
+    """The stored sections of ``out``'s family folders other than ``own``, and the folders without a readable one."""
+    from gan_transfer.jsonio import read_json
+
+    found, uncovered = [], []
+    for folder in sorted(p for p in out.iterdir() if p.is_dir() and p.resolve() not in own):
+        path = folder / SECTION_FILE
+        if not path.is_file():
+            if (folder / "config.json").is_file():
+                uncovered.append(folder.name)
+            continue
+        try:
+            section = read_json(path, "families report section", max_bytes=MAX_SECTION_BYTES)
+            problem = _section_problem(section, folder.name)
+        except (ValueError, OSError) as err:
+            problem = str(err)
+        if problem is not None:
+            warnings.warn(f"{path}: {problem}; its family is left out of the report", RuntimeWarning, stacklevel=3)
+            uncovered.append(folder.name)
+            continue
+        found.append(section)
+    return found, uncovered
+
+
+def _section_problem(s: Any, folder: str) -> str | None:
+    """What is wrong with a stored section (``None``: nothing): read as untrusted, every field's type checked."""
+    def number(v: Any) -> bool:
+        return v is None or (isinstance(v, (int, float)) and not isinstance(v, bool) and np.isfinite(v))
+
+    if not isinstance(s, dict) or s.get("format") != SECTION_FORMAT:
+        return f"not a families report section (format {SECTION_FORMAT})"
+    if s.get("folder") != folder:
+        return f"it names folder {str(s.get('folder'))[:80]!r}, not its own"
+    if not (isinstance(s.get("key"), str) and isinstance(s.get("family"), str) and isinstance(s.get("size"), int)
+            and isinstance(s.get("has_prior"), bool)):
+        return "its key, family, size or has_prior is missing or of another type"
+    if not isinstance(s.get("lines"), list) or not all(isinstance(x, str) for x in s["lines"]):
+        return "its lines are not a list of strings"
+    if not isinstance(s.get("csv"), list) or not all(isinstance(r, list) and len(r) == 2 and
+                                                      all(isinstance(x, str) and "\n" not in x for x in r)
+                                                      for r in s["csv"]):
+        return "its csv rows are not pairs of one-line strings"
+    if not isinstance(s.get("ratios"), list) or not all(
+            isinstance(r, list) and len(r) == 5 and all(isinstance(x, str) for x in r[:2]) and all(map(number, r[2:]))
+            for r in s["ratios"]):
+        return "its ratios are not [key, row, ratio, low, high]"
+    grid, curves = s.get("grid"), s.get("curves")
+    if not isinstance(grid, list) or not grid or not all(isinstance(t, int) and not isinstance(t, bool) for t in grid):
+        return "its grid is not a list of integers"
+    if not isinstance(curves, dict) or not all(isinstance(c, list) and len(c) == len(grid) and all(map(number, c))
+                                               for c in curves.values()):
+        return "its curves are not one number per grid point"
+    return None
 
 
 def _plots(out: Path, ratios: list[tuple[str, str, tuple[float, float, float]]],
@@ -285,8 +416,7 @@ def _plots(out: Path, ratios: list[tuple[str, str, tuple[float, float, float]]],
     ax.axvline(1.0, color="grey", lw=1, ls="--")
     ax.set_xlabel("regret / MODEL-BASED yardstick's regret (95 % paired bootstrap)")
     fig.tight_layout()
-    fig.savefig(out / "families_ratios.png", dpi=110)
-    plt.close(fig)
+    save_figure(fig, out / "families_ratios.png", dpi=110)  # atomically: a failed write keeps the old plot
     n = max(1, len(curves))
     fig, axes = plt.subplots(1, n, figsize=(3.2 * n, 2.8), squeeze=False)
     for ax, (key, (grid, rows)) in zip(axes[0], curves.items()):
@@ -298,5 +428,4 @@ def _plots(out: Path, ratios: list[tuple[str, str, tuple[float, float, float]]],
     axes[0][0].set_ylabel("success / optimum")
     axes[0][-1].legend(fontsize=6)
     fig.tight_layout()
-    fig.savefig(out / "families_curves.png", dpi=110)
-    plt.close(fig)
+    save_figure(fig, out / "families_curves.png", dpi=110)
