@@ -72,13 +72,16 @@ def check_output_file(path: str | os.PathLike, what: str = "output file") -> Pat
     :param path: the file.
     :param what: what the file is, for messages (``"--json"``).
     :return: ``path`` as a :class:`~pathlib.Path`.
-    :raises ValueError: ``path`` is a folder, one of its ancestors is a file, or its folder cannot be written.
+    :raises ValueError: ``path`` is a folder or another non-regular file (``/dev/null``), one of its ancestors is a
+        file, or its folder cannot be written.
     """
     if not os.fspath(path):
         raise ValueError(f"{what} is an empty path")
     path = Path(path)
     if path.is_dir():
         raise ValueError(f"{what} {str(path)!r} is a folder, not a file")
+    if path.exists() and not path.is_file():  # /dev/null, a pipe: a rename would replace the device itself
+        raise ValueError(f"{what} {str(path)!r} exists and is not a regular file")
     base = _nearest_existing(path.parent if str(path.parent) else Path("."))
     if not base.is_dir():
         raise ValueError(f"{what} {str(path)!r} cannot be created: {str(base)!r} is a file, not a folder")
