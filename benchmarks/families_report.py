@@ -34,8 +34,12 @@ from gan_transfer.publishing import check_publish
 def family_run(folder: Path, named: dict[str, object]) -> FamilyRun:
     """The finished run in ``folder``, its rows' hashes recomputed from its configuration."""
     config = read_json(folder / "config.json", "a families benchmark config")
-    name = config["family"]["family"]
-    family = named.get(name) or resolve_family(name)
+    described = config.get("family") if isinstance(config, dict) else None
+    name = described.get("family") if isinstance(described, dict) else None
+    if not isinstance(name, str):
+        raise ValueError(f"{folder}/config.json: its 'family' names no family (expected {{'family': NAME, ...}})")
+    # a name read from a file: registered families only (a FILE.py:NAME here would run a file the folder chose)
+    family = named.get(name) or resolve_family(name, allow_file=False)
     if family.describe() != config["family"]:
         raise ValueError(f"{folder}/config.json was made by another version of family {name!r} "
                          f"(source sha256 {config['family'].get('source_sha256')}, now "
@@ -73,7 +77,7 @@ def main(argv: list[str] | None = None) -> None:
         if not folders:
             raise ValueError(f"{args.source} holds no <family>_<size>/ folder with config.json and runs/")
         runs = [family_run(folder, named) for folder in folders]
-    except (ValueError, OSError, KeyError) as err:
+    except (ValueError, OSError, KeyError, TypeError) as err:
         parser.error(str(err))
     args.out.mkdir(parents=True, exist_ok=True)
     print(write_families_report(args.out, runs, tuple(FAMILY_ROWS), args.n_boot))

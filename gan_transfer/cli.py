@@ -553,6 +553,10 @@ def _print_comparison(out: Any, published: str | None) -> None:
 
 
 def _cmd_benchmark(args: argparse.Namespace) -> int:
+    if args.preset == "families":  # its own flags checked first, before the benchmark's machinery (torch) loads
+        from gan_transfer.benchmark.families import run_from_args
+
+        return run_from_args(args)
     from gan_transfer.benchmark import run_benchmark
 
     if args.timesteps is not None and args.eval_every is not None \
@@ -561,10 +565,6 @@ def _cmd_benchmark(args: argparse.Namespace) -> int:
                          f"{args.timesteps // args.eval_every:,} evaluations per run; at most {MAX_EVALUATIONS:,}")
     if args.preset == "scale":
         return _cmd_scale(args)
-    if args.preset == "families":
-        from gan_transfer.benchmark.families import run_from_args
-
-        return run_from_args(args)
     if args.family is not None:
         raise ValueError("--family applies to --preset families only")
     if args.sizes is not None or args.prior_4x4 is not None:

@@ -62,8 +62,11 @@ from gan_transfer.outputs import atomic_write, check_output_dir, write_text_atom
 
 #: the file format of a families result (bumped when its arrays change)
 FAMILY_RESULT_FORMAT = 1
-#: the example family, by default read from the repository's ``examples/``
+#: the example family, read from the repository's ``examples/`` (:func:`example_family_file`; never the current
+#: directory's)
 EXAMPLE_FAMILY = "examples/clustered_lake.py:ClusteredLake"
+#: the repository holding this package (its ``examples/``)
+REPO = Path(__file__).resolve().parents[2]
 #: posterior draws behind each plan of the exact-posterior planner
 MEAN_PLANNER_DRAWS = 32
 #: the row of the family's learnt layout prior
@@ -235,20 +238,55 @@ class GridEvaluation(Component):
             self._record(run, k)
 
 
-def resolve_family(text: str | TaskFamily) -> TaskFamily:
-    """A preset entry's family: a registered name, ``FILE.py:NAME``, or the example (from the repository)."""
+def example_family_file() -> Path:
+    """The example family's file in the repository (``<repo>/examples/clustered_lake.py``), found from this module,
+    never from the current directory (a folder holding another ``examples/clustered_lake.py`` runs nothing).
+
+    :raises ValueError: the package runs outside its repository (the example ships with the repository only).
+    """
+    path = REPO / EXAMPLE_FAMILY.rpartition(":")[0]
+    if not path.is_file():
+        raise ValueError(f"the example family {EXAMPLE_FAMILY.rpartition(':')[2]!r} ships in the repository's "
+                         f"examples/, not with the installed package: {path} does not exist (name its file with "
+                         "--family FILE.py:ClusteredLake)")
+    return path
+
+
+def resolve_family(text: str | TaskFamily, allow_file: bool = True) -> TaskFamily:
+    """A preset entry's family: a registered name, ``FILE.py:NAME``, or the example (from the repository).
+
+    :param text: a family, a name, or ``FILE.py:NAME``.
+    :param allow_file: whether a ``FILE.py:NAME`` may run (``False`` for a name read from a file: registered names
+        only, :func:`gan_transfer.families.loader.resolve_registered`).
+    """
     from gan_transfer.families.loader import resolve_family as resolve
 
     if isinstance(text, TaskFamily):
         return text
-    if text == EXAMPLE_FAMILY and not Path(text.split(":")[0]).exists():
-        repo = Path(__file__).resolve().parents[2]
-        return resolve(str(repo / text))
-    return resolve(text)
+    if text == EXAMPLE_FAMILY and allow_file:  # the package's own example: the repository's file, wherever we run
+        return resolve(f"{example_family_file()}:{EXAMPLE_FAMILY.rpartition(':')[2]}")
+    return resolve(text, allow_file=allow_file)
+
+
+def check_entry_size(family: TaskFamily, size: int, n_layouts: int, seeds: int) -> None:
+    """An entry's held-out layouts counted against the family's (:func:`~gan_transfer.families.layout_bounds.
+    max_layouts`) and its runs bounded by their memory (:func:`~gan_transfer.families.limits.check_benchmark_runs`),
+    before any layout is drawn."""
+    from gan_transfer.families.layout_bounds import check_wanted
+    from gan_transfer.families.limits import check_benchmark_runs
+
+    if family.is_split(size):
+        check_wanted(family, size, "test", n_layouts)
+        check_benchmark_runs(family, size, n_layouts, seeds)
+    else:  # an unsplit family runs all of its layouts, whatever --n-maps says
+        check_benchmark_runs(family, size, family.n_layouts(size), seeds, "--seeds (all layouts of an unsplit family)")
 
 
 def check_rows(family: TaskFamily, size: int, rows: Sequence[str]) -> None:
     """Every row known, and the family has what each needs; a ValueError naming the row and the piece, before work."""
+    from gan_transfer.families.loader import check_family_name
+
+    check_family_name(family.name)  # it names the family's folder
     unknown = [r for r in rows if r not in FAMILY_ROWS]
     if unknown:
         raise ValueError(f"unknown families rows {unknown}; expected among {list(FAMILY_ROWS)}")
@@ -431,8 +469,10 @@ class FamilyRun:
 
 
 def family_folder(out: str | os.PathLike, family: TaskFamily, size: int) -> Path:
-    """``<out>/<family>_<size>``."""
-    return Path(out) / f"{family.name}_{int(size)}"
+    """``<out>/<family>_<size>`` (a family's name that could leave ``out``, ``../x``, is a ValueError)."""
+    from gan_transfer.families.loader import check_family_name
+
+    return Path(out) / f"{check_family_name(family.name)}_{int(size)}"
 
 
 def effective_record(family: TaskFamily, size: int, timesteps: int,
@@ -509,6 +549,7 @@ def run_family(family: str | TaskFamily, size: int, timesteps: int, out: str | o
     if isinstance(n_layouts, bool) or not isinstance(n_layouts, int) or n_layouts < 1:
         raise ValueError(f"n_layouts is {n_layouts!r}; expected at least 1")
     grid = evaluation_grid(timesteps)
+    check_entry_size(family, size, n_layouts, seeds)
     tuned_record = effective_record(family, size, timesteps, tuned_record)  # the record read, once
     specs = resolved_rows(family, size, timesteps, rows, tuned_record)  # a missing search fails before any work
     folder = check_output_dir(family_folder(out, family, size), "families results folder")
@@ -609,7 +650,9 @@ def run_families(preset: FamiliesPreset = FAMILIES_PRESET, out: str | os.PathLik
         skipped = {name for name, _ in e.skip}
         return rows if named else tuple(r for r in rows if r not in skipped)
 
-    for fam, e in resolved:  # every entry checked before any work
+    for fam, e in resolved:  # every entry checked before any work (sizes first: they need no prior loaded)
+        family_folder(out, fam, e.size)
+        check_entry_size(fam, e.size, n_layouts or preset.n_layouts, seeds or preset.seeds)
         check_rows(fam, e.size, entry_rows(e))
     for fam, e in resolved:  # a tuned record missing a search fails before any work
         resolved_rows(fam, e.size, int(timesteps or e.timesteps), entry_rows(e), tuned_record)
@@ -642,12 +685,19 @@ def run_from_args(args: Any) -> int:
     cross-check instead, on N layouts per family
     (:func:`gan_transfer.benchmark.families_crosscheck.run_from_args`).
     """
+    if args.executor == "ray" or args.address is not None:
+        raise ValueError("--executor ray and --address do not apply to --preset families: it runs in one process "
+                         "(every row's runs at once in the lockstep engine)")
     for flag, value in (("--mixture-prior", args.mixture_prior), ("--extra-prior", args.extra_prior),
                         ("--eval-every", args.eval_every), ("--compare", args.compare),
+                        ("--prior-4x4", args.prior_4x4), ("--conditional-prior", args.conditional_prior),
+                        ("--any-size-prior", args.any_size_prior), ("--device", args.device),
+                        ("--prior", None if args.prior == "default" else args.prior),
+                        ("--torch-threads", None if args.torch_threads == 1 else args.torch_threads),
                         *((("--n-maps", args.n_maps),) if args.cross_check else ())):
-        if value is not None:
+        if value is not None:  # refused, never silently ignored
             raise ValueError(f"{flag} does not apply to --preset families{' --cross-check' * bool(args.cross_check)} "
-                             "(its grid and rows are its own)")
+                             "(its grid, rows and priors are its own; the prior row uses the family's layout prior)")
     if args.cross_check:
         from gan_transfer.benchmark.families_crosscheck import run_from_args as run_crosscheck
 

@@ -128,6 +128,10 @@ def resolve_family_config(family: TaskFamily, size: int, n_layouts: int | None =
                              f"{n} layouts (n_layouts {n_layouts!r})")
         n_layouts = n
     n_layouts = _count(n_layouts, "n_layouts", 1, 10_000_000)
+    if split:
+        from gan_transfer.families.layout_bounds import check_wanted
+
+        check_wanted(family, size, "train", n_layouts)  # counted before any layout is drawn
     if n_layouts * family.n_states(size) > MAX_STATES:
         raise ValueError(f"{n_layouts:,} layouts of size {size} hold {n_layouts * family.n_states(size):,} states; "
                          f"at most {MAX_STATES:,} fit")
@@ -239,8 +243,11 @@ def build_family_dataset(out_dir: str | os.PathLike, family: TaskFamily, size: i
     :param overwrite: replace a dataset of another configuration.
     :raises ValueError: for bad arguments, or a folder holding another dataset without ``overwrite``.
     """
+    from gan_transfer.families.limits import check_dataset_size
+
     config = resolve_family_config(family, size, n_layouts, gamma, seed, masks_per_layout, mask_max_timesteps,
                                    split_seed, test_fraction)
+    check_dataset_size(family, config["size"], config["n_layouts"], config["masks_per_layout"])  # before any work
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     with lock_folder(out, "dataset folder"):

@@ -214,9 +214,12 @@ class TaskFamily(ABC):
         :return: ``n`` layouts with distinct canonical ids.
         :raises ValueError: if the set's seed range cannot give ``n`` distinct layouts.
         """
+        from gan_transfer.families.layout_bounds import check_drawn, check_wanted
+
         self._check_set(size, name, n)
         if name == ALL:
             return self.all_layouts(size)
+        check_wanted(self, size, name, n)  # counted before any draw
         dedupe = self.set_key(name)
         banned = {dedupe(self.check_layout(x)) for x in exclude}
         seen: set[str] = set()
@@ -224,7 +227,8 @@ class TaskFamily(ABC):
         for i in range(SET_RANGE):
             if len(out) == n:
                 return out
-            layout = self.generate(size, self.set_seed(size, name, i))
+            seed = self.set_seed(size, name, i)
+            layout = check_drawn(self, self.generate(size, seed), size, seed)
             key = dedupe(layout)
             if key not in seen and key not in banned:
                 seen.add(key)
@@ -248,8 +252,11 @@ class TaskFamily(ABC):
                              "draw named sets with layout_set instead")
         seen: set[str] = set()
         out: list[Layout] = []
+        from gan_transfer.families.layout_bounds import check_drawn
+
         for i in range(_DRAWS_PER_LAYOUT * count * 4):
-            layout = self.generate(size, self.set_seed(size, ALL, i))
+            seed = self.set_seed(size, ALL, i)
+            layout = check_drawn(self, self.generate(size, seed), size, seed)
             key = self.canonical_id(layout)
             if key not in seen:
                 seen.add(key)

@@ -57,20 +57,28 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def checkpoint_stem(out: str | Path, family: TaskFamily) -> Path:
-    """The checkpoint's stem in an output folder: ``<out>/family_<name>``."""
-    return Path(out) / f"family_{family.name}"
+    """The checkpoint's stem in an output folder: ``<out>/family_<name>`` (a name unsafe in a path is refused)."""
+    from gan_transfer.families.loader import check_family_name
+
+    return Path(out) / f"family_{check_family_name(family.name)}"
 
 
 def run(args: argparse.Namespace, command: str) -> int:
     """Check every argument and the output, then train and save (``gan-transfer train-family-prior``)."""
+    from gan_transfer.families.limits import check_training_size
     from gan_transfer.families.loader import resolve_family
-    from gan_transfer.prior.family_train import check_training_arguments, train_family_prior
     from gan_transfer.prior.paths import checkpoint_paths
     from gan_transfer.publishing import check_publish
 
     family = resolve_family(args.family) if isinstance(args.family, str) else args.family
     check_publish(args.out, args.publish, "--out")
-    sizes = args.sizes if args.sizes else family.sizes
+    sizes = tuple(family.check_size(s) for s in args.sizes) if args.sizes else family.sizes
+    if (args.refine_runs > 0) != (args.refine_epochs > 0):
+        raise ValueError(f"--refine-runs {args.refine_runs} and --refine-epochs {args.refine_epochs}: give both or "
+                         "neither")
+    # the explorers' masks by their memory (validation ones through the widest network), before torch is imported
+    check_training_size(family, tuple(sizes), args.n_train, args.n_validation, args.masks_per_layout,
+                        tuple(args.widths), args.augment_transpose)
     # a planner run keeps at most one state per cell it learns, and its start: side * side + 1
     n_masks = sum(args.n_train * (args.masks_per_layout + (s * s + 1) * (args.planner_runs + args.refine_runs))
                   for s in sizes) * (2 if args.augment_transpose else 1)
@@ -82,6 +90,8 @@ def run(args: argparse.Namespace, command: str) -> int:
     stem = checkpoint_stem(args.out, family)
     if any(p.exists() for p in checkpoint_paths(stem)) and not args.overwrite:
         raise ValueError(f"{stem}.safetensors/.json exist; pass --overwrite to replace them")
+    from gan_transfer.prior.family_train import check_training_arguments, train_family_prior
+
     kwargs = dict(sizes=args.sizes, n_train=args.n_train, n_validation=args.n_validation,
                   masks_per_layout=args.masks_per_layout, widths=tuple(args.widths), depth=args.depth,
                   epochs=args.epochs, seed=args.seed, augment_transpose=args.augment_transpose,

@@ -74,13 +74,29 @@ def family_sets(family: TaskFamily, size: int, n_train: int, n_validation: int) 
 
 def _up_to(family: TaskFamily, size: int, name: str, n: int, exclude: Sequence[Layout]) -> list[Layout]:
     """The first ``n`` layouts of a set, or all it holds where it holds fewer (MiniGrid's S9N2 has 456 in train)."""
-    try:
-        return family.layout_set(size, name, n, exclude=exclude)
-    except ValueError as err:
-        found = re.search(r"holds only (\d+) distinct", str(err))
-        if found is None or int(found.group(1)) == 0:
-            raise
-        return family.layout_set(size, name, int(found.group(1)), exclude=exclude)
+    for _ in range(3):  # asked -> at most the family's count (known before drawing) -> what the set holds
+        try:
+            return family.layout_set(size, name, n, exclude=exclude)
+        except ValueError as err:
+            found = re.search(r"holds (?:only|at most) ([\d,]+) distinct", str(err))
+            if found is None or int(found.group(1).replace(",", "")) in (0, n):
+                raise
+            n = int(found.group(1).replace(",", ""))
+    return family.layout_set(size, name, n, exclude=exclude)
+
+
+def _check_mask_memory(raw: dict[str, list[tuple[int, np.ndarray, np.ndarray]]], widths: Sequence[int]) -> None:
+    """The masks drawn, planners' states included, bounded by their memory
+    (:func:`gan_transfer.families.limits.training_bytes`) before the network's planes are built."""
+    from gan_transfer.families.limits import MEMORY_BUDGET, training_bytes
+
+    val = {s: len(c) for s, c, _ in raw["validation"]}
+    total = sum(training_bytes(s * s, len(c), val.get(s, 0), max(widths)) for s, c, _ in raw["train"])
+    if total > MEMORY_BUDGET:
+        counts = {s: (len(c), val.get(s, 0)) for s, c, _ in raw["train"]}
+        raise ValueError(f"the training and validation masks (per size {counts}, the planner runs' states included) "
+                         f"take about {total / 2**30:.2f} GiB; at most {MEMORY_BUDGET / 2**30:.2f} GiB (memory): use "
+                         "fewer --planner-runs, --masks-per-layout or layouts")
 
 
 def knowledge_examples(family: TaskFamily, layouts: Sequence[Layout], per_layout: int, seed: int,
@@ -284,6 +300,7 @@ def train_family_prior(family: TaskFamily, sizes: Sequence[int] | None = None, n
             codes, truth = _examples(family, layouts, s, seed * 1000 + s * 10 + salt, masks_per_layout,
                                      mask_max_timesteps, planner_runs, augment_transpose and name == "train")
             raw[name].append((s, codes, truth))
+    _check_mask_memory(raw, widths)  # the planners' states are counted only now they ran: before the planes
     seen = set()
     for _, codes, truth in raw["train"]:
         seen.update(np.unique(truth[codes == unknown]).tolist())
