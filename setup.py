@@ -25,7 +25,7 @@ setup(
     packages=[*find_packages(include=["gan_transfer", "gan_transfer.*"]), PRETRAINED],
     # the tuned baselines' record (gan-transfer tune-baselines), read by the benchmark's *_sized rows
     package_data={PRETRAINED: ["*.json", "*.safetensors", "README.md"], "gan_transfer.benchmark": ["*.json"]},
-    python_requires=">=3.10",
+    python_requires=">=3.11",
     install_requires=[
         # 1.3: toy-text's renderer is pygame-ce, as minigrid's (pip must never mix pygame with pygame-ce)
         "gymnasium[toy-text]>=1.3",
