@@ -27,6 +27,9 @@ BENCHMARK_FIGURES = ("auc", "regret", "final", "final_fraction", "success_at", "
 SCALE_FIGURES = ("regret", "regret_ratio/best_prior_free", "success@end")
 #: the largest metric table read (bytes)
 MAX_TABLE_BYTES = 32 << 20
+#: two figures are the same up to rounding when they agree to the 6 significant digits the tables keep: the figures
+#: of a rerun whose decisions are the same (the tie rule, gan_transfer.ties) differ by ~1e-15, far below
+SAME_RTOL, SAME_ATOL = 5e-6, 1e-9
 
 
 def _number(text: str) -> float | None:
@@ -68,7 +71,20 @@ def _line(name: Sequence[str], fresh: tuple, published: tuple) -> list[str]:
     diff = "n/a" if f is None or p is None else f"{f - p:+.3f}"
     inside = ("n/a" if f is None or published[1] is None or published[2] is None
               else "yes" if published[1] <= f <= published[2] else "no")
-    return [*name, _cell(f), _cell(*published), diff, inside]
+    same = "n/a" if f is None or p is None else "yes" if abs(f - p) <= SAME_ATOL + SAME_RTOL * abs(p) else "no"
+    return [*name, _cell(f), _cell(*published), diff, inside, same]
+
+
+def _provenance_notes(fresh: Path, published: Path) -> list[str]:
+    from gan_transfer.provenance import folder_provenance
+
+    def folders(root: Path) -> list[Path]:
+        return [root] if (root / "runs").is_dir() else sorted(p for p in root.iterdir() if (p / "runs").is_dir())
+
+    def lines(root: Path) -> list[str]:
+        return list(dict.fromkeys(line for f in folders(root) for line in folder_provenance(f)))
+
+    return [f"made by (this run): {'; '.join(lines(fresh))}", f"made by (published): {'; '.join(lines(published))}"]
 
 
 def _setting(config: Mapping[str, Any]) -> str:
@@ -183,16 +199,17 @@ def compare_results(fresh: str | os.PathLike, published: str | os.PathLike) -> s
         lines, notes = _compare_benchmark(fresh, published)
         header = ["row", "figure"]
     out = [f"compare: {fresh} (this run) with {published} (published); difference = this run - published; "
-           "'inside' = this run's value lies in the published 95 % interval"]
+           "'inside' = this run's value lies in the published 95 % interval; 'same' = the two agree within "
+           f"rounding (|difference| <= {SAME_ATOL:g} + {SAME_RTOL:g} x |published|: the tables' 6 digits)"]
     if lines:
-        out.append(text_columns([*header, "this run", "published [95 % interval]", "difference", "inside"], lines,
-                                keep=len(header)))
+        out.append(text_columns([*header, "this run", "published [95 % interval]", "difference", "inside", "same"],
+                                lines, keep=len(header)))
     else:
         out.append("no figure in common (no row of this run is in the published results)")
     if scale:
         out += ["", "targets:", *(f"  {t}" for t in _targets(fresh, published))]
-    if notes:
-        out += ["", *notes]
+    notes += _provenance_notes(fresh, published)
+    out += ["", *notes]
     return "\n".join(out)
 
 

@@ -25,6 +25,7 @@ from typing import Any
 import numpy as np
 
 from gan_transfer.outputs import atomic_write
+from gan_transfer.provenance import write_provenance
 
 #: most bytes a run file may declare (the published ones are a few kB)
 MAX_RESULT_BYTES = 64 * 2**20
@@ -90,6 +91,7 @@ def write_row_result(path: Path, chash: str, ids: Sequence[str], grid: np.ndarra
         fh, config_hash=np.array(chash), layout_ids=np.array(list(ids)), grid=np.asarray(grid, dtype=np.int64),
         success=np.asarray(arrays["success"], dtype=np.float64), returns=np.asarray(arrays["returns"], np.float64),
         episodes=np.asarray(arrays["episodes"], dtype=np.int64), seconds=np.asarray(arrays["seconds"], np.float64)))
+    write_provenance(path)  # what made it: versions, CPU, kernels (gan_transfer.provenance)
 
 
 def _check_headers(npz: Any, source: str) -> None:

@@ -26,6 +26,7 @@ import numpy as np
 
 from gan_transfer.dataset.safe_npz import NpzReader
 from gan_transfer.outputs import atomic_write
+from gan_transfer.provenance import write_provenance
 
 #: the layout version, hashed into every configuration (a new layout never mixes with an old one)
 RESULT_FORMAT = 2
@@ -87,6 +88,7 @@ def write_result(path: Path, config_hash: str, prior_id: str, map_ids: Sequence[
     atomic_write(path, lambda fh: np.savez_compressed(fh, config_hash=np.array(config_hash),
                                                       prior_id=np.array(prior_id), map_ids=np.array(list(map_ids)),
                                                       grid=np.asarray(grid), **arrays))
+    write_provenance(path)  # what made it: versions, CPU, kernels (gan_transfer.provenance)
 
 
 def _expected_shapes(npz: NpzReader, source: str, names: frozenset[str]) -> dict[str, tuple[str, tuple[int, ...]]]:
