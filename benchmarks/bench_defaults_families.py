@@ -1,9 +1,13 @@
-"""What a newcomer gets with no arguments on a MiniGrid family: ``GANQLearning(env, prior="conditional")`` and
-``QLearning(env)``.
+"""What a newcomer gets with no arguments beyond the env: ``GANQLearning(env)`` and ``QLearning(env)``, on every
+shipped MiniGrid family and on FrozenLake 4x4 and 8x8 maps.
 
-Per family, each agent is made with nothing but the env, the prior's name and a seed, on the env a user makes,
-``gym.make("gan_transfer/<family>-v0", layout_seed=k)``, for the family's first ``--layouts`` held-out test layouts
-x ``--seeds`` seeds, and learns ``--timesteps`` steps in one ``learn`` call. "success" is the exact success
+Per env, each agent is made with nothing but the env and a seed (``GANQLearning``'s default prior is
+``"conditional"``), on the env a user makes, ``gym.make("gan_transfer/<family>-v0", layout_seed=k)`` for the
+family's first ``--layouts`` held-out test layouts, and ``gym.make("RandomisedFrozenLake-v0", desc=rows)`` for
+the first ``--layouts`` maps of FrozenLake's held-out test set (``envs.map_sets.map_set(size, "test", n)``, maps no
+shipped prior trained on), x ``--seeds`` seeds, and learns ``--timesteps`` steps in one ``learn`` call. On
+FrozenLake "success" is :func:`gan_transfer.envs.model.evaluate_greedy` of the table and "optimum"
+:func:`gan_transfer.envs.model.optimal_value`; on a MiniGrid family "success" is the exact success
 probability of the greedy policy of the agent's table within MiniGrid's step limit
 (:func:`gan_transfer.families.exact.evaluate_greedy` on the family's exact model), read by a callback at the
 ``--points`` timesteps on the way and at the end; "optimum" is the layout's exact best
@@ -15,7 +19,7 @@ one file per run (written atomically; a run whose file exists is not run again, 
 success at each point, the runs at the optimum at the end, and the mean seconds per run. Timings are the machine's
 at the time (a loaded machine's: compare only within one call).
 
-    python benchmarks/bench_defaults_families.py --out benchmarks/results/defaults/families
+    python benchmarks/bench_defaults_families.py --out benchmarks/results/defaults/families_default
     python benchmarks/bench_defaults_families.py --families SimpleCrossingS9N2 --layouts 1 --timesteps 5000
 """
 
@@ -32,6 +36,9 @@ from typing import Any
 
 FAMILIES = ("LavaCrossingS9N2", "LavaCrossingS9N3", "LavaCrossingS11N5", "SimpleCrossingS9N2", "SimpleCrossingS9N3",
             "SimpleCrossingS11N5")
+#: FrozenLake entries: the map side of each
+FROZEN_LAKE = {"FrozenLake4x4": 4, "FrozenLake8x8": 8}
+ENVS = (*FAMILIES, *FROZEN_LAKE)
 AGENTS = ("GANQLearning", "QLearning")
 POINTS = (1_000, 5_000, 10_000, 20_000)
 
@@ -57,12 +64,27 @@ def one_run(job: tuple[str, str, int, int, int, list[int], str]) -> dict[str, An
 
     torch.set_num_threads(1)
     name, agent_name, index, seed, timesteps, points, out = job
-    family = get_family(name)
-    layout = family.layout_set(family.sizes[0], "test", index + 1)[index]
-    model = family.exact_model([layout])
+    if name in FROZEN_LAKE:
+        from gan_transfer.envs import model as fl_model
+        from gan_transfer.envs.map_sets import map_set
 
-    def success(q: np.ndarray) -> float:
-        return float(exact.evaluate_greedy(model, np.asarray(q)[None]).success[0])
+        layout = list(map_set(FROZEN_LAKE[name], "test", index + 1)[index])
+
+        def success(q: np.ndarray) -> float:
+            return float(fl_model.evaluate_greedy([layout], np.asarray(q).copy())[0])
+
+        optimum = float(fl_model.optimal_value([layout])[0])
+        layout_seed = None
+    else:
+        family = get_family(name)
+        layout = family.layout_set(family.sizes[0], "test", index + 1)[index]
+        model = family.exact_model([layout])
+        layout_seed = family.seed_of(layout)
+
+        def success(q: np.ndarray) -> float:
+            return float(exact.evaluate_greedy(model, np.asarray(q)[None]).success[0])
+
+        optimum = float(exact.optimal_value(model, "success")[0])
 
     class Points(BaseCallback):
         """The exact success at each point (read between two steps; the agent's table is not touched)."""
@@ -78,20 +100,21 @@ def one_run(job: tuple[str, str, int, int, int, list[int], str]) -> dict[str, An
 
     wanted = {p for p in points if p < timesteps}
     register_envs()
-    env = gym.make(f"gan_transfer/{name}-v0", layout_seed=family.seed_of(layout))
+    env = (gym.make("RandomisedFrozenLake-v0", desc=layout) if name in FROZEN_LAKE
+           else gym.make(f"gan_transfer/{name}-v0", layout_seed=layout_seed))
     start = time.perf_counter()
-    agent: Any = (GANQLearning(env, prior="conditional", seed=seed) if agent_name == "GANQLearning"
-                  else QLearning(env, seed=seed))
+    # nothing but the env and the seed: the defaults are what is measured
+    agent: Any = GANQLearning(env, seed=seed) if agent_name == "GANQLearning" else QLearning(env, seed=seed)
     callback = Points()
     agent.learn(timesteps, callback=callback)
     seconds = time.perf_counter() - start
     curve = {**callback.values, timesteps: success(agent.q_table)}
     record = {"family": name, "agent": agent_name, "layout_index": index, "layout_id": "".join(layout),
-              "layout_seed": family.seed_of(layout), "seed": seed, "timesteps": timesteps,
+              "layout_seed": layout_seed, "seed": seed, "timesteps": timesteps,
               "success": {str(k): curve[k] for k in sorted(curve)}, "final_success": curve[timesteps],
-              "optimum": float(exact.optimal_value(model, "success")[0]), "seconds": round(seconds, 2),
+              "optimum": optimum, "seconds": round(seconds, 2),
               "hyperparameters": agent.hyperparameters()}
-    if agent_name == "GANQLearning":
+    if agent_name == "GANQLearning" and name not in FROZEN_LAKE:
         record["plans"] = int(agent.family_plans)
     path = run_path(Path(out), name, agent_name, index, seed)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -102,8 +125,9 @@ def one_run(job: tuple[str, str, int, int, int, list[int], str]) -> dict[str, An
 def summarise(records: list[dict[str, Any]], families: list[str], grid: list[int]) -> tuple[dict, str]:
     """Per family and agent: mean success per point, runs at the optimum at the end, seconds; as JSON and Markdown."""
     summary: dict[str, Any] = {}
-    lines = ["| family | agent | runs | " + " | ".join(f"{p:,}" for p in grid) + " | at optimum | optimum | s/run |",
+    lines = ["| env | agent | runs | " + " | ".join(f"{p:,}" for p in grid) + " | at optimum | optimum | s/run |",
              "|---" * (len(grid) + 6) + "|"]
+    verdicts = []
     for family in families:
         summary[family] = {}
         for agent in AGENTS:
@@ -119,12 +143,20 @@ def summarise(records: list[dict[str, Any]], families: list[str], grid: list[int
             lines.append(f"| {family} | {agent} | {len(runs)} | " + " | ".join(f"{means[str(p)]:.3f}" for p in grid)
                          + f" | {at_optimum}/{len(runs)} | {entry['mean_optimum']:.3f} | "
                          f"{entry['mean_seconds']:.1f} |")
-    return summary, "\n".join(lines) + "\n"
+        if len(summary[family]) == len(AGENTS):
+            gan, q = (summary[family][a]["mean_success"][str(grid[-1])] for a in AGENTS)
+            summary[family]["target_met"] = bool(gan >= q - 1e-12)
+            verdicts.append(f"- {family}: GANQLearning {gan:.3f} vs QLearning {q:.3f} at {grid[-1]:,}: target "
+                            f"{'met' if gan >= q - 1e-12 else 'MISSED'}")
+    target = ("\nTarget: GANQLearning(env)'s mean final success at least QLearning(env)'s on every env.\n"
+              + "\n".join(verdicts) + "\n") if verdicts else ""
+    return summary, "\n".join(lines) + "\n" + target
 
 
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--families", default=",".join(FAMILIES), help="comma-separated MiniGrid families")
+    parser.add_argument("--families", default=",".join(ENVS),
+                        help=f"comma-separated envs among {', '.join(ENVS)} (default all)")
     parser.add_argument("--layouts", type=int, default=5, help="held-out test layouts per family (default 5)")
     parser.add_argument("--seeds", type=int, default=2, help="agent seeds 0..N-1 (default 2)")
     parser.add_argument("--timesteps", type=int, default=50_000, help="one learn call (default 50000)")
@@ -132,9 +164,9 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--out", type=Path, default=Path("runs/defaults_families"), help="output folder")
     args = parser.parse_args(argv)
     families = [f for f in args.families.split(",") if f]
-    unknown = [f for f in families if f not in FAMILIES]
+    unknown = [f for f in families if f not in ENVS]
     if unknown:
-        parser.error(f"--families: {unknown} are not among {list(FAMILIES)}")
+        parser.error(f"--families: {unknown} are not among {list(ENVS)}")
     if not 1 <= args.layouts <= 100 or not 1 <= args.seeds <= 100 or not 1 <= args.timesteps <= 10_000_000:
         parser.error("--layouts and --seeds must lie in 1..100, --timesteps in 1..10,000,000")
     if not 1 <= args.workers <= 64:
@@ -144,9 +176,10 @@ def main(argv: list[str] | None = None) -> None:
     grid = [p for p in POINTS if p < args.timesteps] + [args.timesteps]
     args.out.mkdir(parents=True, exist_ok=True)
     config = {"families": families, "layouts": args.layouts, "seeds": args.seeds, "timesteps": args.timesteps,
-              "grid": grid, "agents": {"GANQLearning": "GANQLearning(env, prior='conditional', seed=s)",
+              "grid": grid, "agents": {"GANQLearning": "GANQLearning(env, seed=s)",
                                        "QLearning": "QLearning(env, seed=s)"},
-              "env": "gym.make('gan_transfer/<family>-v0', layout_seed=<the test layout's seed>)"}
+              "env": {"family": "gym.make('gan_transfer/<family>-v0', layout_seed=<the test layout's seed>)",
+                      "FrozenLake": "gym.make('RandomisedFrozenLake-v0', desc=<map_set(size, 'test', n)[i]>)"}}
     write_text_atomic(args.out / "config.json", json.dumps(config, indent=1) + "\n")
     jobs, records = [], []
     for family in families:
@@ -170,7 +203,8 @@ def main(argv: list[str] | None = None) -> None:
     wall = time.perf_counter() - start
     summary, table = summarise(records, families, grid)
     text = (f"Exact greedy success, mean over runs ({args.layouts} test layouts x {args.seeds} seeds per family), "
-            f"at each timestep of one learn({args.timesteps}) call; both agents with their defaults.\n\n{table}")
+            f"at each timestep of one learn({args.timesteps}) call; both agents with their defaults (nothing but the "
+            f"env and the seed).\n\n{table}")
     write_text_atomic(args.out / "summary.md", text)
     write_text_atomic(args.out / "summary.json", json.dumps({"config": config, "summary": summary,
                                                              "wall_seconds_this_call": round(wall, 1)},

@@ -134,13 +134,13 @@ def test_conditional_query_learns_tiles_queries_and_schedules_the_next():
 
 
 def test_agents_read_their_defaults_from_the_presets():
-    agent = GANQLearning(make_env(map_seed=3))
+    agent = GANQLearning(make_env(map_seed=3), prior="default")
     assert agent.learning_rate == TUNED_Q["learning_rate"] and agent.gamma == TUNED_Q["gamma"]
     assert (agent.prior_update, agent.prior_beta, agent.prior_warmup_episodes) == (
         GAN_DEFAULT_TERM["prior_update"], GAN_DEFAULT_TERM["prior_beta"], GAN_DEFAULT_TERM["prior_warmup_episodes"])
     assert agent.prior_max_step == GAN_DEFAULT_TERM["prior_max_step"]
     assert agent.prior_anneal_fraction == GAN_DEFAULT_TERM["prior_anneal_fraction"]
-    row = GANQLearning(make_env(map_seed=3), prior_update="row")
+    row = GANQLearning(make_env(map_seed=3), prior="default", prior_update="row")
     assert (row.prior_beta, row.prior_warmup_episodes) == (THESIS_PRIOR_BETA["row"], THESIS_PRIOR_WARMUP["row"])
     cond = GANQLearning(make_env(), prior="conditional")
     assert cond.prior_update is None
@@ -260,7 +260,8 @@ def test_a_zip_whose_knowledge_holds_a_bad_code_is_refused(tmp_path):
 
 
 def test_global_search_record_is_saved(tmp_path):
-    agent = GANQLearning(make_env(map_seed=3), init="global_search", n_samples=4, search_episodes=2, seed=0)
+    agent = GANQLearning(make_env(map_seed=3), prior="default", init="global_search", n_samples=4, search_episodes=2,
+                         seed=0)
     agent.learn(500)
     assert agent.search_timesteps > 0 and agent.search_result["scoring"] == "rollouts"
     agent.save(tmp_path / "search.zip")

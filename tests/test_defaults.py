@@ -58,11 +58,20 @@ def test_conditional_default_does_not_switch_on_the_gradient_later() -> None:
     assert agent.requeries > 1
 
 
+def test_the_default_prior_is_the_conditional_one_and_the_policy_gan_keeps_its_name() -> None:
+    env = gym.make("RandomisedFrozenLake-v0", map_seed=7)
+    default, named = GANQLearning(env, seed=0), GANQLearning(env, prior="conditional", seed=0)
+    assert default.hyperparameters() == named.hyperparameters() and default.conditional
+    np.testing.assert_array_equal(default.q_table, named.q_table)
+    thesis = GANQLearning(env, prior="default")
+    assert not thesis.conditional and thesis.hyperparameters()["prior"] == "default"
+
+
 def test_unconditional_default_prior_update_is_explicit() -> None:
     env = gym.make("RandomisedFrozenLake-v0", map_seed=7)
-    agent = GANQLearning(env)
+    agent = GANQLearning(env, prior="default")
     assert agent.prior_update == "pair"
-    assert GANQLearning(env, prior_update=None).prior_update is None
+    assert GANQLearning(env, prior="default", prior_update=None).prior_update is None
 
 
 def test_thesis_preset_is_the_raw_method() -> None:
@@ -70,7 +79,7 @@ def test_thesis_preset_is_the_raw_method() -> None:
     assert preset == {**QLearning.thesis_preset(), **THESIS_PRIOR_TERM}
     assert preset["prior_max_step"] is None and preset["prior_anneal_fraction"] is None
     env = gym.make("RandomisedFrozenLake-v0", map_seed=7)
-    agent = GANQLearning(env, **preset)
+    agent = GANQLearning(env, prior="default", **preset)
     assert agent.learning_rate == 0.8 and agent.prior_beta == 0.5 and agent.prior_max_step is None
     preset["gamma"] = 0.5  # a fresh dict each call
     assert GANQLearning.thesis_preset()["gamma"] == 0.95
@@ -89,22 +98,22 @@ def test_prior_anneal_fades_the_term_out() -> None:
             return True
 
     env = gym.make("RandomisedFrozenLake-v0", map_seed=3)
-    agent = GANQLearning(env, prior_warmup_episodes=0, prior_anneal_fraction=0.25, seed=0)
+    agent = GANQLearning(env, prior="default", prior_warmup_episodes=0, prior_anneal_fraction=0.25, seed=0)
     record = Record()
     agent.learn(4000, callback=record)
     changes = np.array(record.changes)
     assert changes[999] > 0.0  # it acted in the first quarter of the budget
     assert np.all(changes[1001:] == changes[1000])  # and not after it
     with pytest.raises(ValueError, match="prior_anneal_fraction"):
-        GANQLearning(env, prior_anneal_fraction=0.0)
+        GANQLearning(env, prior="default", prior_anneal_fraction=0.0)
 
 
 @pytest.mark.slow
 def test_default_gan_agent_does_not_collapse_on_the_map_that_broke_it() -> None:
-    """map_seed 3 (optimum 1.0) collapsed to success 0 with the former default (step bound 0.1, constant)."""
+    """map_seed 3 (optimum 1.0) collapsed to success 0 with the former term default (step bound 0.1, constant)."""
     env = gym.make("RandomisedFrozenLake-v0", map_seed=3)
     rows = env.unwrapped.map
-    agent = GANQLearning(env, seed=0).learn(100_000)
+    agent = GANQLearning(env, prior="default", seed=0).learn(100_000)
     assert agent.prior_term_mean_abs_change > 0.0
     assert agent.q_table.max() <= 1.0 + 1e-6  # a 0/1 reward bounds every true Q-value by 1
     assert evaluate_greedy([rows], agent.q_table.copy())[0] >= 0.9

@@ -129,7 +129,8 @@ def test_save_and_load_keep_the_knowledge_the_plan_and_the_next_steps(test_layou
 def test_a_zip_loaded_on_an_env_of_another_family_is_refused(test_layout, tmp_path) -> None:
     model = GANQLearning(make_env(test_layout[1]), prior="conditional", seed=0)
     model.save(tmp_path / "agent.zip")
-    with pytest.raises(ValueError, match=f"trained on task family '{FAMILY}'.*'LavaCrossingS9N2'"):
+    with pytest.raises(ValueError, match=f"prior of task family '{FAMILY}'; the env is of task family "
+                                         "'LavaCrossingS9N2'"):
         GANQLearning.load(tmp_path / "agent.zip", env=make_env(3, "LavaCrossingS9N2"))
 
 

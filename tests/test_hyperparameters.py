@@ -226,7 +226,7 @@ def test_counts_have_an_upper_bound_named_in_the_message():
     with pytest.raises(ValueError, match=r"stats_window_size is 1(0){19}; expected an integer <= 1,000,000"):
         QLearning(make_env(), stats_window_size=10**19)
     with pytest.raises(ValueError, match=r"n_samples is 10000000; expected an integer <= 100,000 \(the upper bound\)"):
-        GANQLearning(make_env(), init="global_search", n_samples=10**7)
+        GANQLearning(make_env(), prior="default", init="global_search", n_samples=10**7)
     with pytest.raises(ValueError, match=r"requery_samples is 100000000; expected an integer <= 100,000"):
         GANQLearning(make_env(), prior="conditional_4x4", requery_samples=10**8)
     assert check_count(1e5, "total_timesteps", 1, 10**6) == 100_000
@@ -267,7 +267,7 @@ def test_the_thesis_presets_and_the_shipped_rows_stay_accepted():
     from gan_transfer.benchmark.specs import METHOD_SPECS
 
     QLearning(make_env(), **QLearning.thesis_preset(), l2_target=np.zeros((16, 4)), l2_beta=presets.THESIS_L2_BETA)
-    GANQLearning(make_env(), **GANQLearning.thesis_preset())
+    GANQLearning(make_env(), prior="default", **GANQLearning.thesis_preset())
     for beta in presets.THESIS_PRIOR_BETA.values():
         check_prior_beta(beta)
     check_prior_max_step(presets.BOUNDED_PRIOR_STEP)

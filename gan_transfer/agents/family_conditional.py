@@ -69,6 +69,74 @@ class PlanRecord:
 PLAN_RECORD = ser.Record(PlanRecord, {"plans": ser.Int(0)})
 
 
+@dataclass
+class TaskRecord:
+    """What a family agent's knowledge is of (saved in the agent's zip): its knowledge and plan hold for one layout
+    of one family, so ``load(..., env=)``, ``set_env`` and ``learn`` refuse an env on another one.
+
+    :param family: the family's name.
+    :param prior_id: :func:`family_prior_id` of its prior (a zip whose prior's family name or tensors were edited
+        no longer matches it).
+    :param layout: the layout id its knowledge is of (``""``: not known yet; the first ``learn`` records it).
+    """
+
+    family: str = ""
+    prior_id: str = ""
+    layout: str = ""
+
+
+#: How a :class:`TaskRecord` travels in the agent's zip.
+TASK_RECORD = ser.Record(TaskRecord, {"family": ser.Str(max_length=200), "prior_id": ser.Str(max_length=64),
+                                      "layout": ser.Str(max_length=64 * 64 + 64)})
+
+
+def env_layout(family: TaskFamily, env: Any) -> str:
+    """The id of the layout an env is on now, or ``""`` while it is not known (a MiniGrid task drawn at its first
+    reset).
+
+    :param family: the env's family (the id is checked against it).
+    :param env: an SB3 VecEnv (its first env) or a gymnasium env.
+    """
+    layout = None
+    try:
+        layout = env.get_attr("layout_id", [0])[0] if hasattr(env, "get_attr") else env.get_wrapper_attr("layout_id")
+    except AttributeError:
+        pass
+    if layout is None:
+        from gan_transfer.envs.task import frozen_lake_task
+
+        try:
+            layout = "".join(frozen_lake_task(env).map)
+        except (ValueError, AttributeError, TypeError):
+            return ""
+    return "".join(family.check_layout(layout))
+
+
+def _short_id(layout: str) -> str:
+    """A layout id shown in a message: the first 12 hex digits of its sha256 (ids share their walls' prefix)."""
+    return hashlib.sha256(layout.encode()).hexdigest()[:12]
+
+
+def check_same_task(record: TaskRecord, family: TaskFamily, layout: str, what: str) -> None:
+    """Refuse an env of another family, or on another layout, than the agent's knowledge is of.
+
+    :param record: the agent's :class:`TaskRecord`.
+    :param family: the env's family.
+    :param layout: the env's layout id (``""``: not known yet, checked at the next ``learn``).
+    :param what: the call, for the message (``"set_env"``, ``"load(..., env=)"``, ``"learn"``).
+    :raises ValueError: naming both families, or both layouts, and what to do instead.
+    """
+    if family.name != record.family:
+        raise ValueError(f"{what}: this agent plans on a layout prior of task family {record.family!r}; the env is of "
+                         f"task family {family.name!r}: make a new GANQLearning(env) for it")
+    if layout and record.layout and layout != record.layout:
+        raise ValueError(f"{what}: this agent's knowledge is of one layout of task family {record.family!r} "
+                         f"(id sha256 {_short_id(record.layout)}); the env is on another (id sha256 "
+                         f"{_short_id(layout)}), where that "
+                         "knowledge is wrong: make a new GANQLearning(env) for it (the family's prior carries over, "
+                         "a layout's knowledge does not)")
+
+
 def _wrapper_family(env: Any) -> Any:
     """The ``family`` attribute anywhere in an env's wrapper chain (a VecEnv's first env), or ``None``."""
     try:

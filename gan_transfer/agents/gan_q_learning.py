@@ -51,6 +51,7 @@ from gan_transfer.agents.conditional import ConditionalQuery, QueryRecord
 from gan_transfer.agents.prior_terms import TERM_RECORD, DiscriminatorTerm, L2Pull, StepTerm, TermRecord
 from gan_transfer.agents.q_learning import QLearning, check_env_given
 from gan_transfer.agents.search import SEARCH_RECORD, GlobalSearch, SearchRecord, check_sample_counts, check_scoring
+from gan_transfer.agents.tabular_env import check_tabular_env
 from gan_transfer.callbacks.writer import has_tensorboard, write_scalars
 from gan_transfer.hyperparameters import (
     MAX_EPISODES,
@@ -158,8 +159,10 @@ class GANQLearning(QLearning):
     or ``init="global_search"`` is a ``ValueError``.
 
     :param env: the environment (Discrete spaces; the prior's map size), or an env of a task family.
-    :param prior: a checkpoint path (its JSON says whether it is conditional), ``"default"`` (the shipped
-        4x4 prior), ``"conditional"`` (the shipped experience-conditioned prior for every map size),
+    :param prior: ``"conditional"`` (default: the shipped experience-conditioned prior for every map size, or on
+        an env of a task family the family's shipped layout prior), ``"default"`` (the thesis's unconditional
+        Policy GAN of 4x4 maps, by its name; no longer the default), a checkpoint path (its JSON says whether it
+        is conditional; a folder written by a ``train-*`` command, a stem or either file),
         ``"conditional_4x4"`` (the 4x4-only one), a ``PolicyGAN`` or a
         ``ConditionalPolicyGAN``. On an env of a task family: ``"conditional"`` (the family's shipped layout
         prior), the path of a family prior's checkpoint, or a ``FamilyPrior``; a prior of another family, or a
@@ -216,7 +219,7 @@ class GANQLearning(QLearning):
     def __init__(
         self,
         env: GymEnv | str | None,
-        prior: Any = "default",
+        prior: Any = "conditional",
         policy: str | type = "QTablePolicy",
         prior_update: str | None = "auto",
         prior_beta: float | None = None,
@@ -239,6 +242,7 @@ class GANQLearning(QLearning):
         **kwargs: Any,
     ) -> None:
         check_env_given(type(self).__name__, env, _init_setup_model)
+        check_tabular_env(env, type(self).__name__)  # before a MiniGrid env's family is looked up
         # an env of a task family (not FrozenLake's own) takes the family's layout prior (family_conditional.py);
         # every other env goes on as before. SB3's load path finds the family from the zip's prior.
         family = fc.env_family(env) if _init_setup_model else None
@@ -313,6 +317,8 @@ class GANQLearning(QLearning):
         #: with a task family's layout prior: the family, and the knowledge and plan (else ``None``)
         self._family: Any = None
         self._planner: fc.FamilyPlanner | None = None
+        #: a family agent's family, prior id and layout (its knowledge is of that layout only)
+        self._task_record = fc.TaskRecord()
         if family_prior is not None:
             self._setup_family(family, family_prior)
         elif _init_setup_model:
@@ -391,6 +397,7 @@ class GANQLearning(QLearning):
         self._prior_metadata = dict(prior.metadata)
         for name, tensor in fc.prior_tensors(prior).items():
             self._add_tensor(_PRIOR_PREFIX + name, tensor)
+        self._task_record = fc.TaskRecord(family.name, fc.family_prior_id(prior), fc.env_layout(family, self.env))
         for name, tensor in fc.initial_tensors(family, size).items():
             self._add_tensor(fc.PREFIX + name, tensor)
         self._setup_model()
@@ -408,6 +415,48 @@ class GANQLearning(QLearning):
         self._query, self._term = None, None
         self._planner = fc.FamilyPlanner(family, size, prior, self.extra_tensors.as_dict(fc.PREFIX), self.q_table,
                                          self.gamma, self._plan_record)
+
+    def _check_task_record(self, prior: Any) -> None:
+        """A loaded family agent's record must name its prior's family and content (an edited zip does not)."""
+        record = self._task_record
+        if not record.family:
+            raise ValueError("this family agent's zip has no task record (_task_record: its family, prior id and "
+                             "layout), so what its knowledge is of is unknown: it was saved by an older version; "
+                             "make a new GANQLearning(env)")
+        found = fc.family_prior_id(prior)
+        if prior.family_name != record.family or found != record.prior_id:
+            raise ValueError(f"this agent's layout prior (task family {prior.family_name!r}, id {found}) is not the "
+                             f"one it was saved with (task family {record.family!r}, id {record.prior_id}): its "
+                             "family name or tensors were edited; load the zip as it was saved")
+
+    def set_env(self, env: GymEnv, force_reset: bool = True) -> None:
+        """SB3's ``set_env``; a family agent's env must be of its family and on the layout its knowledge is of.
+
+        :param env: the new env (spaces as the agent's).
+        :param force_reset: reset the env before the next ``learn`` (SB3's default).
+        :raises ValueError: an env of another family, on another layout (make a new agent for it), or a raw
+            MiniGrid env.
+        """
+        check_tabular_env(env, f"{type(self).__name__}.set_env")
+        env = self._wrap_env(env, self.verbose)
+        if self._planner is not None:
+            family = fc.env_family(env)
+            if family is None:
+                raise ValueError(f"set_env: this agent plans on a layout prior of task family "
+                                 f"{self._task_record.family!r}; the env names no task family: give an env of "
+                                 f"that family, gym.make('gan_transfer/{self._task_record.family}-v0', ...)")
+            fc.check_same_task(self._task_record, family, fc.env_layout(family, env), "set_env")
+        super().set_env(env, force_reset)
+
+    def _setup_learn(self, total_timesteps: int, callback: Any = None, reset_num_timesteps: bool = True,
+                     tb_log_name: str = "run", progress_bar: bool = False) -> tuple[int, Any]:
+        out = super()._setup_learn(total_timesteps, callback, reset_num_timesteps, tb_log_name, progress_bar)
+        if self._planner is not None:  # the env is reset: its layout is known now
+            layout = fc.env_layout(self._family, self.env)
+            fc.check_same_task(self._task_record, self._family, layout, "learn")
+            if not self._task_record.layout:
+                self._task_record.layout = layout
+        return out
 
     def _loaded_family(self, prior: Any) -> Any:
         """The family of a loaded family agent: its env's, or the registered family its prior names."""
@@ -567,6 +616,7 @@ class GANQLearning(QLearning):
             "_search_record": SEARCH_RECORD,
             "_query_record": cond.QUERY_RECORD,
             "_plan_record": fc.PLAN_RECORD,  # a family agent's only
+            "_task_record": fc.TASK_RECORD,  # a family agent's only
             "_prior_metadata": ser.PlainDict(),
             "_prior_name": ser.Str(),
         }
@@ -584,7 +634,11 @@ class GANQLearning(QLearning):
         if fmt == FAMILY_FORMAT:  # a task family's layout prior, with the agent's knowledge and plan
             prior = fc.prior_from_tensors(tensors, self._prior_metadata, "the agent's layout prior (metadata and "
                                                                            "prior tensors)")
-            self._attach_family(self._loaded_family(prior), prior)
+            self._check_task_record(prior)
+            family = self._loaded_family(prior)
+            if self.env is not None:  # load(..., env=): the env must be on the layout the knowledge is of
+                fc.check_same_task(self._task_record, family, fc.env_layout(family, self.env), "load(..., env=)")
+            self._attach_family(family, prior)
             return
         classes = prior_classes()
         if fmt is not None and fmt not in classes:

@@ -38,6 +38,7 @@ from gan_transfer.agents.arguments import check_learn_arguments, check_load_argu
 from gan_transfer.agents.divergence import check_agent_table
 from gan_transfer.agents.policies import QTablePolicy, check_discrete_spaces
 from gan_transfer.agents.prior_terms import L2Pull, StepTerm
+from gan_transfer.agents.tabular_env import check_tabular_env
 from gan_transfer.callbacks.exact_eval import (
     EXACT_SUCCESS,
     EXACT_SUCCESS_FRACTION,
@@ -321,6 +322,7 @@ class QLearning(BaseAlgorithm):
         check_sb3_arguments(policy, self.policy_aliases, tensorboard_log, verbose, seed, device)
         check_prior_update(l2_mode)
         check_env_given(type(self).__name__, env, _init_setup_model)
+        check_tabular_env(env, type(self).__name__)
         exploration = check_choice(exploration, "exploration", EXPLORATIONS)
         ucb_bonus = check_ucb_bonus(ucb_bonus)
         q_init = _check_q_init(q_init, exploration, gamma)
@@ -593,6 +595,15 @@ class QLearning(BaseAlgorithm):
         }
         ser.write_agent_zip(path, document, tensors)
 
+    def set_env(self, env: GymEnv, force_reset: bool = True) -> None:
+        """SB3's ``set_env``, with a raw MiniGrid env refused first (naming the call that makes it tabular).
+
+        :param env: the new env (spaces as the agent's).
+        :param force_reset: reset the env before the next ``learn`` (SB3's default).
+        """
+        check_tabular_env(env, f"{type(self).__name__}.set_env")
+        super().set_env(env, force_reset)
+
     @classmethod
     def load(  # type: ignore[override]
         cls: type[SelfQLearning],
@@ -704,6 +715,7 @@ class QLearning(BaseAlgorithm):
             print("== CURRENT SYSTEM INFO ==")
             get_system_info()
         if env is not None:
+            check_tabular_env(env, f"{cls.__name__}.load")
             env = cls._wrap_env(env, attributes.get("verbose", 0))
             check_for_correct_spaces(env, observation_space, action_space)
             if force_reset:

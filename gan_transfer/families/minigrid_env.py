@@ -10,6 +10,12 @@ import numpy as np
 from gan_transfer.families.minigrid import MINIGRID_IDS, N_DIRECTIONS, read_layout, state_of
 
 
+def _check_seed(seed: Any, what: str) -> None:
+    """A layout seed is a non-negative integer (MiniGrid seeds its generator with it)."""
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise ValueError(f"{what} is {seed!r}; expected a non-negative integer")
+
+
 class MiniGridTask(gym.Wrapper):
     """
     ## Description
@@ -36,9 +42,13 @@ class MiniGridTask(gym.Wrapper):
 
     ## Arguments
     - ``env``: a MiniGrid env (from ``gym.make("MiniGrid-...")``).
-    - ``layout_seed``: the seed whose layout is pinned (``None``: one drawn from fresh entropy, then pinned).
+    - ``layout_seed``: the seed whose layout is pinned, the layout MiniGrid's own ``reset(seed=layout_seed)``
+      draws. ``None`` (default): gymnasium's convention, as MiniGrid's own envs: the layout is the one of the
+      **first** ``reset(seed=...)`` (fresh entropy when that reset has no seed) and is then pinned, so
+      ``PPO(env, seed=0)`` or ``QLearning(env, seed=0)`` made twice train on the same layout.
 
-    ``reset(seed=...)`` does not change the layout; the dynamics are deterministic. ``info`` carries
+    After the layout is pinned, ``reset(seed=...)`` does not change it (it seeds the action space only); the
+    dynamics are deterministic. ``layout_seed`` and ``layout_id`` are ``None`` until then. ``info`` carries
     ``"layout_id"`` (the rows of :func:`~gan_transfer.families.minigrid.read_layout` joined), ``"layout_seed"``
     and, after a step, ``"is_success"``.
 
@@ -48,11 +58,10 @@ class MiniGridTask(gym.Wrapper):
 
     def __init__(self, env: gym.Env, layout_seed: int | None = None) -> None:
         super().__init__(env)
-        if layout_seed is None:
-            layout_seed = int(np.random.SeedSequence().entropy % (2**31))
-        if isinstance(layout_seed, bool) or not isinstance(layout_seed, (int, np.integer)) or layout_seed < 0:
-            raise ValueError(f"layout_seed is {layout_seed!r}; expected a non-negative integer")
-        self.layout_seed = int(layout_seed)
+        if layout_seed is not None:
+            _check_seed(layout_seed, "layout_seed")
+        #: the seed of the pinned layout (``None`` until the first reset when none was given)
+        self.layout_seed: int | None = None if layout_seed is None else int(layout_seed)
         base = env.unwrapped
         if base.width != base.height:
             raise ValueError(f"MiniGridTask needs a square grid; got {base.width}x{base.height}")
@@ -60,12 +69,24 @@ class MiniGridTask(gym.Wrapper):
         self.observation_space = gym.spaces.Discrete(self.size * self.size * N_DIRECTIONS)
         self.action_space = gym.spaces.Discrete(3)
         self.layout_id: str | None = None
+        if self.layout_seed is not None:  # known now: an agent made on this env records its layout at once
+            self._pin()
+
+    def _pin(self) -> None:
+        """Draw the layout of ``layout_seed`` (MiniGrid's reset with that seed) and keep its id."""
+        self.env.reset(seed=self.layout_seed)
+        self.layout_id = "".join(read_layout(self.env.unwrapped))
 
     def _state(self) -> int:
         base = self.env.unwrapped
         return state_of(base.agent_pos[0], base.agent_pos[1], base.agent_dir, self.size)
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[int, dict]:
+        if self.layout_seed is None:
+            # gymnasium's convention, as MiniGrid's own envs: the first reset's seed chooses the layout
+            if seed is not None:
+                _check_seed(seed, "reset's seed")
+            self.layout_seed = int(seed) if seed is not None else int(np.random.SeedSequence().entropy % (2**31))
         if seed is not None:
             self.action_space.seed(seed)
         self.env.reset(seed=self.layout_seed, options=options)
@@ -86,7 +107,7 @@ def make_minigrid_task(family: str, layout_seed: int | None = None, render_mode:
     """The entry point of the registered ids ``gan_transfer/<family>-v0``.
 
     :param family: a key of :data:`~gan_transfer.families.minigrid.MINIGRID_IDS`.
-    :param layout_seed: the seed of the pinned layout.
+    :param layout_seed: the seed of the pinned layout (``None``: the first ``reset(seed=...)``'s, then pinned).
     :param render_mode: MiniGrid's render mode.
     """
     if family not in MINIGRID_IDS:
