@@ -49,7 +49,8 @@ def family_of_env(env: Any) -> str | None:
 def resolve_family_prior(prior: str | os.PathLike, family: str | TaskFamily | None) -> Any:
     """The layout prior for a family: ``"conditional"`` -> the shipped one; a path -> that checkpoint.
 
-    :param prior: ``"conditional"`` or a checkpoint's stem or file.
+    :param prior: ``"conditional"``, the ``--out`` folder of ``train-family-prior`` (its ``family_<name>`` pair,
+        or its one pair), or a checkpoint's stem or file.
     :param family: the family's name (e.g. from :func:`family_of_env`) or object.
     :return: the :class:`~gan_transfer.prior.family_prior.FamilyPrior`.
     :raises ValueError: no family, no shipped prior for it, or a checkpoint of another family (naming both).
@@ -67,7 +68,10 @@ def resolve_family_prior(prior: str | os.PathLike, family: str | TaskFamily | No
                              "(train one with gan-transfer train-family-prior and pass prior=<path>)")
         path: str | os.PathLike = shipped[name]
     else:
-        path = prior
+        from gan_transfer.prior.paths import locate_checkpoint
+
+        # as train-family-prior writes it: its --out folder (<out>/family_<name>.*), a stem or a file
+        path = locate_checkpoint(prior, f"family_{name}", f"the layout prior of task family {name!r}")
     loaded = load_family_prior(path)
     if loaded.family_name != name:
         raise ValueError(f"the layout prior {os.fspath(path)!r} was trained on task family {loaded.family_name!r}; "
