@@ -390,7 +390,7 @@ def collect(agent: Any, planner: FamilyPlanner, callback: BaseCallback, total_ti
     env, rng, eps_box = agent.env, agent._rng, agent.policy.exploration_box
     rows, n_actions, n_envs = list(agent.q_table), agent.q_table.shape[1], env.num_envs
     states = agent._last_obs.tolist()
-    every = agent.eval_freq if agent._evaluator is not None else None
+    every = agent._eval_every if agent._evaluator is not None else None
     next_eval = (agent.num_timesteps // every + 1) * every if every else total_timesteps + 1
     _share_locals(callback, locals())
     while agent.num_timesteps < total_timesteps:

@@ -154,7 +154,8 @@ class GANQLearning(QLearning):
     free tile, at the end of an episode that changed its knowledge), epsilon-greedy acting and no TD update. Its
     defaults are the families benchmark's prior row's (:data:`gan_transfer.presets.MODEL_BASED`: epsilon 0.05
     throughout, gamma 0.99); its settings are ``gamma``, the ``exploration_*`` schedule, ``seed``,
-    ``tensorboard_log`` (``eval/exact_success`` by the family's exact model, no ``policy/map``) and ``eval_freq``;
+    ``tensorboard_log`` (``eval/exact_success`` by the family's exact model, ``policy/map`` on the layout) and
+    ``eval_freq``;
     a TD setting (``learning_rate``, ``failure_penalty``, ``q_init``, ``exploration``, ``l2_*``), ``prior_update``
     or ``init="global_search"`` is a ``ValueError``.
 
@@ -734,17 +735,6 @@ class GANQLearning(QLearning):
         if not self.eval_freq or not has_tensorboard(self.logger):
             return None
         return fc.FamilyEvaluator(self._family, self.env)
-
-    def _evaluate_exactly(self) -> int:
-        """A family agent's exact evaluation: ``eval/exact_success`` and its fraction of the layout's optimum by the
-        family's exact model (no ``policy/map`` image: it draws FrozenLake maps only)."""
-        if self._planner is None:
-            return super()._evaluate_exactly()
-        step = int(self.num_timesteps)
-        values = self._evaluator.evaluate(self.q_table)
-        write_scalars(self.logger, values, step)
-        self.exact_evaluations.append((step, values))
-        return (step // self.eval_freq + 1) * self.eval_freq
 
     def _collect(self, callback: Any, total_timesteps: int, log_interval: int | None) -> None:
         if self._planner is None:

@@ -40,12 +40,14 @@ from gan_transfer.agents.policies import QTablePolicy, check_discrete_spaces
 from gan_transfer.agents.prior_terms import L2Pull, StepTerm
 from gan_transfer.agents.tabular_env import check_tabular_env
 from gan_transfer.callbacks.exact_eval import (
+    AUTO_POINTS,
     EXACT_SUCCESS,
     EXACT_SUCCESS_FRACTION,
     ExactEvaluator,
     auto_eval_freq,
     check_eval_freq,
 )
+from gan_transfer.callbacks.family_image import log_family_policy_image
 from gan_transfer.callbacks.policy_image import POLICY_IMAGE_TAG, log_policy_image
 from gan_transfer.callbacks.writer import has_tensorboard, write_scalars
 from gan_transfer.hyperparameters import (
@@ -274,8 +276,11 @@ class QLearning(BaseAlgorithm):
         there). SB3's ``rollout/success_rate`` is the online figure of the epsilon-greedy episodes.
     :param eval_freq: timesteps between two exact evaluations (TensorBoard runs only). ``"auto"``
         (default): :func:`~gan_transfer.callbacks.exact_eval.auto_eval_freq` of the map's states (2,000 on
-        4x4, 4,000 on 8x8, 16,000 on 16x16: under 5 % of the learning time); 0: none. An env whose model
-        is not known (not a FrozenLake env) is not evaluated.
+        4x4, 4,000 on 8x8, 16,000 on 16x16: under 5 % of the learning time), capped in each ``learn`` at its
+        budget over :data:`~gan_transfer.callbacks.exact_eval.AUTO_POINTS` (10 points at least, on any map or
+        family layout); 0: none. A task family's env (a MiniGrid crossing, a FrozenLake-based family) is
+        evaluated by the family's exact model, its ``policy/map`` drawn on the layout; an env whose model is not
+        known is not evaluated.
     :param verbose: 0 silent, 1 training logs on stdout.
     :param seed: seed of the agent's generators (exploration) and of the env.
     :param device: accepted for SB3 compatibility; the table always stays on the CPU.
@@ -366,6 +371,10 @@ class QLearning(BaseAlgorithm):
         self._episodes_seen = 0
         #: timesteps between two exact evaluations in a TensorBoard run (0: none); ``"auto"`` until the spaces are known
         self.eval_freq: int | str = eval_freq
+        #: ``eval_freq="auto"`` was asked for: each ``learn`` also caps the interval to give AUTO_POINTS points
+        self._eval_auto = eval_freq == "auto"
+        #: the interval of the current ``learn``
+        self._eval_every = 0
         self._resolve_eval_freq()
         #: the exact evaluations of the current ``learn`` (TensorBoard runs): ``(timestep, {tag: value})``
         self.exact_evaluations: list[tuple[int, dict[str, float]]] = []
@@ -477,6 +486,7 @@ class QLearning(BaseAlgorithm):
             "_l2_target",
             "_ucb_counts",
             "_evaluator",
+            "_eval_every",
             "exact_evaluations",
         ]
 
@@ -503,6 +513,7 @@ class QLearning(BaseAlgorithm):
             "_stats_window_size": ser.Int(1, MAX_STATS_WINDOW),
             "tensorboard_log": ser.Optional(ser.Str()),
             "eval_freq": ser.Int(0),
+            "_eval_auto": ser.Bool(),
             "verbose": ser.Int(0),
             "seed": ser.Optional(ser.Int(None)),
             # training state
@@ -939,24 +950,47 @@ class QLearning(BaseAlgorithm):
         self._resolve_eval_freq()
         if not self.eval_freq or not has_tensorboard(self.logger):
             return None
-        evaluator = ExactEvaluator.for_env(self.env)
+        evaluator: Any = ExactEvaluator.for_env(self.env)
+        if evaluator is None:  # a task family's env: the family's exact model
+            from gan_transfer.agents import family_conditional as fc
+
+            try:
+                family = fc.env_family(self.env)
+            except ValueError:
+                family = None
+            if family is not None:
+                evaluator = fc.FamilyEvaluator(family, self.env)
         if evaluator is None and self.verbose >= 1:
-            print(f"{type(self).__name__}: the env's model is not known (not a FrozenLake env): "
+            print(f"{type(self).__name__}: the env's model is not known (not a FrozenLake env nor a task family's): "
                   "no eval/exact_* in TensorBoard")
         return evaluator
+
+    def _eval_interval(self, total_timesteps: int) -> int:
+        """This ``learn``'s interval: ``eval_freq``, capped under ``"auto"`` to give at least
+        :data:`~gan_transfer.callbacks.exact_eval.AUTO_POINTS` points within the call's budget."""
+        every = int(self.eval_freq)
+        if self._eval_auto:
+            every = min(every, max(1, (int(total_timesteps) - int(self.num_timesteps)) // AUTO_POINTS))
+        return every
 
     def _evaluate_exactly(self) -> int:
         """Evaluate the current table exactly, write it and the policy image at this timestep.
 
         :return: the next timestep to evaluate at (the next multiple of ``eval_freq``).
         """
+        from gan_transfer.agents import family_conditional as fc
+
         step = int(self.num_timesteps)
         task = self._evaluator.task()
         values = self._evaluator.evaluate(self.q_table, task)
         write_scalars(self.logger, values, step)
-        log_policy_image(self.logger, POLICY_IMAGE_TAG, task.map, self.q_table, self._knowledge_codes(), step)
+        if isinstance(self._evaluator, fc.FamilyEvaluator):  # a task family's layout
+            log_family_policy_image(self.logger, POLICY_IMAGE_TAG, self._evaluator.family, task, self.q_table,
+                                    self._knowledge_codes(), step)
+        else:
+            log_policy_image(self.logger, POLICY_IMAGE_TAG, task.map, self.q_table, self._knowledge_codes(), step)
         self.exact_evaluations.append((step, values))
-        return (step // self.eval_freq + 1) * self.eval_freq
+        return (step // self._eval_every + 1) * self._eval_every
 
     def _knowledge_codes(self) -> np.ndarray | None:
         """What the agent knows of its map, as tile codes (``None``: it tracks nothing; the GAN agent's override)."""
@@ -991,6 +1025,7 @@ class QLearning(BaseAlgorithm):
         )
         callback.on_training_start(locals(), globals())
         self._evaluator = self._exact_evaluator()
+        self._eval_every = self._eval_interval(total_timesteps) if self._evaluator is not None else 0
         self.exact_evaluations = []
         self._log_hparams()
         self._before_training(total_timesteps)
@@ -1024,7 +1059,7 @@ class QLearning(BaseAlgorithm):
             v_max = ucb_value_max(self.q_init_value, gamma)
         states = self._last_obs.tolist()
         # the next exact evaluation's timestep (never, without one)
-        every = self.eval_freq if self._evaluator is not None else None
+        every = self._eval_every if self._evaluator is not None else None
         next_eval = (self.num_timesteps // every + 1) * every if every else total_timesteps + 1
         _share_locals(callback, locals())
         while self.num_timesteps < total_timesteps:

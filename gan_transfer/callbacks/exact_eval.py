@@ -24,6 +24,9 @@ EXACT_RETURN_FRACTION = "eval/exact_return_fraction"
 #: ``eval_freq="auto"``: timesteps between two evaluations per 16 states of the map, and the least interval
 AUTO_EVAL_STEPS_PER_16_STATES = 1_000
 AUTO_EVAL_MIN = 2_000
+#: ``eval_freq="auto"``: each ``learn`` evaluates at least this many times after its start (the interval is also
+#: capped at the call's budget over this), so a short run on a large layout still draws a curve
+AUTO_POINTS = 10
 
 
 def auto_eval_freq(n_states: int) -> int:

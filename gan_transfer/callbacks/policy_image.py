@@ -177,15 +177,46 @@ def agent_policy_image(model: Any, env: Any = None, tile: int | None = None) -> 
     """The image of ``model``'s current greedy policy on its env's current map (:func:`policy_image`).
 
     :param model: ``QLearning`` or ``GANQLearning`` (a conditional agent's ``knowledge`` is drawn).
-    :param env: the FrozenLake env whose map to draw (default: the model's own env).
+    :param env: the env whose map to draw (default: the model's own env): a FrozenLake env, or a task family's
+        (a MiniGrid crossing, a FrozenLake-based family; drawn by
+        :func:`~gan_transfer.callbacks.family_image.family_policy_image`).
     :param tile: pixels per tile.
     :return: ``uint8 [H, W, 3]``.
-    :raises ValueError: the env is not a FrozenLake env (its map is not known), or the model has no table.
+    :raises ValueError: the env is neither (its map is not known), or the model has no table.
     """
     env = model.get_env() if env is None else env
     if env is None:
-        raise ValueError("the model has no env: pass the FrozenLake env whose map to draw")
+        raise ValueError("the model has no env: pass the env whose map or layout to draw")
+    family = _family_layout(env)
+    if family is not None:  # a task family's layout (a MiniGrid crossing, a FrozenLake-based family)
+        from gan_transfer.callbacks.family_image import family_policy_image
+
+        return family_policy_image(family[0], family[1], _table_of(model), getattr(model, "knowledge", None),
+                                   24 if tile is None else tile)
     return policy_image(_map_of(env), _table_of(model), getattr(model, "knowledge", None), tile)
+
+
+def _family_layout(env: Any) -> tuple[Any, str] | None:
+    """The task family and current layout of an env that is not FrozenLake's own, or ``None`` for a FrozenLake env.
+
+    :raises ValueError: an env that is neither (its map is not known), or a family env not reset yet.
+    """
+    from gan_transfer.agents import family_conditional as fc
+
+    try:
+        _map_of(env)
+        return None
+    except ValueError as err:
+        frozen_lake_error = err
+    family = fc.env_family(env)
+    if family is None:
+        raise ValueError(f"{frozen_lake_error}; nor is it a task family's env (gan_transfer/<family>-v0, or a "
+                         "'family' attribute): its map is not known")
+    layout = fc.env_layout(family, env)
+    if not layout:
+        raise ValueError("the env's layout is drawn at its first reset: reset it (or make it with layout_seed=) "
+                         "before drawing")
+    return family, layout
 
 
 def _table_of(model: Any) -> np.ndarray:
@@ -214,7 +245,7 @@ def show_policy(model: Any, env: Any = None, ax: Any = None, legend: bool = True
     """Show ``model``'s greedy policy on its map in a matplotlib axes (for a notebook), with a legend.
 
     :param model: ``QLearning`` or ``GANQLearning``.
-    :param env: the FrozenLake env whose map to draw (default: the model's own env).
+    :param env: the env whose map or layout to draw (default: the model's own env; a task family's env too).
     :param ax: the axes to draw in (default: a new figure's).
     :param legend: draw the colour legend beside the map.
     :return: the axes.
@@ -223,13 +254,21 @@ def show_policy(model: Any, env: Any = None, ax: Any = None, legend: bool = True
     from matplotlib.patches import Patch
 
     image = agent_policy_image(model, env)
+    shown = model.get_env() if env is None else env
+    family = _family_layout(shown)
+    legend_of = LEGEND
+    if family is not None:
+        from gan_transfer.callbacks.family_image import family_legend
+
+        legend_of = family_legend(family[0])
     if ax is None:
         _, ax = plt.subplots(figsize=(5.5, 4.0))
     ax.imshow(image, interpolation="nearest")
     ax.set_axis_off()
     ax.set_title(f"greedy policy at t={int(getattr(model, 'num_timesteps', 0)):,}", fontsize=10)
     if legend:
-        handles = [Patch(facecolor=np.array(c) / 255.0, edgecolor="0.2", label=label) for label, c in LEGEND.items()]
+        handles = [Patch(facecolor=np.array(c) / 255.0, edgecolor="0.2", label=label)
+                   for label, c in legend_of.items()]
         ax.legend(handles=handles, loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=9, frameon=False)
     return ax
 
