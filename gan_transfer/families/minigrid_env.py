@@ -41,6 +41,7 @@ class MiniGridTask(gym.Wrapper):
     MiniGrid's env itself (the registration adds no ``TimeLimit``).
 
     ## Arguments
+
     - ``env``: a MiniGrid env (from ``gym.make("MiniGrid-...")``).
     - ``layout_seed``: the seed whose layout is pinned, the layout MiniGrid's own ``reset(seed=layout_seed)``
       draws. ``None`` (default): gymnasium's convention, as MiniGrid's own envs: the layout is the one of the
