@@ -205,7 +205,8 @@ def test_damaged_result_is_named_and_recomputed(prior_stem, tmp_path, how):
     assert again.computed == [("vanilla", 1)] and again.reused == [("vanilla", 0)]
     after = read_result(victim)
     np.testing.assert_array_equal(after["success"], before["success"])  # recomputed, the same numbers
-    assert sorted(p.name for p in (tmp_path / "runs").iterdir()) == ["vanilla__seed0.npz", "vanilla__seed1.npz"]
+    assert sorted(p.name for p in (tmp_path / "runs").iterdir()) == [  # no temporary file left; provenance beside
+        "vanilla__seed0.npz", "vanilla__seed0.provenance.json", "vanilla__seed1.npz", "vanilla__seed1.provenance.json"]
 
 
 def test_benchmark_out_that_is_a_file_in_a_subprocess(tmp_path):

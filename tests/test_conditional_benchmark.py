@@ -130,7 +130,7 @@ def test_cli_end_to_end(prior: ConditionalPolicyGAN, tmp_path, capsys: pytest.Ca
     assert "model_based" in capsys.readouterr().out
     rows = ("vanilla_tuned", "vanilla", "model_based", "cond_pull", "cond_pull_other")
     files = sorted(p.name for p in (out / "runs").iterdir())
-    assert files == sorted(f"{m}__seed{s}.npz" for m in rows for s in (0, 1))
+    assert files == sorted(f"{m}__seed{s}{ext}" for m in rows for s in (0, 1) for ext in (".npz", ".provenance.json"))
     f = read_result(out / "runs" / "cond_pull_other__seed1.npz")
     assert f["success"].shape == (2, 3) and list(f["grid"]) == [0, 5000, 10000]
     assert str(f["prior_id"]) == prior_id(other) != prior_id(prior)

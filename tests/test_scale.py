@@ -56,7 +56,7 @@ def test_each_size_runs_in_its_own_folder_with_its_record(scale_run) -> None:
     assert rec5["map_ids"] == [map_id(m) for m in map_set(5, "test", 2)]
     for n, rows in ((4, rec4["rows"]), (5, rec5["rows"])):
         assert sorted(p.name for p in (scale_run.out / f"size_{n}" / "runs").iterdir()) == sorted(
-            f"{r}__seed0.npz" for r in rows)
+            f"{r}__seed0{ext}" for r in rows for ext in (".npz", ".provenance.json"))
 
 
 def test_a_rerun_reuses_every_finished_run(scale_run) -> None:
