@@ -911,6 +911,7 @@ def _setup_tune(sub: argparse._SubParsersAction) -> None:
 def _cmd_tune_baselines(args: argparse.Namespace) -> int:
     from gan_transfer.benchmark.scale import DEFAULT_SIZES
     from gan_transfer.benchmark.tune_q import format_search, run_tune_q, tune_command
+    from gan_transfer.progress import ProgressLog
 
     if args.family is not None:
         from gan_transfer.benchmark.tune_family import run_from_args
@@ -926,7 +927,8 @@ def _cmd_tune_baselines(args: argparse.Namespace) -> int:
         prior_4x4 = load_slot(args.prior_4x4, "--prior-4x4", "conditional")
     result = run_tune_q(sizes, budget=args.budget, eval_every=args.eval_every, n_maps=args.n_maps, seeds=args.seeds,
                         grid=args.grid, work=args.work, record=args.record, prior_4x4=prior_4x4,
-                        command=command, progress=not args.quiet, publish=args.publish)
+                        command=command, progress=not args.quiet, publish=args.publish,
+                        log=ProgressLog("tune-baselines", enabled=not args.quiet))
     for search in result.searches:
         print(format_search(search) + "\n")
     print(f"tune-baselines: {len(result.computed)} runs computed, {len(result.reused)} reused (* = chosen)")

@@ -542,6 +542,9 @@ def run_family(family: str | TaskFamily, size: int, timesteps: int, out: str | o
             if not missing:
                 continue
             t1 = time.perf_counter()
+            if log is not None:  # a row can take minutes: say what runs before it does
+                log(f"{family.name} {size}x{size} {name}: running {len(missing)} seeds x {len(ids)} layouts x "
+                    f"{int(timesteps):,} steps")
             for s, arrays in run_row(family, specs[name], layouts, missing, grid, progress).items():
                 write_row_result(result_path(folder, name, s), hashes[name], ids, grid, arrays)
                 result.computed.append((name, s))
@@ -664,12 +667,19 @@ def run_from_args(args: Any) -> int:
         from gan_transfer.benchmark.families_crosscheck import run_from_args as run_crosscheck
 
         return run_crosscheck(args)
-    runs = run_families(out=args.out or "runs/benchmark/families", families=args.family, n_layouts=args.n_maps,
+    from gan_transfer.benchmark.families_table import results_table
+    from gan_transfer.progress import ProgressLog
+
+    out = Path(args.out or "runs/benchmark/families")
+    runs = run_families(out=out, families=args.family, n_layouts=args.n_maps,
                         seeds=args.seeds, timesteps=args.timesteps, rows=list(args.methods) if args.methods else None,
-                        publish=args.publish, progress=not args.quiet, log=print, tuned_record=args.tuned_record,
+                        publish=args.publish, progress=not args.quiet,
+                        log=ProgressLog("benchmark", enabled=not args.quiet), tuned_record=args.tuned_record,
                         sizes=args.sizes)
     for run in runs:
         print(f"{run.family.name} {run.size}x{run.size}  {run.folder} ({len(run.computed)} row x seed results "
               f"computed, {len(run.reused)} reused, {run.seconds:.0f} s)")
-    print(f"\nreport   {Path(args.out or 'runs/benchmark/families') / 'report.md'}")
+    # the closing table: read from the summary the report just wrote (the report's own figures)
+    print("\n" + results_table(out / "summary.csv", [(run.family.name, run.size) for run in runs]))
+    print(f"\nreport   {out / 'report.md'}")
     return 0

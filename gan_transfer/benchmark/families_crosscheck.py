@@ -62,6 +62,7 @@ from gan_transfer.benchmark.metrics import bootstrap_difference
 from gan_transfer.families import exact
 from gan_transfer.families.base import TaskFamily, layout_id
 from gan_transfer.outputs import check_output_dir, write_text_atomic
+from gan_transfer.progress import progress_log
 
 #: the rows with an SB3 agent counterpart (the yardstick and the posterior rows have none)
 CROSSCHECK_ROWS = ("vanilla", "optimistic", "ucb", PRIOR_ROW)
@@ -123,7 +124,8 @@ class FamilyCheck:
 
 
 def mid_learning_budget(family: TaskFamily, row: FamilyRow, layouts: Sequence[Sequence[str]], n_seeds: int,
-                        ladder: Sequence[int], optimum: np.ndarray) -> tuple[int | None, dict[int, float]]:
+                        ladder: Sequence[int], optimum: np.ndarray,
+                        log: Any = None) -> tuple[int | None, dict[int, float]]:
     """The ladder's budget at which the row's engine runs are mid-learning (module docs).
 
     Runs the ladder in ascending order on seeds ``LADDER_SEED_OFFSET ..`` and stops after the first budget past
@@ -136,6 +138,7 @@ def mid_learning_budget(family: TaskFamily, row: FamilyRow, layouts: Sequence[Se
     :param n_seeds: seeds per layout.
     :param ladder: the budgets, ascending.
     :param optimum: ``[M]`` the optimum's exact success per layout.
+    :param log: ``print``-like callable for a line per budget tried, or ``None``.
     :return: ``(budget or None, {budget: mean final success / optimum})``.
     """
     seeds = [LADDER_SEED_OFFSET + k for k in range(n_seeds)]
@@ -143,15 +146,18 @@ def mid_learning_budget(family: TaskFamily, row: FamilyRow, layouts: Sequence[Se
     found: dict[int, float] = {}
     budgets = sorted(int(b) for b in ladder)
     scale = np.maximum(optimum[:, None], 1e-12)
+    say = progress_log(log)
     if budget_free(row):  # one run evaluated at every budget is the runs of each budget
         res = run_row(family, row, layouts, seeds, np.array(budgets, dtype=np.int64))
         for k, budget in enumerate(budgets):
             found[budget] = float((np.stack([res[s]["success"][:, k] for s in seeds], axis=1) / scale).mean())
+            say(f"  ladder: engine at {budget:,} steps reaches {found[budget]:.3f} of the optimum")
             if found[budget] > high:
                 break
     else:
         for budget in budgets:
             found[budget] = float((engine_final_success(family, row, layouts, seeds, budget) / scale).mean())
+            say(f"  ladder: engine at {budget:,} steps reaches {found[budget]:.3f} of the optimum")
             if found[budget] > high:
                 break
     inside = [b for b, f in found.items() if low <= f <= high]
@@ -207,14 +213,22 @@ def agent_for_row(family: TaskFamily, size: int, row: FamilyRow, budget: int) ->
 
 
 def agent_final_success(family: TaskFamily, size: int, row: FamilyRow, layouts: Sequence[Sequence[str]],
-                        seeds: Sequence[int], budget: int) -> np.ndarray:
-    """``[M, S]`` the SB3 agent's final exact success after ``learn(budget)``, one env per layout and seed."""
+                        seeds: Sequence[int], budget: int, log: Any = None) -> np.ndarray:
+    """``[M, S]`` the SB3 agent's final exact success after ``learn(budget)``, one env per layout and seed (``log``:
+    a ``print``-like callable for a line per layout, or ``None``)."""
     from gan_transfer.agents import GANQLearning, QLearning
 
     name, kwargs = agent_for_row(family, size, row, budget)
     cls = {"QLearning": QLearning, "GANQLearning": GANQLearning}[name]
     out = np.zeros((len(layouts), len(seeds)))
+    say = progress_log(log)
+    t0 = time.perf_counter()
     for i, layout in enumerate(layouts):
+        if i:  # the time so far says how long the rest takes
+            say(f"  {name}: layout {i + 1} of {len(layouts)} ({len(seeds)} seeds x {int(budget):,} steps; "
+                f"{time.perf_counter() - t0:.0f} s so far)")
+        else:
+            say(f"  {name}: layout 1 of {len(layouts)} ({len(seeds)} seeds x {int(budget):,} steps)")
         model = family.exact_model([layout])
         for j, s in enumerate(seeds):
             env = family.make_env(layout)
@@ -250,16 +264,20 @@ def cross_check_family(family: TaskFamily, size: int, rows: Mapping[str, FamilyR
     out = []
     for row in rows.values():
         agent_for_row(family, size, row, 1)  # a row without an agent is refused before any work
-    for name, row in rows.items():
+    say = progress_log(log)
+    for k, (name, row) in enumerate(rows.items(), 1):
         ladder = (ladders or {}).get(name) or (PLANNING_LADDER if row.spec is None else LEARNING_LADDER)
         t0 = time.perf_counter()
-        budget, found = mid_learning_budget(family, row, layouts, len(seed_list), ladder, optimum)
+        say(f"{family.name} {size}x{size} {name} (row {k} of {len(rows)}): the engine's budget ladder on "
+            f"{len(layouts)} layouts x {len(seed_list)} seeds")
+        budget, found = mid_learning_budget(family, row, layouts, len(seed_list), ladder, optimum, log)
         result = FamilyCheck(family.name, int(size), name, ids, seed_list, optimum, found, budget,
                              settings={"label": row.label, **row.settings()})
         if budget is not None:
+            say(f"  engine at {budget:,} steps on the compared seeds")
             engine = engine_final_success(family, row, layouts, seed_list, budget)
             t1 = time.perf_counter()
-            sb3 = agent_final_success(family, size, row, layouts, seed_list, budget)
+            sb3 = agent_final_success(family, size, row, layouts, seed_list, budget, log)
             result.seconds["sb3"] = time.perf_counter() - t1
             result.check = CrossCheck(name, sb3, engine, bootstrap_difference(sb3, engine, n_boot=n_boot, rng=0))
         result.seconds["engine"] = time.perf_counter() - t0 - result.seconds.get("sb3", 0.0)
@@ -413,12 +431,15 @@ def run_from_args(args: Any) -> int:
 
     :return: 1 when a row disagrees, else 0.
     """
+    from gan_transfer.progress import ProgressLog
+
     out = args.out or "runs/benchmark/families"
     t0 = time.perf_counter()
     checks, folder = run_families_crosscheck(
         out=out, families=args.family, sizes=args.sizes, rows=tuple(args.methods) if args.methods else CROSSCHECK_ROWS,
         n_layouts=int(args.cross_check), seeds=int(args.seeds or DEFAULT_SEEDS), timesteps=args.timesteps,
-        tuned_record=args.tuned_record, publish=args.publish, log=print)
+        tuned_record=args.tuned_record, publish=args.publish,
+        log=ProgressLog("benchmark --cross-check", enabled=not args.quiet))
     print(format_family_checks(checks))
     print(f"\ncross-check   {folder} ({time.perf_counter() - t0:.0f} s)")
     failed = [f"{c.family} {c.size}x{c.size} {c.row}" for c in checks if not c.passed]

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import json
 import os
+import time
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -136,7 +137,8 @@ def _search_kind(family: TaskFamily, kind: str, grid: Mapping[str, Sequence[Any]
     tgrid = evaluation_grid(budget)
     expect = row_expect(family, layouts, ids, tgrid)
     regrets, rows = [], []
-    for c in cands:
+    for i, c in enumerate(cands, 1):
+        t0 = time.perf_counter()
         row = _candidate_row(kind, c)
         chash = config_hash(family, row, budget, tgrid, ids)
         # a damaged candidate file is recomputed (named in a warning), one of another configuration refused
@@ -154,7 +156,9 @@ def _search_kind(family: TaskFamily, kind: str, grid: Mapping[str, Sequence[Any]
                      "regret": round(float(regret.mean()), 6),
                      "final_fraction_of_optimum": round(float((succ[:, :, -1] / opt[:, None]).mean()), 6)})
         if log is not None:
-            log(f"{family.name} {kind} {c.name}: regret {regret.mean():.4f}")
+            log(f"{family.name} {len(layouts[0])}x{len(layouts[0])} {kind} candidate {i} of {len(cands)} {c.name}: "
+                f"regret {regret.mean():.4f} ({len(missing)} of {seeds} seeds computed, "
+                f"{time.perf_counter() - t0:.1f} s)")
     chosen, diffs = choose(regrets)
     for r, d in zip(rows, diffs):
         r["regret_minus_lowest"] = {"mean": round(d.value, 6), "low": round(d.low, 6), "high": round(d.high, 6)}
@@ -178,6 +182,8 @@ def run_tune_family(family: str | TaskFamily, size: int, budget: int, record: st
     :param grid: JSON text or a mapping replacing kinds of the default grid (:func:`~gan_transfer.benchmark.
         tune_q.parse_grid`).
     :param publish: allow the record inside the published results or the package.
+    :param log: ``print``-like callable for a line per candidate (:class:`~gan_transfer.progress.ProgressLog`), or
+        ``None``.
     :return: the search written.
     """
     from gan_transfer.publishing import check_publish
@@ -239,11 +245,17 @@ def run_from_args(args: Any) -> int:
         raise ValueError("--eval-every and --prior-4x4 do not apply to --family (the families benchmark's grid, the "
                          "family's own validation layouts)")
     family = resolve_family(args.family)
+    from gan_transfer.progress import ProgressLog
+
     record = Path(args.record) if args.record is not None else DEFAULT_RECORD
-    for size in args.sizes or family.sizes:
+    sizes = list(args.sizes or family.sizes)
+    log = ProgressLog("tune-baselines", enabled=not args.quiet)
+    for k, size in enumerate(sizes, 1):
         budget = args.budget or default_budget(family, size)
+        log(f"{family.name} {size}x{size} (size {k} of {len(sizes)}), {budget:,} timesteps: "
+            f"{', '.join(BASELINE_KINDS)} searched in turn")
         search = run_tune_family(family, size, budget, record, args.work, args.n_maps, args.seeds, args.grid,
-                                 args.publish, log=None if args.quiet else print)
+                                 args.publish, log=log)
         where = "validation layouts" if search["split"] else "all layouts (unsplit)"
         for kind, found in search["baseline_kinds"].items():
             print(f"{family.name} {size}x{size} T={budget:,} on {len(search['layout_ids'])} {where}: {kind} -> "

@@ -27,6 +27,7 @@ import itertools
 import json
 import os
 import shlex
+import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -263,10 +264,13 @@ def choose(regrets: Sequence[np.ndarray], n_boot: int = _N_BOOT) -> tuple[int, l
 
 def _search_family(family: str, grid: Mapping[str, Sequence[Any]], inherited: Mapping[str, Any], maps: list[Map],
                    ids: list[str], seeds: list[int], cfg: JobConfig, opt: np.ndarray, work: Path, progress: bool,
-                   log: dict[str, list]) -> dict[str, Any]:
+                   log: dict[str, list], say: Any = None, where: str = "") -> dict[str, Any]:
     cands, failed = list(candidates(family, grid, inherited)), []
     regrets, finals, seconds = [], [], []
-    for c in list(cands):
+    n_cands = len(cands)
+    for i, c in enumerate(list(cands), 1):
+        if say is not None:  # a line before each candidate: one can take minutes at the larger sizes
+            say(f"{where}{family} candidate {i} of {n_cands}: {c.name}")
         try:
             per_seed, missing = _runs(c, maps, ids, seeds, cfg, work, progress)
         except DivergedError as err:  # a table turned NaN or infinite: the candidate failed, never chosen
@@ -321,6 +325,7 @@ def run_tune_q(
     command: str | None = None,
     progress: bool = False,
     publish: bool = False,
+    log: Any = None,
 ) -> TuneQResult:
     """Search the prior-free baselines of each size at its budget on validation maps; add the searches to the record.
 
@@ -341,6 +346,8 @@ def run_tune_q(
     :param progress: progress bars.
     :param publish: allow ``work`` or ``record`` inside the published results or the package
         (:mod:`gan_transfer.publishing`); refused otherwise, before any work.
+    :param log: ``print``-like callable for the overall progress (size *k* of *n*, each baseline kind's candidate
+        *i* of *m*; :class:`~gan_transfer.progress.ProgressLog`), or ``None``.
     :return: a :class:`TuneQResult`.
     """
     from gan_transfer.benchmark.scale import DEFAULT_SIZES, PRIOR_4X4, size_plan
@@ -368,7 +375,14 @@ def run_tune_q(
                                else json.dumps(grid, separators=(",", ":")), work, record)
     result = TuneQResult(record={}, path=record_path)
     searches = []
-    for plan in plans:
+    t_all = time.perf_counter()
+    log_lines = log  # the loop's `log` is the runs' bookkeeping
+    for k_plan, plan in enumerate(plans, 1):
+        where = f"{plan.size}x{plan.size} (size {k_plan} of {len(plans)}) "
+        if log_lines is not None:
+            log_lines(f"{where}{plan.timesteps:,} timesteps, {n_maps} validation maps x {seeds} seeds: "
+                f"{', '.join(FAMILIES)} searched in turn")
+        t_plan = time.perf_counter()
         maps, source = validation_maps(plan.size, n_maps, prior_4x4)
         ids = [map_id(m) for m in maps]
         cfg = JobConfig(plan.timesteps, plan.eval_every, (1,), 1, 1, 1, 1, max_steps=plan.max_steps)
@@ -378,11 +392,14 @@ def run_tune_q(
         families: dict[str, Any] = {}
         seed_list = list(range(seeds))
         families["vanilla"] = _search_family("vanilla", grids[plan.size]["vanilla"], {}, maps, ids, seed_list, cfg,
-                                             opt, folder, progress, log)
+                                             opt, folder, progress, log, say=log_lines, where=where)
         for fam in FAMILIES[1:]:
             inherited = {k: families["vanilla"]["chosen"]["settings"][k] for k in INHERITED[fam]}
             families[fam] = _search_family(fam, grids[plan.size][fam], inherited, maps, ids, seed_list, cfg, opt,
-                                           folder, progress, log)
+                                           folder, progress, log, say=log_lines, where=where)
+        if log_lines is not None:
+            log_lines(f"{where}done in {time.perf_counter() - t_plan:.0f} s ({time.perf_counter() - t_all:.0f} s in "
+                      f"all); chosen: " + ", ".join(f"{f} {families[f]['chosen']['name']}" for f in families))
         result.computed += [(plan.size, c, s) for c, s in log["computed"]]
         result.reused += [(plan.size, c, s) for c, s in log["reused"]]
         searches.append({"size": plan.size, "budget": plan.timesteps, "eval_every": plan.eval_every,

@@ -54,6 +54,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="also train on the transposed masks and layouts (for a family whose layouts are as likely "
                         "as their transposes, as MiniGrid's crossings)")
     p.add_argument("--overwrite", action="store_true", help="replace an existing checkpoint")
+    p.add_argument("--quiet", action="store_true", help="no progress lines (on stderr)")
     p.add_argument("--publish", action="store_true",
                    help="allow --out inside the package (gan_transfer/prior/pretrained: replacing a shipped prior, "
                         "for maintainers; default: refused)")
@@ -106,12 +107,14 @@ def run(args: argparse.Namespace, command: str) -> int:
         check_output_file(path, "--out")
     _check_replace(stem, args.overwrite)
     from gan_transfer.prior.family_train import check_training_arguments, train_family_prior
+    from gan_transfer.progress import ProgressLog
 
     kwargs = dict(sizes=args.sizes, n_train=args.n_train, n_validation=args.n_validation,
                   masks_per_layout=args.masks_per_layout, widths=tuple(args.widths), depth=args.depth,
                   epochs=args.epochs, seed=args.seed, augment_transpose=args.augment_transpose,
                   planner_runs=args.planner_runs, refine_runs=args.refine_runs, refine_epochs=args.refine_epochs,
-                  select_by=args.select_by, validation_runs=args.validation_runs, command=command)
+                  select_by=args.select_by, validation_runs=args.validation_runs, command=command,
+                  log=ProgressLog("train-family-prior", enabled=not getattr(args, "quiet", False)))
     check_training_arguments(family, args.sizes, args.n_train, args.n_validation, args.masks_per_layout, 2000,
                              args.widths, args.depth, args.epochs, 128, 3e-3, args.seed, args.planner_runs,
                              args.refine_runs, args.refine_epochs, args.select_by,

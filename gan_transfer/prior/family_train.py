@@ -44,6 +44,7 @@ from gan_transfer.families.sampling import layout_knowledge
 from gan_transfer.prior.family_masks import planner_examples, planning_regret
 from gan_transfer.prior.family_networks import BeliefNetwork
 from gan_transfer.prior.family_prior import FORMAT, FORMAT_VERSION, MAX_DEPTH, MAX_WIDTH, FamilyPrior
+from gan_transfer.progress import progress_log
 from gan_transfer.version import __version__
 
 #: the first layouts of the test set whose contents are kept out of training (seed ranges are disjoint, contents
@@ -135,13 +136,15 @@ def _log_loss(net: BeliefNetwork, data: list[tuple[torch.Tensor, torch.Tensor]])
 
 def fit_network(train: list[tuple[torch.Tensor, torch.Tensor]], validation: list[tuple[torch.Tensor, torch.Tensor]],
                 n_codes: int, n_classes: int, width: int, depth: int, epochs: int, batch_size: int, lr: float,
-                seed: int, init: BeliefNetwork | None = None) -> tuple[BeliefNetwork, list[float], list[float], int]:
+                seed: int, init: BeliefNetwork | None = None,
+                log: Any = None) -> tuple[BeliefNetwork, list[float], list[float], int]:
     """Train a belief network by cross-entropy on the unknown cells (a small loop of its own), keeping the epoch of
     lowest validation log-loss.
 
     :param train: per size, ``(planes, targets)``.
     :param validation: the same of the validation layouts.
     :param init: a network to go on training (default: a new one, drawn from ``seed``).
+    :param log: ``print``-like callable for a line per epoch, or ``None``.
     :return: the network at its best epoch, the mean training loss and the validation log-loss per epoch, and
         the best epoch (1-based).
     """
@@ -170,6 +173,9 @@ def fit_network(train: list[tuple[torch.Tensor, torch.Tensor]], validation: list
         losses.append(float(np.mean(epoch)))
         net.eval()
         val_losses.append(_log_loss(net, validation))
+        if log is not None:
+            log(f"width {width}: epoch {epoch_index + 1} of {epochs}, train loss {losses[-1]:.4f}, validation "
+                f"log-loss {val_losses[-1]:.4f}")
         if best_state is None or val_losses[-1] < min(val_losses[:-1]):
             best_state = {k: v.detach().clone() for k, v in net.state_dict().items()}
             best_epoch = epoch_index + 1
@@ -248,7 +254,7 @@ def train_family_prior(family: TaskFamily, sizes: Sequence[int] | None = None, n
                        widths: Sequence[int] = (16, 32), depth: int = 6, epochs: int = 8, batch_size: int = 128,
                        lr: float = 3e-3, seed: int = 0, augment_transpose: bool = False, planner_runs: int = 0,
                        refine_runs: int = 0, refine_epochs: int = 0, select_by: str = "log_loss",
-                       validation_runs: int = 4, command: str = "") -> FamilyPrior:
+                       validation_runs: int = 4, command: str = "", log: Any = None) -> FamilyPrior:
     """Train a family's layout prior on its training layouts, choosing the candidate on its validation layouts.
 
     :param family: the task family.
@@ -274,6 +280,8 @@ def train_family_prior(family: TaskFamily, sizes: Sequence[int] | None = None, n
     :param select_by: ``"log_loss"`` or ``"planning_regret"`` (:data:`SELECTION_METRICS`).
     :param validation_runs: planner runs per validation layout of the planning regret.
     :param command: the command that trained it, recorded in the JSON.
+    :param log: ``print``-like callable for the stages' lines (:class:`~gan_transfer.progress.ProgressLog`: the
+        masks of each size, every epoch, each candidate's validation figure), or ``None``.
     :return: the chosen prior, its metadata holding the provenance and the selection record.
     :raises ValueError: for a bad argument, before any work.
     """
@@ -292,9 +300,12 @@ def train_family_prior(family: TaskFamily, sizes: Sequence[int] | None = None, n
     raw: dict[str, list[tuple[int, np.ndarray, np.ndarray]]] = {"train": [], "validation": []}
     ids: dict[str, dict[str, list[str]]] = {"train": {}, "validation": {}}
     sets: dict[str, dict[int, list[Layout]]] = {"train": {}, "validation": {}}
+    say = progress_log(log)
     for s in sizes:
         train_layouts, val_layouts = family_sets(family, s, n_train, n_validation)
         for name, layouts, salt in (("train", train_layouts, 0), ("validation", val_layouts, 1)):
+            say(f"{family.name} {s}x{s}: {name} masks of {len(layouts):,} layouts ({masks_per_layout} per layout"
+                + (f", {planner_runs} planner runs each" if planner_runs else "") + ")")
             ids[name][str(s)] = [layout_id(x) for x in layouts]
             sets[name][s] = layouts
             codes, truth = _examples(family, layouts, s, seed * 1000 + s * 10 + salt, masks_per_layout,
@@ -325,14 +336,19 @@ def train_family_prior(family: TaskFamily, sizes: Sequence[int] | None = None, n
                                                mask_max_timesteps, belief, classes if belief else ())
                                for s in sizes])
 
+    say(f"masks built in {build_s:.1f} s; training {len(widths)} width(s) x {epochs} epochs")
+    if select_by == "planning_regret":
+        say(f"yardstick's validation planning regret ({validation_runs} runs per validation layout)")
     yardstick = regret(None) if select_by == "planning_regret" else None
     record, best = [], None
     for width in widths:
         net, losses, val_losses, best_epoch = fit_network(data["train"], data["validation"], n_codes, len(classes),
-                                                          width, depth, epochs, batch_size, lr, seed)
+                                                          width, depth, epochs, batch_size, lr, seed, log=log)
         rounds = [(net, {"width": width, "round": 1, "best_epoch": best_epoch, "losses": losses,
                          "val_losses": val_losses})]
         if refine_runs:
+            say(f"width {width}: refinement, {refine_runs} runs of its planner per training layout, then "
+                f"{refine_epochs} epochs")
             extra = []
             for s in sizes:
                 codes, truth = planner_examples(family, sets["train"][s], refine_runs, seed * 1000 + s * 10 + 2,
@@ -342,7 +358,8 @@ def train_family_prior(family: TaskFamily, sizes: Sequence[int] | None = None, n
                 extra.append((_planes(codes, n_codes, s), _targets(codes, truth, class_of_code, unknown, s)))
             more = [(torch.cat([p, q]), torch.cat([t, u])) for (p, t), (q, u) in zip(data["train"], extra)]
             net2, losses2, val_losses2, best2 = fit_network(more, data["validation"], n_codes, len(classes), width,
-                                                            depth, refine_epochs, batch_size, lr, seed + 1, init=net)
+                                                            depth, refine_epochs, batch_size, lr, seed + 1, init=net,
+                                                            log=log)
             rounds.append((net2, {"width": width, "round": 2, "best_epoch": best2, "losses": losses2,
                                   "val_losses": val_losses2, "refine_masks": int(sum(len(p) for p, _ in extra))}))
         for candidate, info in rounds:
@@ -360,6 +377,9 @@ def train_family_prior(family: TaskFamily, sizes: Sequence[int] | None = None, n
                 entry["validation_planning_regret"] = round(float(r.mean()), 6)
                 entry["validation_regret_vs_yardstick"] = round(float(r.mean() / max(yardstick.mean(), 1e-12)), 4)
                 score = float(r.mean())
+            say(f"candidate {len(record) + 1} (width {info['width']}, round {info['round']}): validation "
+                f"log-loss {entry['validation_log_loss']:.4f}"
+                + (f", planning regret {entry['validation_planning_regret']:.4g}" if yardstick is not None else ""))
             record.append(entry)
             if best is None or score < best[0]:
                 best = (score, width, candidate, len(record) - 1)

@@ -29,6 +29,7 @@ from gan_transfer.envs.model import build_model, evaluate_greedy, optimal_q_tabl
 from gan_transfer.prior.checkpoint import ids_sha256
 from gan_transfer.prior.conditional_gan import simulate_knowledge, true_codes
 from gan_transfer.prior.defaults import ANY_SIZE_TRAIN_SIZES
+from gan_transfer.progress import progress_log
 
 #: The training sizes of the shipped prior: 4x4 (the enumerated train split) and generated 5x5 to 8x8.
 TRAIN_SIZES = ANY_SIZE_TRAIN_SIZES
@@ -103,6 +104,7 @@ def build_training_set(
     seed: int = 0,
     four_by_four: Any = "conditional",
     check_maps: int = 200,
+    log: Any = None,
 ) -> GridTrainingSet:
     """Build the any-size prior's training set.
 
@@ -114,6 +116,8 @@ def build_training_set(
     :param four_by_four: the 4x4 conditional prior (or its path; ``"conditional"``: the shipped one) whose
         fitted maps are the 4x4 training maps and whose validation and test maps are held out.
     :param check_maps: maps per size on which the tables' greedy policy is compared with the optimum.
+    :param log: ``print``-like callable for a line per size and part (:class:`~gan_transfer.progress.ProgressLog`),
+        or ``None``.
     :return: the set; its ``config`` holds the timings and the discount check.
     """
     sizes = sorted({int(n) for n in sizes})
@@ -131,8 +135,10 @@ def build_training_set(
     config: dict[str, Any] = {"gamma": float(gamma), "masks_per_map": int(masks_per_map), "seed": int(seed),
                               "map_sets": {"salt": SALT, "train_seed_start": SEED_STARTS["train"]},
                               "sizes": {}}
-    for n in sizes:
+    say = progress_log(log)
+    for k_size, n in enumerate(sizes, 1):
         t0 = time.perf_counter()
+        say(f"training set {n}x{n} (size {k_size} of {len(sizes)}): maps")
         if n == 4:
             maps[n], ids = _four_by_four(four_by_four)
             held["val"][n], held["test"][n] = ids["val"], ids["test"]
@@ -141,6 +147,7 @@ def build_training_set(
             maps[n] = map_set(n, "train", n_maps)
             source = f"map_set({n}, 'train', {n_maps}): the first {n_maps} distinct maps of the train seed range"
         t_maps = time.perf_counter() - t0
+        say(f"training set {n}x{n}: optimal tables of {len(maps[n]):,} maps ({t_maps:.1f} s for the maps)")
         t0 = time.perf_counter()
         q = np.concatenate([optimal_q_tables(maps[n][i : i + 256], gamma=float(gamma))
                             for i in range(0, len(maps[n]), 256)])
@@ -152,6 +159,7 @@ def build_training_set(
         ratio = float(greedy.sum() / max(best.sum(), 1e-12))
         t0 = time.perf_counter()
         explore = int(EXPLORE_TIMESTEPS_4X4 * (n / 4) ** 2)
+        say(f"training set {n}x{n}: {masks_per_map} knowledge masks per map ({t_tables:.1f} s for the tables)")
         pool, _ = simulate_knowledge(maps[n], q, masks_per_map, seed + n, explore, True, step_limit(n))
         t_masks = time.perf_counter() - t0
         tables[n] = q.astype(np.float32)

@@ -52,6 +52,7 @@ def train_grid_prior(
     command: str | None = None,
     progress_bar: bool = False,
     overwrite: bool = False,
+    log: Any = None,
 ) -> tuple[Any, dict[str, Any]]:
     """Build the training set, fit the prior and save it at ``out`` (a checkpoint stem).
 
@@ -70,6 +71,8 @@ def train_grid_prior(
     :param command: the command line, recorded.
     :param progress_bar: show tqdm bars.
     :param overwrite: replace an existing checkpoint at ``out``.
+    :param log: ``print``-like callable for the stages' lines (:class:`~gan_transfer.progress.ProgressLog`), or
+        ``None``.
     :return: ``(prior, timings)``; timings in seconds: ``build`` (with its per-size parts) and ``train``.
     """
     check_settings(sizes, n_maps, masks_per_map)
@@ -79,15 +82,20 @@ def train_grid_prior(
     resolve_device(device)  # a CUDA device this machine lacks is refused before the training set is built
     from gan_transfer.prior.grid_conditional import GridConditionalGAN
     from gan_transfer.prior.grid_data import build_training_set
+    from gan_transfer.progress import progress_log
 
+    say = progress_log(log)
     t0 = time.perf_counter()
-    data = build_training_set(sizes=sizes, n_maps=n_maps, masks_per_map=masks_per_map, seed=seed)
+    data = build_training_set(sizes=sizes, n_maps=n_maps, masks_per_map=masks_per_map, seed=seed, log=log)
     build = time.perf_counter() - t0
+    limit = "" if max_seconds is None else f", at most {max_seconds:g} s"
+    say(f"training set built in {build:.1f} s; training {steps:,} steps of {batch_size} maps{limit}")
     prior = GridConditionalGAN(l1_weight=l1_weight, device=device)
     t0 = time.perf_counter()
     prior.fit(data, steps=steps, batch_size=batch_size, seed=seed, max_seconds=max_seconds, command=command,
               progress_bar=progress_bar)
     train = time.perf_counter() - t0
+    say(f"trained {prior.training_info['steps']:,} steps in {train:.1f} s; saving {out}")
     prior.training_info["build_seconds"] = round(build, 2)
     written = prior.save(out)
     assert tuple(written) == paths, (written, paths)  # the names checked are the names written
@@ -161,6 +169,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--torch-threads", type=argtypes.positive_int(argtypes.MAX_THREADS), default=None,
                    help="torch CPU threads (default: torch's own choice)")
     p.add_argument("--overwrite", action="store_true", help="replace an existing checkpoint at --out")
+    p.add_argument("--quiet", action="store_true", help="no progress bar or progress lines (on stderr)")
 
 
 def command_line(args: argparse.Namespace, program: str) -> str:
@@ -185,16 +194,24 @@ def run(args: argparse.Namespace, command: str) -> int:
     check_out(args.out, args.overwrite)
     import torch
 
+    from gan_transfer.progress import ProgressLog
+
     if args.torch_threads:
         torch.set_num_threads(args.torch_threads)
     prior, timings = train_grid_prior(args.out, args.sizes, args.n_maps, args.masks_per_map, args.steps,
                                       args.batch_size, args.l1_weight, args.seed, args.max_seconds, args.device,
-                                      command, progress_bar=sys.stderr.isatty(), overwrite=args.overwrite)
+                                      command, progress_bar=not args.quiet, overwrite=args.overwrite,
+                                      log=ProgressLog(program_name(command), enabled=not args.quiet))
     print(f"training set built in {timings['build']:.1f} s; prior trained in {timings['train']:.1f} s "
           f"({prior.training_info['steps']} steps, {torch.get_num_threads()} torch threads); saved {args.out}")
     for n, secs in timings["build_by_size"].items():
         print(f"  {n}x{n}: maps {secs['maps']:.1f} s, tables {secs['tables']:.1f} s, masks {secs['masks']:.1f} s")
     return 0
+
+
+def program_name(command: str) -> str:
+    """The command's name for its progress lines: ``train-any-size-prior`` (console script) or the module's."""
+    return "train-any-size-prior" if command.startswith("gan-transfer ") else "grid_train"
 
 
 def build_parser(prog: str = "python -m gan_transfer.prior.grid_train") -> argparse.ArgumentParser:
