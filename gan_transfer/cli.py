@@ -67,6 +67,9 @@ VALID_MAPS = {2: 3, 3: 51, 4: 3_828, 5: 1_225_194}
 MAX_MASKS_PER_MAP = 1_024
 #: an L1 or regularisation weight
 MAX_WEIGHT = 1e6
+#: the families preset's rows (gan_transfer.benchmark.families.FAMILY_ROWS, which imports the engine: a test ties
+#: them), listed by ``benchmark --help``
+FAMILIES_ROWS = ("vanilla", "optimistic", "ucb", "model_based", "psrl", "posterior_planner", "prior")
 #: tune-baselines' validation maps per size and seeds per candidate (gan_transfer.benchmark.tune_q.N_MAPS, SEEDS;
 #: a test ties them: that module imports the benchmark's machinery, which --help must not)
 TUNE_BASELINES_N_MAPS, TUNE_BASELINES_SEEDS = 10, 2
@@ -601,7 +604,9 @@ def _setup_benchmark(sub: argparse._SubParsersAction) -> None:
                         "the yardstick and cond_any on 4x4 to 12x12 maps and a 16x16 smoke row, one folder per size "
                         "in --out, default runs/benchmark/scale, and a report against map size); default quick")
     p.add_argument("--sizes", type=at.int_list(2, at.MAX_MAP_SIZE), default=None,
-                   help="--preset scale: comma-separated map sizes (default 4,6,8,10,12,16)")
+                   help="--preset scale: comma-separated map sizes (default 4,6,8,10,12,16); --preset families: "
+                        "only these layout sides of each --family (needed for a family of your own that supports "
+                        "several sizes; default the preset's size of each entry, or a family's only size)")
     p.add_argument("--prior-4x4", type=at.non_empty("path"), default=None,
                    help="--preset scale: the older name of --conditional-prior there (the 4x4-only prior of the 4x4 "
                         "comparison, whose test maps are the 4x4 maps; default the shipped one)")
@@ -641,7 +646,10 @@ def _setup_benchmark(sub: argparse._SubParsersAction) -> None:
                    help="also run cond_pull with this conditional prior, as the row cond_pull_NAME (repeatable; "
                         "default: none)")
     p.add_argument("--methods", type=at.name_list("methods"), default=None,
-                   help=f"comma-separated rows (default: the preset's), any mix of: {', '.join(METHOD_SPECS)}")
+                   help=f"comma-separated rows (default: the preset's), any mix of: {', '.join(METHOD_SPECS)}. "
+                        f"--preset families takes its own rows: {', '.join(FAMILIES_ROWS)} (prior needs the "
+                        "family's layout prior: a MiniGrid family's shipped one, or family_<NAME> beside a family's "
+                        "file, as train-family-prior --out writes it)")
     p.add_argument("--seeds", type=at.positive_int(MAX_SEEDS), default=None,
                    help="override the preset's number of seeds (scale: every size's; default: the preset's)")
     p.add_argument("--n-maps", type=at.positive_int(MAX_BENCH_MAPS), default=None,
@@ -763,6 +771,23 @@ def _setup_train_family_prior(sub: argparse._SubParsersAction) -> None:
                             "family's rules) on its training layouts")
     family_cli.add_arguments(p)
     p.set_defaults(func=_cmd_train_family_prior)
+
+
+def _cmd_check_family(args: argparse.Namespace) -> int:
+    from gan_transfer.families.check import run
+
+    return run(args)
+
+
+def _setup_check_family(sub: argparse._SubParsersAction) -> None:
+    from gan_transfer.families.check_args import add_arguments
+
+    p = sub.add_parser("check-family",
+                       help="put a task family through the contract (its sets, exact model and optimum, the model "
+                            "against its env over whole episodes, its knowledge rule); ends with a PASS or FAIL line "
+                            "(exit 0 or 1)")
+    add_arguments(p)
+    p.set_defaults(func=_cmd_check_family)
 
 
 def _conditional_training_arguments(p: argparse.ArgumentParser, l1_weight: float | None, threads: int | None) -> None:
@@ -1024,7 +1049,7 @@ def _setup_train_mixture_prior(sub: argparse._SubParsersAction) -> None:
 SUBCOMMANDS: list[SubcommandSetup] = [_setup_info, _setup_dataset, _setup_train_prior, _setup_verify_prior,
                                       _setup_benchmark, _setup_demo, _setup_train_conditional_prior,
                                       _setup_train_any_size_prior, _setup_train_mixture_prior, _setup_tune,
-                                      _setup_tune_baselines, _setup_train_family_prior]
+                                      _setup_tune_baselines, _setup_train_family_prior, _setup_check_family]
 
 
 def build_parser() -> argparse.ArgumentParser:
