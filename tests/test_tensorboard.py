@@ -18,6 +18,7 @@ import gan_transfer  # noqa: F401
 from gan_transfer import GANQLearning, QLearning
 from gan_transfer.benchmark.priors import prior_id
 from gan_transfer.callbacks import auto_eval_freq, policy_image
+from gan_transfer.callbacks.policy_image import LEGEND_WIDTH
 from gan_transfer.envs.model import evaluate_greedy, optimal_value
 from gan_transfer.envs.task import frozen_lake_task
 
@@ -93,7 +94,9 @@ def test_the_policy_image_is_logged_with_each_evaluation(conditional_run):
     assert [e.step for e in images] == list(range(0, 3001, 500))
     for event in images[1:]:
         expected = policy_image(task.map, snapshots.tables[event.step], snapshots.knowledge[event.step])
-        np.testing.assert_array_equal(decode(event), expected)
+        logged = decode(event)  # the map at the top left, its legend to the right
+        assert logged.shape[1] == expected.shape[1] + LEGEND_WIDTH
+        np.testing.assert_array_equal(logged[: expected.shape[0], : expected.shape[1]], expected)
     assert "qtable/heatmap" not in acc.Tags()["images"]  # the heatmap stays the callback's
 
 

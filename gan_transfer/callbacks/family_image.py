@@ -114,7 +114,8 @@ def rgb_png(image: np.ndarray) -> bytes:
 
 def log_family_policy_image(logger: Any, tag: str, family: Any, layout: Any, q_table: np.ndarray,
                             knowledge: np.ndarray | None, step: int) -> None:
-    """Write :func:`family_policy_image` to the logger's TensorBoard at ``step``.
+    """Write :func:`family_policy_image` with the family's legend (:func:`family_legend`, drawn by
+    :func:`~gan_transfer.callbacks.policy_image.with_legend`) to the logger's TensorBoard at ``step``.
 
     :param logger: an SB3 ``Logger``.
     :param tag: the image's tag (``policy/map``).
@@ -124,7 +125,8 @@ def log_family_policy_image(logger: Any, tag: str, family: Any, layout: Any, q_t
     :param knowledge: the agent's knowledge codes (the family's) or ``None``.
     :param step: the timestep it shows.
     """
+    from gan_transfer.callbacks.policy_image import with_legend
     from gan_transfer.callbacks.writer import write_png
 
-    image = family_policy_image(family, layout, q_table, knowledge)
+    image = with_legend(family_policy_image(family, layout, q_table, knowledge), family_legend(family))
     write_png(logger, tag, rgb_png(image), image.shape[0], image.shape[1], step)

@@ -226,9 +226,46 @@ def _table_of(model: Any) -> np.ndarray:
     return q
 
 
+#: the legend panel's width in pixels, the swatches' side and the rows' height
+LEGEND_WIDTH, _SWATCH, _ROW = 170, 14, 20
+_PANEL = (255, 255, 255)
+_TEXT = (20, 20, 20)
+
+
+def legend_panel(legend: dict[str, tuple[int, int, int]], height: int) -> np.ndarray:
+    """A white ``uint8 [height, LEGEND_WIDTH, 3]`` panel naming each colour of ``legend`` beside its swatch (the
+    unknown cells' entry hatched, as on the map), and what the arrows mean; drawn with PIL's built-in font."""
+    from PIL import Image, ImageDraw
+
+    rows = len(legend) + 1
+    panel = Image.new("RGB", (LEGEND_WIDTH, max(int(height), rows * _ROW + 8)), _PANEL)
+    draw = ImageDraw.Draw(panel)
+    for k, (label, colour) in enumerate(legend.items()):
+        y = 6 + k * _ROW
+        draw.rectangle([6, y, 6 + _SWATCH, y + _SWATCH], fill=tuple(colour), outline=GRID)
+        if "hatched" in label:  # the same hatch as the map's unknown cells
+            for d in range(-_SWATCH, _SWATCH, 6):
+                start = (6 + max(d, 0), y + max(-d, 0))
+                draw.line([start, (6 + min(_SWATCH, _SWATCH + d), y + min(_SWATCH, _SWATCH - d))], fill=HATCH, width=2)
+        draw.text((12 + _SWATCH, y + 2), label, fill=_TEXT)
+    draw.text((6, 6 + len(legend) * _ROW + 2), "arrow: greedy move; dot: tie", fill=_TEXT)
+    return np.asarray(panel, dtype=np.uint8)
+
+
+def with_legend(image: np.ndarray, legend: dict[str, tuple[int, int, int]]) -> np.ndarray:
+    """``image`` (``uint8 [H, W, 3]``) with :func:`legend_panel` to its right (``[max(H, panel), W + LEGEND_WIDTH,
+    3]``; the map at the top left, unchanged): what TensorBoard's ``policy/map`` shows."""
+    panel = legend_panel(legend, image.shape[0])
+    out = np.full((max(image.shape[0], panel.shape[0]), image.shape[1] + LEGEND_WIDTH, 3), _PANEL, dtype=np.uint8)
+    out[: image.shape[0], : image.shape[1]] = image
+    out[: panel.shape[0], image.shape[1]:] = panel
+    return out
+
+
 def log_policy_image(logger: Any, tag: str, desc: Any, q_table: np.ndarray, knowledge: np.ndarray | None,
                      step: int) -> None:
-    """Write the policy image of ``q_table`` on ``desc`` to the logger's TensorBoard at ``step`` (an indexed PNG).
+    """Write the policy image of ``q_table`` on ``desc`` with its legend (:func:`with_legend`) to the logger's
+    TensorBoard at ``step``.
 
     :param logger: an SB3 ``Logger``.
     :param tag: the image's tag (the agents use :data:`POLICY_IMAGE_TAG`).
@@ -237,8 +274,10 @@ def log_policy_image(logger: Any, tag: str, desc: Any, q_table: np.ndarray, know
     :param knowledge: tile codes ``[n_states]`` or ``None``.
     :param step: the timestep it shows.
     """
-    indices = policy_indices(desc, q_table, knowledge)
-    write_png(logger, tag, policy_png(indices), indices.shape[0], indices.shape[1], step)
+    from gan_transfer.callbacks.family_image import rgb_png
+
+    image = with_legend(PALETTE[policy_indices(desc, q_table, knowledge)], LEGEND)
+    write_png(logger, tag, rgb_png(image), image.shape[0], image.shape[1], step)
 
 
 def show_policy(model: Any, env: Any = None, ax: Any = None, legend: bool = True) -> Any:
