@@ -69,6 +69,10 @@ BAD = {
         (["--masks-per-layout", "1e9"], "--masks-per-layout"), (["--seed", "-1"], "--seed"),
         (["--sizes", "100"], "--sizes"), (["--n-train", "100000", "--masks-per-layout", "1000"], "--n-train"),
     ],
+    "check-family": [
+        (["--n", "0"], "--n"), (["--n", "x"], "--n"), (["--seed", "-1"], "--seed"), (["--seed", "1e12"], "--seed"),
+        (["--size", "1"], "--size"), (["--size", "x"], "--size"),
+    ],
     "train-mixture-prior": [
         (["--components", "1e6"], "--components"), (["--components", "0"], "--components"),
         (["--reg-covar", "0"], "--reg-covar"), (["--max-iter", "0"], "--max-iter"), (["--n-init", "0"], "--n-init"),
@@ -98,6 +102,7 @@ BASE = {
     "train-any-size-prior": ["--out", OUT],
     "train-mixture-prior": ["--dataset", "missing-dataset", "--out", OUT],
     "train-family-prior": ["--family", "LavaCrossingS9N2", "--out", OUT],
+    "check-family": ["--family", "LavaGapS5", "--out", OUT],
     "tune": ["--dataset", "missing-dataset", "--quiet", "--work", OUT],
     "tune-baselines": ["--quiet", "--work", OUT, "--record", f"{OUT}.json"],
 }
