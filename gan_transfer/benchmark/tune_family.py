@@ -41,6 +41,12 @@ from gan_transfer.benchmark.families import (
     write_row_result,
 )
 from gan_transfer.benchmark.families_report import run_regret
+from gan_transfer.benchmark.family_record import (
+    FAMILY_TUNED_FORMAT,
+    FAMILY_TUNED_FORMAT_VERSION,
+    check_family_record,
+    search_key,
+)
 from gan_transfer.benchmark.tune_q import INHERITED, RULE, candidates, choose, parse_grid
 from gan_transfer.benchmark.tuned import BASELINE_KINDS
 from gan_transfer.families import exact
@@ -48,8 +54,6 @@ from gan_transfer.families.base import TaskFamily, layout_id
 from gan_transfer.locking import lock_folder
 from gan_transfer.outputs import check_output_dir, check_output_file, write_text_atomic
 
-FAMILY_TUNED_FORMAT = "gan_transfer.tuned_family_baselines"
-FAMILY_TUNED_FORMAT_VERSION = 1
 #: where the record goes by default
 DEFAULT_RECORD = Path("runs") / "tune_baselines" / "tuned_family_baselines.json"
 #: seconds a search waits for another process to finish writing the record (a write takes milliseconds)
@@ -69,40 +73,43 @@ def validation_layouts(family: TaskFamily, size: int, n: int) -> tuple[list[tupl
 
 
 def read_family_record(path: str | os.PathLike) -> dict[str, Any]:
-    """A family tuning record, its format checked (an empty one when the file does not exist)."""
+    """A family tuning record, every search checked (an empty one when the file does not exist).
+
+    :raises ValueError: a damaged record (:func:`~gan_transfer.benchmark.family_record.check_family_record`),
+        naming the file, the search and the field.
+    """
     from gan_transfer.jsonio import read_json
 
     path = Path(path)
     if not path.exists():
         return {"format": FAMILY_TUNED_FORMAT, "format_version": FAMILY_TUNED_FORMAT_VERSION, "searches": []}
-    rec = read_json(path, "families tuned-baselines record", max_bytes=16 << 20)
-    if not isinstance(rec, dict) or rec.get("format") != FAMILY_TUNED_FORMAT \
-            or rec.get("format_version") != FAMILY_TUNED_FORMAT_VERSION or not isinstance(rec.get("searches"), list):
-        raise ValueError(f"{path}: not a families tuned-baselines record ({FAMILY_TUNED_FORMAT!r} version "
-                         f"{FAMILY_TUNED_FORMAT_VERSION} with a list 'searches')")
-    return rec
+    return check_family_record(read_json(path, "families tuned-baselines record", max_bytes=16 << 20), str(path))
+
+
+def find_family_search(record: str | os.PathLike, family: TaskFamily, size: int,
+                       budget: int) -> dict[str, Any] | None:
+    """A family tuning record's search of this family (its describe()), size and budget, or ``None``."""
+    key = search_key({"family": family.describe(), "size": int(size), "budget": int(budget)})
+    return next((s for s in read_family_record(record)["searches"] if search_key(s) == key), None)
 
 
 def holds_search(record: str | os.PathLike, family: TaskFamily, size: int, budget: int) -> bool:
     """Whether a family tuning record holds a search of this family (its describe()), size and budget."""
-    desc = family.describe()
-    return any(s.get("family") == desc and int(s.get("size", -1)) == size and int(s.get("budget", -1)) == budget
-               for s in read_family_record(record)["searches"])
+    return find_family_search(record, family, size, budget) is not None
 
 
 def family_tuned_settings(record: str | os.PathLike, family: TaskFamily, kind: str, size: int,
                           budget: int) -> dict[str, Any]:
     """The settings chosen for one baseline kind on one family, size and budget.
 
-    :raises ValueError: an unknown kind, or a key the record holds no search of (naming the command to run).
+    :raises ValueError: an unknown kind, a damaged record, or a key the record holds no search of (naming the
+        command to run).
     """
     if kind not in BASELINE_KINDS:
         raise ValueError(f"unknown baseline kind {kind!r}; expected one of {BASELINE_KINDS}")
-    rec = read_family_record(record)
-    desc = family.describe()
-    for s in rec["searches"]:
-        if s.get("family") == desc and int(s.get("size", -1)) == size and int(s.get("budget", -1)) == budget:
-            return dict(s["baseline_kinds"][kind]["chosen"]["settings"])
+    search = find_family_search(record, family, size, budget)
+    if search is not None:
+        return dict(search["baseline_kinds"][kind]["chosen"]["settings"])
     raise ValueError(f"the record {record} holds no search of task family {family.name!r} at {size}x{size} and "
                      f"{budget:,} timesteps (or of another version of its source); run `gan-transfer tune-baselines "
                      f"--family {family.name} --sizes {size} --budget {budget}`")
@@ -211,10 +218,8 @@ def run_tune_family(family: str | TaskFamily, size: int, budget: int, record: st
               "layout_ids": ids, "seeds": seeds, "rule": RULE, "baseline_kinds": kinds}
     # read, merge and write under the record folder's lock: a search another process wrote meanwhile is kept
     with lock_folder(record.parent, "tuned-baselines record folder", wait=RECORD_LOCK_WAIT):
-        rec = read_family_record(record)
-        searches = [s for s in rec["searches"] if not (isinstance(s, dict) and s.get("family") == desc
-                                                       and s.get("size") == size and s.get("budget") == budget)]
-        rec["searches"] = [*searches, search]
+        rec = read_family_record(record)  # checked again: another process may have written it meanwhile
+        rec["searches"] = [*(s for s in rec["searches"] if search_key(s) != search_key(search)), search]
         write_text_atomic(record, json.dumps(rec, indent=1, sort_keys=True, default=str) + "\n")
     return search
 
