@@ -226,13 +226,14 @@ def prior_from_tensors(tensors: dict[str, th.Tensor], metadata: dict[str, Any], 
     """Rebuild a family prior from the agent's stored tensors and metadata, checked before anything is built.
 
     :raises ValueError: metadata that is not a family prior's, or tensors that are not exactly those its
-        architecture needs (naming the first one).
+        architecture needs or not finite (naming the first one).
     """
     from gan_transfer.prior.checkpoint import check_layout, tensor_specs
     from gan_transfer.prior.family_networks import BeliefNetwork
-    from gan_transfer.prior.family_prior import FamilyPrior, _fields, tensor_layout
+    from gan_transfer.prior.family_prior import FamilyPrior, _fields, check_finite_tensors, tensor_layout
 
     check_layout(tensor_layout(metadata, source), tensor_specs(tensors), source)
+    check_finite_tensors(tensors, source)
     f = _fields(metadata, source)
     with th.device("meta"):
         net = BeliefNetwork(len(f["knowledge_codes"]), len(f["classes"]), f["width"], f["depth"])

@@ -25,7 +25,14 @@ import numpy as np
 import torch
 
 from gan_transfer.families.base import TaskFamily
-from gan_transfer.prior.checkpoint import TensorLayout, check_format, load_checkpoint, save_checkpoint, tensor_specs
+from gan_transfer.prior.checkpoint import (
+    TensorLayout,
+    check_format,
+    checkpoint_paths,
+    load_checkpoint,
+    save_checkpoint,
+    tensor_specs,
+)
 from gan_transfer.prior.family_limits import MAX_CODES, MAX_DEPTH, MAX_WIDTH  # noqa: F401 (re-exported)
 from gan_transfer.prior.family_networks import BeliefNetwork, belief_params
 from gan_transfer.prior.limits import MAX_MAP_SIZE, check_params, get_field, int_field
@@ -72,6 +79,19 @@ def tensor_layout(meta: dict[str, Any], source: str) -> TensorLayout:
     with torch.device("meta"):
         net = BeliefNetwork(len(f["knowledge_codes"]), len(f["classes"]), f["width"], f["depth"])
     return TensorLayout(tensor_specs(net.state_dict()))
+
+
+def check_finite_tensors(tensors: dict[str, torch.Tensor], source: str) -> None:
+    """Refuse a belief network with a NaN or infinite weight: its beliefs would be NaN, and a plan on them fails
+    only when first queried (in the families benchmark, after every other row ran).
+
+    :param tensors: the network's tensors by name.
+    :param source: where they came from (a file), named in the error.
+    :raises ValueError: naming the source and the first such tensor.
+    """
+    for name, t in tensors.items():
+        if t.is_floating_point() and not bool(torch.isfinite(t).all()):
+            raise ValueError(f"{source}: tensor {name!r} of the layout prior holds NaN or infinite values")
 
 
 class FamilyPrior:
@@ -163,13 +183,15 @@ class FamilyPrior:
 
 
 def load_family_prior(path: str | os.PathLike, family: TaskFamily | None = None) -> FamilyPrior:
-    """Load a family prior's checkpoint, checked before anything is allocated (module docs).
+    """Load a family prior's checkpoint, checked before anything is allocated (module docs); every weight must be
+    finite (:func:`check_finite_tensors`).
 
     :param path: the checkpoint's stem or either of its files.
     :param family: if given, the family it must be of (else a ``ValueError`` naming both).
     """
     tensors, meta = load_checkpoint(path, tensor_layout)
     f = _fields(meta, str(path))
+    check_finite_tensors(tensors, str(checkpoint_paths(Path(path))[0]))
     with torch.device("meta"):  # no initial draw: the tensors are the file's
         net = BeliefNetwork(len(f["knowledge_codes"]), len(f["classes"]), f["width"], f["depth"])
     net.load_state_dict({k: v.to(torch.float32) for k, v in tensors.items()}, assign=True)
