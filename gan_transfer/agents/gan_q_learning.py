@@ -49,7 +49,7 @@ from gan_transfer.agents import family_conditional as fc
 from gan_transfer.agents import serialization as ser
 from gan_transfer.agents.conditional import ConditionalQuery, QueryRecord
 from gan_transfer.agents.prior_terms import TERM_RECORD, DiscriminatorTerm, L2Pull, StepTerm, TermRecord
-from gan_transfer.agents.q_learning import QLearning, check_env_given
+from gan_transfer.agents.q_learning import QLearning, check_env_given, table_companions
 from gan_transfer.agents.search import SEARCH_RECORD, GlobalSearch, SearchRecord, check_sample_counts, check_scoring
 from gan_transfer.agents.tabular_env import check_tabular_env
 from gan_transfer.callbacks.writer import has_tensorboard, write_scalars
@@ -588,6 +588,33 @@ class GANQLearning(QLearning):
 
     def _excluded_save_params(self) -> list[str]:
         return [*super()._excluded_save_params(), "prior", "_query", "_term", "_family", "_planner"]
+
+    @classmethod
+    def _check_extra_specs(cls, document: dict[str, Any], extras: list[ser.TensorSpec], where: str) -> None:
+        """The extra tensors a zip declares, before any is read: the tables of :class:`QLearning`, and a family
+        agent's prior exactly as its metadata's architecture implies (``tensor_layout``) with its knowledge at most a
+        byte per state; a FrozenLake prior's tensors stay within the format's :data:`~gan_transfer.agents.
+        serialization.MAX_TENSOR_BYTES`."""
+        from gan_transfer.prior.family_prior import FORMAT as FAMILY_FORMAT
+
+        q = document["tensors"][0]
+        exact = table_companions(q)
+        meta = document["attributes"].get("_prior_metadata")
+        if isinstance(meta, dict) and meta.get("format") == FAMILY_FORMAT:
+            from gan_transfer.prior.family_prior import tensor_layout
+
+            dtypes = {code: name for name, (code, _) in ser.DTYPES.items()}
+            for name, (code, shape) in tensor_layout(meta, f"{where}: the prior's metadata").tensors.items():
+                full = ser.EXTRA_PREFIX + _PRIOR_PREFIX + name
+                exact[full] = ser.TensorSpec(full, dtypes.get(code, code), tuple(shape))
+            n_states = int(q.shape[0])  # a layout's knowledge is an int8 code per cell: at most a byte per state
+            bounded = {ser.EXTRA_PREFIX + fc.PREFIX + name: n_states for name in fc.TENSORS}
+            reason = "a family GANQLearning agent"
+        else:
+            bounded = {ser.EXTRA_PREFIX + _PRIOR_PREFIX: ser.MAX_TENSOR_BYTES,
+                       ser.EXTRA_PREFIX + _QUERY_PREFIX: ser.MAX_TENSOR_BYTES}
+            reason = f"a {cls.__name__} agent"
+        ser.check_declared_extras(extras, exact, bounded, reason, where)
 
     @classmethod
     def _saved_attributes(cls) -> dict[str, ser.Codec]:

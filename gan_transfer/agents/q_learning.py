@@ -227,6 +227,13 @@ def _pickled_refusal(where: str, opt_in: str) -> str:
     )
 
 
+def table_companions(q_table: ser.TensorSpec) -> dict[str, ser.TensorSpec]:
+    """The extra tensors of the Q-table's shape an agent may store: the L2 target (float64) and UCB's visit counts
+    (int64), by their names in a zip."""
+    return {ser.EXTRA_PREFIX + name: ser.TensorSpec(ser.EXTRA_PREFIX + name, dtype, q_table.shape)
+            for name, dtype in (("l2_target", "float64"), (UCB_COUNTS, "int64"))}
+
+
 class QLearning(BaseAlgorithm):
     """
     Tabular Q-learning (one shared table for every env of a VecEnv).
@@ -690,7 +697,15 @@ class QLearning(BaseAlgorithm):
         odd = [s.name for s in specs[1:] if not s.name.startswith(ser.EXTRA_PREFIX)]
         if odd:
             raise ValueError(f"{where}: tensors {odd[:5]} are neither the Q-table nor extra tensors ('extra.<name>')")
+        cls._check_extra_specs(document, specs[1:], where)
         return observation_space, action_space, learning_rate
+
+    @classmethod
+    def _check_extra_specs(cls, document: dict[str, Any], extras: list[ser.TensorSpec], where: str) -> None:
+        """The extra tensors a zip declares, against what this class stores, before any is read: the L2 target and
+        UCB's visit counts, each of the Q-table's shape (so a load reads at most three tables)."""
+        ser.check_declared_extras(extras, table_companions(document["tensors"][0]), {}, f"a {cls.__name__} agent",
+                                  where)
 
     @classmethod
     def _from_document(

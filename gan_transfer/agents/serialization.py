@@ -47,7 +47,7 @@ import pathlib
 import struct
 import tempfile
 import zipfile
-from collections.abc import Iterator
+from collections.abc import Iterator, Mapping
 from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Any, BinaryIO
@@ -506,6 +506,35 @@ def parse_tensor_specs(desc: Any, where: str) -> list[TensorSpec]:
     return specs
 
 
+def check_declared_extras(extras: list[TensorSpec], exact: Mapping[str, TensorSpec], bounded: Mapping[str, int],
+                          reason: str, where: str) -> None:
+    """An agent's extra tensors as its class stores them, checked from ``agent.json`` before any byte is read.
+
+    The bound of what one load reads (the format's own is :data:`MAX_TENSOR_BYTES`) is then the class's: a zip
+    declaring a tensor its agent never stores, or one larger than the agent's spaces and prior imply, is refused
+    before the tensor member is opened (a 500 MB extra tensor was read, and copied, before its error).
+
+    :param extras: the declared tensors after the Q-table.
+    :param exact: name -> the spec a tensor of that name must have (the Q-table's companions, a prior's layout).
+    :param bounded: name prefix -> the most bytes each tensor under it may hold.
+    :param reason: what the bounds are, for the error (``"a QLearning agent"``).
+    :param where: the zip, named in the error.
+    :raises ValueError: naming the first tensor refused and the bound.
+    """
+    for spec in extras:
+        if spec.name in exact:
+            if spec != exact[spec.name]:
+                raise ValueError(f"{where}: tensor {spec.name!r} is {spec.dtype} {list(spec.shape)}; {reason} stores "
+                                 f"it as {exact[spec.name].dtype} {list(exact[spec.name].shape)}")
+            continue
+        most = next((b for prefix, b in bounded.items() if spec.name.startswith(prefix)), None)
+        if most is None:
+            raise ValueError(f"{where}: tensor {spec.name!r} is not one {reason} stores (refused before reading)")
+        if spec.nbytes > most:
+            raise ValueError(f"{where}: tensor {spec.name!r} declares {spec.nbytes:,} bytes; {reason} stores at most "
+                             f"{most:,} under {spec.name.rsplit('.', 1)[0]!r} (refused before reading)")
+
+
 def _parse_shape(shape: Any, where: str) -> tuple[int, ...]:
     if not isinstance(shape, list) or len(shape) > 8:
         raise ValueError(f"{where} has shape {_short(shape)}; expected a list of at most 8 dimensions")
@@ -799,12 +828,17 @@ def read_tensors(archive: zipfile.ZipFile, specs: list[TensorSpec], where: str) 
     source = f"{where}:{TENSORS_MEMBER}"
     info = archive.getinfo(TENSORS_MEMBER)
     size = info.file_size
+    data_size = sum(s.nbytes for s in specs)
+    # the member's declared size against what agent.json declares, before a byte of it is read (a smaller one
+    # is named below, by what it lacks)
+    if size > data_size + 8 + MAX_HEADER_BYTES:
+        raise ValueError(f"{source} declares {size:,} bytes; agent.json's tensors take {data_size:,} bytes plus a "
+                         f"header of at most {MAX_HEADER_BYTES:,}")
     # stored, not compressed (as save writes it): every byte it declares is a byte of the file, so a
     # small file cannot expand into large tensors
     if info.compress_type != zipfile.ZIP_STORED or info.compress_size != size:
         raise ValueError(f"{source} must be stored uncompressed ({size} bytes declared from "
                          f"{info.compress_size} in the file, compression {info.compress_type})")
-    data_size = sum(s.nbytes for s in specs)
     try:
         with archive.open(info) as fh:
             prefix = fh.read(8)
