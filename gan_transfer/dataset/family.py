@@ -249,7 +249,7 @@ def build_family_dataset(out_dir: str | os.PathLike, family: TaskFamily, size: i
                                    split_seed, test_fraction)
     check_dataset_size(family, config["size"], config["n_layouts"], config["masks_per_layout"])  # before any work
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    # the lock makes the folder (and its missing parents) and removes them again if the build fails before writing
     with lock_folder(out, "dataset folder"):
         meta_path = out / META_FILE
         if meta_path.is_file():
