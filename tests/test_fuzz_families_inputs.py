@@ -15,6 +15,7 @@ import time
 from pathlib import Path
 
 import pytest
+from cli_checks import unclear_error
 
 from gan_transfer.cli import main
 
@@ -149,13 +150,9 @@ def test_every_bad_input_is_a_clear_error_before_any_work(cases: tuple[list, Pat
                                                           capsys: pytest.CaptureFixture) -> None:
     failures = []
     for argv, pattern in cases[0]:
-        t0 = time.perf_counter()
-        rc = main(argv)
-        seconds = time.perf_counter() - t0
-        err = capsys.readouterr().err
-        if rc != 2 or pattern not in err or "Traceback" in err or f"gan-transfer {argv[0]}: error" not in err \
-                or seconds > 3:
-            failures.append((argv[1:], rc, round(seconds, 2), err.strip().splitlines()[-1:]))
+        bad = unclear_error(main, argv, pattern, capsys)
+        if bad is not None:
+            failures.append((argv[1:], *bad))
     assert not failures, failures
     assert not (cases[1] / "tfp").exists() and not (cases[1] / "bench").exists()
 

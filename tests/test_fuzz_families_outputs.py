@@ -22,6 +22,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from cli_checks import HOLD_LOCK
 
 from gan_transfer.benchmark import families as fb
 from gan_transfer.benchmark.family_results import read_row_result, row_expect
@@ -259,20 +260,11 @@ def test_a_damaged_report_section_is_named_and_its_family_left_out(copy: Path) -
     assert "Not covered: `SimpleCrossingS9N2_9`" in (copy / "report.md").read_text()
 
 
-_HOLD = r"""
-import sys, time
-from gan_transfer.locking import acquire_folder
-acquire_folder(sys.argv[1], "test folder")
-print("locked", flush=True)
-time.sleep(60)
-"""
-
-
 @pytest.fixture
 def held(tmp_path: Path):
     """Another process holding ``tmp_path / "held"``'s lock."""
     folder = tmp_path / "held"
-    proc = subprocess.Popen([sys.executable, "-c", _HOLD, str(folder)], stdout=subprocess.PIPE, text=True)
+    proc = subprocess.Popen([sys.executable, "-c", HOLD_LOCK, str(folder)], stdout=subprocess.PIPE, text=True)
     try:
         assert proc.stdout is not None and proc.stdout.readline().strip() == "locked"
         yield folder
@@ -302,7 +294,7 @@ def test_a_second_tune_search_into_a_held_work_folder_fails_at_once(held: Path, 
     proc_folder = work / f"{FAMILY}_9_T{STEPS}"
     subprocess.run([sys.executable, "-c", "import sys; from pathlib import Path; Path(sys.argv[1]).mkdir(parents=True)",
                     str(proc_folder)], check=True)
-    holder = subprocess.Popen([sys.executable, "-c", _HOLD, str(proc_folder)], stdout=subprocess.PIPE, text=True)
+    holder = subprocess.Popen([sys.executable, "-c", HOLD_LOCK, str(proc_folder)], stdout=subprocess.PIPE, text=True)
     try:
         assert holder.stdout is not None and holder.stdout.readline().strip() == "locked"
         with pytest.raises(FolderLockedError, match="tuning work folder"):

@@ -10,12 +10,12 @@ from __future__ import annotations
 
 import copy
 import json
-import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import pytest
+from cli_checks import unclear_error
 
 from gan_transfer.benchmark.families import SHIPPED_FAMILY_RECORD, resolve_family, resolved_rows
 from gan_transfer.benchmark.tune_family import family_tuned_settings, read_family_record
@@ -175,13 +175,9 @@ def test_the_commands_refuse_a_tampered_record_before_any_work(tmp_path: Path, c
         tune = ["tune-baselines", "--family", FAMILY, "--sizes", str(SIZE), "--budget", "20", "--n-maps", "1",
                 "--seeds", "1", "--record", str(path), "--work", str(tmp_path / "work"), "--quiet"]
         for argv in (bench, tune):
-            t0 = time.perf_counter()
-            rc = main(argv)
-            seconds = time.perf_counter() - t0
-            err = capsys.readouterr().err
-            if rc != 2 or pattern not in err or "Traceback" in err or f"gan-transfer {argv[0]}: error" not in err \
-                    or seconds > 3:
-                failures.append((name, argv[0], rc, round(seconds, 2), err.strip().splitlines()[-1:]))
+            bad = unclear_error(main, argv, pattern, capsys)
+            if bad is not None:
+                failures.append((name, argv[0], *bad))
         assert path.read_bytes() == before
     assert not failures, failures
     assert not (tmp_path / "bench").exists() and not (tmp_path / "work").exists()

@@ -10,23 +10,16 @@ import time
 from pathlib import Path
 
 import pytest
+from cli_checks import HOLD_LOCK
 
 from gan_transfer.locking import LOCK_FILE, FolderLockedError, acquire_folder, holds_folder, lock_folder, release_folder
-
-_HOLD = r"""
-import sys, time
-from gan_transfer.locking import acquire_folder
-acquire_folder(sys.argv[1], "test folder")
-print("locked", flush=True)
-time.sleep(60)
-"""
 
 
 @pytest.fixture
 def holder(tmp_path: Path):
     """Another process that holds ``tmp_path / "out"``'s lock until it is killed."""
     folder = tmp_path / "out"
-    proc = subprocess.Popen([sys.executable, "-c", _HOLD, str(folder), "--marker-arg"], stdout=subprocess.PIPE,
+    proc = subprocess.Popen([sys.executable, "-c", HOLD_LOCK, str(folder), "--marker-arg"], stdout=subprocess.PIPE,
                             text=True)  # fmt: skip
     try:
         assert proc.stdout is not None and proc.stdout.readline().strip() == "locked"
@@ -130,7 +123,7 @@ def test_the_scale_preset_locks_only_the_size_it_writes(tmp_path: Path, monkeypa
     from gan_transfer.benchmark.runner import BenchmarkResult
 
     out = tmp_path / "scale"
-    proc = subprocess.Popen([sys.executable, "-c", _HOLD, str(out / "size_6")], stdout=subprocess.PIPE, text=True)
+    proc = subprocess.Popen([sys.executable, "-c", HOLD_LOCK, str(out / "size_6")], stdout=subprocess.PIPE, text=True)
     try:
         assert proc.stdout is not None and proc.stdout.readline().strip() == "locked"
         maps = [("SFFF", "FHFH", "FFFH", "HFFG")]
