@@ -176,7 +176,7 @@ def test_prior_row_runs_and_reports_its_targets(tmp_path):
     config = json.loads((run.folder / "config.json").read_text())
     assert config["rows"]["prior"]["settings"]["prior_tensors_sha256"] and config["rows"]["prior"]["prior_checkpoint"]
     report = (tmp_path / "report.md").read_text()
-    assert "The layout prior's regret is" in report and "x the exact-posterior planner's" in report
+    assert "The layout prior's regret is" in report and "x the 32-draw posterior planner's" in report
     assert "Targets" in report
     header, *lines = (tmp_path / "summary.csv").read_text().splitlines()
     assert header.endswith("ratio_posterior_planner,ratio_posterior_planner_low,ratio_posterior_planner_high,"

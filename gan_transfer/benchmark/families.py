@@ -16,8 +16,12 @@ The rows (:data:`FAMILY_ROWS`):
   (:class:`~gan_transfer.engine.components.ModelBasedPlanner`);
 - ``psrl``: posterior sampling with the family's conditional sampler
   (:class:`~gan_transfer.engine.family_posterior.FamilyPosteriorSampling`);
-- ``posterior_planner``: the yardstick's planner on the conditional marginals
-  (:class:`~gan_transfer.engine.family_posterior.PosteriorMeanPlanner`);
+- ``posterior_planner``: the yardstick's planner on the conditional marginals of :data:`MEAN_PLANNER_DRAWS` (32)
+  posterior draws, a Monte Carlo row (:class:`~gan_transfer.engine.family_posterior.PosteriorMeanPlanner`); its
+  name is kept, as its configuration hash and published files are;
+- ``exact_posterior_planner``: the same planner on the *exact* conditional marginals, the reference of the
+  posterior rows (:class:`~gan_transfer.engine.family_posterior.ExactPosteriorPlanner`); only on a family whose
+  sampler computes its marginals exactly (the MiniGrid enumerations, not the example's particle filter);
 - ``prior``: the family's learnt layout prior planned on, the same planner on the prior's belief
   (:class:`~gan_transfer.engine.belief_planner.BeliefPlanner`): the shipped prior of a MiniGrid family
   (:func:`~gan_transfer.prior.family_shipped.resolve_family_prior`), or for a family written in a file the
@@ -61,6 +65,7 @@ from gan_transfer.benchmark.specs import MethodSpec, spec_settings
 from gan_transfer.engine import Component, KnowledgeTracking, ModelBasedPlanner, run_lockstep
 from gan_transfer.engine.belief_planner import BeliefPlanner
 from gan_transfer.engine.family_posterior import (
+    ExactPosteriorPlanner,
     FamilyPosteriorSampling,
     PosteriorMeanPlanner,
     check_family_posterior,
@@ -77,10 +82,12 @@ FAMILY_RESULT_FORMAT = 1
 EXAMPLE_FAMILY = "examples/clustered_lake.py:ClusteredLake"
 #: the repository holding this package (its ``examples/``)
 REPO = Path(__file__).resolve().parents[2]
-#: posterior draws behind each plan of the exact-posterior planner
+#: posterior draws behind each plan of the Monte Carlo posterior planner (``posterior_planner``)
 MEAN_PLANNER_DRAWS = 32
 #: the row of the family's learnt layout prior
 PRIOR_ROW = "prior"
+#: the posterior planner on the exact marginals, the posterior rows' reference
+EXACT_ROW = "exact_posterior_planner"
 
 
 @dataclass(frozen=True)
@@ -90,7 +97,7 @@ class FamilyRow:
     :param name: file-safe key.
     :param label: for tables and plots.
     :param planner: ``None`` (a learning row: ``spec``'s Q-learning) or ``"discovered"`` (the yardstick),
-        ``"psrl"`` or ``"posterior_mean"``.
+        ``"psrl"``, ``"posterior_mean"`` (on draws), ``"exact_marginals"`` or ``"prior"``.
     :param spec: a learning row's settings (:class:`~gan_transfer.benchmark.specs.MethodSpec`).
     :param needs: what the row needs of a family, for the error before any work.
     :param prior: the ``prior`` row's checkpoint (its stem), set per family by :func:`resolved_rows`.
@@ -134,12 +141,16 @@ def _rows() -> dict[str, FamilyRow]:
                   planner="discovered", needs="exact_model, knowledge, assumed_layout"),
         FamilyRow("psrl", f"PSRL: plans on a layout from the family's conditional sampler, epsilon {eps}",
                   planner="psrl", needs="a conditional sampler (tile_knowledge)"),
-        FamilyRow("posterior_planner", "exact-posterior planner: the yardstick's planner on the conditional "
-                  f"marginals ({MEAN_PLANNER_DRAWS} draws), epsilon {eps}", planner="posterior_mean",
-                  needs="a conditional sampler (tile_knowledge)"),
+        # the label only (no hash covers it) says this row is Monte Carlo; its name stays, as its hash does
+        FamilyRow("posterior_planner", f"posterior planner, {MEAN_PLANNER_DRAWS} draws: the yardstick's planner on "
+                  f"the mean model of {MEAN_PLANNER_DRAWS} posterior draws (Monte Carlo marginals), epsilon {eps}",
+                  planner="posterior_mean", needs="a conditional sampler (tile_knowledge)"),
         FamilyRow(PRIOR_ROW, "layout prior: the yardstick's planner on the family's learnt layout prior's belief, "
                   f"epsilon {eps}", planner="prior", needs="a layout prior (shipped, or family_<name> beside the "
                   "family's file)"),
+        FamilyRow(EXACT_ROW, "exact posterior planner: the yardstick's planner on the exact conditional marginals "
+                  f"(no draws), epsilon {eps}", planner="exact_marginals",
+                  needs="a conditional sampler with exact marginals (marginals_exact)"),
     )}
 
 
@@ -180,15 +191,17 @@ class FamiliesPreset:
     entries: tuple[FamilyEntry, ...]
     n_layouts: int = 20
     seeds: int = 5
-    rows: tuple[str, ...] = tuple(FAMILY_ROWS)
+    rows: tuple[str, ...] = tuple(r for r in FAMILY_ROWS if r != EXACT_ROW)  # not yet published
     n_boot: int = 2000
 
 
 _MINIGRID = ("LavaCrossingS9N2", "LavaCrossingS9N3", "LavaCrossingS11N5", "SimpleCrossingS9N2",
              "SimpleCrossingS9N3", "SimpleCrossingS11N5")
-#: why the preset leaves the exact-posterior planner out of the example family at 8x8
+#: why the preset leaves the 32-draw posterior planner out of the example family at 8x8
 EXAMPLE_8X8_SAMPLER = ("the example's particle-filter sampler ran 50 minutes on it and then found no particle that "
                        "agreed with a run's knowledge (a ValueError, as it should rather than return a wrong map)")
+#: why the preset leaves the exact posterior planner out of the example family (both sizes)
+EXAMPLE_NOT_EXACT = "the example's sampler, a particle filter, only estimates the marginals: it has no exact ones"
 #: the rungs the budget rule picks from
 BUDGET_LADDER = (100_000, 300_000, 1_000_000)
 #: how each entry's budget was chosen (the preset's entries below follow it)
@@ -202,8 +215,9 @@ BUDGET_RULE = ("the smallest rung of 100k, 300k, 1M timesteps at which the best 
 FAMILIES_PRESET = FamiliesPreset("families", entries=(
     *(FamilyEntry(name, 11 if "S11" in name else 9, 100_000 if name.startswith("SimpleCrossingS9") else 300_000)
       for name in _MINIGRID),
-    FamilyEntry(EXAMPLE_FAMILY, 6, 100_000),
-    FamilyEntry(EXAMPLE_FAMILY, 8, 300_000, skip=(("posterior_planner", EXAMPLE_8X8_SAMPLER),))))
+    FamilyEntry(EXAMPLE_FAMILY, 6, 100_000, skip=((EXACT_ROW, EXAMPLE_NOT_EXACT),)),
+    FamilyEntry(EXAMPLE_FAMILY, 8, 300_000, skip=(("posterior_planner", EXAMPLE_8X8_SAMPLER),
+                                                  (EXACT_ROW, EXAMPLE_NOT_EXACT)))))
 #: the families tuned-baselines record that ships in the package: ``tune-baselines --family`` of every entry of
 #: :data:`FAMILIES_PRESET` at its budget (benchmarks/results/tune_baselines/families/ holds the candidates' runs)
 SHIPPED_FAMILY_RECORD = Path(__file__).resolve().with_name("tuned_family_baselines.json")
@@ -306,10 +320,27 @@ def check_rows(family: TaskFamily, size: int, rows: Sequence[str]) -> None:
         if row.planner == "discovered" and not family.free_tile:
             raise ValueError(f"row {name!r} needs task family {family.name!r} to name its free_tile (the tile an "
                              "unknown cell is assumed to be)")
-        if row.planner in ("psrl", "posterior_mean"):
+        if row.planner in ("psrl", "posterior_mean", "exact_marginals"):
             check_family_posterior(family, size, name)
+        if row.planner == "exact_marginals":
+            check_exact_marginals(family, size, name)
         if row.planner == "prior":
             family_layout_prior(family, size, name)
+
+
+def check_exact_marginals(family: TaskFamily, size: int, row: str = EXACT_ROW) -> None:
+    """Check, before any work, that a family's conditional sampler computes its marginals exactly.
+
+    :raises ValueError: naming the row and the sampler (an estimate, such as the example's particle filter, is no
+        exact marginal).
+    """
+    from gan_transfer.families.sampling import conditional_sampler
+
+    sampler = conditional_sampler(family, size)
+    if not sampler.exact_marginals:
+        raise ValueError(f"row {row!r} needs exact conditional marginals of task family {family.name!r}: its "
+                         f"{sampler.source} {'only estimates them' if sampler.has_marginals else 'gives none'} "
+                         "(row 'posterior_planner' plans on draws instead)")
 
 
 def family_layout_prior(family: TaskFamily, size: int, row: str = PRIOR_ROW) -> tuple[Path, Any]:
@@ -366,6 +397,8 @@ def _components(row: FamilyRow, family: TaskFamily) -> list[Component]:
         return [KnowledgeTracking(), FamilyPosteriorSampling(gamma=gamma)]
     if row.planner == "posterior_mean":
         return [KnowledgeTracking(), PosteriorMeanPlanner(gamma=gamma, n_draws=MEAN_PLANNER_DRAWS)]
+    if row.planner == "exact_marginals":
+        return [KnowledgeTracking(), ExactPosteriorPlanner(gamma=gamma)]
     if row.planner == "prior":
         from gan_transfer.prior.family_prior import load_family_prior
 

@@ -7,10 +7,11 @@ that is optimal from its first step. MiniGrid's return is reported beside it the
 A row's regret over the yardstick's is the ratio of their means over the same runs; its 95 % interval is a paired
 bootstrap over layouts (a layout's seeds stay together, both rows resampled with the same layouts).
 
-The layout prior's row (``prior``) is also compared with the exact-posterior planner's and PSRL's regret, and the
-report says in plain words whether its targets hold (:func:`prior_target_lines`). ``summary.csv`` gains those
-columns (every row's regret over ``posterior_planner``'s and ``psrl``'s) when a family of the report ran the prior
-row; a report without it keeps the columns it had.
+The layout prior's row (``prior``) is also compared with the posterior planners' (the exact one,
+``exact_posterior_planner``, where the family ran it, and the Monte Carlo one on 32 draws, ``posterior_planner``) and
+PSRL's regret, and the report says in plain words whether its targets hold (:func:`prior_target_lines`).
+``summary.csv`` gains those columns (every row's regret over each reference's, :data:`PRIOR_REFERENCES`) when a
+family of the report ran the prior row; a report without it keeps the columns it had.
 
 One writer: each family's part of the report is kept in its folder (:data:`SECTION_FILE`), and the root files
 (``report.md``, ``summary.csv``, the plots, each written atomically) are written under the root folder's lock from
@@ -38,14 +39,20 @@ MAX_SECTION_BYTES = 16 << 20
 #: seconds a benchmark waits for another to finish writing the root report (it takes seconds)
 REPORT_LOCK_WAIT = 300.0
 #: rows whose regret is compared with the yardstick's in the plain-words verdict
-POSTERIOR_ROWS = ("psrl", "posterior_planner")
+POSTERIOR_ROWS = ("psrl", "posterior_planner", "exact_posterior_planner")
+#: panels per row of ``families_curves.png`` (one strip of eight was too narrow to read)
+CURVE_COLUMNS = 4
 #: the model-free rows whose best sets the budget rule (reach :data:`BUDGET_FRACTION` of the optimum)
 MODEL_FREE_ROWS = ("vanilla", "optimistic", "ucb")
 BUDGET_FRACTION = 0.9
 #: the layout prior's row, and the rows its regret is compared with beside the yardstick
 PRIOR_ROW = "prior"
-PRIOR_REFERENCES = ("posterior_planner", "psrl")
-#: the prior's targets where PSRL or the exact-posterior planner is below the yardstick: at most these ratios
+PRIOR_REFERENCES = ("exact_posterior_planner", "posterior_planner", "psrl")
+#: how the plain words name the reference rows
+REFERENCE_NAMES = {"psrl": "PSRL", "posterior_planner": "the 32-draw posterior planner",
+                   "exact_posterior_planner": "the exact posterior planner"}
+#: the prior's targets where a posterior row is below the yardstick: at most these ratios (the first over each
+#: posterior planner the family ran)
 PRIOR_OVER_POSTERIOR_PLANNER = 1.1
 PRIOR_OVER_YARDSTICK = 0.8
 #: the example family's target: the interval of the prior's regret over PSRL's ends at or below this
@@ -165,30 +172,34 @@ def _target_text(what: str, ratio: Ratio, target: float) -> str:
 def prior_target_lines(over: dict[str, Ratio], room: dict[str, Ratio], example: bool) -> list[str]:
     """The layout prior's ratios and whether its targets hold, in plain words.
 
-    :param over: the prior's regret over each reference's (``model_based``, ``posterior_planner``, ``psrl``).
-    :param room: PSRL's and the exact-posterior planner's regret over the yardstick's (``psrl``,
-        ``posterior_planner``): where one's interval lies below 1 the family leaves room for a prior, and the
-        targets are the prior's regret at most :data:`PRIOR_OVER_POSTERIOR_PLANNER` x the exact-posterior planner's
-        and at most :data:`PRIOR_OVER_YARDSTICK` x the yardstick's.
+    :param over: the prior's regret over each reference's (``model_based``, ``exact_posterior_planner``,
+        ``posterior_planner``, ``psrl``; the exact row only where the family ran it).
+    :param room: the posterior rows' regret over the yardstick's (:data:`POSTERIOR_ROWS`): where one's interval lies
+        below 1 the family leaves room for a prior, and the targets are the prior's regret at most
+        :data:`PRIOR_OVER_POSTERIOR_PLANNER` x each posterior planner's and at most :data:`PRIOR_OVER_YARDSTICK` x
+        the yardstick's.
     :param example: the example family, whose target is at most PSRL's regret (the interval's upper end at
         :data:`PRIOR_OVER_PSRL_EXAMPLE` or below).
     :return: report lines (markdown bullets).
     """
     nan = (np.nan, np.nan, np.nan)
+    planners = [r for r in ("exact_posterior_planner", "posterior_planner") if r in over]
+    if "posterior_planner" not in planners:  # said as before, n/a, where the family did not run it
+        planners.append("posterior_planner")
+    parts = [f"{_ratio_text(over.get(r, nan))} x {REFERENCE_NAMES[r]}'s" for r in planners]
     lines = [f"- The layout prior's regret is {_ratio_text(over.get('model_based', nan))} x the yardstick's, "
-             f"{_ratio_text(over.get('posterior_planner', nan))} x the exact-posterior planner's and "
-             f"{_ratio_text(over.get('psrl', nan))} x PSRL's (95 % paired intervals)."]
+             f"{', '.join(parts)} and {_ratio_text(over.get('psrl', nan))} x PSRL's (95 % paired intervals)."]
     below = [n for n, (_, _, hi) in room.items() if np.isfinite(hi) and hi < 1]
     if below:
-        names = " and ".join({"psrl": "PSRL", "posterior_planner": "the exact-posterior planner"}[n] for n in below)
+        names = " and ".join(REFERENCE_NAMES[n] for n in below)
+        targets = [_target_text(f"{REFERENCE_NAMES[r]}'s regret", over.get(r, nan), PRIOR_OVER_POSTERIOR_PLANNER)
+                   for r in planners]
         lines.append(f"- Targets (here {names} {'is' if len(below) == 1 else 'are'} below the yardstick, so the "
-                     "family leaves room for a prior): "
-                     + _target_text("the exact-posterior planner's regret", over.get("posterior_planner", nan),
-                                    PRIOR_OVER_POSTERIOR_PLANNER) + "; "
+                     "family leaves room for a prior): " + "; ".join(targets) + "; "
                      + _target_text("the yardstick's regret", over.get("model_based", nan), PRIOR_OVER_YARDSTICK)
                      + ".")
     elif room:
-        lines.append("- Targets: neither PSRL nor the exact-posterior planner is below the yardstick here (no "
+        lines.append("- Targets: no posterior row (PSRL, the posterior planners) is below the yardstick here (no "
                      "interval below 1), so the family shows no room for a prior and the prior has no ratio target.")
     if example:
         r, lo, hi = over.get("psrl", nan)
@@ -334,8 +345,8 @@ def _write_root(out: Path, sections: list[dict[str, Any]], uncovered: list[str])
                   "include it).", ""]
     write_text_atomic(out / "summary.csv", "\n".join(csv) + "\n")
     _plots(out, plot, curves)
-    plotted = "PSRL's, the exact-posterior planner's and the layout prior's" if with_prior else \
-        "PSRL's and the exact-posterior planner's"
+    plotted = "PSRL's, the posterior planners' and the layout prior's" if with_prior else \
+        "PSRL's and the posterior planners'"
     lines += [f"Plots: `families_ratios.png` ({plotted} regret over the yardstick's), "
               "`families_curves.png` (mean success / optimum over the grid).", ""]
     return write_text_atomic(out / "report.md", "\n".join(lines))
@@ -411,21 +422,32 @@ def _plots(out: Path, ratios: list[tuple[str, str, tuple[float, float, float]]],
     fig, ax = plt.subplots(figsize=(8, 0.5 + 0.45 * max(1, len(ratios))))
     for i, (_key, name, (r, lo, hi)) in enumerate(ratios):
         ax.errorbar([r], [i], xerr=[[r - lo], [hi - r]] if np.isfinite(lo) else None, fmt="o",
-                    color={"psrl": "C0", PRIOR_ROW: "C2"}.get(name, "C1"))
+                    color={"psrl": "C0", PRIOR_ROW: "C2", "exact_posterior_planner": "C3"}.get(name, "C1"))
     ax.set_yticks(range(len(ratios)), [f"{k}: {n}" for k, n, _ in ratios])
     ax.axvline(1.0, color="grey", lw=1, ls="--")
     ax.set_xlabel("regret / MODEL-BASED yardstick's regret (95 % paired bootstrap)")
     fig.tight_layout()
     save_figure(fig, out / "families_ratios.png", dpi=110)  # atomically: a failed write keeps the old plot
     n = max(1, len(curves))
-    fig, axes = plt.subplots(1, n, figsize=(3.2 * n, 2.8), squeeze=False)
-    for ax, (key, (grid, rows)) in zip(axes[0], curves.items()):
+    n_cols = min(n, CURVE_COLUMNS)
+    n_rows = -(-n // n_cols)
+    fig, axes = plt.subplots(n_rows, n_cols, figsize=(4.2 * n_cols, 3.4 * n_rows), squeeze=False)
+    for ax, (key, (grid, rows)) in zip(axes.flat, curves.items()):
         for name, curve in rows.items():
             ax.plot(grid, curve, label=name)
         ax.set_xscale("symlog", linthresh=100)
-        ax.set_title(key, fontsize=8)
-        ax.set_xlabel("timesteps (linear to 100, then log)")
-    axes[0][0].set_ylabel("success / optimum")
-    axes[0][-1].legend(fontsize=6)
-    fig.tight_layout()
+        ax.set_title(key, fontsize=10)
+        ax.set_xlabel("timesteps (linear to 100, then log)", fontsize=8)
+        ax.set_ylabel("success / optimum", fontsize=8)
+    for ax in axes.flat[n:]:  # the last row's empty panels
+        ax.set_visible(False)
+    handles, labels = axes.flat[0].get_legend_handles_labels()
+    # one legend for all panels, below them: every panel has the rows its family ran, the first the most
+    for ax in axes.flat[:n]:
+        for h, lab in zip(*ax.get_legend_handles_labels()):
+            if lab not in labels:
+                handles.append(h)
+                labels.append(lab)
+    fig.legend(handles, labels, loc="lower center", ncol=min(len(labels), 4), fontsize=8)
+    fig.tight_layout(rect=(0, 0.04 + 0.03 * (-(-len(labels) // 4)) / n_rows, 1, 1))
     save_figure(fig, out / "families_curves.png", dpi=110)

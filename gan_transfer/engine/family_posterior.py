@@ -1,4 +1,4 @@
-"""Planning on a task family's posterior: PSRL with the family's conditional sampler, and the mean-model planner.
+"""Planning on a task family's posterior: PSRL with the family's conditional sampler, and the marginals' planners.
 
 Both are yardsticks of the families benchmark (:mod:`gan_transfer.benchmark.families`): like the model-based
 planner (:class:`~gan_transfer.engine.components.ModelBasedPlanner`) they are handed the family's rules
@@ -16,14 +16,23 @@ one is a ``ValueError``, never used).
   (``"every_episode"``), and at once when a cell it just learnt contradicts its sample.
 - :class:`PosteriorMeanPlanner`: the yardstick's planner on the conditional marginals of the unknown cells. It
   plans on the *mean model* of ``n_draws`` posterior draws: ``Q(s, a) = mean_l sum_k p_l(k) (r_l(k) + gamma
-  [s'_l(k) not terminal in l] V(s'_l(k)))`` with one value function ``V`` shared by the draws. Where the outcome
-  of a transition depends only on the tile of the cell it enters (FrozenLake's slip, MiniGrid's moves), this
-  is exactly the plan on the per-cell marginals of the draws, i.e. a Monte Carlo estimate (standard error at
-  most ``0.5 / sqrt(n_draws)`` per marginal) of planning on the true conditional marginals. It replans a run at
+  [s'_l(k) not terminal in l] V(s'_l(k)))`` with one value function ``V`` shared by the draws, a draw in which
+  ``s`` itself is terminal adding nothing to ``Q(s, .)`` while its weight stays ``1 / n_draws``. So a state's value
+  is scaled down by the share of draws in which its cell is not terminal (a lava cell), on top of the share of
+  draws that survive entering it: even with infinitely many draws this is *not* the plan on the per-cell
+  marginals (:func:`~gan_transfer.engine.belief_planner.plan_on_belief`, which :class:`ExactPosteriorPlanner`
+  runs on the exact ones); it is warier of uncertain lava cells (on LavaGapS6's start knowledge, 0.10 against
+  0.37 for the best first action). Where cells cannot be terminal (SimpleCrossing's walls) the two agree in the
+  limit, the draws' marginals carrying a Monte Carlo error (standard error at most ``0.5 / sqrt(n_draws)``).
+  It replans a run at
   an episode end after it learnt a cell, and at once when it learns a cell that is not the family's free tile; at
   a replan it keeps the draws that agree with the new knowledge (a draw of the earlier posterior that agrees with
   the new knowledge is a draw of the new posterior, the likelihood being an indicator) and draws afresh only in
   place of the others.
+- :class:`ExactPosteriorPlanner`: the same planner on the *exact* conditional marginals, where the family's
+  sampler computes them (``marginals_exact``: the MiniGrid enumerations), i.e. the limit of
+  :class:`PosteriorMeanPlanner` as ``n_draws`` grows; no draws, so no Monte Carlo error. A family whose sampler
+  only estimates its marginals is refused.
 
 Draws are deterministic and independent of the batch layout: draw ``d`` of a run reads a numpy generator seeded
 by ``(salt, the run's stream key, d)``, and each run's sampler call is its own.
@@ -39,6 +48,7 @@ import numba
 import numpy as np
 
 from gan_transfer.engine import step_kernels
+from gan_transfer.engine.belief_planner import BeliefPlanner
 from gan_transfer.engine.components import Component
 from gan_transfer.engine.state import RunState
 from gan_transfer.hyperparameters import check_choice, check_int, check_range
@@ -332,7 +342,8 @@ def mean_model_q(model: Any, gamma: float, value: np.ndarray | None = None, tol:
 
 
 class PosteriorMeanPlanner(_FamilyPlanner):
-    """The yardstick's planner on a task family's conditional marginals: the mean model of posterior draws.
+    """The yardstick's planner on a task family's conditional marginals: the mean model of posterior draws (Monte
+    Carlo; :class:`ExactPosteriorPlanner` plans on the exact marginals where the family's sampler gives them).
 
     Put it after a :class:`~gan_transfer.engine.components.KnowledgeTracking` and run the engine with a family and
     ``td=False``.
@@ -343,7 +354,7 @@ class PosteriorMeanPlanner(_FamilyPlanner):
     :param salt: names the draws' streams.
     """
 
-    row = "the exact-posterior planner"
+    row = "the posterior planner on draws"
 
     def __init__(self, gamma: float = 0.99, n_draws: int = 32, resample: str = "on_new_knowledge",
                  salt: str = "family_marginals") -> None:
@@ -395,3 +406,66 @@ class PosteriorMeanPlanner(_FamilyPlanner):
 
     def outputs(self) -> dict[str, Any]:
         return {"mean_plans": self.plans.copy(), "mean_redrawn": self.redrawn.copy()}
+
+
+
+class ExactPosteriorPlanner(BeliefPlanner):
+    """The yardstick's planner on a task family's *exact* conditional marginals (no draws).
+
+    The limit of :class:`PosteriorMeanPlanner` as its draws grow: each run plans on the per-cell marginals that the
+    family's sampler computes exactly (``marginals_exact``, e.g. the enumerations of
+    :mod:`gan_transfer.families.minigrid_sampler`), by :func:`~gan_transfer.engine.belief_planner.plan_on_belief`
+    (the layout prior's planner, :class:`~gan_transfer.engine.belief_planner.BeliefPlanner`, whose replan rule is
+    :class:`PosteriorMeanPlanner`'s: at an episode end after it learnt a cell, and at once when it learns a cell that
+    is not the family's free tile). A family whose sampler only estimates its marginals (the example's particle
+    filter) is refused: the row's name promises exact ones.
+
+    The belief's classes are the knowledge codes that some unknown cell can hold at the start, the free tile's
+    first (a posterior's support only shrinks as knowledge grows, so they serve every later plan; a plan that finds
+    mass outside them is a ``ValueError``). Put it after a :class:`~gan_transfer.engine.components.KnowledgeTracking`
+    and run the engine with a family and ``td=False``.
+
+    :param gamma: discount of the plans, in [0, 1).
+    """
+
+    row = "the exact posterior planner"
+
+    def __init__(self, gamma: float = 0.99) -> None:
+        super().__init__(self.exact_belief, (), gamma)
+
+    def start(self, run: RunState) -> None:
+        self.sampler = _needs(run, self.row)
+        if not self.sampler.exact_marginals:
+            raise ValueError(f"{self.row} needs exact marginals: the {self.sampler.source} only estimates them")
+        codes = np.asarray(run.knowledge.codes)
+        n_known = len(run.family.knowledge_codes) - 1
+        mass = np.where((codes == n_known)[:, :, None], self.sampler.marginals(codes), 0.0).max(axis=(0, 1))
+        # the free tile's code first: plan_on_belief reads the first class where an outcome does not vary
+        free = run.family.knowledge_codes.index(run.family.tile_knowledge[run.family.free_tile])
+        order = [free, *(k for k in range(n_known) if k != free)]
+        self.class_codes = np.array([k for k in order if mass[k] > 0 or k == free], dtype=np.int64)
+        self.classes = tuple(run.family.knowledge_codes[k] for k in self.class_codes)
+        super().start(run)
+
+    def exact_belief(self, codes: np.ndarray) -> np.ndarray:
+        """``[n, n_cells, n_classes]`` the exact marginals of the classes on unknown cells, one-hot on known ones.
+
+        :param codes: ``[n, n_cells]`` knowledge codes.
+        :raises ValueError: if an unknown cell has mass on a code outside the classes.
+        """
+        codes = np.asarray(codes)
+        marginals = self.sampler.marginals(codes)
+        unknown = codes == marginals.shape[2]  # the last code, "unknown", is no class of the marginals
+        outside = np.delete(marginals, self.class_codes, axis=2)
+        if outside.size and np.where(unknown[:, :, None], outside, 0.0).max() > 1e-12:
+            raise ValueError(f"{self.row}: a posterior gives an unknown cell a tile outside the classes "
+                             f"{list(self.classes)} chosen at the start")
+        out = marginals[:, :, self.class_codes]
+        known_class = np.zeros(codes.shape, dtype=np.int64)  # a known cell's outcome is known: any one class
+        for k, code in enumerate(self.class_codes):
+            known_class[codes == code] = k
+        out[~unknown] = np.eye(len(self.class_codes))[known_class[~unknown]]
+        return out
+
+    def outputs(self) -> dict[str, Any]:
+        return {"exact_plans": self.plans.copy()}
