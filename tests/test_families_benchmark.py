@@ -122,6 +122,11 @@ def test_tune_family_record_and_rows(tmp_path):
     search = run_tune_family(FAMILY, 9, 300, record, n_layouts=2, seeds=1, grid=grid)
     assert search["split"] and set(search["baseline_kinds"]) == {"vanilla", "optimistic", "ucb"}
     assert len(search["baseline_kinds"]["vanilla"]["candidates"]) == 2
+    kinds = read_family_record(record)["searches"][0]["baseline_kinds"]  # the edge flags are in the record
+    chosen_lr = kinds["vanilla"]["chosen"]["settings"]["learning_rate"]
+    assert ("learning_rate" in kinds["vanilla"]["at_grid_edge"]) == (chosen_lr in (0.1, 0.5))
+    assert kinds["optimistic"]["at_grid_edge"].get("q_init_value") is None  # a grid of one value: no edge
+    assert kinds["ucb"]["at_grid_edge"]["q_init_value"] == "fixed at 1.0, never searched"
     family = get_family(FAMILY)
     assert family_tuned_settings(record, family, "ucb", 9, 300)["ucb_bonus"] == 0.01
     with pytest.raises(ValueError, match="holds no search"):
@@ -218,3 +223,16 @@ def test_family_without_a_prior_is_named_before_work(tmp_path):
 def test_preset_runs_the_prior_row_after_the_exact_posterior_planner():
     rows = list(fb.FAMILIES_PRESET.rows)
     assert rows.index("prior") == rows.index("posterior_planner") + 1
+
+
+def test_the_shipped_record_flags_its_choices_at_grid_edges():
+    from gan_transfer.benchmark.tune_family import grid_edge_flags, read_family_record
+
+    for search in read_family_record(fb.SHIPPED_FAMILY_RECORD)["searches"]:
+        kinds = search["baseline_kinds"]
+        flags = {k: grid_edge_flags(k, kinds[k], kinds["vanilla"]) for k in kinds}
+        assert flags["vanilla"]["learning_rate"].startswith("the smallest")  # lr 0.1 on every entry
+        assert "fixed at 1.0" in flags["ucb"]["q_init_value"]
+        if search["family_name"] != "ClusteredLake":  # q_init 0.03 on every MiniGrid id
+            assert flags["optimistic"]["q_init_value"].startswith("the smallest")
+        assert ("ucb_bonus" in flags["ucb"]) == (search["family_name"] == "ClusteredLake" and search["size"] == 8)

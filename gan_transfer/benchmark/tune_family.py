@@ -61,6 +61,45 @@ DEFAULT_RECORD = Path("runs") / "tune_baselines" / "tuned_family_baselines.json"
 RECORD_LOCK_WAIT = 120.0
 #: the families benchmark row of each baseline kind
 KIND_ROWS: Mapping[str, str] = {"vanilla": "vanilla", "optimistic": "optimistic", "ucb": "ucb"}
+#: fixed settings the record flags as never searched: UCB's initial value is a knob of its exploration (the bonus
+#: wears off against it), searched for the optimistic kind only
+FLAGGED_FIXED: Mapping[str, tuple[str, ...]] = {"ucb": ("q_init_value",)}
+
+
+def grid_edge_flags(kind: str, found: Mapping[str, Any],
+                    vanilla: Mapping[str, Any] | None = None) -> dict[str, str]:
+    """Which chosen settings of a kind's search lie at an edge of their grid, are inherited from such a choice, or
+    are fixed where they could have been searched (:data:`FLAGGED_FIXED`): a choice at an edge may be better still
+    outside the grid.
+
+    Reads only what a record holds (its ``grid``, ``inherited`` and ``chosen``), so it serves the shipped records too.
+
+    :param kind: the baseline kind (``vanilla``, ``optimistic``, ``ucb``).
+    :param found: the kind's search (a record's ``baseline_kinds[kind]``).
+    :param vanilla: the Q-learning search of the same record, whose flags the inherited settings carry.
+    :return: ``{setting: why}``, empty when every choice lies inside its grid.
+    """
+    from gan_transfer.benchmark.tune_q import FIXED
+
+    chosen = found["chosen"]["settings"]
+    out: dict[str, str] = {}
+    for key, values in found["grid"].items():
+        values = sorted(float(v) for v in values)
+        if len(values) < 2 or key not in chosen:  # one value: fixed, not chosen
+            continue
+        if float(chosen[key]) == values[0]:
+            out[key] = f"the smallest of its grid {values}"
+        elif float(chosen[key]) == values[-1]:
+            out[key] = f"the largest of its grid {values}"
+    if vanilla is not None and kind != "vanilla":
+        inherited = grid_edge_flags("vanilla", vanilla)
+        for key in found.get("inherited", {}):
+            if key in inherited:
+                out[key] = f"inherited from Q-learning's choice, {inherited[key]}"
+    for key in FLAGGED_FIXED.get(kind, ()):
+        value = chosen.get(key, FIXED[kind].get(key))
+        out[key] = f"fixed at {value}, never searched"
+    return out
 
 
 def validation_layouts(family: TaskFamily, size: int, n: int) -> tuple[list[tuple[str, ...]], bool]:
@@ -217,6 +256,8 @@ def run_tune_family(family: str | TaskFamily, size: int, budget: int, record: st
             inherited = {k: kinds["vanilla"]["chosen"]["settings"][k] for k in INHERITED[kind]}
             kinds[kind] = _search_kind(family, kind, grids[kind], inherited, layouts, ids, seeds, budget, work_dir,
                                        opt, log)
+    for kind, found in kinds.items():  # a choice at a grid's edge is said in the record (it may lie outside)
+        found["at_grid_edge"] = grid_edge_flags(kind, found, kinds["vanilla"])
     desc = family.describe()
     search = {"family": desc, "family_name": family.name, "size": size, "budget": budget, "split": split,
               "layouts": "the family's validation set" if split else
@@ -263,7 +304,8 @@ def run_from_args(args: Any) -> int:
                                  args.publish, log=log)
         where = "validation layouts" if search["split"] else "all layouts (unsplit)"
         for kind, found in search["baseline_kinds"].items():
+            edges = "".join(f"; {k} {v}" for k, v in found["at_grid_edge"].items())
             print(f"{family.name} {size}x{size} T={budget:,} on {len(search['layout_ids'])} {where}: {kind} -> "
-                  f"{found['chosen']['name']}")
+                  f"{found['chosen']['name']}{edges}")
     print(f"record   {record}")
     return 0
