@@ -236,3 +236,17 @@ def test_the_shipped_record_flags_its_choices_at_grid_edges():
         if search["family_name"] != "ClusteredLake":  # q_init 0.03 on every MiniGrid id
             assert flags["optimistic"]["q_init_value"].startswith("the smallest")
         assert ("ucb_bonus" in flags["ucb"]) == (search["family_name"] == "ClusteredLake" and search["size"] == 8)
+
+
+def test_families_curves_are_a_grid_of_readable_panels(tmp_path):
+    import struct
+
+    from gan_transfer.benchmark.families_report import CURVE_COLUMNS, _plots
+
+    grid = np.array([0, 10, 100, 1000])
+    curves = {f"F{i} 9x9": (grid, {"model_based": np.linspace(0, 1, 4), **({"psrl": np.ones(4)} if i else {})})
+              for i in range(8)}
+    _plots(tmp_path, [("F0 9x9", "psrl", (1.0, 0.5, 1.5))], curves)
+    width, height = struct.unpack(">II", (tmp_path / "families_curves.png").read_bytes()[16:24])
+    assert CURVE_COLUMNS == 4 and width / height < 3  # two rows of four, not one strip of eight (2,816 x 308)
+    assert width / CURVE_COLUMNS >= 400  # each panel at least 400 pixels wide

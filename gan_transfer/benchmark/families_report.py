@@ -417,6 +417,7 @@ def _plots(out: Path, ratios: list[tuple[str, str, tuple[float, float, float]]],
     import matplotlib
 
     matplotlib.use("Agg")
+    import matplotlib.lines
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(8, 0.5 + 0.45 * max(1, len(ratios))))
@@ -432,22 +433,20 @@ def _plots(out: Path, ratios: list[tuple[str, str, tuple[float, float, float]]],
     n_cols = min(n, CURVE_COLUMNS)
     n_rows = -(-n // n_cols)
     fig, axes = plt.subplots(n_rows, n_cols, figsize=(4.2 * n_cols, 3.4 * n_rows), squeeze=False)
+    # one colour per row across the panels (a panel without a row must not shift the others' colours)
+    names = list(dict.fromkeys(name for _grid, rows in curves.values() for name in rows))
+    colours = {name: f"C{i % 10}" for i, name in enumerate(names)}
     for ax, (key, (grid, rows)) in zip(axes.flat, curves.items()):
         for name, curve in rows.items():
-            ax.plot(grid, curve, label=name)
+            ax.plot(grid, curve, label=name, color=colours[name])
         ax.set_xscale("symlog", linthresh=100)
         ax.set_title(key, fontsize=10)
         ax.set_xlabel("timesteps (linear to 100, then log)", fontsize=8)
         ax.set_ylabel("success / optimum", fontsize=8)
     for ax in axes.flat[n:]:  # the last row's empty panels
         ax.set_visible(False)
-    handles, labels = axes.flat[0].get_legend_handles_labels()
-    # one legend for all panels, below them: every panel has the rows its family ran, the first the most
-    for ax in axes.flat[:n]:
-        for h, lab in zip(*ax.get_legend_handles_labels()):
-            if lab not in labels:
-                handles.append(h)
-                labels.append(lab)
-    fig.legend(handles, labels, loc="lower center", ncol=min(len(labels), 4), fontsize=8)
-    fig.tight_layout(rect=(0, 0.04 + 0.03 * (-(-len(labels) // 4)) / n_rows, 1, 1))
+    # one legend for all panels, below them (each panel has the rows its family ran)
+    handles = [matplotlib.lines.Line2D([], [], color=colours[name]) for name in names]
+    fig.legend(handles, names, loc="lower center", ncol=min(len(names), 4), fontsize=8)
+    fig.tight_layout(rect=(0, (0.04 + 0.03 * -(-len(names) // 4)) / n_rows, 1, 1))
     save_figure(fig, out / "families_curves.png", dpi=110)
