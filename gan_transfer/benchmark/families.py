@@ -191,7 +191,7 @@ class FamiliesPreset:
     entries: tuple[FamilyEntry, ...]
     n_layouts: int = 20
     seeds: int = 5
-    rows: tuple[str, ...] = tuple(r for r in FAMILY_ROWS if r != EXACT_ROW)  # not yet published
+    rows: tuple[str, ...] = tuple(FAMILY_ROWS)
     n_boot: int = 2000
 
 

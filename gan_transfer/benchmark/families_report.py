@@ -426,7 +426,7 @@ def _plots(out: Path, ratios: list[tuple[str, str, tuple[float, float, float]]],
                     color={"psrl": "C0", PRIOR_ROW: "C2", "exact_posterior_planner": "C3"}.get(name, "C1"))
     ax.set_yticks(range(len(ratios)), [f"{k}: {n}" for k, n, _ in ratios])
     ax.axvline(1.0, color="grey", lw=1, ls="--")
-    ax.set_xlabel("regret / MODEL-BASED yardstick's regret (95 % paired bootstrap)")
+    ax.set_xlabel("regret / MODEL-BASED yardstick's regret\n(95 % paired bootstrap over layouts)")
     fig.tight_layout()
     save_figure(fig, out / "families_ratios.png", dpi=110)  # atomically: a failed write keeps the old plot
     n = max(1, len(curves))
