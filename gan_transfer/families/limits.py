@@ -8,7 +8,7 @@ under:
 
 - ``benchmark --preset families``: one row runs ``layouts x seeds`` runs at once in the lockstep engine; a run holds
   its Q table, its layout's sparse model, its knowledge and planner state and its evaluation curve: measured 48 B
-  per (state, action, outcome) for the learning rows, up to 146 B for the exact-posterior planner (its draws'
+  per (state, action, outcome) for the learning rows, up to 146 B for the 32-draw posterior planner (its draws'
   marginals), so :data:`RUN_BYTES_PER_ENTRY` 160 B plus :data:`RUN_BYTES_FIXED` 16 kB per run;
 - ``dataset --family``: a simulated knowledge mask costs about 36 B per cell while it is simulated (its codes, its
   tracker, the step's temporaries; :data:`MASK_BYTES_PER_CELL` 40 B), a layout its Q* and model, 57 B per

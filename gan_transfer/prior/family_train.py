@@ -9,7 +9,7 @@ training; :mod:`gan_transfer.prior.family_masks`), and the network is trained to
 does not know from what it does (the true tile is the target). The minimiser of this loss is the conditional
 distribution of a cell's tile given the knowledge, under the masks' distribution: on states whose unknown cells
 say nothing more of the layout (a random walker's, a planner's) that is the family's posterior, the marginals the
-exact-posterior planner plans on; the Q*-greedy half's knowledge depends on the layout beyond what it shows (it
+exact posterior planner plans on; the Q*-greedy half's knowledge depends on the layout beyond what it shows (it
 goes to the gap), which is why the planners' states help (the shipped priors' README gives the figures). A
 discriminator would add a second estimate of the same quantity at the price of an unstable game; it is not used.
 
