@@ -4,7 +4,8 @@
 different budgets (MiniGrid at 50,000 steps, the example family at 20,000) are separate calls. This script reads
 every ``<family>_<size>/`` folder under ``SOURCE`` (their ``config.json`` gives the family, size, budget, grid and
 layouts; their run files are read as untrusted input and checked against the rows' configuration hashes) and
-writes one ``report.md``, ``summary.csv`` and the plots over all of them into ``--out``::
+writes one ``report.md``, ``summary.csv`` and the plots over all of them into ``--out``, the preset's entries in
+the preset's order, then any other folder by name::
 
     python benchmarks/families_report.py benchmarks/results/families \\
         --family examples/clustered_lake.py:ClusteredLake --out runs/benchmark/families_report
@@ -19,6 +20,7 @@ import argparse
 from pathlib import Path
 
 from gan_transfer.benchmark.families import (
+    FAMILIES_PRESET,
     FAMILY_ROWS,
     FamilyRun,
     config_hash,
@@ -73,7 +75,10 @@ def main(argv: list[str] | None = None) -> None:
     try:
         check_publish(args.out, args.publish, "--out")
         named = {f.name: f for f in (resolve_family(text) for text in args.family)}
-        folders = sorted(p for p in args.source.iterdir() if (p / "config.json").is_file() and (p / "runs").is_dir())
+        # the preset's entries in its order (the order `benchmark --preset families` reports them in), then the rest
+        order = {f"{e.family.split(':')[-1]}_{e.size}": i for i, e in enumerate(FAMILIES_PRESET.entries)}
+        folders = sorted((p for p in args.source.iterdir() if (p / "config.json").is_file() and (p / "runs").is_dir()),
+                         key=lambda p: (order.get(p.name, len(order)), p.name))
         if not folders:
             raise ValueError(f"{args.source} holds no <family>_<size>/ folder with config.json and runs/")
         runs = [family_run(folder, named) for folder in folders]
