@@ -191,7 +191,8 @@ def prior_target_lines(over: dict[str, Ratio], room: dict[str, Ratio], example: 
              f"{', '.join(parts)} and {_ratio_text(over.get('psrl', nan))} x PSRL's (95 % paired intervals)."]
     below = [n for n, (_, _, hi) in room.items() if np.isfinite(hi) and hi < 1]
     if below:
-        names = " and ".join(REFERENCE_NAMES[n] for n in below)
+        said = [REFERENCE_NAMES[n] for n in below]
+        names = said[0] if len(said) == 1 else ", ".join(said[:-1]) + " and " + said[-1]
         targets = [_target_text(f"{REFERENCE_NAMES[r]}'s regret", over.get(r, nan), PRIOR_OVER_POSTERIOR_PLANNER)
                    for r in planners]
         lines.append(f"- Targets (here {names} {'is' if len(below) == 1 else 'are'} below the yardstick, so the "
