@@ -8,12 +8,21 @@ from pathlib import Path
 import numpy as np
 
 from gan_transfer.benchmark.compare import _line
-from gan_transfer.provenance import describe, folder_provenance, provenance, sidecar, write_provenance
+from gan_transfer.provenance import (
+    KERNEL_VARIABLES,
+    describe,
+    folder_provenance,
+    provenance,
+    sidecar,
+    write_provenance,
+)
 from gan_transfer.version import __version__
 
 
 def test_the_record_names_versions_cpu_and_kernels(monkeypatch) -> None:
     provenance.cache_clear()
+    for name in KERNEL_VARIABLES:  # the suite may itself run under some (make test-kernels)
+        monkeypatch.delenv(name, raising=False)
     monkeypatch.setenv("OPENBLAS_CORETYPE", "Sandybridge")
     try:
         record = provenance()
