@@ -50,10 +50,14 @@ setup: $(STAMP)
 demo: $(BASE_STAMP)
 	$(BIN)/gan-transfer demo
 
+# The suite on TEST_WORKERS processes (pytest-xdist; 2: the 2-core machine CI runs on): the tests are independent
+# (each writes under its own tmp_path), and their results do not depend on the order they run in.
+TEST_WORKERS ?= 2
+
 test: setup
 	$(BIN)/ruff check .
 	$(SPHINX)
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -n $(TEST_WORKERS)
 
 # The identity and trainer tests again under other BLAS and torch kernels (each must give the same decisions and
 # floats within the tests' tolerances): what .ci/run adds to make test.

@@ -42,7 +42,7 @@ setup(
         "rich>=13",
     ],
     extras_require={
-        "tests": ["pytest>=7.4", "ruff>=0.5", "scikit-learn>=1.3"],
+        "tests": ["pytest>=7.4", "pytest-xdist>=3.5", "ruff>=0.5", "scikit-learn>=1.3"],
         "docs": ["sphinx>=8.0"],  # the API reference and guide in docs/ (make docs)
         "distributed": ["ray>=2.9"],
         "mixture": ["scikit-learn>=1.3"],
