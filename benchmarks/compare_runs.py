@@ -14,6 +14,8 @@ from pathlib import Path
 
 import numpy as np
 
+from gan_transfer.benchmark.compare import run_folders
+
 RTOL, ATOL = 1e-9, 1e-12
 #: members that say when or where a file was made, not what it holds
 SKIP = {"seconds", "config_hash", "prior_id"}
@@ -40,10 +42,10 @@ def compare_file(a: Path, b: Path) -> list[str]:
 
 
 def folders(published: Path, rerun: Path) -> list[tuple[Path, Path]]:
-    """The (published, rerun) folder pairs holding runs/: the folders themselves, or their common size_* folders."""
+    """The (published, rerun) folder pairs holding runs/: the folders themselves, or their common sub-folders."""
     if (published / "runs").is_dir():
         return [(published, rerun)]
-    return [(published / p.name, p) for p in sorted(rerun.iterdir()) if (published / p.name / "runs").is_dir()]
+    return [(published / p.name, p) for p in run_folders(rerun) if (published / p.name / "runs").is_dir()]
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -75,14 +75,17 @@ def _line(name: Sequence[str], fresh: tuple, published: tuple) -> list[str]:
     return [*name, _cell(f), _cell(*published), diff, inside, same]
 
 
+def run_folders(root: str | os.PathLike) -> list[Path]:
+    """The folders of a results root that hold run files: the root itself, or its ``size_*``/family folders."""
+    root = Path(root)
+    return [root] if (root / "runs").is_dir() else sorted(p for p in root.iterdir() if (p / "runs").is_dir())
+
+
 def _provenance_notes(fresh: Path, published: Path) -> list[str]:
     from gan_transfer.provenance import folder_provenance
 
-    def folders(root: Path) -> list[Path]:
-        return [root] if (root / "runs").is_dir() else sorted(p for p in root.iterdir() if (p / "runs").is_dir())
-
     def lines(root: Path) -> list[str]:
-        return list(dict.fromkeys(line for f in folders(root) for line in folder_provenance(f)))
+        return list(dict.fromkeys(line for f in run_folders(root) for line in folder_provenance(f)))
 
     return [f"made by (this run): {'; '.join(lines(fresh))}", f"made by (published): {'; '.join(lines(published))}"]
 
