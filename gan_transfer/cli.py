@@ -69,8 +69,8 @@ MAX_MASKS_PER_MAP = 1_024
 MAX_WEIGHT = 1e6
 #: the families preset's rows (gan_transfer.benchmark.families.FAMILY_ROWS, which imports the engine: a test ties
 #: them), listed by ``benchmark --help``
-FAMILIES_ROWS = ("vanilla", "optimistic", "ucb", "model_based", "psrl", "posterior_planner", "prior",
-                 "exact_posterior_planner")
+FAMILIES_ROWS = ("vanilla", "optimistic", "ucb", "model_based", "model_based_forward", "psrl", "posterior_planner",
+                 "prior", "exact_posterior_planner")
 #: tune-baselines' validation maps per size and seeds per candidate (gan_transfer.benchmark.tune_q.N_MAPS, SEEDS;
 #: a test ties them: that module imports the benchmark's machinery, which --help must not)
 TUNE_BASELINES_N_MAPS, TUNE_BASELINES_SEEDS = 10, 2

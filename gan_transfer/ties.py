@@ -56,3 +56,33 @@ def first_best(scores: np.ndarray, rtol: float = TIE_RTOL) -> np.ndarray:
     best = s.max(axis=-1, keepdims=True)
     scale = np.abs(s).max(axis=-1, keepdims=True)
     return np.argmax(best - s <= rtol * scale, axis=-1).astype(np.int64)
+
+
+def prefer_ties(q_tables: np.ndarray, rank: np.ndarray, rtol: float = TIE_RTOL) -> np.ndarray:
+    """Q-tables whose tied actions are ordered by a preference, so that ``np.argmax`` picks the preferred one.
+
+    Among each state's actions within the tie tolerance of its best (:func:`settle_ties`' rule), the one of lowest
+    ``rank`` keeps the best value and every other is lowered by ``2 * (1 + rank) * rtol`` times the table's scale:
+    below the best by more than the tolerance, so a later :func:`settle_ties` keeps the choice, and by far less than
+    any real gap between two actions (module docs), so nothing else about the plan changes. The state's best value
+    (the warm start of the planners' next solve) is unchanged.
+
+    :param q_tables: ``[..., n_states, n_actions]`` one table or a batch (settled or not).
+    :param rank: integer ranks broadcastable to ``q_tables``, 0 the most preferred (e.g. ``[n_actions]`` for one
+        order everywhere, ``[n, n_states, n_actions]`` for one per run and state); equal ranks keep the first index.
+    :param rtol: the tolerance, relative to each table's largest ``|Q|`` (1 for an all-zero table).
+    :return: a new float64 array of the same shape.
+    """
+    q = np.array(q_tables, dtype=np.float64)
+    if q.ndim < 2 or q.size == 0:
+        return q
+    rank = np.broadcast_to(np.asarray(rank, dtype=np.float64), q.shape)
+    scale = np.abs(q).max(axis=(-2, -1), keepdims=True)
+    scale = np.where(scale > 0, scale, 1.0)
+    best = q.max(axis=-1, keepdims=True)
+    tied = best - q <= rtol * scale
+    # the preferred tied action: the lowest rank among the tied, the first index among equal ranks
+    chosen = np.argmin(np.where(tied, rank, np.inf), axis=-1)[..., None]
+    keep = np.arange(q.shape[-1]) == chosen
+    lowered = best - 2.0 * (1.0 + rank) * rtol * scale
+    return np.where(tied & ~keep, lowered, np.where(tied, best, q))

@@ -13,7 +13,13 @@ The rows (:data:`FAMILY_ROWS`):
   1 (the largest return of every family) and UCB's default bonus. They are *not* tuned per family: no tuned
   record of a task family exists yet, and the report says so;
 - ``model_based``: the yardstick, planning with the family's rules on what the run knows, unknown cells free
-  (:class:`~gan_transfer.engine.components.ModelBasedPlanner`);
+  (:class:`~gan_transfer.engine.components.ModelBasedPlanner`), the first of its tied actions taken (on MiniGrid:
+  turning before moving forward);
+- ``model_based_forward``: the same yardstick with its ties going forward first
+  (:mod:`gan_transfer.engine.tie_order`), the order of the three (today's, forward first, random) that planned best
+  on each MiniGrid family's validation layouts (``benchmarks/search_yardstick_ties.py``); the report's ratios are
+  taken over it where a family ran it (:data:`YARDSTICKS`), ``model_based``'s kept beside them. Not on the example
+  family, whose actions have no forward;
 - ``psrl``: posterior sampling with the family's conditional sampler
   (:class:`~gan_transfer.engine.family_posterior.FamilyPosteriorSampling`);
 - ``posterior_planner``: the yardstick's planner on the conditional marginals of :data:`MEAN_PLANNER_DRAWS` (32)
@@ -71,6 +77,7 @@ from gan_transfer.engine.family_posterior import (
     check_family_posterior,
 )
 from gan_transfer.engine.state import RunState
+from gan_transfer.engine.tie_order import DEFAULT_TIE_ORDER, check_tie_order, forward_action
 from gan_transfer.families import exact
 from gan_transfer.families.base import TaskFamily, layout_id
 from gan_transfer.outputs import check_output_dir, write_text_atomic
@@ -88,6 +95,8 @@ MEAN_PLANNER_DRAWS = 32
 PRIOR_ROW = "prior"
 #: the posterior planner on the exact marginals, the posterior rows' reference
 EXACT_ROW = "exact_posterior_planner"
+#: the yardstick whose ties go forward first (the order chosen on the MiniGrid families' validation layouts)
+FORWARD_YARDSTICK = "model_based_forward"
 
 
 @dataclass(frozen=True)
@@ -102,6 +111,9 @@ class FamilyRow:
     :param needs: what the row needs of a family, for the error before any work.
     :param prior: the ``prior`` row's checkpoint (its stem), set per family by :func:`resolved_rows`.
     :param prior_sha256: that checkpoint's ``tensors_sha256`` (its configuration hash covers it).
+    :param ties: a planner row's order among tied actions (:data:`~gan_transfer.engine.tie_order.TIE_ORDERS`). The
+        configuration hash covers it only when it is not ``"first"``, the order every row had before the setting
+        existed: so every published row keeps its hash and files, and a row of another order never reuses them.
     """
 
     name: str
@@ -111,12 +123,20 @@ class FamilyRow:
     needs: str = "exact_model"
     prior: str | None = None
     prior_sha256: str | None = None
+    ties: str = DEFAULT_TIE_ORDER
+
+    def __post_init__(self) -> None:
+        check_tie_order(self.ties, f"row {self.name!r}'s ties")
+        if self.spec is not None and self.ties != DEFAULT_TIE_ORDER:
+            raise ValueError(f"row {self.name!r} learns (Q-learning): its ties are np.argmax's, not a planner's order")
 
     def settings(self) -> dict[str, Any]:
         """The row's settings as plain data (its configuration hash covers them)."""
         if self.spec is not None:
             return {"learn": spec_settings(self.spec, presentation=False)}
         out: dict[str, Any] = {"planner": self.planner, **dict(presets.MODEL_BASED)}
+        if self.ties != DEFAULT_TIE_ORDER:  # today's order stays out: the published hashes are unchanged
+            out["ties"] = self.ties
         if self.planner == "posterior_mean":
             out["n_draws"] = MEAN_PLANNER_DRAWS
         if self.planner == "prior":
@@ -139,6 +159,9 @@ def _rows() -> dict[str, FamilyRow]:
             "ucb_family", "ucb", exploration="ucb", q_overrides=(("q_init_value", 1.0),), **tuned)),
         FamilyRow("model_based", f"MODEL-BASED yardstick: the family's rules, unknown cells free, epsilon {eps}",
                   planner="discovered", needs="exact_model, knowledge, assumed_layout"),
+        FamilyRow(FORWARD_YARDSTICK, "MODEL-BASED yardstick, ties forward first: the family's rules, unknown cells "
+                  f"free, epsilon {eps}", planner="discovered",
+                  needs="exact_model, knowledge, assumed_layout, a forward action", ties="forward"),
         FamilyRow("psrl", f"PSRL: plans on a layout from the family's conditional sampler, epsilon {eps}",
                   planner="psrl", needs="a conditional sampler (tile_knowledge)"),
         # the label only (no hash covers it) says this row is Monte Carlo; its name stays, as its hash does
@@ -155,8 +178,12 @@ def _rows() -> dict[str, FamilyRow]:
 
 
 FAMILY_ROWS: Mapping[str, FamilyRow] = MappingProxyType(_rows())
-#: the yardstick every ratio of the report is taken over
-YARDSTICK = "model_based"
+#: the yardstick every ratio of the report is taken over: the first of these a family ran (the MiniGrid families'
+#: ``model_based_forward``, the order chosen on their validation layouts, benchmarks/search_yardstick_ties.py; the
+#: example family, which has no forward action, keeps ``model_based``)
+YARDSTICKS = (FORWARD_YARDSTICK, "model_based")
+#: the yardstick of the first tie order (turning before moving forward), whose ratios the report keeps beside
+FIRST_TIES_YARDSTICK = "model_based"
 
 
 @dataclass(frozen=True)
@@ -202,6 +229,8 @@ EXAMPLE_8X8_SAMPLER = ("the example's particle-filter sampler ran 50 minutes on 
                        "agreed with a run's knowledge (a ValueError, as it should rather than return a wrong map)")
 #: why the preset leaves the exact posterior planner out of the example family (both sizes)
 EXAMPLE_NOT_EXACT = "the example's sampler, a particle filter, only estimates the marginals: it has no exact ones"
+#: why the preset leaves the forward-first yardstick out of the example family (both sizes)
+EXAMPLE_NO_FORWARD = "the example's actions (left, down, right, up) all move: none is forward"
 #: the rungs the budget rule picks from
 BUDGET_LADDER = (100_000, 300_000, 1_000_000)
 #: how each entry's budget was chosen (the preset's entries below follow it)
@@ -215,9 +244,11 @@ BUDGET_RULE = ("the smallest rung of 100k, 300k, 1M timesteps at which the best 
 FAMILIES_PRESET = FamiliesPreset("families", entries=(
     *(FamilyEntry(name, 11 if "S11" in name else 9, 100_000 if name.startswith("SimpleCrossingS9") else 300_000)
       for name in _MINIGRID),
-    FamilyEntry(EXAMPLE_FAMILY, 6, 100_000, skip=((EXACT_ROW, EXAMPLE_NOT_EXACT),)),
+    FamilyEntry(EXAMPLE_FAMILY, 6, 100_000, skip=((EXACT_ROW, EXAMPLE_NOT_EXACT),
+                                                  (FORWARD_YARDSTICK, EXAMPLE_NO_FORWARD))),
     FamilyEntry(EXAMPLE_FAMILY, 8, 300_000, skip=(("posterior_planner", EXAMPLE_8X8_SAMPLER),
-                                                  (EXACT_ROW, EXAMPLE_NOT_EXACT)))))
+                                                  (EXACT_ROW, EXAMPLE_NOT_EXACT),
+                                                  (FORWARD_YARDSTICK, EXAMPLE_NO_FORWARD)))))
 #: the families tuned-baselines record that ships in the package: ``tune-baselines --family`` of every entry of
 #: :data:`FAMILIES_PRESET` at its budget (benchmarks/results/tune_baselines/families/ holds the candidates' runs)
 SHIPPED_FAMILY_RECORD = Path(__file__).resolve().with_name("tuned_family_baselines.json")
@@ -317,6 +348,11 @@ def check_rows(family: TaskFamily, size: int, rows: Sequence[str]) -> None:
     family.check_size(size)
     for name in rows:
         row = FAMILY_ROWS[name]
+        if row.ties == "forward":
+            try:
+                forward_action(family)
+            except ValueError as err:
+                raise ValueError(f"row {name!r}: {err}") from None
         if row.planner == "discovered" and not family.free_tile:
             raise ValueError(f"row {name!r} needs task family {family.name!r} to name its free_tile (the tile an "
                              "unknown cell is assumed to be)")
@@ -390,15 +426,15 @@ def config_hash(family: TaskFamily, row: FamilyRow, timesteps: int, grid: np.nda
 
 
 def _components(row: FamilyRow, family: TaskFamily) -> list[Component]:
-    gamma = presets.MODEL_BASED["gamma"]
+    gamma, ties = presets.MODEL_BASED["gamma"], row.ties
     if row.planner == "discovered":
-        return [KnowledgeTracking(), ModelBasedPlanner(gamma=gamma)]
+        return [KnowledgeTracking(), ModelBasedPlanner(gamma=gamma, ties=ties)]
     if row.planner == "psrl":
-        return [KnowledgeTracking(), FamilyPosteriorSampling(gamma=gamma)]
+        return [KnowledgeTracking(), FamilyPosteriorSampling(gamma=gamma, ties=ties)]
     if row.planner == "posterior_mean":
-        return [KnowledgeTracking(), PosteriorMeanPlanner(gamma=gamma, n_draws=MEAN_PLANNER_DRAWS)]
+        return [KnowledgeTracking(), PosteriorMeanPlanner(gamma=gamma, n_draws=MEAN_PLANNER_DRAWS, ties=ties)]
     if row.planner == "exact_marginals":
-        return [KnowledgeTracking(), ExactPosteriorPlanner(gamma=gamma)]
+        return [KnowledgeTracking(), ExactPosteriorPlanner(gamma=gamma, ties=ties)]
     if row.planner == "prior":
         from gan_transfer.prior.family_prior import load_family_prior
 
@@ -408,7 +444,7 @@ def _components(row: FamilyRow, family: TaskFamily) -> list[Component]:
         if prior.metadata.get("tensors_sha256") != row.prior_sha256:
             raise ValueError(f"row {row.name!r}: the layout prior {row.prior} changed since the row was resolved "
                              f"(tensors_sha256 {prior.metadata.get('tensors_sha256')}, expected {row.prior_sha256})")
-        return [KnowledgeTracking(), BeliefPlanner(prior.belief, prior.classes, gamma=gamma)]
+        return [KnowledgeTracking(), BeliefPlanner(prior.belief, prior.classes, gamma=gamma, ties=ties)]
     return []
 
 

@@ -7,6 +7,12 @@ that is optimal from its first step. MiniGrid's return is reported beside it the
 A row's regret over the yardstick's is the ratio of their means over the same runs; its 95 % interval is a paired
 bootstrap over layouts (a layout's seeds stay together, both rows resampled with the same layouts).
 
+The yardstick is the first row of :data:`~gan_transfer.benchmark.families.YARDSTICKS` that a family ran
+(:func:`yardstick_of`): on MiniGrid the planner whose ties go forward first (``model_based_forward``, the order
+chosen on validation layouts), on the example family ``model_based``. Where the yardstick is not ``model_based``,
+every row's ratio over ``model_based`` (ties to the first action, turning before moving forward) stays beside it,
+labelled, in the table, the plain words and ``summary.csv`` (``ratio_model_based``).
+
 The layout prior's row (``prior``) is also compared with the posterior planners' (the exact one,
 ``exact_posterior_planner``, where the family ran it, and the Monte Carlo one on 32 draws, ``posterior_planner``) and
 PSRL's regret, and the report says in plain words whether its targets hold (:func:`prior_target_lines`).
@@ -34,12 +40,16 @@ from gan_transfer.outputs import write_text_atomic
 #: each family folder's part of the root report, so a later benchmark of another family into the same folder
 #: reports both (:func:`write_families_report`)
 SECTION_FILE = "report_section.json"
-SECTION_FORMAT = "gan_transfer.families_report_section/1"
+SECTION_FORMAT = "gan_transfer.families_report_section/2"  # 2: summary.csv's yardstick columns
 MAX_SECTION_BYTES = 16 << 20
 #: seconds a benchmark waits for another to finish writing the root report (it takes seconds)
 REPORT_LOCK_WAIT = 300.0
 #: rows whose regret is compared with the yardstick's in the plain-words verdict
 POSTERIOR_ROWS = ("psrl", "posterior_planner", "exact_posterior_planner")
+#: what the plain words add to "the yardstick's" for each yardstick
+YARDSTICK_NAMES = {"model_based": "", "model_based_forward": " (ties forward first)"}
+#: how the plain words name the first-ties yardstick beside a stronger one
+FIRST_TIES_NAME = "the ties-first yardstick's (turning before moving forward, as published before)"
 #: panels per row of ``families_curves.png`` (one strip of eight was too narrow to read)
 CURVE_COLUMNS = 4
 #: the model-free rows whose best sets the budget rule (reach :data:`BUDGET_FRACTION` of the optimum)
@@ -57,6 +67,14 @@ PRIOR_OVER_POSTERIOR_PLANNER = 1.1
 PRIOR_OVER_YARDSTICK = 0.8
 #: the example family's target: the interval of the prior's regret over PSRL's ends at or below this
 PRIOR_OVER_PSRL_EXAMPLE = 1.0
+
+
+def yardstick_of(rows: Sequence[str]) -> str | None:
+    """The report's yardstick among a family's rows: the first of
+    :data:`~gan_transfer.benchmark.families.YARDSTICKS` it ran, else ``None``."""
+    from gan_transfer.benchmark.families import YARDSTICKS
+
+    return next((r for r in YARDSTICKS if r in rows), None)
 
 
 def first_reach(grid: np.ndarray, curve: np.ndarray, fraction: float = BUDGET_FRACTION) -> int | None:
@@ -169,7 +187,8 @@ def _target_text(what: str, ratio: Ratio, target: float) -> str:
     return f"{what} at most {target}x: NOT met ({_ratio_text(ratio)})"
 
 
-def prior_target_lines(over: dict[str, Ratio], room: dict[str, Ratio], example: bool) -> list[str]:
+def prior_target_lines(over: dict[str, Ratio], room: dict[str, Ratio], example: bool,
+                       yardstick: str = "model_based") -> list[str]:
     """The layout prior's ratios and whether its targets hold, in plain words.
 
     :param over: the prior's regret over each reference's (``model_based``, ``exact_posterior_planner``,
@@ -180,15 +199,20 @@ def prior_target_lines(over: dict[str, Ratio], room: dict[str, Ratio], example: 
         the yardstick's.
     :param example: the example family, whose target is at most PSRL's regret (the interval's upper end at
         :data:`PRIOR_OVER_PSRL_EXAMPLE` or below).
+    :param yardstick: the report's yardstick (:func:`yardstick_of`), the key of ``over`` the targets read; where it is
+        not ``model_based``, ``over["model_based"]`` is said beside it, labelled.
     :return: report lines (markdown bullets).
     """
     nan = (np.nan, np.nan, np.nan)
+    first = "model_based"
+    beside = f", {_ratio_text(over[first])} x {FIRST_TIES_NAME}" if yardstick != first and first in over else ""
+    named = YARDSTICK_NAMES.get(yardstick, f" ({yardstick})")
     planners = [r for r in ("exact_posterior_planner", "posterior_planner") if r in over]
     if "posterior_planner" not in planners:  # said as before, n/a, where the family did not run it
         planners.append("posterior_planner")
     parts = [f"{_ratio_text(over.get(r, nan))} x {REFERENCE_NAMES[r]}'s" for r in planners]
-    lines = [f"- The layout prior's regret is {_ratio_text(over.get('model_based', nan))} x the yardstick's, "
-             f"{', '.join(parts)} and {_ratio_text(over.get('psrl', nan))} x PSRL's (95 % paired intervals)."]
+    lines = [f"- The layout prior's regret is {_ratio_text(over.get(yardstick, nan))} x the yardstick's{named}"
+             f"{beside}, {', '.join(parts)} and {_ratio_text(over.get('psrl', nan))} x PSRL's (95 % paired intervals)."]
     below = [n for n, (_, _, hi) in room.items() if np.isfinite(hi) and hi < 1]
     if below:
         said = [REFERENCE_NAMES[n] for n in below]
@@ -197,7 +221,7 @@ def prior_target_lines(over: dict[str, Ratio], room: dict[str, Ratio], example: 
                    for r in planners]
         lines.append(f"- Targets (here {names} {'is' if len(below) == 1 else 'are'} below the yardstick, so the "
                      "family leaves room for a prior): " + "; ".join(targets) + "; "
-                     + _target_text("the yardstick's regret", over.get("model_based", nan), PRIOR_OVER_YARDSTICK)
+                     + _target_text(f"the yardstick's regret{named}", over.get(yardstick, nan), PRIOR_OVER_YARDSTICK)
                      + ".")
     elif room:
         lines.append("- Targets: no posterior row (PSRL, the posterior planners) is below the yardstick here (no "
@@ -220,37 +244,46 @@ def family_section(run: Any, data: dict[str, dict[str, np.ndarray]], n_boot: int
     :return: ``{"key", "folder", "lines", "csv": [[row, prior columns]], "has_prior", "ratios", "grid", "curves"}``
         (NaN as ``None``).
     """
-    from gan_transfer.benchmark.families import EXAMPLE_FAMILY, YARDSTICK
+    from gan_transfer.benchmark.families import EXAMPLE_FAMILY, FIRST_TIES_YARDSTICK
 
     key = f"{run.family.name} {run.size}x{run.size}"
     budget = int(run.grid[-1])
+    yardstick = yardstick_of(list(data))
+    first = data.get(FIRST_TIES_YARDSTICK) if yardstick != FIRST_TIES_YARDSTICK else None
+    named = YARDSTICK_NAMES.get(yardstick, f" ({yardstick})") if yardstick is not None else ""
     lines = [f"## {key}", "", f"{len(run.layout_ids)} held-out layouts, budget {budget:,} steps, grid of "
-             f"{len(run.grid)} points. Folder `{run.folder}`.", "",
+             f"{len(run.grid)} points. Folder `{run.folder}`."
+             + (f" The yardstick is `{yardstick}`; the ratios over `{FIRST_TIES_YARDSTICK}` (ties to turning first, "
+                "the yardstick published before) are beside them." if first is not None else ""), "",
              "| row | seeds | regret (success) | regret (return) | final success / optimum | regret / "
-             f"yardstick's [95 %] | s per seed | mean reaches {BUDGET_FRACTION} of the optimum at |",
-             "|---|---|---|---|---|---|---|---|"]
+             f"yardstick's{named} [95 %] |" + (" regret / ties-first yardstick's [95 %] |" if first is not None else "")
+             + f" s per seed | mean reaches {BUDGET_FRACTION} of the optimum at |",
+             "|---|---|---|---|---|---|---|---|" + ("---|" if first is not None else "")]
     csv: list[list[str]] = []
     plot: list[list[Any]] = []
-    ref = data.get(YARDSTICK)
+    ref = data.get(yardstick) if yardstick is not None else None
+    nan3 = (np.nan, np.nan, np.nan)
     for name, d in data.items():
         n_seeds = d["success"].shape[1]
-        ratio = (np.nan, np.nan, np.nan)
-        if ref is not None:
-            ratio = paired_ratio(*_common(d, ref), n_boot)
-        text = "n/a" if not np.isfinite(ratio[0]) else f"{ratio[0]:.2f} [{ratio[1]:.2f}, {ratio[2]:.2f}]"
+        ratio = paired_ratio(*_common(d, ref), n_boot) if ref is not None else nan3
+        ratio_first = paired_ratio(*_common(d, data[FIRST_TIES_YARDSTICK]), n_boot) \
+            if FIRST_TIES_YARDSTICK in data else nan3
         reach = first_reach(run.grid, d["curve"])
         when = "not within the budget" if reach is None else f"{reach:,}"
+        beside = f" {_ratio_text(ratio_first)} |" if first is not None else ""
         lines.append(f"| {run.labels.get(name, name)} | {n_seeds} | {d['success'].mean():.4f} | "
-                     f"{d['return'].mean():.4f} | {d['final'].mean():.3f} | {text} | {d['seconds']:.1f} | "
-                     f"{when} |")
+                     f"{d['return'].mean():.4f} | {d['final'].mean():.3f} | {_ratio_text(ratio)} |{beside} "
+                     f"{d['seconds']:.1f} | {when} |")
         # the prior's columns are kept for every row: the report shows them when any family ran the prior row
         csv.append([f"{run.family.name},{run.size},{name},{len(run.layout_ids)},{n_seeds},{budget},"
                     f"{d['success'].mean():.6g},{d['return'].mean():.6g},{d['final'].mean():.6g},{ratio[0]:.6g},"
-                    f"{ratio[1]:.6g},{ratio[2]:.6g},{d['seconds']:.3g},{'' if reach is None else reach}",
+                    f"{ratio[1]:.6g},{ratio[2]:.6g},{d['seconds']:.3g},{'' if reach is None else reach},"
+                    f"{yardstick or ''},{ratio_first[0]:.6g},{ratio_first[1]:.6g},{ratio_first[2]:.6g}",
                     "".join(",{:.6g},{:.6g},{:.6g}".format(*(paired_ratio(*_common(d, data[r]), n_boot)
                                                              if r in data else (np.nan,) * 3))
                             for r in PRIOR_REFERENCES)])
-        if (name in POSTERIOR_ROWS or name == PRIOR_ROW) and np.isfinite(ratio[0]):
+        shown = name in POSTERIOR_ROWS or name == PRIOR_ROW or (first is not None and name == FIRST_TIES_YARDSTICK)
+        if shown and np.isfinite(ratio[0]):
             plot.append([key, name, *(_plain(v) for v in ratio)])
     lines.append("")
     free = {n: first_reach(run.grid, data[n]["curve"]) for n in MODEL_FREE_ROWS if n in data}
@@ -267,12 +300,16 @@ def family_section(run: Any, data: dict[str, dict[str, np.ndarray]], n_boot: int
             a, b = _common(data[name], ref)
             lines.append("- " + _verdict(name, paired_ratio(a, b, n_boot))
                          + (f" (on the {a.shape[1]} seeds both ran)" if a.shape != ref["success"].shape else ""))
+    if first is not None and ref is not None:
+        lines.append(f"- The ties-first yardstick (`{FIRST_TIES_YARDSTICK}`)'s regret is "
+                     f"{_ratio_text(paired_ratio(*_common(first, ref), n_boot))} x the yardstick's{named}.")
     if PRIOR_ROW in data:
-        refs = {r: data[r] for r in (YARDSTICK, *PRIOR_REFERENCES) if r in data}
+        refs = {r: data[r] for r in dict.fromkeys((yardstick, FIRST_TIES_YARDSTICK, *PRIOR_REFERENCES)) if r in data}
         over = {r: paired_ratio(*_common(data[PRIOR_ROW], d), n_boot) for r, d in refs.items()}
         room = {r: paired_ratio(*_common(data[r], ref), n_boot) for r in POSTERIOR_ROWS
                 if r in data and ref is not None}
-        lines += prior_target_lines(over, room, run.family.name == EXAMPLE_FAMILY.split(":")[-1])
+        lines += prior_target_lines(over, room, run.family.name == EXAMPLE_FAMILY.split(":")[-1],
+                                    yardstick or FIRST_TIES_YARDSTICK)
     lines.append("")
     return {"format": SECTION_FORMAT, "key": key, "family": run.family.name, "size": int(run.size),
             "folder": Path(run.folder).name, "lines": lines, "csv": csv, "has_prior": PRIOR_ROW in data,
@@ -325,10 +362,15 @@ def _write_root(out: Path, sections: list[dict[str, Any]], uncovered: list[str])
              "Regret of the greedy policy's exact success within the family's step limit (area between the optimum "
              "and the curve over the evaluation grid, per step of the budget; lower is better), MiniGrid's return "
              "regret beside it; ratios over the MODEL-BASED yardstick with 95 % paired bootstrap intervals over "
-             "layouts. Each row's label says whether its Q-learning settings were tuned on the family's validation "
-             "layouts (tune-baselines --family) or are the tuned-vanilla settings of FrozenLake.", ""]
+             "layouts: on MiniGrid the yardstick whose ties go forward first (`model_based_forward`, the order of "
+             "the three tried, today's, forward first and random, that planned best on the families' validation "
+             "layouts), its ratios over the ties-first `model_based` (published before) beside them; on the example "
+             "family (no forward action) `model_based`. Each row's label says whether its Q-learning settings were "
+             "tuned on the family's validation layouts (tune-baselines --family) or are the tuned-vanilla settings "
+             "of FrozenLake.", ""]
     csv = ["family,size,row,layouts,seeds,budget,regret_success,regret_return,final_fraction,ratio,ratio_low,"
-           "ratio_high,seconds_per_seed,reaches_0.9_at"
+           "ratio_high,seconds_per_seed,reaches_0.9_at,yardstick,ratio_model_based,ratio_model_based_low,"
+           "ratio_model_based_high"
            + "".join(f",ratio_{r},ratio_{r}_low,ratio_{r}_high" for r in PRIOR_REFERENCES if with_prior)]
     plot: list[tuple[str, str, tuple[float, float, float]]] = []
     curves: dict[str, tuple[np.ndarray, dict[str, np.ndarray]]] = {}
@@ -346,8 +388,8 @@ def _write_root(out: Path, sections: list[dict[str, Any]], uncovered: list[str])
                   "include it).", ""]
     write_text_atomic(out / "summary.csv", "\n".join(csv) + "\n")
     _plots(out, plot, curves)
-    plotted = "PSRL's, the posterior planners' and the layout prior's" if with_prior else \
-        "PSRL's and the posterior planners'"
+    plotted = "PSRL's, the posterior planners', the layout prior's and the ties-first yardstick's" if with_prior \
+        else "PSRL's, the posterior planners' and the ties-first yardstick's"
     lines += [f"Plots: `families_ratios.png` ({plotted} regret over the yardstick's), "
               "`families_curves.png` (mean success / optimum over the grid).", ""]
     return write_text_atomic(out / "report.md", "\n".join(lines))
@@ -424,10 +466,12 @@ def _plots(out: Path, ratios: list[tuple[str, str, tuple[float, float, float]]],
     fig, ax = plt.subplots(figsize=(8, 0.5 + 0.45 * max(1, len(ratios))))
     for i, (_key, name, (r, lo, hi)) in enumerate(ratios):
         ax.errorbar([r], [i], xerr=[[r - lo], [hi - r]] if np.isfinite(lo) else None, fmt="o",
-                    color={"psrl": "C0", PRIOR_ROW: "C2", "exact_posterior_planner": "C3"}.get(name, "C1"))
+                    color={"psrl": "C0", PRIOR_ROW: "C2", "exact_posterior_planner": "C3",
+                           "model_based": "C7"}.get(name, "C1"))
     ax.set_yticks(range(len(ratios)), [f"{k}: {n}" for k, n, _ in ratios])
     ax.axvline(1.0, color="grey", lw=1, ls="--")
-    ax.set_xlabel("regret / MODEL-BASED yardstick's regret\n(95 % paired bootstrap over layouts)")
+    ax.set_xlabel("regret / MODEL-BASED yardstick's regret (MiniGrid: ties forward first)\n"
+                  "(95 % paired bootstrap over layouts)")
     fig.tight_layout()
     save_figure(fig, out / "families_ratios.png", dpi=110)  # atomically: a failed write keeps the old plot
     n = max(1, len(curves))

@@ -2,8 +2,9 @@
 
 ``gan-transfer benchmark --preset families`` ends with it (stdout), so a run says what it found without opening
 ``report.md``: per family and size, every row's greedy-success regret (the area between the optimum's exact success
-and the greedy policy's, per step), its ratio to the yardstick (``model_based``) with the paired 95 % bootstrap
-interval, and the mean final success over the optimum. The figures are those of the report (read from the file it
+and the greedy policy's, per step), its ratio to the yardstick (the summary's ``yardstick`` column:
+``model_based_forward`` on MiniGrid, ``model_based`` on the example family) with the paired 95 % bootstrap interval,
+and the mean final success over the optimum. The figures are those of the report (read from the file it
 wrote, not recomputed), so the table and ``report.md`` cannot disagree.
 """
 
@@ -59,12 +60,14 @@ def results_table(summary: str | os.PathLike, entries: Iterable[tuple[str, int]]
             order.append(key)
     wanted = list(entries) if entries is not None else order
     width = max([len(r["row"]) for r in rows] + [len("row")])
-    head = f"  {'row':<{width}}  {'regret':>10}  {'ratio to model_based [95 % CI]':<32}  {'final / optimum':>15}"
-    lines = ["results (greedy-success regret per step, lower is better; ratio to the yardstick model_based, "
+    head = f"  {'row':<{width}}  {'regret':>10}  {'ratio to the yardstick [95 % CI]':<32}  {'final / optimum':>15}"
+    lines = ["results (greedy-success regret per step, lower is better; ratio to the entry's yardstick, "
              "paired bootstrap interval):"]
     for family, size in wanted:
         block = [r for r in rows if r["family"] == family and int(r["size"]) == int(size)]
-        lines.append(f"{family} {size}x{size}" + ("" if block else ": no rows in the summary"))
+        yardstick = next((r.get("yardstick") for r in block if r.get("yardstick")), None)
+        lines.append(f"{family} {size}x{size}" + (f" (yardstick {yardstick})" if yardstick else "")
+                     + ("" if block else ": no rows in the summary"))
         if not block:
             continue
         lines.append(head)

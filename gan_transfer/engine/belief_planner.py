@@ -34,6 +34,7 @@ import numpy as np
 from gan_transfer.engine import step_kernels
 from gan_transfer.engine.components import Component
 from gan_transfer.engine.state import RunState
+from gan_transfer.engine.tie_order import TieOrder
 from gan_transfer.families.base import TaskFamily
 from gan_transfer.hyperparameters import check_range
 from gan_transfer.ties import settle_ties
@@ -198,18 +199,21 @@ class BeliefPlanner(Component):
         :meth:`gan_transfer.prior.family_prior.FamilyPrior.belief`).
     :param classes: the belief's classes (knowledge-code names).
     :param gamma: discount of the plans, in [0, 1).
+    :param ties: the order among tied actions (:data:`~gan_transfer.engine.tie_order.TIE_ORDERS`).
     """
 
     needs_knowledge: ClassVar[bool] = True
 
-    def __init__(self, belief: BeliefFn, classes: tuple[str, ...], gamma: float = 0.99) -> None:
+    def __init__(self, belief: BeliefFn, classes: tuple[str, ...], gamma: float = 0.99, ties: str = "first") -> None:
         self.belief = belief
         self.classes = tuple(classes)
         self.gamma = check_range(gamma, "gamma", 0.0, 1.0, high_open=True)
+        self.ties = TieOrder(ties)
 
     def start(self, run: RunState) -> None:
         if run.family is None:
             raise ValueError("BeliefPlanner runs on a task family (run_lockstep(..., family=...))")
+        self.ties.start(run)
         self.plans = np.zeros(run.n_runs, dtype=np.int64)
         self._planned = np.array(run.knowledge.codes, copy=True)
         self._stale = np.zeros(run.n_runs, dtype=bool)  # the codes may differ from the planned ones
@@ -220,7 +224,8 @@ class BeliefPlanner(Component):
         beliefs = self.belief(codes)
         for j, i in enumerate(runs.tolist()):
             start = run.q[i].max(axis=1) if self.plans[i] else None
-            run.q[i] = plan_on_belief(run.family, run.size, codes[j], beliefs[j], self.classes, self.gamma, start)
+            plan = plan_on_belief(run.family, run.size, codes[j], beliefs[j], self.classes, self.gamma, start)
+            run.q[i] = self.ties.apply(np.array([i]), plan[None])[0]
             self.plans[i] += 1
         self._planned[runs] = codes
         self._stale[runs] = False

@@ -29,6 +29,7 @@ import numpy as np
 from gan_transfer.engine import step_kernels
 from gan_transfer.engine.state import RunState
 from gan_transfer.engine.streams import noise_seed
+from gan_transfer.engine.tie_order import TieOrder
 from gan_transfer.envs.knowledge import FROZEN, GOAL, HOLE, UNKNOWN, KnowledgeTracker
 from gan_transfer.hyperparameters import (
     MAX_EPISODES,
@@ -357,13 +358,16 @@ class ModelBasedPlanner(Component):
 
     :param gamma: discount of the plan.
     :param tol: kept for callers (the plan is exact: policy iteration).
+    :param ties: the order among tied actions (:data:`~gan_transfer.engine.tie_order.TIE_ORDERS`; ``"first"``, the
+        lowest index, as before the setting existed).
     """
 
     needs_knowledge = True
 
-    def __init__(self, gamma: float = 0.99, tol: float = 1e-8) -> None:
+    def __init__(self, gamma: float = 0.99, tol: float = 1e-8, ties: str = "first") -> None:
         self.gamma = check_gamma(gamma)
         self.tol = check_positive(tol, "tol")  # kept for callers; policy iteration needs no tolerance
+        self.ties = TieOrder(ties)
         self._outcomes = np.zeros((0, 4, 3), dtype=np.int64)
         self._policy = np.zeros((0, 0), dtype=np.int64)
         self._family_plan = False
@@ -405,18 +409,20 @@ class ModelBasedPlanner(Component):
     def start(self, run: RunState) -> None:
         from gan_transfer.engine.posterior_sampling import slip_outcomes
 
+        self.ties.start(run)
         self._family_plan = not self._exact_lake(run)
         if self._family_plan:
-            run.q[:] = self._plan_family(run, run.rows)
+            run.q[:] = self.ties.apply(run.rows, self._plan_family(run, run.rows))
             return
         slippery = True if run.family is None else run.family.is_slippery
         self._outcomes = slip_outcomes(run.size or run.model.size, slippery)
         self._policy = np.zeros((run.n_runs, run.n_states), dtype=np.int64)  # each run's plan starts the next
-        run.q[:] = self._plan(run, run.rows)
+        run.q[:] = self.ties.apply(run.rows, self._plan(run, run.rows))
 
     def step(self, run: RunState) -> None:
         if not run.found_hole.any():  # nothing found this step: the plans stand
             return
         found = np.flatnonzero(run.found_hole)
         if found.size:
-            run.q[found] = self._plan_family(run, found) if self._family_plan else self._plan(run, found)
+            plan = self._plan_family(run, found) if self._family_plan else self._plan(run, found)
+            run.q[found] = self.ties.apply(found, plan)

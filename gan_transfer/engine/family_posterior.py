@@ -51,6 +51,7 @@ from gan_transfer.engine import step_kernels
 from gan_transfer.engine.belief_planner import BeliefPlanner
 from gan_transfer.engine.components import Component
 from gan_transfer.engine.state import RunState
+from gan_transfer.engine.tie_order import TieOrder
 from gan_transfer.hyperparameters import check_choice, check_int, check_range
 from gan_transfer.ties import settle_ties
 
@@ -138,12 +139,14 @@ class _FamilyPlanner(Component):
     needs_knowledge: ClassVar[bool] = True
     row = "posterior planning"
 
-    def __init__(self, gamma: float, resample: str, salt: str) -> None:
+    def __init__(self, gamma: float, resample: str, salt: str, ties: str = "first") -> None:
         self.gamma = check_range(gamma, "gamma", 0.0, 1.0, high_open=True)
         self.resample = check_choice(resample, "resample", RESAMPLE_RULES)
         self.salt = str(salt)
+        self.ties = TieOrder(ties)
 
     def _start(self, run: RunState) -> None:
+        self.ties.start(run)
         self.sampler = _needs(run, self.row)
         self._keys = _salted(run.keys, self.salt)
         self.samples = np.zeros(run.n_runs, dtype=np.int64)
@@ -191,13 +194,15 @@ class FamilyPosteriorSampling(_FamilyPlanner):
     :param gamma: discount of the plans, in [0, 1).
     :param resample: ``"on_new_knowledge"`` or ``"every_episode"`` (:data:`RESAMPLE_RULES`).
     :param salt: names the draws' streams.
+    :param ties: the order among tied actions (:data:`~gan_transfer.engine.tie_order.TIE_ORDERS`).
     :ivar layouts: each run's current sample.
     """
 
     row = "PSRL on a task family"
 
-    def __init__(self, gamma: float = 0.99, resample: str = "on_new_knowledge", salt: str = "family_psrl") -> None:
-        super().__init__(gamma, resample, salt)
+    def __init__(self, gamma: float = 0.99, resample: str = "on_new_knowledge", salt: str = "family_psrl",
+                 ties: str = "first") -> None:
+        super().__init__(gamma, resample, salt, ties)
         self.layouts: list[tuple[str, ...]] = []
 
     def start(self, run: RunState) -> None:
@@ -219,7 +224,7 @@ class FamilyPosteriorSampling(_FamilyPlanner):
             tables = optimal_q_tables(model, self.gamma, tol=1e-10, stationary_reward=True)
             for j, key in enumerate(distinct):
                 self.cache.values[key] = tables[j]
-        run.q[runs] = np.stack([self.cache.values[i] for i in ids])
+        run.q[runs] = self.ties.apply(runs, np.stack([self.cache.values[i] for i in ids]))
         full = layout_knowledge(run.family, drawn)
         for j, i in enumerate(runs):
             self.layouts[int(i)] = drawn[j]
@@ -352,13 +357,14 @@ class PosteriorMeanPlanner(_FamilyPlanner):
     :param n_draws: posterior draws behind each plan (the marginals' Monte Carlo sample).
     :param resample: ``"on_new_knowledge"`` or ``"every_episode"`` (:data:`RESAMPLE_RULES`).
     :param salt: names the draws' streams.
+    :param ties: the order among tied actions (:data:`~gan_transfer.engine.tie_order.TIE_ORDERS`).
     """
 
     row = "the posterior planner on draws"
 
     def __init__(self, gamma: float = 0.99, n_draws: int = 32, resample: str = "on_new_knowledge",
-                 salt: str = "family_marginals") -> None:
-        super().__init__(gamma, resample, salt)
+                 salt: str = "family_marginals", ties: str = "first") -> None:
+        super().__init__(gamma, resample, salt, ties)
         self.n_draws = check_int(n_draws, "n_draws", 1, 10_000)
 
     def start(self, run: RunState) -> None:
@@ -387,7 +393,7 @@ class PosteriorMeanPlanner(_FamilyPlanner):
                 self.redrawn[i] += redo.size
             model = self.cache.model(self._draws[i])
             start = run.q[i].max(axis=1) if self.plans[i] else None  # warm start from the previous plan
-            run.q[i] = mean_model_q(model, self.gamma, start)
+            run.q[i] = self.ties.apply(np.array([i]), mean_model_q(model, self.gamma, start)[None])[0]
             self.plans[i] += 1
         self._planned_codes[runs] = np.asarray(run.knowledge.codes)[runs]
         self._stale[runs] = False
@@ -426,12 +432,13 @@ class ExactPosteriorPlanner(BeliefPlanner):
     and run the engine with a family and ``td=False``.
 
     :param gamma: discount of the plans, in [0, 1).
+    :param ties: the order among tied actions (:data:`~gan_transfer.engine.tie_order.TIE_ORDERS`).
     """
 
     row = "the exact posterior planner"
 
-    def __init__(self, gamma: float = 0.99) -> None:
-        super().__init__(self.exact_belief, (), gamma)
+    def __init__(self, gamma: float = 0.99, ties: str = "first") -> None:
+        super().__init__(self.exact_belief, (), gamma, ties)
 
     def start(self, run: RunState) -> None:
         self.sampler = _needs(run, self.row)
