@@ -60,17 +60,17 @@ def results_table(summary: str | os.PathLike, entries: Iterable[tuple[str, int]]
             order.append(key)
     wanted = list(entries) if entries is not None else order
     width = max([len(r["row"]) for r in rows] + [len("row")])
-    head = f"  {'row':<{width}}  {'regret':>10}  {'ratio to the yardstick [95 % CI]':<32}  {'final / optimum':>15}"
     lines = ["results (greedy-success regret per step, lower is better; ratio to the entry's yardstick, "
              "paired bootstrap interval):"]
     for family, size in wanted:
         block = [r for r in rows if r["family"] == family and int(r["size"]) == int(size)]
-        yardstick = next((r.get("yardstick") for r in block if r.get("yardstick")), None)
-        lines.append(f"{family} {size}x{size}" + (f" (yardstick {yardstick})" if yardstick else "")
-                     + ("" if block else ": no rows in the summary"))
+        lines.append(f"{family} {size}x{size}" + ("" if block else ": no rows in the summary"))
         if not block:
             continue
-        lines.append(head)
+        # the yardstick the report took (a summary written before the column: model_based, the only one then)
+        yardstick = next((r["yardstick"] for r in block if r.get("yardstick")), "model_based")
+        ratio_head = f"ratio to {yardstick} [95 % CI]"
+        lines.append(f"  {'row':<{width}}  {'regret':>10}  {ratio_head:<32}  {'final / optimum':>15}")
         for r in block:
             ratio = (f"{_number(r['ratio'], '.3f')} [{_number(r['ratio_low'], '.3f')}, "
                      f"{_number(r['ratio_high'], '.3f')}]")
