@@ -13,11 +13,12 @@ Covered (rows, raw files):
 - ``standard``: 18 rows, 90 files (``runner.config_hash``);
 - ``conditional``: 5 rows (the published command's ``--methods``), 25 files;
 - ``scale/size_{4,6,8,10,12,16}``: 37 rows, 161 files (``scale``'s plan, maps and rows; ``size.json`` too);
-- ``families/<family>_<size>``, the eight entries: 55 rows, 275 files (``families.config_hash`` of
+- ``families/<family>_<size>``, the eight entries: 61 rows, 305 files (``families.config_hash`` of
   ``families.resolved_rows``, i.e. with the tuned record ``effective_record`` finds);
 - ``tune_baselines/size_<n>_T<budget>``, six searches: 144 candidates, 288 files (``tune_q``'s candidates,
   inherited settings from the record's chosen Q-learning);
-- ``tune_baselines/families/<family>_<size>_T<budget>``, eight searches: 168 candidates, 336 files.
+- ``tune_baselines/families/<family>_<size>_T<budget>``, eight searches: 168 candidates, 336 files;
+- ``yardstick_ties/<family>_<size>``, the yardstick's tie-order search: 6 families x 3 orders, 90 files.
 
 Not covered, and why:
 
@@ -290,6 +291,37 @@ def test_tune_family_candidate_hashes(search: dict[str, Any]) -> None:
     folder = RESULTS / "tune_baselines" / "families" / f"{family.name}_{size}_T{budget}"
     seeds = range(int(search["seeds"]))
     assert check_raw_files(folder, hashes, seeds, ids, "layout_ids") == len(hashes) * len(seeds)
+
+
+def test_yardstick_ties_search_hashes() -> None:
+    """The yardstick's tie-order search (``benchmarks/search_yardstick_ties.py``): every order's files, per family."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("search_yardstick_ties",
+                                                  RESULTS.parent / "search_yardstick_ties.py")
+    script = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(script)
+    from dataclasses import replace
+
+    from gan_transfer.benchmark.tune_family import validation_layouts
+
+    record = json.loads((RESULTS / "yardstick_ties" / "search.json").read_text())
+    entries = {e.family: e for e in script.minigrid_entries()}
+    assert sorted(s["family"] for s in record["searches"]) == sorted(entries)
+    for search in record["searches"]:
+        entry = entries[search["family"]]
+        family = fb.resolve_family(entry.family)
+        layouts, _ = validation_layouts(family, entry.size, len(search["layout_ids"]))
+        ids = [layout_id(x) for x in layouts]
+        assert ids == search["layout_ids"] and search["budget"] == entry.timesteps
+        grid = fb.evaluation_grid(entry.timesteps)
+        hashes = {f"ties_{o}": fb.config_hash(family, replace(fb.FAMILY_ROWS[script.BASE_ROW], name=f"ties_{o}",
+                                                              ties=o), entry.timesteps, grid, ids)
+                  for o in search["orders"]}
+        assert {f"ties_{o}": v["config_hash"] for o, v in search["orders"].items()} == hashes
+        folder = fb.family_folder(RESULTS / "yardstick_ties", family, entry.size)
+        seeds = range(int(search["seeds"]))
+        assert check_raw_files(folder, hashes, seeds, ids, "layout_ids") == len(hashes) * len(seeds)
 
 
 # ------------------------------------------------------------------------ (b) the shipped tuned records' choices
