@@ -623,13 +623,23 @@ def run_family(family: str | TaskFamily, size: int, timesteps: int, out: str | o
         config = {**same, "n_layouts": len(ids), "split": bool(family.is_split(size)),
                   "rows": {n: {"label": specs[n].label, "config_hash": hashes[n], "settings": specs[n].settings(),
                                "seeds": int(seeds), "tuned_record": _record_name(tuned_record),
-                               **({"prior_checkpoint": specs[n].prior} if specs[n].prior is not None else {})}
+                               **({"prior_checkpoint": _shown_path(specs[n].prior)}
+                                  if specs[n].prior is not None else {})}
                            for n in rows}}
         config["rows"] = {**earlier, **config["rows"]}
         write_text_atomic(folder / "config.json", json.dumps(config, indent=2, sort_keys=True, default=str) + "\n")
         result.expect = expect
     result.seconds = time.perf_counter() - t0
     return result
+
+
+def _shown_path(path: str) -> str:
+    """A prior's path as a config records it: relative to the repository when inside it, so a published folder
+    names no machine's folders."""
+    try:
+        return Path(path).resolve().relative_to(REPO).as_posix()
+    except ValueError:
+        return str(path)
 
 
 def run_families(preset: FamiliesPreset = FAMILIES_PRESET, out: str | os.PathLike = "runs/benchmark/families",
