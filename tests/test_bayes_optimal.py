@@ -32,7 +32,7 @@ def brute_force(family, layouts, prior, depth: int) -> float:
     model = family.exact_model(list(layouts))
     start = int(model.start[0])
 
-    @functools.lru_cache(maxsize=None)
+    @functools.cache
     def best(consistent: tuple[int, ...], s: int, left: int) -> float:
         if left == 0:
             return math.inf

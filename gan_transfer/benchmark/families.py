@@ -425,7 +425,9 @@ def config_hash(family: TaskFamily, row: FamilyRow, timesteps: int, grid: np.nda
     return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
 
-def _components(row: FamilyRow, family: TaskFamily) -> list[Component]:
+def row_components(row: FamilyRow, family: TaskFamily) -> list[Component]:
+    """The engine components of a planner row (none for a learning row): what :func:`run_row` runs, also driven by
+    :mod:`gan_transfer.benchmark.bayes_optimal_rows`."""
     gamma, ties = presets.MODEL_BASED["gamma"], row.ties
     if row.planner == "discovered":
         return [KnowledgeTracking(), ModelBasedPlanner(gamma=gamma, ties=ties)]
@@ -466,7 +468,7 @@ def run_row(family: TaskFamily, row: FamilyRow, layouts: Sequence[Sequence[str]]
         settings = {"gamma": presets.MODEL_BASED["gamma"], "epsilon": eps, "td": False}
         q_init = None
     res = run_lockstep(list(layouts), np.tile(np.arange(n), len(seeds)), np.repeat(seeds, n), timesteps, timesteps,
-                       q_init=q_init, components=[*_components(row, family), evaluation], family=family,
+                       q_init=q_init, components=[*row_components(row, family), evaluation], family=family,
                        progress=progress, progress_desc=row.name, **settings)
     seconds = (time.perf_counter() - t0) / len(seeds)
     return {s: {"success": evaluation.success[i * n:(i + 1) * n], "returns": evaluation.returns[i * n:(i + 1) * n],
