@@ -143,17 +143,49 @@ def markdown(solvers: list[dict], table: list[list]) -> str:
     return "\n".join(lines) + "\n"
 
 
+def time_solver(names: list[str], repeats: int) -> list[list]:
+    """Median and fastest seconds of the model and the solve of each family over ``repeats`` runs."""
+    out = []
+    for name in names:
+        family = MiniGridFamily(name)
+        size = family.sizes[0]
+        model_s, solve_s = [], []
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            probs = family.conditional_sampler(size).layout_probabilities()
+            ids = sorted(probs)
+            model = belief_model(family, ids, [probs[i] for i in ids])
+            model_s.append(time.perf_counter() - t0)
+            solve_s.append(solve_bayes_optimal(model).seconds)
+        total = np.add(model_s, solve_s)
+        out.append([name, repeats, round(float(np.median(model_s)), 2), round(float(np.median(solve_s)), 2),
+                    round(float(np.median(total)), 2), round(float(total.min()), 2)])
+        print(f"{name}: median {np.median(total):.2f} s (model {np.median(model_s):.2f}, solve "
+              f"{np.median(solve_s):.2f}), fastest {total.min():.2f} s of {repeats}", flush=True)
+    return out
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--families", nargs="+", default=list(FAMILIES), choices=list(FAMILIES))
     parser.add_argument("--seeds", type=int, default=None,
                         help="seeds per layout of a random row (default: per family)")
     parser.add_argument("--out", default="benchmarks/results/bayes_optimal")
+    parser.add_argument("--time-solver", type=int, default=0, metavar="REPEATS",
+                        help="only time the solver (REPEATS runs per family, numba compiled first) into "
+                             "solver_timing.csv")
     args = parser.parse_args()
     if args.seeds is not None and args.seeds < 2:
         parser.error("--seeds must be at least 2 (an interval needs two)")
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
+    if args.time_solver:
+        time_solver(["LavaGapS5"], 1)  # compiles the kernels (numba's cache) before any timed run
+        rows = time_solver(args.families, args.time_solver)
+        write_text_atomic(out / "solver_timing.csv", _csv(
+            ["family", "repeats", "model_seconds_median", "solve_seconds_median", "total_seconds_median",
+             "total_seconds_fastest"], rows))
+        return
     solvers, per_layout, table = [], [], []
     for name in args.families:
         s, p, t = family_results(name, out, args.seeds, lambda m: print(m, flush=True))

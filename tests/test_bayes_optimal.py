@@ -84,14 +84,16 @@ def test_one_layout_is_its_shortest_path():
     assert solution.value == 5.0 and solution.n_beliefs == 1
 
 
-def test_lava_gap_s5_against_brute_force_on_the_generator():
-    family = MiniGridFamily("LavaGapS5")
-    probs = family.conditional_sampler(5).layout_probabilities()
+@pytest.mark.parametrize("name,size,n_layouts,n_beliefs", [("LavaGapS5", 5, 3, 7), ("LavaGapS6", 6, 8, 38)])
+def test_lava_gap_against_brute_force_on_the_generator(name, size, n_layouts, n_beliefs):
+    family = MiniGridFamily(name)
+    probs = family.conditional_sampler(size).layout_probabilities()
     ids = sorted(probs)
     prior = [probs[i] for i in ids]
     solution = solve_bayes_optimal(belief_model(family, ids, prior))
-    assert len(ids) == 3 and solution.n_beliefs == 7
-    assert solution.value == pytest.approx(brute_force(family, ids, prior, 20), abs=1e-9)
+    steps, _ = solution.policy_steps()
+    assert len(ids) == n_layouts and solution.n_beliefs == n_beliefs
+    assert solution.value == pytest.approx(brute_force(family, ids, prior, int(steps.max()) + 2), abs=1e-9)
 
 
 def test_bad_input_is_refused_before_work():
