@@ -4,7 +4,7 @@ The objective: the expected number of steps until the agent first reaches a goal
 weighted by a prior (the generator's exact probabilities, :meth:`~gan_transfer.families.minigrid_sampler.
 EnumeratedSampler.layout_probabilities`). An episode that ends elsewhere (lava) puts the agent back on the start
 state with its knowledge kept, and the step that ended it counts. The episode's step limit plays no part (the
-optimal policy's episodes are far shorter on the families solved here; :attr:`BayesOptimal.longest_episode` says
+optimal policy's episodes are far shorter on the families solved here; :meth:`BayesOptimal.policy_steps` says
 how long its longest one is).
 
 The agent knows what the family's knowledge rule (:meth:`~gan_transfer.families.base.TaskFamily.knowledge`, the
@@ -56,7 +56,7 @@ class BeliefModel:
     :param observation: ``[S, A, L]`` int64, an id of what the knowledge tracker learns from the step in each
         layout (equal ids: the same knowledge).
     :param start: the start state (every layout's).
-    :param max_steps: the family's episode step limit (reported beside :attr:`BayesOptimal.longest_episode`).
+    :param max_steps: the family's episode step limit (beside the longest episode of :meth:`BayesOptimal.policy_steps`).
     """
 
     layout_ids: tuple[str, ...]
