@@ -7,7 +7,7 @@ lockstep engine does to every row, so each row runs as the benchmark runs it (:f
 families.row_components`, the same engine settings as :func:`gan_transfer.benchmark.families.run_row`) with a
 :class:`FirstGoal` component that records the step of each run's first goal.
 
-A row whose plan is a function of the run's knowledge alone (the yardstick, ``exact_posterior_planner``) at
+A row whose plan is a function of the run's knowledge alone (the yardsticks, ``exact_posterior_planner``) at
 ``epsilon`` 0 is deterministic: one run per layout gives its exact figure. The others (``psrl``,
 ``posterior_planner``: posterior draws; any row at ``epsilon`` > 0) are measured on several seeds per layout, the
 mean's interval a stratified bootstrap over the seeds of each layout.
@@ -26,7 +26,7 @@ from gan_transfer.engine.state import RunState
 from gan_transfer.families.base import TaskFamily
 
 #: the planner rows of the families benchmark measured here (the ``prior`` row needs a layout prior of the family)
-PLANNER_ROWS = ("model_based", "psrl", "posterior_planner", "exact_posterior_planner")
+PLANNER_ROWS = ("model_based", "model_based_forward", "psrl", "posterior_planner", "exact_posterior_planner")
 #: rows whose runs draw from the posterior: random even at epsilon 0
 DRAWING_ROWS = frozenset({"psrl", "posterior_planner"})
 
