@@ -214,10 +214,14 @@ def _cmd_dataset(args: argparse.Namespace) -> int:
     from gan_transfer.distributed import check_ray_address, resolve_executor
     from gan_transfer.jsonio import read_json
 
-    if not _is_frozen_lake(args.family):
+    family = None if _is_frozen_lake(args.family) else args.family
+    if family is not None and args.n_maps is None:
         return _cmd_family_dataset(args)
     if args.n_layouts is not None:
-        raise ValueError("--n-layouts counts a task family's layouts; FrozenLake's dataset takes --n-maps")
+        raise ValueError("--n-layouts counts a task family's layouts; FrozenLake's dataset (and the thesis's dataset "
+                         "of a family on FrozenLake's grid) takes --n-maps")
+    if family is not None:  # the thesis's dataset on a family's layouts: refused before any work off the grid
+        _check_family_policy_dataset(args, family)
     args.size = 4 if args.size is None else args.size
     out = check_output_dir(args.out, "--out")
     n_states = args.size * args.size
@@ -260,10 +264,12 @@ def _cmd_dataset(args: argparse.Namespace) -> int:
         chunk_size=args.chunk_size,
         progress=not args.quiet,
         overwrite=args.overwrite,
+        family=family,
     )
     timings = ds.meta.get("timings", {})
+    source = "" if family is None else f" of task family {family.name}"
     print(
-        f"dataset {ds.path}: {ds.n_maps} maps ({len(ds.train_idx)} train, {len(ds.test_idx)} test), "
+        f"dataset {ds.path}: {ds.n_maps} maps{source} ({len(ds.train_idx)} train, {len(ds.test_idx)} test), "
         f"solver {ds.config['solver']}, {timings.get('total_s', '?')} s"
     )
     print(
@@ -271,6 +277,26 @@ def _cmd_dataset(args: argparse.Namespace) -> int:
         f"(optimum {ds.optimal_value['sparse'].mean():.4f}); sha256 {ds.meta.get('data_sha256', '?')}"
     )
     return 0
+
+
+def _check_family_policy_dataset(args: argparse.Namespace, family: Any) -> None:
+    """``dataset --family F --n-maps N``: the thesis's Q-learning dataset on F's training layouts, for a family on
+    FrozenLake's grid only (:func:`gan_transfer.families.lake_grid.check_lake_grid`), refused before any work."""
+    from gan_transfer.families.lake_grid import check_lake_grid
+
+    if args.size is None:
+        if len(family.sizes) != 1:
+            raise ValueError(f"task family {family.name!r} supports sizes {list(family.sizes)}: pass --size")
+        args.size = family.sizes[0]
+    try:
+        check_lake_grid(family, args.size, "--n-maps")
+    except ValueError as err:
+        raise ValueError(f"{err}; the family's own dataset (exact Q* and knowledge masks, for train-family-prior) "
+                         "takes --n-layouts") from None
+    for flag, value, default in (("--p", args.p, 0.8), ("--schedule", args.schedule, "thesis"),
+                                 ("--map-seed", args.map_seed, None)):
+        if value != default:
+            raise ValueError(f"{flag} draws FrozenLake's maps; task family {family.name!r} draws its own layouts")
 
 
 def _setup_dataset(sub: argparse._SubParsersAction) -> None:
@@ -281,7 +307,10 @@ def _setup_dataset(sub: argparse._SubParsersAction) -> None:
                    help=f"{FAMILY_HELP}; default FrozenLake: the solved maps below. Another family's dataset holds "
                         "--n-layouts layouts of its train set (an unsplit family: all of them), their exact Q* "
                         "(--gamma), --masks-per-layout simulated knowledge masks, and a --test-fraction split; the "
-                        "Q-learning and map options are FrozenLake's")
+                        "Q-learning and map options are FrozenLake's. With --n-maps instead, a family on FrozenLake's "
+                        "grid (4 actions, one state per cell, FrozenLake's rules: ClusteredLake) gets the thesis's "
+                        "dataset of those maps (its first --n-maps train layouts, less its first 100 test layouts), "
+                        "which train-prior and the other train-* commands take")
     p.add_argument("--size", type=at.map_size(), default=None,
                    help="map side (every valid map of it, or --n-maps sampled ones); default 4, or a family's only "
                         "size")
@@ -349,7 +378,33 @@ def _dataset_command(config: dict, path: str) -> str:
     if maps.get("source") == "sampled":
         parts += [f"--n-maps {maps['n_maps']}", f"--p {maps['p']}", f"--schedule {maps['schedule']}"]
         parts += [f"--map-seed {maps['map_seed']}"]
+    if maps.get("source") == "family":  # the family by its recorded name (a FILE.py:NAME is named as the user wrote it)
+        parts += [f"--family {maps['family'].get('family')}", f"--n-maps {maps['n_maps']}"]
     return " ".join(parts + [f"--out {path}"])
+
+
+def _family_argument(p: argparse.ArgumentParser) -> None:
+    """``--family`` of a command that trains a thesis prior on a dataset."""
+    p.add_argument("--family", default=None, metavar="NAME|FILE.py:NAME",
+                   help=f"{FAMILY_HELP}. The task family of --dataset, on FrozenLake's grid (4 actions, one state per "
+                        "cell, FrozenLake's rules: FrozenLake, ClusteredLake): checked against the family the dataset "
+                        "records before training (default: the dataset's own). The prior records the family and is "
+                        "refused on any other")
+
+
+def _check_family_arg(args: argparse.Namespace, ds: Any = None) -> str:
+    """``--family`` of a train-* command: on FrozenLake's grid (checked before the dataset is read), then (with the
+    loaded ``ds``) the family the dataset records. Returns the part of the command line it adds (the built-in
+    FrozenLake named explicitly adds nothing: today's command and prior)."""
+    from gan_transfer.families.lake_grid import check_lake_grid, check_same_family, is_builtin_frozen_lake
+
+    family = args.family
+    if family is None:
+        return ""
+    check_lake_grid(family, None if ds is None else ds.size, "--family")
+    if ds is not None:
+        check_same_family(ds.family, family, f"--dataset {args.dataset}")
+    return "" if is_builtin_frozen_lake(family) else f" --family {getattr(args, 'family_spec', family.name)}"
 
 
 def _cmd_train_prior(args: argparse.Namespace) -> int:
@@ -364,9 +419,11 @@ def _cmd_train_prior(args: argparse.Namespace) -> int:
     if not args.no_tensorboard:
         check_output_dir(out / "tensorboard", "the TensorBoard folder")
     resolve_device(args.device)
+    _check_family_arg(args)
     if args.threads is not None:
         torch.set_num_threads(args.threads)
     ds = load_dataset(args.dataset)
+    family_flag = _check_family_arg(args, ds)
     _check_network(args, ds.size * ds.size, conditional=False)
     stem = out / f"policy_gan_{ds.size}x{ds.size}"
     _check_checkpoint(checkpoint_paths(stem), args.overwrite)
@@ -383,7 +440,7 @@ def _cmd_train_prior(args: argparse.Namespace) -> int:
         f"gan-transfer train-prior --dataset {args.dataset} --epochs {args.epochs} --batch-size {args.batch_size} "
         f"--seed {args.seed} --q-range {args.q_range} --generator-hidden {' '.join(map(str, args.generator_hidden))} "
         f"--discriminator-hidden {' '.join(map(str, args.discriminator_hidden))} --z-dim {args.z_dim} --out {args.out}"
-    ) + (f" --threads {args.threads}" if args.threads is not None else "")
+    ) + (f" --threads {args.threads}" if args.threads is not None else "") + family_flag
     prior.fit(
         ds,
         epochs=args.epochs,
@@ -406,6 +463,7 @@ def _setup_train_prior(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("train-prior", help="train the Policy GAN prior on a dataset's train split")
     p.add_argument("--dataset", required=True, help="dataset folder (gan-transfer dataset --out)")
     p.add_argument("--out", required=True, help="output folder (policy_gan_<n>x<n>.safetensors/.json, tensorboard/)")
+    _family_argument(p)
     p.add_argument("--epochs", type=at.positive_int(MAX_EPOCHS), default=1000, help="passes over the train tables")
     p.add_argument("--batch-size", type=at.positive_int(MAX_BATCH), default=d.POLICY_GAN_BATCH_SIZE,
                    help="real tables per optimiser step")
@@ -441,6 +499,9 @@ def _cmd_verify_prior(args: argparse.Namespace) -> int:
         raise ValueError(f"--samples {args.samples:,} on {len(ds.test_idx):,} test maps makes {values:,} exact values "
                          f"per kind of table; at most {MAX_VERIFY_VALUES:,} (use fewer --samples)")
     prior = load_prior(args.prior, expected_n_states=ds.size * ds.size)
+    from gan_transfer.families.lake_grid import check_identities
+
+    check_identities(getattr(prior, "family", None), ds.family, f"--prior {args.prior} (on --dataset {args.dataset})")
     print(f"prior {args.prior} on dataset {args.dataset} (solver {ds.config.get('solver')})")
     result = verify_dataset(prior, ds, n_samples=args.samples, seed=args.seed, progress=not args.quiet)
     print(format_report(result))
@@ -711,9 +772,11 @@ def _cmd_train_conditional_prior(args: argparse.Namespace) -> int:
         raise ValueError("--selection-record needs --threads: the record's priors were trained with a fixed number "
                          "of torch threads")
     resolve_device(args.device)
+    _check_family_arg(args)
     if args.threads is not None:
         torch.set_num_threads(args.threads)
     ds = load_dataset(args.dataset)
+    family_flag = _check_family_arg(args, ds)
     _check_network(args, ds.size * ds.size, conditional=True)
     stem = Path(args.out) / f"{args.name or f'conditional_{ds.size}x{ds.size}'}"
     _check_checkpoint(checkpoint_paths(stem), args.overwrite)
@@ -724,7 +787,7 @@ def _cmd_train_conditional_prior(args: argparse.Namespace) -> int:
         f"--generator-hidden {' '.join(map(str, args.generator_hidden))} "
         f"--discriminator-hidden {' '.join(map(str, args.discriminator_hidden))} --z-dim {args.z_dim} "
         f"--threads {args.threads} --out {args.out}" + (f" --name {args.name}" if args.name else "")
-    ) + (f" --selection-record {args.selection_record}" if args.selection_record else "")
+    ) + (f" --selection-record {args.selection_record}" if args.selection_record else "") + family_flag
     selection = _selection_fields(args, ds) if args.selection_record else {}
     prior = ConditionalPolicyGAN(size=ds.size, generator_hidden=args.generator_hidden,
                                  discriminator_hidden=args.discriminator_hidden, z_dim=args.z_dim,
@@ -821,6 +884,7 @@ def _setup_train_conditional_prior(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--dataset", required=True, help="dataset folder (gan-transfer dataset --out)")
     p.add_argument("--out", required=True, help="output folder (<name>.safetensors/.json, see --name)")
     p.add_argument("--name", type=at.file_name(), default=None, help="checkpoint stem (default conditional_<n>x<n>)")
+    _family_argument(p)
     _conditional_training_arguments(p, l1_weight=100.0, threads=None)
     p.add_argument("--device", type=at.device(), default="cpu", help="torch device: cpu, cuda, cuda:<i> or auto")
     p.add_argument("--overwrite", action="store_true", help="replace an existing checkpoint")
@@ -1009,7 +1073,9 @@ def _cmd_train_mixture_prior(args: argparse.Namespace) -> int:
     from gan_transfer.prior.mixture import MixturePrior
 
     check_output_dir(args.out, "--out")
+    _check_family_arg(args)
     ds = load_dataset(args.dataset)
+    family_flag = _check_family_arg(args, ds)
     dim = 4 * ds.size * ds.size
     if args.components * (1 + dim + dim * dim) > MAX_MIXTURE_PARAMS:
         most = MAX_MIXTURE_PARAMS // (1 + dim + dim * dim)
@@ -1020,7 +1086,7 @@ def _cmd_train_mixture_prior(args: argparse.Namespace) -> int:
     _check_checkpoint(checkpoint_paths(stem), args.overwrite)
     command = (f"gan-transfer train-mixture-prior --dataset {args.dataset} --components {args.components} "
                f"--seed {args.seed} --reg-covar {args.reg_covar} --max-iter {args.max_iter} --n-init {args.n_init} "
-               f"--out {args.out}")
+               f"--out {args.out}") + family_flag
     prior = MixturePrior(size=ds.size, n_components=args.components, reg_covar=args.reg_covar)
     prior.fit(ds, seed=args.seed, max_iter=args.max_iter, n_init=args.n_init, command=command)
     prior.dataset_info["command"] = _dataset_command(ds.config, args.dataset)
@@ -1037,6 +1103,7 @@ def _setup_train_mixture_prior(sub: argparse._SubParsersAction) -> None:
                        help="fit the Gaussian-mixture prior (the non-adversarial baseline) on a dataset's train split")
     p.add_argument("--dataset", required=True, help="dataset folder (gan-transfer dataset --out)")
     p.add_argument("--out", required=True, help="output folder (mixture_<n>x<n>.safetensors/.json)")
+    _family_argument(p)
     p.add_argument("--components", type=at.positive_int(MAX_COMPONENTS), default=8, help="Gaussians in the mixture")
     p.add_argument("--seed", type=at.seed(), default=0, help="seed of the k-means initialisation")
     p.add_argument("--reg-covar", type=at.positive_float(MAX_WEIGHT), default=prior_defaults.MIXTURE_REG_COVAR,

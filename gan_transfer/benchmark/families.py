@@ -34,6 +34,10 @@ The rows (:data:`FAMILY_ROWS`):
   checkpoint ``family_<name>`` beside that file (the example's ``examples/family_ClusteredLake``). Its
   configuration hash covers the checkpoint's ``tensors_sha256``, so a retrained prior never reuses old results.
 
+Named with ``rows`` (``--methods``), never by default, the thesis's prior rows run too on a family on FrozenLake's
+grid, with a prior trained on the family's dataset (:mod:`gan_transfer.benchmark.family_thesis_rows`: ``disc_pair``,
+``cond_pull``, ...; their priors given as ``priors``, ``--prior`` / ``--conditional-prior`` / ...).
+
 Every run is evaluated exactly (:func:`gan_transfer.families.exact.evaluate_greedy`) on the grid of
 :func:`evaluation_grid`: every 10 steps for the first 2,000, then log-spaced to the budget. The figure of merit is
 the regret of the greedy policy's exact success within the family's step limit (the area between the optimum's
@@ -133,7 +137,11 @@ class FamilyRow:
     def settings(self) -> dict[str, Any]:
         """The row's settings as plain data (its configuration hash covers them)."""
         if self.spec is not None:
-            return {"learn": spec_settings(self.spec, presentation=False)}
+            if self.spec.prior is None:
+                return {"learn": spec_settings(self.spec, presentation=False)}
+            if self.prior_sha256 is None:  # a thesis row: its prior's content id is part of its hash
+                raise ValueError(f"row {self.name!r} has no prior yet: it is filled by resolved_rows(..., priors)")
+            return {"learn": spec_settings(self.spec, presentation=False), "prior_id": self.prior_sha256}
         out: dict[str, Any] = {"planner": self.planner, **dict(presets.MODEL_BASED)}
         if self.ties != DEFAULT_TIE_ORDER:  # today's order stays out: the published hashes are unchanged
             out["ties"] = self.ties
@@ -337,16 +345,25 @@ def check_entry_size(family: TaskFamily, size: int, n_layouts: int, seeds: int) 
         check_benchmark_runs(family, size, family.n_layouts(size), seeds, "--seeds (all layouts of an unsplit family)")
 
 
-def check_rows(family: TaskFamily, size: int, rows: Sequence[str]) -> None:
-    """Every row known, and the family has what each needs; a ValueError naming the row and the piece, before work."""
+def check_rows(family: TaskFamily, size: int, rows: Sequence[str], priors: Mapping[str, Any] | None = None) -> None:
+    """Every row known, and the family has what each needs; a ValueError naming the row and the piece, before work.
+
+    :param priors: the thesis rows' priors by slot (:mod:`gan_transfer.benchmark.family_thesis_rows`).
+    """
+    from gan_transfer.benchmark import family_thesis_rows as thesis
     from gan_transfer.families.loader import check_family_name
 
     check_family_name(family.name)  # it names the family's folder
-    unknown = [r for r in rows if r not in FAMILY_ROWS]
+    unknown = [r for r in rows if r not in FAMILY_ROWS and not thesis.is_thesis_row(r)]
     if unknown:
-        raise ValueError(f"unknown families rows {unknown}; expected among {list(FAMILY_ROWS)}")
+        raise ValueError(f"unknown families rows {unknown}; expected among {list(FAMILY_ROWS)}, or a thesis row with a "
+                         f"prior trained on the family's dataset: {', '.join(thesis.THESIS_ROWS)}")
     family.check_size(size)
     for name in rows:
+        if thesis.is_thesis_row(name):
+            spec = thesis.THESIS_ROWS[name]
+            thesis.load_row_prior(family, size, spec, thesis.slot_value(spec, priors))
+            continue
         row = FAMILY_ROWS[name]
         if row.ties == "forward":
             try:
@@ -425,7 +442,11 @@ def config_hash(family: TaskFamily, row: FamilyRow, timesteps: int, grid: np.nda
     return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
 
-def _components(row: FamilyRow, family: TaskFamily) -> list[Component]:
+def _components(row: FamilyRow, family: TaskFamily, size: int) -> list[Component]:
+    if row.spec is not None and row.spec.prior is not None:  # a thesis row: the FrozenLake row's own components
+        from gan_transfer.benchmark import family_thesis_rows
+
+        return family_thesis_rows.components(row, family, size)
     gamma, ties = presets.MODEL_BASED["gamma"], row.ties
     if row.planner == "discovered":
         return [KnowledgeTracking(), ModelBasedPlanner(gamma=gamma, ties=ties)]
@@ -466,7 +487,8 @@ def run_row(family: TaskFamily, row: FamilyRow, layouts: Sequence[Sequence[str]]
         settings = {"gamma": presets.MODEL_BASED["gamma"], "epsilon": eps, "td": False}
         q_init = None
     res = run_lockstep(list(layouts), np.tile(np.arange(n), len(seeds)), np.repeat(seeds, n), timesteps, timesteps,
-                       q_init=q_init, components=[*_components(row, family), evaluation], family=family,
+                       q_init=q_init, components=[*_components(row, family, len(layouts[0])), evaluation],
+                       family=family,
                        progress=progress, progress_desc=row.name, **settings)
     seconds = (time.perf_counter() - t0) / len(seeds)
     return {s: {"success": evaluation.success[i * n:(i + 1) * n], "returns": evaluation.returns[i * n:(i + 1) * n],
@@ -534,14 +556,20 @@ def _record_name(record: str | os.PathLike | None) -> str | None:
 
 
 def resolved_rows(family: TaskFamily, size: int, timesteps: int, rows: Sequence[str],
-                  tuned_record: str | os.PathLike | None = None) -> dict[str, FamilyRow]:
-    """The rows to run: the ``prior`` row with the family's layout prior (:func:`family_layout_prior`), and the
+                  tuned_record: str | os.PathLike | None = None,
+                  priors: Mapping[str, Any] | None = None) -> dict[str, FamilyRow]:
+    """The rows to run: the ``prior`` row with the family's layout prior (:func:`family_layout_prior`), the thesis
+    rows with their priors (``priors`` by slot, :mod:`gan_transfer.benchmark.family_thesis_rows`), and the
     learning rows with the settings tuned for (family, size, budget) in the record of :func:`effective_record`."""
     from dataclasses import replace
 
-    out = {name: FAMILY_ROWS[name] for name in rows}
+    from gan_transfer.benchmark import family_thesis_rows as thesis
+
+    out = {name: FAMILY_ROWS[name] if name in FAMILY_ROWS else thesis.family_row(name) for name in rows}
     for name, row in out.items():
-        if row.planner == "prior":
+        if thesis.is_thesis_row(name):
+            out[name] = thesis.resolved_row(row, family, size, priors)
+        elif row.planner == "prior":
             stem, prior = family_layout_prior(family, size, name)
             out[name] = replace(row, prior=str(stem), prior_sha256=str(prior.metadata["tensors_sha256"]))
     tuned_record = effective_record(family, size, timesteps, tuned_record)
@@ -557,7 +585,8 @@ def resolved_rows(family: TaskFamily, size: int, timesteps: int, rows: Sequence[
 
 def run_family(family: str | TaskFamily, size: int, timesteps: int, out: str | os.PathLike, n_layouts: int = 20,
                seeds: int = 5, rows: Sequence[str] = tuple(FAMILY_ROWS), progress: bool = False,
-               log: Any = None, tuned_record: str | os.PathLike | None = None) -> FamilyRun:
+               log: Any = None, tuned_record: str | os.PathLike | None = None,
+               priors: Mapping[str, Any] | None = None) -> FamilyRun:
     """Run (or resume) every row on one family at one size; one result file per row and seed.
 
     :param family: a family, a registered name or ``FILE.py:NAME``.
@@ -573,13 +602,15 @@ def run_family(family: str | TaskFamily, size: int, timesteps: int, out: str | o
         the settings chosen there for this family, size and budget (a search missing from it is an error). ``None``:
         the shipped record (:data:`SHIPPED_FAMILY_RECORD`) where it holds this family, size and budget, else the
         tuned-vanilla settings (the rows' labels say which).
+    :param priors: the thesis rows' priors by slot (``"gan"``, ``"conditional"``, ``"any_size"``, ``"mixture"``: a
+        checkpoint or a prior), each trained on this family's dataset.
     :return: a :class:`FamilyRun`.
     """
     from gan_transfer.locking import lock_folder
 
     family = resolve_family(family)
     rows = tuple(rows)
-    check_rows(family, size, rows)
+    check_rows(family, size, rows, priors)
     if isinstance(seeds, bool) or not isinstance(seeds, int) or seeds < 1:
         raise ValueError(f"seeds is {seeds!r}; expected at least 1")
     if isinstance(n_layouts, bool) or not isinstance(n_layouts, int) or n_layouts < 1:
@@ -587,10 +618,11 @@ def run_family(family: str | TaskFamily, size: int, timesteps: int, out: str | o
     grid = evaluation_grid(timesteps)
     check_entry_size(family, size, n_layouts, seeds)
     tuned_record = effective_record(family, size, timesteps, tuned_record)  # the record read, once
-    specs = resolved_rows(family, size, timesteps, rows, tuned_record)  # a missing search fails before any work
+    specs = resolved_rows(family, size, timesteps, rows, tuned_record, priors)  # a missing search: before any work
     folder = check_output_dir(family_folder(out, family, size), "families results folder")
     layouts = held_out_layouts(family, size, n_layouts)
     ids = [layout_id(x) for x in layouts]
+    _check_thesis_held_out(family, size, specs, ids)
     t0 = time.perf_counter()
     result = FamilyRun(folder, family, int(size), ids, grid)
     same = json.loads(json.dumps({"family": family.describe(), "size": int(size), "timesteps": int(timesteps),
@@ -642,12 +674,21 @@ def _shown_path(path: str) -> str:
         return str(path)
 
 
+def _check_thesis_held_out(family: TaskFamily, size: int, specs: Mapping[str, FamilyRow], ids: Sequence[str]) -> None:
+    """Every thesis row's prior held out from the layouts (by content), before any work."""
+    from gan_transfer.benchmark import family_thesis_rows as thesis
+
+    for name, row in specs.items():
+        if thesis.is_thesis_row(name):
+            thesis.check_held_out(thesis.load_row_prior(family, size, row.spec, row.prior), name, ids)
+
+
 def run_families(preset: FamiliesPreset = FAMILIES_PRESET, out: str | os.PathLike = "runs/benchmark/families",
                  families: Sequence[str] | None = None, n_layouts: int | None = None, seeds: int | None = None,
                  timesteps: int | None = None, rows: Sequence[str] | None = None, publish: bool = False,
                  report: bool = True, progress: bool = False, log: Any = None,
                  tuned_record: str | os.PathLike | None = None,
-                 sizes: Sequence[int] | None = None) -> list[FamilyRun]:
+                 sizes: Sequence[int] | None = None, priors: Mapping[str, Any] | None = None) -> list[FamilyRun]:
     """Run (or resume) the preset: every family and size, then the cross-family report.
 
     :param preset: the preset.
@@ -663,6 +704,7 @@ def run_families(preset: FamiliesPreset = FAMILIES_PRESET, out: str | os.PathLik
     :param log: ``print``-like callable for a line per row, or ``None``.
     :param tuned_record: a families tuned-baselines record for the learning rows (:func:`run_family`).
     :param sizes: only these sizes (a family outside the preset runs at these; required when it has several).
+    :param priors: the thesis rows' priors by slot (:func:`run_family`).
     :return: one :class:`FamilyRun` per entry.
     """
     from gan_transfer.publishing import check_publish
@@ -684,6 +726,11 @@ def run_families(preset: FamiliesPreset = FAMILIES_PRESET, out: str | os.PathLik
             entries += [FamilyEntry(f, fam.check_size(s), budget) for s in (sizes or fam.sizes)]
     if sizes is not None:
         entries = [e for e in entries if e.size in set(sizes)]
+        for f in families or ():  # a preset family at a size of its own the preset lacks: at the largest budget
+            fam = resolve_family(f)
+            have = {e.size for e in entries if f in (e.family, e.family.split(":")[-1])}
+            entries += [FamilyEntry(f, int(s), max(e.timesteps for e in preset.entries)) for s in sizes
+                        if int(s) in fam.sizes and int(s) not in have and f not in extra]
     if not entries:
         raise ValueError(f"no family of the preset {preset.name!r} matches {list(families or [])}")
     named = rows is not None
@@ -697,9 +744,9 @@ def run_families(preset: FamiliesPreset = FAMILIES_PRESET, out: str | os.PathLik
     for fam, e in resolved:  # every entry checked before any work (sizes first: they need no prior loaded)
         family_folder(out, fam, e.size)
         check_entry_size(fam, e.size, n_layouts or preset.n_layouts, seeds or preset.seeds)
-        check_rows(fam, e.size, entry_rows(e))
+        check_rows(fam, e.size, entry_rows(e), priors)
     for fam, e in resolved:  # a tuned record missing a search fails before any work
-        resolved_rows(fam, e.size, int(timesteps or e.timesteps), entry_rows(e), tuned_record)
+        resolved_rows(fam, e.size, int(timesteps or e.timesteps), entry_rows(e), tuned_record, priors)
     runs = []
     for fam, e in resolved:
         if log is not None:
@@ -707,7 +754,7 @@ def run_families(preset: FamiliesPreset = FAMILIES_PRESET, out: str | os.PathLik
                 log(f"{fam.name} {e.size}x{e.size} {name}: left out by the preset ({why}; name it with rows / "
                     "--methods to run it)")
         runs.append(run_family(fam, e.size, int(timesteps or e.timesteps), out, n_layouts or preset.n_layouts,
-                               seeds or preset.seeds, entry_rows(e), progress, log, tuned_record))
+                               seeds or preset.seeds, entry_rows(e), progress, log, tuned_record, priors))
     if report:
         from gan_transfer.benchmark.families_report import write_families_report
 
@@ -729,19 +776,33 @@ def run_from_args(args: Any) -> int:
     cross-check instead, on N layouts per family
     (:func:`gan_transfer.benchmark.families_crosscheck.run_from_args`).
     """
+    from gan_transfer.benchmark import family_thesis_rows as thesis
+
     if args.executor == "ray" or args.address is not None:
         raise ValueError("--executor ray and --address do not apply to --preset families: it runs in one process "
                          "(every row's runs at once in the lockstep engine)")
-    for flag, value in (("--mixture-prior", args.mixture_prior), ("--extra-prior", args.extra_prior),
+    # the slots the named thesis rows fill take their flags; every other prior flag is refused
+    slots = {thesis.THESIS_ROWS[m].prior for m in (args.methods or ()) if thesis.is_thesis_row(m)}
+    if slots and args.cross_check:
+        raise ValueError("the thesis rows (" + ", ".join(m for m in args.methods if thesis.is_thesis_row(m)) + ") do "
+                         "not run in --preset families --cross-check")
+    given = {"gan": None if args.prior == "default" else args.prior, "conditional": args.conditional_prior,
+             "any_size": args.any_size_prior, "mixture": args.mixture_prior}
+    priors = {slot: value for slot, value in given.items() if slot in slots and value is not None}
+    for flag, value in (("--mixture-prior", None if "mixture" in slots else args.mixture_prior),
+                        ("--extra-prior", args.extra_prior),
                         ("--eval-every", args.eval_every), ("--compare", args.compare),
-                        ("--prior-4x4", args.prior_4x4), ("--conditional-prior", args.conditional_prior),
-                        ("--any-size-prior", args.any_size_prior), ("--device", args.device),
-                        ("--prior", None if args.prior == "default" else args.prior),
+                        ("--prior-4x4", args.prior_4x4),
+                        ("--conditional-prior", None if "conditional" in slots else args.conditional_prior),
+                        ("--any-size-prior", None if "any_size" in slots else args.any_size_prior),
+                        ("--device", args.device),
+                        ("--prior", None if args.prior == "default" or "gan" in slots else args.prior),
                         ("--torch-threads", None if args.torch_threads == 1 else args.torch_threads),
                         *((("--n-maps", args.n_maps),) if args.cross_check else ())):
         if value is not None:  # refused, never silently ignored
             raise ValueError(f"{flag} does not apply to --preset families{' --cross-check' * bool(args.cross_check)} "
-                             "(its grid, rows and priors are its own; the prior row uses the family's layout prior)")
+                             "(its grid, rows and priors are its own; the prior row uses the family's layout prior; "
+                             "a thesis row named with --methods takes its prior's flag)")
     if args.cross_check:
         from gan_transfer.benchmark.families_crosscheck import run_from_args as run_crosscheck
 
@@ -754,7 +815,7 @@ def run_from_args(args: Any) -> int:
                         seeds=args.seeds, timesteps=args.timesteps, rows=list(args.methods) if args.methods else None,
                         publish=args.publish, progress=not args.quiet,
                         log=ProgressLog("benchmark", enabled=not args.quiet), tuned_record=args.tuned_record,
-                        sizes=args.sizes)
+                        sizes=args.sizes, priors=priors)
     for run in runs:
         print(f"{run.family.name} {run.size}x{run.size}  {run.folder} ({len(run.computed)} row x seed results "
               f"computed, {len(run.reused)} reused, {run.seconds:.0f} s)")

@@ -38,15 +38,19 @@ def _a(word: str) -> str:
     return ("an " if word[0] in "aeiou" else "a ") + word
 
 
-def load_slot(value: Any, slot: str, expected: str | None = None, device: str | None = None) -> Any:
+def load_slot(value: Any, slot: str, expected: str | None = None, device: str | None = None,
+              family: Any = None) -> Any:
     """The prior of one slot, loaded by its checkpoint's declared format (or the object given) and checked.
 
     :param value: ``"default"``, ``"conditional"``, a checkpoint path, or a prior object.
     :param slot: the slot's name (named in errors).
     :param expected: the kind the slot needs (``None``: any).
     :param device: torch device to load the prior on, or move a given prior to (``None``: as it is, the CPU).
+    :param family: the task family the prior is used on (``None``: FrozenLake's maps); a prior trained on another
+        family's dataset is refused (:meth:`~gan_transfer.prior.base.TablePrior.check_trained_family`).
     :return: the prior.
-    :raises ValueError: the checkpoint cannot be loaded, or holds another kind of prior.
+    :raises ValueError: the checkpoint cannot be loaded, holds another kind of prior, or was trained on another
+        family.
     """
     from gan_transfer.prior.registry import load_any_prior
 
@@ -56,6 +60,9 @@ def load_slot(value: Any, slot: str, expected: str | None = None, device: str | 
     if expected is not None and kind != expected:
         flag = SLOT_FLAGS.get(slot, slot)
         raise ValueError(f"the {slot!r} prior ({flag}) must be {_a(expected)} prior, but {value!r} is {_a(kind)} one")
+    if hasattr(prior, "check_trained_family"):
+        prior.check_trained_family(family, f"the {slot!r} prior ({SLOT_FLAGS.get(slot, slot)} {value!r})"
+                                   if not given_object else f"the {slot!r} prior")
     if given_object and device is not None and str(getattr(prior, "device", "cpu")) != str(device):
         if not hasattr(prior, "to"):
             raise ValueError(f"the {slot!r} prior cannot be moved to {device}; load it from its checkpoint there")

@@ -114,6 +114,12 @@ class Dataset:
         return len(self.maps[0])
 
     @property
+    def family(self) -> dict[str, Any] | None:
+        """The task family whose layouts the maps are (its recorded ``describe()``); ``None``: FrozenLake's maps."""
+        maps = self.config.get("maps")
+        return maps.get("family") if isinstance(maps, dict) else None
+
+    @property
     def train_maps(self) -> list[Map]:
         return [self.maps[i] for i in self.train_idx]
 
@@ -161,10 +167,15 @@ def resolve_config(
     p: float = 0.8,
     schedule: str = "thesis",
     map_seed: int | None = None,
+    family: Any = None,
 ) -> dict[str, Any]:
     """Check every setting and return the configuration that determines a dataset, as plain JSON types.
 
     Execution settings (executor, workers, chunk size) are not part of it: they do not change the data.
+    With ``family`` (a task family on FrozenLake's grid other than the built-in FrozenLake,
+    :func:`gan_transfer.families.lake_grid.check_lake_grid`), the maps are the family's ``n_maps`` training
+    layouts (:func:`gan_transfer.families.lake_grid.train_layouts`) and ``maps`` records the family's
+    ``describe()``; ``p``, ``schedule`` and ``map_seed`` are FrozenLake's and are refused with it.
     Raises a ValueError naming the first bad setting.
     """
     if isinstance(size, bool) or not isinstance(size, (int, np.integer)) or size < 2:
@@ -187,7 +198,18 @@ def resolve_config(
             "pass n_maps to sample that many distinct maps"
         )
     maps_cfg: dict[str, Any] = {"source": "all_valid"}
-    if n_maps is not None:
+    from gan_transfer.families.lake_grid import HELD_OUT, check_lake_grid, identity, is_builtin_frozen_lake
+
+    if family is not None and not is_builtin_frozen_lake(family):
+        check_lake_grid(family, size, "family")
+        if n_maps is None:
+            raise ValueError(f"task family {family.name!r}: give n_maps, the training layouts to draw")
+        if (float(p), schedule, map_seed) != (0.8, "thesis", None):
+            raise ValueError(f"p, schedule and map_seed draw FrozenLake's maps; task family {family.name!r} draws "
+                             "its own layouts")
+        maps_cfg = {"source": "family", "family": identity(family), "set": "train", "n_maps": n_maps,
+                    "excluded_test_layouts": HELD_OUT}
+    elif n_maps is not None:
         check_fraction(p, "p (the probability of a frozen tile)")
         if schedule not in ("thesis", "fixed"):
             raise ValueError(f"unknown schedule {schedule!r}; expected 'thesis' or 'fixed'")
@@ -247,11 +269,19 @@ def _check_out_dir(out_dir: Path) -> None:
         raise ValueError(f"output folder {str(out_dir)!r} is not writable: {err}") from None
 
 
-def select_maps(config: dict[str, Any]) -> list[Map]:
-    """The maps a configuration names: every valid map, or ``n_maps`` distinct draws of ``generate_map``."""
+def select_maps(config: dict[str, Any], family: Any = None) -> list[Map]:
+    """The maps a configuration names: every valid map, ``n_maps`` distinct draws of ``generate_map``, or a task
+    family's ``n_maps`` training layouts (``family``: the family the configuration records)."""
     maps_cfg = config["maps"]
     if maps_cfg["source"] == "all_valid":
         return all_valid_maps(config["size"])
+    if maps_cfg["source"] == "family":
+        from gan_transfer.families.lake_grid import check_same_family, train_layouts
+
+        if family is None:
+            raise ValueError("this configuration draws a task family's layouts: give the family")
+        check_same_family(maps_cfg["family"], family, "the configuration")
+        return [as_map(m) for m in train_layouts(family, config["size"], maps_cfg["n_maps"])]
     rng = np.random.default_rng(maps_cfg["map_seed"])
     wanted = maps_cfg["n_maps"]
     chosen: dict[str, Map] = {}
@@ -515,6 +545,7 @@ def build_dataset(
     schedule: str = "thesis",
     map_seed: int | None = None,
     overwrite: bool = False,
+    family: Any = None,
 ) -> Dataset:
     """Solve every map of a size and save the dataset to ``out_dir/dataset.npz`` + ``dataset.json``.
 
@@ -548,6 +579,8 @@ def build_dataset(
     :param schedule: ``generate_map`` schedule of sampled maps.
     :param map_seed: seed of the sampled maps (``None``: ``seed``).
     :param overwrite: replace a finished dataset of another configuration in ``out_dir``.
+    :param family: a task family on FrozenLake's grid whose ``n_maps`` training layouts replace FrozenLake's maps
+        (:func:`resolve_config`); ``None`` or the built-in FrozenLake: FrozenLake's maps, as without it.
     :return: the dataset, as :func:`load_dataset` would return it.
     """
     started = time.perf_counter()
@@ -555,7 +588,7 @@ def build_dataset(
         size=size, episodes=episodes, timesteps=timesteps, restarts=restarts, reward=reward, solver=solver,
         learning_rate=learning_rate, gamma=gamma, epsilon=epsilon, max_steps=max_steps,
         failure_penalty=failure_penalty, seed=seed, split_seed=split_seed, test_fraction=test_fraction,
-        n_maps=n_maps, p=p, schedule=schedule, map_seed=map_seed,
+        n_maps=n_maps, p=p, schedule=schedule, map_seed=map_seed, family=family,
     )  # fmt: skip
     if executor not in EXECUTORS:
         raise ValueError(f"unknown executor {executor!r}; expected one of {EXECUTORS}")
@@ -566,7 +599,8 @@ def build_dataset(
     out = Path(out_dir)
     _check_out_dir(out)
     with lock_folder(out, "dataset folder"):  # one builder per folder: a second process fails here, naming this one
-        return _build_locked(out, config, workers, executor, address, chunk_size, progress, overwrite, started)
+        return _build_locked(out, config, workers, executor, address, chunk_size, progress, overwrite, started,
+                             family)
 
 
 def _remove_stale_temporaries(folder: Path) -> None:
@@ -578,7 +612,7 @@ def _remove_stale_temporaries(folder: Path) -> None:
 
 
 def _build_locked(out: Path, config: dict[str, Any], workers: int | None, executor: str, address: str | None,
-                  chunk_size: int, progress: bool, overwrite: bool, started: float) -> Dataset:
+                  chunk_size: int, progress: bool, overwrite: bool, started: float, family: Any = None) -> Dataset:
     """:func:`build_dataset`'s work, with the folder locked and every setting checked."""
     meta_path, data_path = out / META_FILE, out / DATA_FILE
     _remove_stale_temporaries(out)
@@ -590,7 +624,7 @@ def _build_locked(out: Path, config: dict[str, Any], workers: int | None, execut
             f"{str(out)!r} holds a dataset of another configuration; choose another folder or pass overwrite=True"
         )
 
-    maps = select_maps(config)
+    maps = select_maps(config, family)
     map_ids = ["".join(m) for m in maps]
     workers_used = workers or os.cpu_count() or 1
     work = out / f".work-{_config_key(config, map_ids, chunk_size)}"
@@ -692,7 +726,7 @@ def _expected_arrays(
         raise ValueError(f"{source}: config field 'test_fraction' is {fraction!r}; expected a number in [0, 1)")
     maps_cfg = config.get("maps")
     source_kind = maps_cfg.get("source") if isinstance(maps_cfg, dict) else None
-    if source_kind == "sampled":
+    if source_kind in ("sampled", "family"):
         n = _config_count(config, "maps.n_maps", source, 1, MAX_LOAD_BYTES)
     elif source_kind == "all_valid":
         _config_count(config, "size", source, 2, MAX_ENUMERATION_SIZE)
@@ -700,7 +734,8 @@ def _expected_arrays(
         if not 1 <= n <= 2 ** (n_states - 2):
             raise ValueError(f"{source}: {n} maps declared; {size}x{size} has at most {2 ** (n_states - 2)} boards")
     else:
-        raise ValueError(f"{source}: config field 'maps.source' is {source_kind!r}; expected 'all_valid' or 'sampled'")
+        raise ValueError(f"{source}: config field 'maps.source' is {source_kind!r}; expected 'all_valid', 'sampled' or "
+                         "'family'")
     if "n_maps" in meta and meta["n_maps"] != n:
         raise ValueError(f"{source}: dataset.json says {meta['n_maps']!r} maps, the config {n}")
     n_test = int(np.floor(fraction * n))  # split_maps' count

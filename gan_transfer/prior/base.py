@@ -40,6 +40,16 @@ def data_sha256(q_tables: np.ndarray, map_ids: Sequence[str] | None) -> str:
     return h.hexdigest()
 
 
+def dataset_family(data: Any) -> dict[str, Any] | None:
+    """The task family a dataset or training set records (``config["maps"]["family"]`` of a dataset built with
+    ``family=``, ``config["family"]`` of the any-size prior's training set); ``None``: FrozenLake's maps."""
+    config = getattr(data, "config", None)
+    if not isinstance(config, dict):
+        return None
+    maps = config.get("maps")
+    return config.get("family") or (maps.get("family") if isinstance(maps, dict) else None)
+
+
 class TablePrior(abc.ABC):
     """The contract every prior over Q-tables keeps (GAN, conditional GAN, Gaussian mixture), with the
     size checks, table validation and train-data bookkeeping they share.
@@ -133,6 +143,23 @@ class TablePrior(abc.ABC):
             path = path / f"{self._stem_prefix}_{self.size}x{self.size}"
         return save_checkpoint(self.to_tensors(), self.metadata(), path)
 
+    @property
+    def family(self) -> dict[str, Any] | None:
+        """The task family whose dataset the prior was trained on (the ``describe()`` its metadata's ``dataset``
+        record holds under ``family``); ``None``: FrozenLake's maps, as every prior trained before families."""
+        return (self.dataset_info or {}).get("family")
+
+    def check_trained_family(self, family: Any, what: str = "the prior") -> None:
+        """Refuse to use the prior on another family than the one it was trained on.
+
+        :param family: the task family it is used on (``None``: FrozenLake's maps).
+        :param what: the prior, for the error.
+        :raises ValueError: naming both families.
+        """
+        from gan_transfer.families.lake_grid import check_same_family
+
+        check_same_family(self.family, family, what)
+
     def _check_recorded_ids(self) -> None:
         """Refuse stored map ids whose hash differs from the one the metadata records."""
         for key, ids in (("train_ids_sha256", self.train_map_ids), ("test_ids_sha256", self.test_map_ids)):
@@ -189,6 +216,8 @@ class TablePrior(abc.ABC):
             info["file_sha256"] = meta.get("data_sha256")
             info["created"] = meta.get("created")
             info["path"] = None if getattr(data, "path", None) is None else str(data.path)
+            if dataset_family(data) is not None:  # a family's dataset: its identity (FrozenLake's: none, as ever)
+                info["family"] = dataset_family(data)
         else:
             train = self._check_tables(data, "train Q-tables")
             if train.ndim != 3:

@@ -42,7 +42,7 @@ from gan_transfer.envs.knowledge import (
     check_knowledge,
 )
 from gan_transfer.envs.model import build_model
-from gan_transfer.prior.base import _jsonable, data_sha256
+from gan_transfer.prior.base import _jsonable, data_sha256, dataset_family
 from gan_transfer.prior.checkpoint import (
     TensorLayout,
     check_format,
@@ -533,6 +533,8 @@ class ConditionalPolicyGAN(ConditionalTablePrior):
             "test_ids_sha256": ids_sha256(self.test_map_ids),
             "path": None if getattr(data, "path", None) is None else str(data.path),
         }
+        if dataset_family(data) is not None:  # a family's dataset: its identity (FrozenLake's priors: none, as ever)
+            self.dataset_info["family"] = dataset_family(data)
         self._build(seed)
         self.untrained = False
         dev = self.device

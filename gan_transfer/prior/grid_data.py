@@ -4,6 +4,9 @@
   validation maps); its validation and test maps are recorded as held out.
 - 5x5 and up: the first ``n_maps`` distinct maps of the ``"train"`` set of :mod:`gan_transfer.envs.map_sets`
   (a documented seed range of the env's generator, deduplicated by content).
+- With ``family`` (a task family on FrozenLake's grid, :mod:`gan_transfer.families.lake_grid`), every size, 4x4
+  included: the family's first ``n_maps`` training layouts (:func:`~gan_transfer.families.lake_grid.train_layouts`),
+  and ``config["family"]`` records its ``describe()``.
 
 Each map's table is its exact discounted Q* (:func:`gan_transfer.envs.model.optimal_q_tables`) at
 ``gamma`` (0.99 by default: at the dataset's 0.95 the greedy policy of Q* reaches only 0.80 of the
@@ -77,12 +80,15 @@ class GridTrainingSet:
     def info(self) -> dict[str, Any]:
         """The checkpoint's ``dataset`` record: counts, id hashes and the build configuration."""
         train = sorted(i for v in self.ids("train").values() for i in v)
-        return {
+        info = {
             "gamma": self.gamma,
             "n_train_by_size": {str(n): len(self.maps[n]) for n in self.sizes},
             "train_ids_sha256": ids_sha256(train),
             "config": self.config,
         }
+        if self.config.get("family") is not None:  # a family's layouts: its identity (FrozenLake's: none, as ever)
+            info["family"] = self.config["family"]
+        return info
 
 
 def _four_by_four(source: Any) -> tuple[list[Map], dict[str, list[str]]]:
@@ -105,6 +111,7 @@ def build_training_set(
     four_by_four: Any = "conditional",
     check_maps: int = 200,
     log: Any = None,
+    family: Any = None,
 ) -> GridTrainingSet:
     """Build the any-size prior's training set.
 
@@ -118,6 +125,8 @@ def build_training_set(
     :param check_maps: maps per size on which the tables' greedy policy is compared with the optimum.
     :param log: ``print``-like callable for a line per size and part (:class:`~gan_transfer.progress.ProgressLog`),
         or ``None``.
+    :param family: a task family on FrozenLake's grid whose training layouts are the maps of every size
+        (``None`` or the built-in FrozenLake: the maps above).
     :return: the set; its ``config`` holds the timings and the discount check.
     """
     sizes = sorted({int(n) for n in sizes})
@@ -135,11 +144,22 @@ def build_training_set(
     config: dict[str, Any] = {"gamma": float(gamma), "masks_per_map": int(masks_per_map), "seed": int(seed),
                               "map_sets": {"salt": SALT, "train_seed_start": SEED_STARTS["train"]},
                               "sizes": {}}
+    from gan_transfer.families.lake_grid import check_lake_grid, identity, is_builtin_frozen_lake, train_layouts
+
+    family = None if is_builtin_frozen_lake(family) else family
+    if family is not None:  # every size on the family's grid, before any map is drawn
+        for n in sizes:
+            check_lake_grid(family, n, "family (the any-size prior)")
+        config["family"] = identity(family)
     say = progress_log(log)
     for k_size, n in enumerate(sizes, 1):
         t0 = time.perf_counter()
         say(f"training set {n}x{n} (size {k_size} of {len(sizes)}): maps")
-        if n == 4:
+        if family is not None:
+            maps[n] = [as_map(m) for m in train_layouts(family, n, n_maps)]
+            source = (f"the first {n_maps} training layouts of task family {family.name!r} (less its first test "
+                      "layouts: gan_transfer.families.lake_grid.train_layouts)")
+        elif n == 4:
             maps[n], ids = _four_by_four(four_by_four)
             held["val"][n], held["test"][n] = ids["val"], ids["test"]
             source = "the 4x4 conditional prior's fitted maps (the dataset's train split less its validation maps)"

@@ -53,6 +53,7 @@ def train_grid_prior(
     progress_bar: bool = False,
     overwrite: bool = False,
     log: Any = None,
+    family: Any = None,
 ) -> tuple[Any, dict[str, Any]]:
     """Build the training set, fit the prior and save it at ``out`` (a checkpoint stem).
 
@@ -73,9 +74,12 @@ def train_grid_prior(
     :param overwrite: replace an existing checkpoint at ``out``.
     :param log: ``print``-like callable for the stages' lines (:class:`~gan_transfer.progress.ProgressLog`), or
         ``None``.
+    :param family: a task family on FrozenLake's grid whose training layouts replace FrozenLake's maps at every size
+        (:func:`~gan_transfer.prior.grid_data.build_training_set`); ``None`` or the built-in FrozenLake: today's.
     :return: ``(prior, timings)``; timings in seconds: ``build`` (with its per-size parts) and ``train``.
     """
     check_settings(sizes, n_maps, masks_per_map)
+    check_family(family, sizes)
     paths = check_out(out, overwrite)
     from gan_transfer.prior.device import resolve_device
 
@@ -86,7 +90,8 @@ def train_grid_prior(
 
     say = progress_log(log)
     t0 = time.perf_counter()
-    data = build_training_set(sizes=sizes, n_maps=n_maps, masks_per_map=masks_per_map, seed=seed, log=log)
+    data = build_training_set(sizes=sizes, n_maps=n_maps, masks_per_map=masks_per_map, seed=seed, log=log,
+                              family=family)
     build = time.perf_counter() - t0
     limit = "" if max_seconds is None else f", at most {max_seconds:g} s"
     say(f"training set built in {build:.1f} s; training {steps:,} steps of {batch_size} maps{limit}")
@@ -120,6 +125,16 @@ def check_settings(sizes: Sequence[int], n_maps: int, masks_per_map: int) -> Non
         raise ValueError(f"--masks-per-map {masks_per_map} with --n-maps {n_maps} over --sizes "
                          f"{','.join(map(str, sizes))} makes {cells * int(masks_per_map):,} mask codes; at most "
                          f"{MAX_MASK_CELLS:,} fit in memory")
+
+
+def check_family(family: Any, sizes: Sequence[int]) -> None:
+    """Refuse, before any work, a family off FrozenLake's grid or without one of the sizes
+    (:func:`~gan_transfer.families.lake_grid.check_lake_grid`); ``None`` and the built-in FrozenLake pass."""
+    from gan_transfer.families.lake_grid import check_lake_grid, is_builtin_frozen_lake
+
+    if not is_builtin_frozen_lake(family):
+        for n in sizes:
+            check_lake_grid(family, int(n), "--family (the any-size prior)")
 
 
 def check_out(out: str | Path, overwrite: bool = False) -> tuple[Path, Path]:
@@ -168,6 +183,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="torch device of the training: cpu, cuda, cuda:<i> or auto")
     p.add_argument("--torch-threads", type=argtypes.positive_int(argtypes.MAX_THREADS), default=None,
                    help="torch CPU threads (default: torch's own choice)")
+    p.add_argument("--family", default=None, metavar="NAME|FILE.py:NAME",
+                   help="a task family on FrozenLake's grid (4 actions, one state per cell, FrozenLake's rules: "
+                        "ClusteredLake) whose training layouts are the maps of every --sizes, 4 included; recorded in "
+                        "the checkpoint (default: FrozenLake's maps, as without it; FrozenLake named gives the same)")
     p.add_argument("--overwrite", action="store_true", help="replace an existing checkpoint at --out")
     p.add_argument("--quiet", action="store_true", help="no progress bar or progress lines (on stderr)")
 
@@ -180,6 +199,12 @@ def command_line(args: argparse.Namespace, program: str) -> str:
              "--max-seconds", f"{args.max_seconds:g}", "--device", args.device]
     if args.torch_threads:
         parts += ["--torch-threads", str(args.torch_threads)]
+    from gan_transfer.families.lake_grid import is_builtin_frozen_lake
+
+    family = getattr(args, "family", None)
+    builtin = family == "FrozenLake" if isinstance(family, str) else is_builtin_frozen_lake(family)
+    if not builtin:  # the built-in FrozenLake named explicitly records today's command
+        parts += ["--family", shlex.quote(getattr(args, "family_spec", None) or str(getattr(family, "name", family)))]
     return " ".join(parts)
 
 
@@ -191,6 +216,12 @@ def run(args: argparse.Namespace, command: str) -> int:
     :raises ValueError: a check failed (the caller prints it as a usage error).
     """
     check_settings(args.sizes, args.n_maps, args.masks_per_map)
+    family = getattr(args, "family", None)
+    if isinstance(family, str):  # python -m gan_transfer.prior.grid_train: the name as typed (FILE.py:NAME runs)
+        from gan_transfer.families.loader import resolve_family
+
+        family = resolve_family(family)
+    check_family(family, args.sizes)
     check_out(args.out, args.overwrite)
     import torch
 
@@ -201,7 +232,8 @@ def run(args: argparse.Namespace, command: str) -> int:
     prior, timings = train_grid_prior(args.out, args.sizes, args.n_maps, args.masks_per_map, args.steps,
                                       args.batch_size, args.l1_weight, args.seed, args.max_seconds, args.device,
                                       command, progress_bar=not args.quiet, overwrite=args.overwrite,
-                                      log=ProgressLog(program_name(command), enabled=not args.quiet))
+                                      log=ProgressLog(program_name(command), enabled=not args.quiet),
+                                      family=family)
     print(f"training set built in {timings['build']:.1f} s; prior trained in {timings['train']:.1f} s "
           f"({prior.training_info['steps']} steps, {torch.get_num_threads()} torch threads); saved {args.out}")
     for n, secs in timings["build_by_size"].items():
