@@ -9,8 +9,8 @@ when it has exactly that grid and FrozenLake's rules: a :class:`~gan_transfer.fa
 family (a state per cell and direction, 3 actions) does not; porting the priors to it would change those two.
 
 A family's training layouts for these priors (:func:`train_layouts`) are the first ones of its ``"train"`` set
-(:meth:`~gan_transfer.families.base.TaskFamily.layout_set`), less, by content and symmetry, its first
-:data:`HELD_OUT` ``"test"`` layouts: the families benchmark evaluates on the test set, so a prior trained on these
+(:meth:`~gan_transfer.families.base.TaskFamily.layout_set`), less its first
+:data:`HELD_OUT` ``"test"`` layouts and their symmetric images (a transposed map is the same task): the families benchmark evaluates on the test set, so a prior trained on these
 layouts never meets one of its held-out layouts there (at up to :data:`HELD_OUT` layouts per family).
 """
 
@@ -116,4 +116,5 @@ def train_layouts(family: TaskFamily, size: int, n: int) -> list[Layout]:
         raise ValueError(f"task family {family.name!r} is unsplit at size {size} (only {family.n_layouts(size)} "
                          "distinct layouts, all evaluated): a prior trained on its layouts would have none held out")
     test = family.layout_set(size, "test", HELD_OUT)
-    return family.layout_set(size, "train", n, exclude=test)
+    # a test layout's symmetric images are the same task (same values, same lessons): left out too
+    return family.layout_set(size, "train", n, exclude=[img for t in test for img in family.symmetries(t)])
