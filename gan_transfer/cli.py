@@ -711,7 +711,10 @@ def _setup_benchmark(sub: argparse._SubParsersAction) -> None:
                    help=f"comma-separated rows (default: the preset's), any mix of: {', '.join(METHOD_SPECS)}. "
                         f"--preset families takes its own rows: {', '.join(FAMILIES_ROWS)} (prior needs the "
                         "family's layout prior: a MiniGrid family's shipped one, or family_<NAME> beside a family's "
-                        "file, as train-family-prior --out writes it)")
+                        "file, as train-family-prior --out writes it), and, on a family on FrozenLake's grid, the "
+                        "thesis's prior rows above (l2_*, disc_*, mix_*, cond_*, not search or sized ones) with a "
+                        "prior trained on the family's dataset, given by the row's prior flag (--prior, "
+                        "--conditional-prior, --any-size-prior, --mixture-prior)")
     p.add_argument("--seeds", type=at.positive_int(MAX_SEEDS), default=None,
                    help="override the preset's number of seeds (scale: every size's; default: the preset's)")
     p.add_argument("--n-maps", type=at.positive_int(MAX_BENCH_MAPS), default=None,

@@ -69,6 +69,12 @@ def test_each_prior_records_the_family_and_is_refused_elsewhere(built, lake):
         assert load_slot(str(stem), slot, kinds[slot], family=lake).family == identity(lake)
         with pytest.raises(ValueError, match="made on task family 'ClusteredLake', not on FrozenLake's maps"):
             load_slot(str(stem), slot, kinds[slot])  # the FrozenLake benchmark's slot
+    import gymnasium as gym
+
+    from gan_transfer import GANQLearning
+
+    with pytest.raises(ValueError, match="made on task family 'ClusteredLake', not on FrozenLake's maps"):
+        GANQLearning(gym.make("RandomisedFrozenLake-v0", size=4), prior=str(stems["gan"]))
     shipped = load_slot("default", "gan", "unconditional")  # FrozenLake's priors record no family, as ever
     assert shipped.family is None and "family" not in shipped.dataset_info
     with pytest.raises(ValueError, match="made on FrozenLake's maps .*, not on task family 'ClusteredLake'"):

@@ -260,6 +260,8 @@ class GANQLearning(QLearning):
             from gan_transfer.prior.registry import load_any_prior
 
             loaded = load_any_prior(prior)
+            if hasattr(loaded, "check_trained_family"):  # a prior of a family's dataset serves that family only
+                loaded.check_trained_family(None, f"the prior {prior_name(prior)} (on this FrozenLake env)")
         conditional = bool(getattr(loaded, "conditional", False)) or family is not None
         any_size = bool(getattr(loaded, "any_size", False))
         if requery_on_change is None:  # each conditional prior's benchmarked method (cond_any, cond_pull)

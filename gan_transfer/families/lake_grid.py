@@ -9,9 +9,9 @@ when it has exactly that grid and FrozenLake's rules: a :class:`~gan_transfer.fa
 family (a state per cell and direction, 3 actions) does not; porting the priors to it would change those two.
 
 A family's training layouts for these priors (:func:`train_layouts`) are the first ones of its ``"train"`` set
-(:meth:`~gan_transfer.families.base.TaskFamily.layout_set`), less its first
-:data:`HELD_OUT` ``"test"`` layouts and their symmetric images (a transposed map is the same task): the families benchmark evaluates on the test set, so a prior trained on these
-layouts never meets one of its held-out layouts there (at up to :data:`HELD_OUT` layouts per family).
+(:meth:`~gan_transfer.families.base.TaskFamily.layout_set`), less its first :data:`HELD_OUT` ``"test"`` layouts and
+their symmetric images (a transposed map is the same task): the families benchmark evaluates on the test set, so a
+prior trained on these layouts never meets one of its held-out layouts there (at up to :data:`HELD_OUT` per family).
 """
 
 from __future__ import annotations
