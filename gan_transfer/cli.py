@@ -218,8 +218,8 @@ def _cmd_dataset(args: argparse.Namespace) -> int:
     if family is not None and args.n_maps is None:
         return _cmd_family_dataset(args)
     if args.n_layouts is not None:
-        raise ValueError("--n-layouts counts a task family's layouts; FrozenLake's dataset (and the thesis's dataset "
-                         "of a family on FrozenLake's grid) takes --n-maps")
+        raise ValueError("--n-layouts counts a task family's layouts; FrozenLake's dataset takes --n-maps (as does "
+                         "the thesis's dataset of a family on FrozenLake's grid)")
     if family is not None:  # the thesis's dataset on a family's layouts: refused before any work off the grid
         _check_family_policy_dataset(args, family)
     args.size = 4 if args.size is None else args.size

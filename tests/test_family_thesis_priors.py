@@ -215,4 +215,4 @@ def test_a_prior_trained_on_a_held_out_layout_is_refused(lake, tmp_path):
     with pytest.raises(ValueError, match="row 'disc_pair': 1 of the 2 test maps were in the prior's training set"):
         fb.run_family(lake, 4, 200, tmp_path / "out", n_layouts=2, seeds=1, rows=("disc_pair",),
                       priors={"gan": str(tmp_path / "leaky")})
-    assert not (tmp_path / "out").exists() or not any((tmp_path / "out").rglob("*.npz"))
+    assert not (tmp_path / "out").exists()

@@ -619,10 +619,10 @@ def run_family(family: str | TaskFamily, size: int, timesteps: int, out: str | o
     check_entry_size(family, size, n_layouts, seeds)
     tuned_record = effective_record(family, size, timesteps, tuned_record)  # the record read, once
     specs = resolved_rows(family, size, timesteps, rows, tuned_record, priors)  # a missing search: before any work
-    folder = check_output_dir(family_folder(out, family, size), "families results folder")
     layouts = held_out_layouts(family, size, n_layouts)
     ids = [layout_id(x) for x in layouts]
-    _check_thesis_held_out(family, size, specs, ids)
+    _check_thesis_held_out(family, size, specs, ids)  # before the folder is made
+    folder = check_output_dir(family_folder(out, family, size), "families results folder")
     t0 = time.perf_counter()
     result = FamilyRun(folder, family, int(size), ids, grid)
     same = json.loads(json.dumps({"family": family.describe(), "size": int(size), "timesteps": int(timesteps),
