@@ -46,6 +46,7 @@ def built(tmp_path_factory):
     return root
 
 
+@pytest.mark.slow  # builds the module's dataset and its three priors (about 15 s on a loaded machine)
 def test_a_family_dataset_holds_its_training_layouts_and_records_the_family(built, lake):
     ds = load_dataset(built / "ds")
     assert ds.family == identity(lake) and ds.family["family"] == "ClusteredLake"
@@ -56,6 +57,7 @@ def test_a_family_dataset_holds_its_training_layouts_and_records_the_family(buil
     assert ds.q_tables.shape == (12, 16, 4) and len(ds.train_idx) + len(ds.test_idx) == 12
 
 
+@pytest.mark.slow  # the module's dataset and priors: seconds each, more on a loaded machine
 def test_each_prior_records_the_family_and_is_refused_elsewhere(built, lake):
     from gan_transfer.benchmark.priors import load_slot
 
@@ -81,6 +83,7 @@ def test_each_prior_records_the_family_and_is_refused_elsewhere(built, lake):
         shipped.check_trained_family(lake)
 
 
+@pytest.mark.slow  # the module's dataset and priors: seconds each, more on a loaded machine
 def test_train_commands_check_the_dataset_family(built, tmp_path, capsys):
     ds = str(built / "ds")
     for command in (["train-prior", "--no-tensorboard"], ["train-conditional-prior"], ["train-mixture-prior"]):
@@ -151,6 +154,7 @@ def test_family_dataset_options_refused(tmp_path, capsys):
         build_dataset(tmp_path / "api", size=4, family=resolve_family(LAKE), progress=False)
 
 
+@pytest.mark.slow  # three small training sets: about 7 s on a loaded machine
 def test_the_any_size_training_set_takes_the_family_layouts(lake):
     from gan_transfer.prior.grid_data import build_training_set
     from gan_transfer.prior.grid_train import command_line
@@ -175,6 +179,7 @@ def test_the_any_size_training_set_takes_the_family_layouts(lake):
     assert command_line(parser.parse_args(["--out", "p", "--family", LAKE]), "x").endswith(f"--family {LAKE}")
 
 
+@pytest.mark.slow  # the module's dataset and priors: seconds each, more on a loaded machine
 def test_thesis_rows_run_in_the_families_preset_with_the_family_priors(built, lake, tmp_path, capsys):
     from gan_transfer.benchmark import families as fb
 
