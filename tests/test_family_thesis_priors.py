@@ -221,3 +221,29 @@ def test_a_prior_trained_on_a_held_out_layout_is_refused(lake, tmp_path):
         fb.run_family(lake, 4, 200, tmp_path / "out", n_layouts=2, seeds=1, rows=("disc_pair",),
                       priors={"gan": str(tmp_path / "leaky")})
     assert not (tmp_path / "out").exists()
+
+
+def test_an_unsplit_family_gives_its_distinct_layouts(tmp_path):
+    from gan_transfer.families.frozen_lake import FrozenLakeFamily
+
+    few = [("SFF", "FFF", "FFG"), ("SFF", "FHF", "FFG"), ("SHF", "FFF", "FFG"), ("SFF", "FFH", "FFG"),
+           ("SFH", "FFF", "FFG")]
+
+    class FewLakes(FrozenLakeFamily):  # five 3x3 maps, distinct up to transposition: unsplit
+        name = "FewLakes"
+        sizes = (3,)
+
+        def generate(self, size, seed):
+            return few[int(np.random.default_rng(seed).integers(len(few)))]
+
+        def n_layouts(self, size):
+            return len(few)
+
+    family = FewLakes()
+    ds = build_dataset(tmp_path / "few", size=3, n_maps=4, episodes=5, restarts=1, workers=1, progress=False,
+                       family=family)
+    assert ds.config["maps"]["set"] == "all" and ds.map_ids == ["".join(m) for m in family.all_layouts(3)[:4]]
+    with pytest.raises(ValueError, match="has 5 distinct layouts at size 3; n_maps is 6"):
+        build_dataset(tmp_path / "six", size=3, n_maps=6, progress=False, family=family)
+    with pytest.raises(ValueError, match="unsplit at size 3"):
+        train_layouts(family, 3, 2)  # the any-size prior's layouts: none would be held out

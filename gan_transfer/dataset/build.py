@@ -174,7 +174,8 @@ def resolve_config(
     Execution settings (executor, workers, chunk size) are not part of it: they do not change the data.
     With ``family`` (a task family on FrozenLake's grid other than the built-in FrozenLake,
     :func:`gan_transfer.families.lake_grid.check_lake_grid`), the maps are the family's ``n_maps`` training
-    layouts (:func:`gan_transfer.families.lake_grid.train_layouts`) and ``maps`` records the family's
+    layouts (:func:`gan_transfer.families.lake_grid.train_layouts`; an unsplit family: the first ``n_maps`` of its
+    distinct layouts, every one of which its benchmark evaluates on) and ``maps`` records the family's
     ``describe()``; ``p``, ``schedule`` and ``map_seed`` are FrozenLake's and are refused with it.
     Raises a ValueError naming the first bad setting.
     """
@@ -207,8 +208,10 @@ def resolve_config(
         if (float(p), schedule, map_seed) != (0.8, "thesis", None):
             raise ValueError(f"p, schedule and map_seed draw FrozenLake's maps; task family {family.name!r} draws "
                              "its own layouts")
-        maps_cfg = {"source": "family", "family": identity(family), "set": "train", "n_maps": n_maps,
-                    "excluded_test_layouts": HELD_OUT}
+        # a split family: its training layouts, its test set held out; an unsplit one: its distinct layouts, all
+        split = family.is_split(size)
+        maps_cfg = {"source": "family", "family": identity(family), "set": "train" if split else "all",
+                    "n_maps": n_maps, **({"excluded_test_layouts": HELD_OUT} if split else {})}
     elif n_maps is not None:
         check_fraction(p, "p (the probability of a frozen tile)")
         if schedule not in ("thesis", "fixed"):
@@ -281,6 +284,12 @@ def select_maps(config: dict[str, Any], family: Any = None) -> list[Map]:
         if family is None:
             raise ValueError("this configuration draws a task family's layouts: give the family")
         check_same_family(maps_cfg["family"], family, "the configuration")
+        if maps_cfg["set"] == "all":  # an unsplit family: the first n_maps of its distinct layouts
+            layouts = family.all_layouts(config["size"])
+            if len(layouts) < maps_cfg["n_maps"]:
+                raise ValueError(f"task family {family.name!r} has {len(layouts)} distinct layouts at size "
+                                 f"{config['size']}; n_maps is {maps_cfg['n_maps']}")
+            return [as_map(m) for m in layouts[:maps_cfg["n_maps"]]]
         return [as_map(m) for m in train_layouts(family, config["size"], maps_cfg["n_maps"])]
     rng = np.random.default_rng(maps_cfg["map_seed"])
     wanted = maps_cfg["n_maps"]
