@@ -950,6 +950,9 @@ def _cmd_tune(args: argparse.Namespace) -> int:
                              threads=args.threads)
     command = _tune_command(args)  # a bad --grid is refused before the dataset is read
     ds = load_dataset(args.dataset)
+    if ds.family is not None:  # its priors would serve that family only, and tune runs on FrozenLake's maps
+        raise ValueError(f"--dataset {args.dataset} holds task family {ds.family.get('family')!r}'s layouts; tune "
+                         "searches on FrozenLake's validation maps, so it takes a FrozenLake dataset")
     result = run_tune(ds, grid=args.grid, training=training, timesteps=args.timesteps, eval_every=args.eval_every,
                       seeds=args.seeds, n_maps=args.n_maps, work=args.work, record=args.record, name=args.name,
                       command=command, dataset_command=_dataset_command(ds.config, args.dataset), note=args.note,

@@ -91,6 +91,7 @@ def test_train_commands_check_the_dataset_family(built, tmp_path, capsys):
         assert "was made on task family 'ClusteredLake', not on FrozenLake's maps" in capsys.readouterr().err
     assert main(["verify-prior", "--dataset", ds, "--prior", "default", "--samples", "2"]) == 2
     assert "made on FrozenLake's maps" in capsys.readouterr().err
+    assert "tune searches on FrozenLake's validation maps" in main_err(["tune", "--dataset", ds], capsys)
     assert not (tmp_path / "x").exists() or not any((tmp_path / "x").iterdir())
 
 
