@@ -4,7 +4,9 @@ One resumable folder per family and size, ``<out>/<family>_<size>/``: ``runs/<ro
 atomically as soon as a row's seeds are computed; a rerun reuses the files of the same configuration and refuses
 those of another one) and ``config.json``. A row's configuration hash covers its settings, the budget and the
 evaluation grid, the layouts, and the family's :meth:`~gan_transfer.families.base.TaskFamily.describe` (its
-name, class, parameters and the sha256 of its source file).
+identity: name, class, parameters, version, a digest of the layouts it draws and its sampler; never its file's
+bytes). A folder written under a family's legacy identity (its source file's sha256, before versions) is migrated
+in place when a run resumes it (:func:`gan_transfer.benchmark.family_migrate.migrate_family_folder`).
 
 The rows (:data:`FAMILY_ROWS`):
 
@@ -383,7 +385,14 @@ def held_out_layouts(family: TaskFamily, size: int, n: int) -> list[tuple[str, .
 
 def config_hash(family: TaskFamily, row: FamilyRow, timesteps: int, grid: np.ndarray, ids: Sequence[str]) -> str:
     """A row's configuration hash: its settings, the budget, the grid, the layouts and the family's describe()."""
-    blob = json.dumps({"family": family.describe(), "row": row.settings(), "timesteps": int(timesteps),
+    return row_hash(family.describe(), row.settings(), timesteps, grid, ids)
+
+
+def row_hash(identity: Mapping[str, Any], settings: Mapping[str, Any], timesteps: int, grid: Sequence[int],
+             ids: Sequence[str]) -> str:
+    """:func:`config_hash` of a family identity and a row's settings as plain data (what ``config.json`` records):
+    the migration recomputes a row's hash under its legacy identity and its identity today with it."""
+    blob = json.dumps({"family": identity, "row": settings, "timesteps": int(timesteps),
                        "grid": [int(t) for t in grid], "layouts": list(ids), "format": FAMILY_RESULT_FORMAT},
                       sort_keys=True, default=str)
     return hashlib.sha256(blob.encode()).hexdigest()[:16]

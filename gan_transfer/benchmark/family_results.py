@@ -249,3 +249,31 @@ def check_family_config(path: str | os.PathLike, config: Mapping[str, Any]) -> d
         raise ValueError(f"families config {str(path)!r} is of another run (its {', '.join(differ)} differ); "
                          "use another --out, or delete the folder to start again")
     return dict(old["rows"])
+
+
+def rehash_row_result(path: str | os.PathLike, old: Sequence[str], new: str) -> bool:
+    """Give a result file made under a family's legacy identity its configuration hash today (the migration).
+
+    Every array but ``config_hash`` is written back as read (checked first, :func:`read_row_result`); the file is
+    replaced atomically and its provenance record is kept (what made the result has not changed).
+
+    :param path: the file.
+    :param old: the hashes it may carry (the row's legacy ones).
+    :param new: the row's hash today.
+    :return: whether the file was rewritten (``False``: it already carries ``new``).
+    :raises ValueError: a missing or damaged file, or one carrying another hash than ``old`` or ``new``.
+    """
+    path = Path(path)
+    out = read_row_result(path)
+    if out is None:
+        raise ValueError(f"result file {str(path)!r} does not exist")
+    stored = str(out["config_hash"])
+    if stored == new:
+        return False
+    if stored not in old:
+        raise ValueError(f"result file {str(path)!r} carries configuration hash {stored}, neither its row's hash "
+                         f"today ({new}) nor a legacy one ({', '.join(old) or 'none'}): it is of another "
+                         "configuration")
+    arrays = {**out, "config_hash": np.array(new)}
+    atomic_write(path, lambda fh: np.savez_compressed(fh, **{name: arrays[name] for name in _KINDS}))
+    return True

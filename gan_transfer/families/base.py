@@ -15,7 +15,9 @@ MiniGrid's ``LavaCrossingS9N2`` and ``LavaCrossingS9N3`` are two). A family:
 - says what an agent learns of its layout from one of its own transitions, never by reading the layout
   (:meth:`TaskFamily.knowledge`, a :class:`Knowledge` tracker);
 - makes a gymnasium env for a layout (:meth:`TaskFamily.make_env`) and names its registered ids;
-- optionally, draws layouts consistent with what an agent knows (:meth:`TaskFamily.conditional_sampler`).
+- optionally, draws layouts consistent with what an agent knows (:meth:`TaskFamily.conditional_sampler`);
+- declares a :attr:`TaskFamily.version`, and is named everywhere by :meth:`TaskFamily.describe`, its identity
+  (:mod:`gan_transfer.families.identity`): never by the bytes of its source file.
 
 A family that breaks the contract (a layout of the wrong shape, an unknown tile, an unsupported size, a model
 whose rows do not sum to 1, a start that cannot reach a goal) gets a ``ValueError`` naming the family and the
@@ -24,11 +26,8 @@ broken rule, before any work.
 
 from __future__ import annotations
 
-import hashlib
-import inspect
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Iterable, Mapping, Sequence
-from pathlib import Path
 from types import MappingProxyType
 from typing import Any, Protocol, runtime_checkable
 
@@ -97,6 +96,13 @@ class TaskFamily(ABC):
     :cvar env_ids: the gymnasium ids registered for the family (``gym.make(id, ...)``).
     :cvar free_tile: the tile an unknown cell is assumed to be when planning on knowledge (the model-based
         yardstick's "free" tile: FrozenLake's frozen ``F``, MiniGrid's empty floor ``F``); empty: not stated.
+    :cvar version: the family's version, a positive integer in its identity (:meth:`describe`). **Bump it when
+        its generator, its rules (the exact model, the env, the step limit, the rewards), its knowledge rule or
+        its conditional sampler change** what any stage computes; leave it when only comments, names or speed
+        change. A bump changes every configuration hash of the family (its results are recomputed) and makes a
+        tuned record, dataset or layout prior of the old version an error naming both identities; a generator
+        change that is not declared still shows in the identity's digest of drawn layouts, the other changes
+        do not.
     """
 
     name: str = ""
@@ -107,6 +113,7 @@ class TaskFamily(ABC):
     tile_knowledge: Mapping[str, str] = MappingProxyType({})
     env_ids: tuple[str, ...] = ()
     free_tile: str = ""
+    version: int = 1
     #: the sets :meth:`layout_set` names
     set_names: tuple[str, ...] = tuple(SET_STARTS)
 
@@ -118,11 +125,17 @@ class TaskFamily(ABC):
         return {}
 
     def describe(self) -> dict[str, Any]:
-        """What names the family in a config and its hash: name, class, parameters and the source's sha256."""
-        source = inspect.getsourcefile(type(self))
-        digest = hashlib.sha256(Path(source).read_bytes()).hexdigest() if source else None
-        return {"family": self.name, "class": f"{type(self).__module__}.{type(self).__qualname__}",
-                "params": self.params(), "source_sha256": digest}
+        """The family's identity, what names it in a config, its hash, a tuned record, a dataset and a prior.
+
+        Its name, class (``module.qualname``; ``file:qualname`` for a class of a family file), :meth:`params`,
+        :attr:`version`, ``layouts_sha256`` (the sha256 of the layouts :meth:`generate` draws from seeds 0-3 at
+        each supported size up to 16, its smallest size if none is) and ``sampler`` (which class's
+        :meth:`conditional_sampler` it uses), as plain JSON data (:func:`gan_transfer.families.identity.identity`;
+        computed once per object and parameters). No file's bytes: a comment changes nothing.
+        """
+        from gan_transfer.families.identity import identity
+
+        return identity(self)
 
     # --- layouts -----------------------------------------------------------------------------------------
     def check_size(self, size: int) -> int:
