@@ -24,7 +24,8 @@ setup(
     # the shipped priors live in a data-only folder (no __init__.py), listed so that setuptools installs it
     packages=[*find_packages(include=["gan_transfer", "gan_transfer.*"]), PRETRAINED],
     # the tuned baselines' record (gan-transfer tune-baselines), read by the benchmark's *_sized rows
-    package_data={PRETRAINED: ["*.json", "*.safetensors", "README.md"], "gan_transfer.benchmark": ["*.json"]},
+    package_data={PRETRAINED: ["*.json", "*.safetensors", "README.md"], "gan_transfer.benchmark": ["*.json"],
+                  "gan_transfer.families": ["*.json"]},
     python_requires=">=3.11",
     install_requires=[
         # 1.3: toy-text's renderer is pygame-ce, as minigrid's (pip must never mix pygame with pygame-ce)

@@ -17,6 +17,7 @@ A family is code: a folder of a family that is not registered is read only when 
 from __future__ import annotations
 
 import argparse
+import json
 from pathlib import Path
 
 from gan_transfer.benchmark.families import (
@@ -43,9 +44,10 @@ def family_run(folder: Path, named: dict[str, object]) -> FamilyRun:
     # a name read from a file: registered families only (a FILE.py:NAME here would run a file the folder chose)
     family = named.get(name) or resolve_family(name, allow_file=False)
     if family.describe() != config["family"]:
-        raise ValueError(f"{folder}/config.json was made by another version of family {name!r} "
-                         f"(source sha256 {config['family'].get('source_sha256')}, now "
-                         f"{family.describe().get('source_sha256')})")
+        raise ValueError(f"{folder}/config.json was made for task family identity "
+                         f"{json.dumps(config['family'], sort_keys=True)}; family {name!r} is now "
+                         f"{json.dumps(family.describe(), sort_keys=True)} (a folder of its legacy identity is "
+                         "migrated by python benchmarks/migrate_family_hashes.py FOLDER)")
     timesteps, size, ids = int(config["timesteps"]), int(config["size"]), [str(i) for i in config["layout_ids"]]
     grid = evaluation_grid(timesteps)
     if [int(t) for t in grid] != [int(t) for t in config["grid"]]:

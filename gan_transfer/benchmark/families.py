@@ -487,7 +487,12 @@ def family_folder(out: str | os.PathLike, family: TaskFamily, size: int) -> Path
 def effective_record(family: TaskFamily, size: int, timesteps: int,
                      tuned_record: str | os.PathLike | None) -> str | os.PathLike | None:
     """The tuned-baselines record the learning rows read: the one given, else the shipped one where it holds a search
-    of (family, size, budget), else ``None`` (the tuned-vanilla settings, which the rows' labels say)."""
+    of (family, size, budget), else ``None`` (the tuned-vanilla settings, which the rows' labels say).
+
+    :raises ValueError: the shipped record holds a search of the family's name, size and budget made for another
+        identity of the family (another version, other parameters or layouts), naming both identities: the rows
+        never fall back to untuned settings silently.
+    """
     from gan_transfer.benchmark.tune_family import holds_search
 
     if tuned_record is not None:
@@ -569,6 +574,9 @@ def run_family(family: str | TaskFamily, size: int, timesteps: int, out: str | o
     same = json.loads(json.dumps({"family": family.describe(), "size": int(size), "timesteps": int(timesteps),
                                   "layout_ids": ids, "grid": [int(t) for t in grid]}, sort_keys=True, default=str))
     with lock_folder(folder, "families results folder"):
+        from gan_transfer.benchmark.family_migrate import migrate_if_legacy
+
+        migrate_if_legacy(folder, family, log)  # a folder of the family's legacy identity is reused, migrated
         earlier = check_family_config(folder / "config.json", same)  # a damaged or foreign config.json: before work
         expect = row_expect(family, layouts, ids, grid)
         hashes = result.hashes

@@ -220,3 +220,27 @@ def migrate_prior_metadata(path: str | os.PathLike, family: TaskFamily,
     meta["family_describe"] = family.describe()
     write_text_atomic(path, json.dumps(meta, indent=2, sort_keys=True, allow_nan=False) + "\n")
     return True
+
+
+def migrate_if_legacy(folder: str | os.PathLike, family: TaskFamily, log: Any = None) -> bool:
+    """Migrate a families results folder whose ``config.json`` names a legacy identity of the family (a resumed
+    run's first step); a folder of the identity today, of another family or without a config is left as it is
+    (:func:`~gan_transfer.benchmark.family_results.check_family_config` judges it next).
+
+    :return: whether it was migrated.
+    """
+    from gan_transfer.benchmark.family_results import MAX_CONFIG_BYTES
+    from gan_transfer.families.identity import is_legacy
+    from gan_transfer.jsonio import read_json
+
+    path = Path(folder) / "config.json"
+    if not path.is_file():
+        return False
+    try:
+        config = read_json(path, "families config", max_bytes=MAX_CONFIG_BYTES, expect=None)
+    except ValueError:
+        return False  # damaged: check_family_config names it
+    if not isinstance(config, dict) or not is_legacy(config.get("family"), family):
+        return False
+    migrate_family_folder(folder, family, log=log)
+    return True

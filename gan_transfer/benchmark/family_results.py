@@ -246,7 +246,11 @@ def check_family_config(path: str | os.PathLike, config: Mapping[str, Any]) -> d
         raise ValueError(f"families config {str(path)!r} is damaged: {problem}; {fix}")
     differ = [k for k in ("family", "size", "timesteps", "layout_ids", "grid") if old[k] != config[k]]
     if differ:
-        raise ValueError(f"families config {str(path)!r} is of another run (its {', '.join(differ)} differ); "
+        import json
+
+        named = (f" (written for task family identity {json.dumps(old['family'], sort_keys=True)}; this run's is "
+                 f"{json.dumps(config['family'], sort_keys=True)})" if "family" in differ else "")
+        raise ValueError(f"families config {str(path)!r} is of another run (its {', '.join(differ)} differ){named}; "
                          "use another --out, or delete the folder to start again")
     return dict(old["rows"])
 

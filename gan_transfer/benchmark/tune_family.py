@@ -128,9 +128,27 @@ def read_family_record(path: str | os.PathLike) -> dict[str, Any]:
 
 def find_family_search(record: str | os.PathLike, family: TaskFamily, size: int,
                        budget: int) -> dict[str, Any] | None:
-    """A family tuning record's search of this family (its describe()), size and budget, or ``None``."""
-    key = search_key({"family": family.describe(), "size": int(size), "budget": int(budget)})
-    return next((s for s in read_family_record(record)["searches"] if search_key(s) == key), None)
+    """A family tuning record's search of this family (its describe(), or a legacy identity of it), size and
+    budget, or ``None`` when the record holds no search of the family's name at that size and budget.
+
+    :raises ValueError: the record holds a search of the family's name, size and budget made for another identity
+        of it (another version, other parameters or layouts), naming both: never silently ignored, which would
+        leave the learning rows untuned.
+    """
+    from gan_transfer.families.identity import check_identity
+
+    searches = [s for s in read_family_record(record)["searches"]
+                if s["family"].get("family") == family.name and s["size"] == int(size) and s["budget"] == int(budget)]
+    for search in searches:
+        try:
+            check_identity(search["family"], family, f"the search of {family.name} {size}x{size} T={budget:,} "
+                           f"in {record}")
+        except ValueError:
+            if search is searches[-1]:
+                raise
+            continue
+        return search
+    return None
 
 
 def holds_search(record: str | os.PathLike, family: TaskFamily, size: int, budget: int) -> bool:
@@ -151,7 +169,7 @@ def family_tuned_settings(record: str | os.PathLike, family: TaskFamily, kind: s
     if search is not None:
         return dict(search["baseline_kinds"][kind]["chosen"]["settings"])
     raise ValueError(f"the record {record} holds no search of task family {family.name!r} at {size}x{size} and "
-                     f"{budget:,} timesteps (or of another version of its source); run `gan-transfer tune-baselines "
+                     f"{budget:,} timesteps; run `gan-transfer tune-baselines "
                      f"--family {family.name} --sizes {size} --budget {budget}`")
 
 
@@ -176,6 +194,26 @@ def _candidate_row(kind: str, cand: Any) -> FamilyRow:
     return replace(base, name=cand.name, spec=replace(base.spec, name=cand.name, q_overrides=cand.settings))
 
 
+def _adopt_legacy(work: Path, name: str, seeds: int, family: TaskFamily, row: FamilyRow, budget: int,
+                  tgrid: np.ndarray, ids: list[str], chash: str) -> None:
+    """Give a candidate's run files made under a legacy identity of the family its hash today (they are reused)."""
+    from gan_transfer.benchmark.families import row_hash
+    from gan_transfer.benchmark.family_results import read_row_result, rehash_row_result
+    from gan_transfer.families.identity import legacy_identities
+
+    paths = [p for p in (result_path(work, name, s) for s in range(seeds)) if p.exists()]
+    if not paths:
+        return
+    olds = [row_hash(o, json.loads(json.dumps(row.settings(), default=str)), budget, tgrid, ids)
+            for o in legacy_identities(family)]
+    for path in paths:
+        try:
+            if str(read_row_result(path)["config_hash"]) in olds:
+                rehash_row_result(path, olds, chash)
+        except ValueError:
+            pass  # damaged: reusable_row_result names it and recomputes it
+
+
 def _search_kind(family: TaskFamily, kind: str, grid: Mapping[str, Sequence[Any]], inherited: Mapping[str, Any],
                  layouts: list, ids: list[str], seeds: int, budget: int, work: Path, opt: np.ndarray,
                  log: Any) -> dict[str, Any]:
@@ -187,6 +225,7 @@ def _search_kind(family: TaskFamily, kind: str, grid: Mapping[str, Sequence[Any]
         t0 = time.perf_counter()
         row = _candidate_row(kind, c)
         chash = config_hash(family, row, budget, tgrid, ids)
+        _adopt_legacy(work, c.name, seeds, family, row, budget, tgrid, ids, chash)
         # a damaged candidate file is recomputed (named in a warning), one of another configuration refused
         per_seed = {s: reusable_row_result(result_path(work, c.name, s), chash, expect) for s in range(seeds)}
         missing = [s for s, r in per_seed.items() if r is None]

@@ -287,7 +287,7 @@ def load_family_dataset(path: str | os.PathLike, family: TaskFamily) -> FamilyDa
     """Load a family dataset, checked: the data's SHA-256, the family, every header before its data, the values.
 
     :param path: the folder :func:`build_family_dataset` wrote (or one of its files).
-    :param family: the family it must have been built with (its name, parameters and source's sha256).
+    :param family: the family it must have been built with (its identity, or a legacy identity of it).
     :raises FileNotFoundError: no ``dataset.npz`` there.
     :raises ValueError: naming the file and what is damaged or inconsistent.
     """
@@ -316,10 +316,9 @@ def load_family_dataset(path: str | os.PathLike, family: TaskFamily) -> FamilyDa
         config = parse_json(str(npz.read("config_json")), f"{src} config_json")
         if not isinstance(config, dict) or config.get("kind") != KIND or config != meta.get("config"):
             raise ValueError(f"{src}: its config is not a family dataset's, or differs from {meta_path.name}'s")
-        built = config.get("family")
-        if built != family.describe():
-            raise ValueError(f"{src} was built with task family {built!r}; given {family.describe()!r} (another "
-                             "family, other parameters, or its source changed)")
+        from gan_transfer.families.identity import check_identity
+
+        check_identity(config.get("family"), family, f"the family dataset {src}")
         try:
             recheck = resolve_family_config(family, config.get("size"), config.get("n_layouts"),
                                             config.get("gamma"), config.get("seed"), config.get("masks_per_layout"),

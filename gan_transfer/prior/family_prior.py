@@ -114,11 +114,17 @@ class FamilyPrior:
     def check_family(self, family: TaskFamily, size: int | None = None) -> None:
         """Refuse a family (or size) this prior was not trained for.
 
-        :raises ValueError: naming the prior's family and the one asked for (or the sizes).
+        :raises ValueError: naming the prior's family and the one asked for (or the sizes), or the identity it was
+            trained for and the family's today (:func:`~gan_transfer.families.identity.check_identity`).
         """
         if family.name != self.family_name or tuple(family.knowledge_codes) != self.knowledge_codes:
             raise ValueError(f"this layout prior was trained on task family {self.family_name!r}; it cannot serve "
                              f"task family {family.name!r}")
+        if "family_describe" in self.metadata:  # its identity: another version of the family is refused
+            from gan_transfer.families.identity import check_identity
+
+            check_identity(self.metadata["family_describe"], family,
+                           f"this layout prior of task family {self.family_name!r}")
         if size is not None and size not in self.sizes:
             raise ValueError(f"this layout prior of task family {self.family_name!r} serves sizes "
                              f"{list(self.sizes)}; size {size} is not one of them")
