@@ -91,7 +91,8 @@ def test_frozen_lake_knowledge_env_and_sampler():
     assert len(drawn) == 3 and all(m[1][1] == "H" for m in drawn)
     assert all(family.check_layout(m) == m for m in drawn)
     description = family.describe()
-    assert description["family"] == "FrozenLake" and len(description["source_sha256"]) == 64
+    assert description["family"] == "FrozenLake" and description["version"] == 1
+    assert len(description["layouts_sha256"]) == 64 and "source_sha256" not in description
 
 
 def test_bad_layouts_name_the_family_and_rule():

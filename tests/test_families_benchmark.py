@@ -41,12 +41,12 @@ def test_tiny_run_resumes_and_reports(tmp_path):
     assert (tmp_path / "families_ratios.png").stat().st_size > 0
 
 
-def test_hash_covers_family_source(monkeypatch):
+def test_hash_covers_family_version(monkeypatch):
     family = get_family(FAMILY)
     grid = fb.evaluation_grid(100)
     row = fb.FAMILY_ROWS["model_based"]
     before = fb.config_hash(family, row, 100, grid, ["x"])
-    monkeypatch.setattr(type(family), "describe", lambda self: {"family": FAMILY, "source_sha256": "other"})
+    monkeypatch.setattr(type(family), "version", 2)
     assert fb.config_hash(family, row, 100, grid, ["x"]) != before
 
 

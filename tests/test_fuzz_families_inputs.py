@@ -184,6 +184,7 @@ def _marker_file(folder: Path, marker: Path, name: str = "Planted") -> Path:
 def test_the_example_family_is_the_repositorys_whatever_the_current_directory(tmp_path: Path,
                                                                            monkeypatch: pytest.MonkeyPatch) -> None:
     from gan_transfer.benchmark.families import EXAMPLE_FAMILY, resolve_family
+    from gan_transfer.families.identity import legacy_identity
 
     marker = tmp_path / "marker"
     _marker_file(tmp_path / "examples", marker, "ClusteredLake")
@@ -191,7 +192,7 @@ def test_the_example_family_is_the_repositorys_whatever_the_current_directory(tm
     family = resolve_family(EXAMPLE_FAMILY)
     assert not marker.exists()
     repo_file = REPO / "examples" / "clustered_lake.py"
-    assert family.describe()["source_sha256"] == hashlib.sha256(repo_file.read_bytes()).hexdigest()
+    assert legacy_identity(family)["source_sha256"] == hashlib.sha256(repo_file.read_bytes()).hexdigest()
     assert main(["benchmark", "--preset", "families", "--family", "ClusteredLake", "--n-maps", "100000",
                  "--seeds", "1000", "--out", str(tmp_path / "out")]) == 2  # resolved, then refused by its size
     assert not marker.exists()

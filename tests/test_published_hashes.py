@@ -30,12 +30,17 @@ Not covered, and why:
   made with defaults, no configuration hashes;
 - ``conditional_grad``, ``conditional_v0``, ``speed``, and the ``scale`` root: summaries, logs and reports only.
 
-What the hashes depend on besides settings: a families row's hash covers ``TaskFamily.describe()``, which holds the
-sha256 of the family's source file and its class's module path (for a family read from a file, a module name
-made of that file's digest), so a comment in ``gan_transfer/families/minigrid.py`` or ``examples/clustered_lake.py``
-changes it; ``tuned_family_baselines.json`` is keyed by the same ``describe()``, so such an edit also makes
-``effective_record`` return ``None`` and the learning rows fall back to untuned settings. A FrozenLake row's hash
-covers its prior's content hash (tensor bytes, not file bytes).
+What the hashes depend on besides settings: a families row's hash covers ``TaskFamily.describe()``, the family's
+identity (name, class, parameters, declared version, the sha256 of layouts drawn from fixed seeds and its sampler;
+:mod:`gan_transfer.families.identity`), never a file's bytes: a comment in ``gan_transfer/families/minigrid.py``
+changes no hash (``tests/test_family_identity.py``). ``tuned_family_baselines.json`` is keyed by the same
+identity; a search of another identity of the family is an error naming both, never a fallback to untuned
+settings. A FrozenLake row's hash covers its prior's content hash (tensor bytes, not file bytes).
+
+The identity used to hold the family's source file's sha256; ``benchmarks/migrate_family_hashes.py`` moved every
+published families row and tuning candidate to the explicit identity and recorded each old hash beside its new one
+in ``gan_transfer/families/identity_map.json``: (c) below recomputes every old hash under the published legacy
+identity and checks it maps to the row's hash today.
 """
 
 from __future__ import annotations
@@ -390,3 +395,64 @@ def test_every_published_entry_is_pinned() -> None:
     # a new published entry or search must get its pins here
     assert {(e.family.split(":")[-1], e.size, e.timesteps) for e in fb.FAMILIES_PRESET.entries} == set(FAMILY_CHOSEN)
     assert {(size, plan.timesteps) for size, plan in scale.SCALE_PLAN.items()} == set(TUNED_CHOSEN)
+
+
+# ------------------------------------------------- (c) the identity change: every published row's old -> new hash
+#: the source files' sha256 of the legacy identities every published families row was made under
+PUBLISHED_SOURCES = {"gan_transfer.families.minigrid.MiniGridFamily": "569a87b0a326c515477da5e4022bb3dfdcc10106bdce22"
+                     "1a08feb0c48c143fc7",
+                     "ClusteredLake": "a87b99f2ef75d01749ffc209dc65371cd62c0f9e3b4eb3a2255c36ddd29e2379"}
+#: published (folder, row) made under the explicit identity, so with no old hash (none yet)
+ROWS_AFTER_VERSIONS: frozenset[tuple[str, str]] = frozenset()
+
+
+def _published_legacy(family: TaskFamily) -> dict[str, Any]:
+    """The one legacy identity the map pairs with the family's identity today, checked to be the published one."""
+    from gan_transfer.families.identity import read_identity_map
+
+    olds = [p["old"] for p in read_identity_map()["identities"] if p["new"] == family.describe()]
+    assert len(olds) == 1, f"{family.name}: {len(olds)} legacy identities paired with its identity today"
+    cls = olds[0]["class"]  # a family file's class: a module named after the file's digest, then its name
+    source = PUBLISHED_SOURCES[cls] if cls in PUBLISHED_SOURCES else PUBLISHED_SOURCES[cls.rpartition(".")[2]]
+    assert olds[0]["source_sha256"] == source
+    return olds[0]
+
+
+def _mapped(folder: Path) -> dict[str, list[str]]:
+    from gan_transfer.families.identity import read_identity_map
+
+    return read_identity_map()["rows"][folder.relative_to(RESULTS.parent.parent).as_posix()]
+
+
+@pytest.mark.parametrize("entry", fb.FAMILIES_PRESET.entries, ids=_entry_id)
+def test_families_rows_old_hashes_map_to_new(entry: fb.FamilyEntry) -> None:
+    family = fb.resolve_family(entry.family)
+    folder = fb.family_folder(RESULTS / "families", family, entry.size)
+    config = read_config(folder)
+    legacy = _published_legacy(family)
+    mapped = _mapped(folder)
+    key = folder.relative_to(RESULTS.parent.parent).as_posix()
+    assert set(mapped) == {n for n in config["rows"] if (key, n) not in ROWS_AFTER_VERSIONS}
+    for name, row in config["rows"].items():
+        if (key, name) in ROWS_AFTER_VERSIONS:
+            continue
+        old = fb.row_hash(legacy, row["settings"], entry.timesteps, config["grid"], config["layout_ids"])
+        assert mapped[name] == [old, row["config_hash"]], f"{folder} row {name}"
+
+
+@pytest.mark.parametrize("search", _family_searches(), ids=lambda s: f"{s['family_name']}_{s['size']}_T{s['budget']}")
+def test_tune_family_candidates_old_hashes_map_to_new(search: dict[str, Any]) -> None:
+    family = _family_of(search)
+    size, budget = int(search["size"]), int(search["budget"])
+    legacy = _published_legacy(family)
+    grid = fb.evaluation_grid(budget)
+    grids = tune_q.parse_grid(None, size)
+    chosen = search["baseline_kinds"]["vanilla"]["chosen"]["settings"]
+    expected = {}
+    for kind in BASELINE_KINDS:
+        inherited = {k: chosen[k] for k in tune_q.INHERITED.get(kind, ())}
+        for cand in tune_q.candidates(kind, grids[kind], inherited):
+            row = _candidate_row(kind, cand)
+            expected[cand.name] = [fb.row_hash(legacy, plain(row.settings()), budget, grid, search["layout_ids"]),
+                                   fb.config_hash(family, row, budget, grid, search["layout_ids"])]
+    assert _mapped(RESULTS / "tune_baselines" / "families" / f"{family.name}_{size}_T{budget}") == expected
