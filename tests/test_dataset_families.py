@@ -58,7 +58,7 @@ def test_the_example_familys_dataset_and_its_rerun(tmp_path):
 def test_loading_checks_the_data_and_the_family(tmp_path):
     family = get_family("LavaGapS5")
     build_family_dataset(tmp_path / "gap", family, 5)
-    with pytest.raises(ValueError, match="built with task family"):
+    with pytest.raises(ValueError, match="made for task family identity"):
         load_family_dataset(tmp_path / "gap", get_family("LavaGapS6"))
     data = tmp_path / "gap" / "dataset.npz"
     raw = bytearray(data.read_bytes())

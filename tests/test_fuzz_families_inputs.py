@@ -55,7 +55,7 @@ FAMILY_FILES = {
 BAD_SPECS = [("nofile.py:Fam", "not a Python file"), ("x.txt:Fam", "not a Python file"), (":Fam", "FILE.py:NAME"),
              ("x.py:", "FILE.py:NAME"), ("x.py:1bad", "FILE.py:NAME"), ("NoSuchFamily", "unknown task family"),
              ("", "unknown task family")]
-#: layouts a user's FrozenLake family draws (dataset at the family's size 4 or 8): (generate's body, message)
+#: layouts a user's FrozenLake family of size 8 draws (its identity draws them too): (generate's body, message)
 DRAWN = {
     "wrongsize": ("return ('SFFF', 'FHFH', 'FFFH', 'HFFG')", "expected 8 x 8"),
     "swapped": ("return ('GFFFFFFF',) + ('FFFFFFFF',) * 6 + ('FFFFFFFS',)", "start is at"),
@@ -76,7 +76,7 @@ def _family_files(folder: Path) -> dict[str, str]:
     for stem, (body, _) in DRAWN.items():
         (folder / f"drawn_{stem}.py").write_text(
             "from gan_transfer.families.frozen_lake import FrozenLakeFamily\n"
-            f"class Fam(FrozenLakeFamily):\n    name = 'Drawn{stem}'\n    sizes = (4, 8)\n"
+            f"class Fam(FrozenLakeFamily):\n    name = 'Drawn{stem}'\n    sizes = (8,)\n"
             f"    def generate(self, size, seed):\n        {body}\n")
         specs[f"drawn_{stem}"] = f"{folder / f'drawn_{stem}'}.py:Fam"
     return specs

@@ -64,10 +64,19 @@ def identity_sizes(family: TaskFamily) -> list[int]:
 def layouts_sha256(family: TaskFamily) -> str:
     """sha256 of the layouts the family's generator draws from seeds ``0 .. IDENTITY_DRAWS - 1`` at each size of
     :func:`identity_sizes` (lines ``size:seed:layout id``): what its generator does, not how its file is written."""
+    from gan_transfer.families.layout_bounds import check_drawn
+
     lines = []
     for size in identity_sizes(family):
         for seed in range(IDENTITY_DRAWS):
-            lines.append(f"{size}:{seed}:{''.join(family.check_layout(family.generate(size, seed)))}\n")
+            try:  # the generator is the family's code: any failure is a clear error naming it
+                layout = family.generate(size, seed)
+            except ValueError:
+                raise
+            except Exception as err:
+                raise ValueError(f"task family {family.name!r}: generate(size={size}, seed={seed}) failed: "
+                                 f"{type(err).__name__}: {err}") from err
+            lines.append(f"{size}:{seed}:{''.join(check_drawn(family, layout, size, seed))}\n")
     return hashlib.sha256("".join(lines).encode()).hexdigest()
 
 
