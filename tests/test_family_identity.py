@@ -178,3 +178,26 @@ def test_a_folder_of_another_identity_is_refused_naming_both(tmp_path: Path) -> 
     with pytest.raises(ValueError, match='another run.*"version": 7.*"version": 1'):
         fb.run_family(family, ENTRY.size, ENTRY.timesteps, tmp_path, fb.FAMILIES_PRESET.n_layouts,
                       fb.FAMILIES_PRESET.seeds, rows=("model_based",))
+
+
+def test_tuning_candidates_of_the_legacy_identity_are_reused(tmp_path: Path) -> None:
+    from gan_transfer.benchmark.tune_family import find_family_search, run_tune_family
+
+    family = get_family(ENTRY.family)
+    name = f"{family.name}_{ENTRY.size}_T{ENTRY.timesteps}"
+    work = tmp_path / "work"
+    shutil.copytree(REPO / "benchmarks" / "results" / "tune_baselines" / "families" / name, work / name)
+    mapped = identity.read_identity_map()["rows"][f"benchmarks/results/tune_baselines/families/{name}"]
+    for path in (work / name / "runs").glob("*.npz"):  # back to the hashes they were published with
+        old, new = mapped[path.stem.rpartition("__seed")[0]]
+        rehash_row_result(path, [new], old)
+    shipped = find_family_search(fb.SHIPPED_FAMILY_RECORD, family, ENTRY.size, ENTRY.timesteps)
+    lines: list[str] = []
+    search = run_tune_family(family, ENTRY.size, ENTRY.timesteps, tmp_path / "record.json", work,
+                             n_layouts=len(shipped["layout_ids"]), seeds=shipped["seeds"], log=lines.append)
+    assert len(lines) == len(mapped) and all(f"(0 of {shipped['seeds']} seeds computed" in line for line in lines)
+    for kind, found in shipped["baseline_kinds"].items():  # the same search, from the same files
+        assert search["baseline_kinds"][kind]["chosen"] == found["chosen"]
+        assert search["baseline_kinds"][kind]["candidates"] == found["candidates"]
+    for path in (work / name / "runs").glob("*.npz"):
+        assert str(read_row_result(path)["config_hash"]) == mapped[path.stem.rpartition("__seed")[0]][1]
