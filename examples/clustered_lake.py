@@ -34,6 +34,7 @@ class ClusteredLake(FrozenLakeFamily):
 
     name = "ClusteredLake"
     sizes = (4, 6, 8)
+    version = 1  # bump it when the generator, FrozenLake's rules or clustered_lake_sampler.py change
 
     def generate(self, size: int, seed: int | Sequence[int]) -> Layout:
         size = self.check_size(size)

@@ -79,6 +79,8 @@ class FrozenLakeFamily(TaskFamily):
     env_ids = ("RandomisedFrozenLake-v0",)
     free_tile = "F"
     set_names = PLAIN_SETS + SYMMETRIC_SETS
+    #: bumped when the generator, the rules, the knowledge rule or the conditional sampler change
+    version = 1
 
     def __init__(self, p: float = 0.8, schedule: str = "thesis", reward: str = "sparse", is_slippery: bool = True,
                  max_steps: int | None = None) -> None:

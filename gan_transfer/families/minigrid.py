@@ -63,6 +63,8 @@ class MiniGridFamily(TaskFamily):
     knowledge_codes = KNOWLEDGE_CODES
     tile_knowledge = MappingProxyType({"S": "floor", "F": "floor", "W": "wall", "L": "lava", "G": "goal"})
     free_tile = "F"
+    #: bumped when the layouts read from MiniGrid, the rules, the knowledge rule or minigrid_sampler.py change
+    version = 1
 
     def __init__(self, name: str) -> None:
         if name not in MINIGRID_IDS:
