@@ -201,3 +201,22 @@ def test_tuning_candidates_of_the_legacy_identity_are_reused(tmp_path: Path) -> 
         assert search["baseline_kinds"][kind]["candidates"] == found["candidates"]
     for path in (work / name / "runs").glob("*.npz"):
         assert str(read_row_result(path)["config_hash"]) == mapped[path.stem.rpartition("__seed")[0]][1]
+
+
+def test_a_record_search_of_the_legacy_identity_is_the_familys_the_identity_todays_first(tmp_path: Path) -> None:
+    import copy
+
+    from gan_transfer.benchmark.tune_family import family_tuned_settings, read_family_record
+
+    family = get_family(ENTRY.family)
+    legacy = next(p["old"] for p in identity.read_identity_map()["identities"] if p["new"] == family.describe())
+    rec = read_family_record(fb.SHIPPED_FAMILY_RECORD)
+    search = next(s for s in rec["searches"] if s["family"] == family.describe() and s["size"] == ENTRY.size)
+    old = copy.deepcopy(search)
+    old["family"] = legacy
+    old["baseline_kinds"]["vanilla"]["chosen"]["settings"]["learning_rate"] = 0.5
+    chosen = search["baseline_kinds"]["vanilla"]["chosen"]["settings"]
+    path = tmp_path / "record.json"
+    for searches, expected in (([old, search], chosen), ([old], {**chosen, "learning_rate": 0.5})):
+        path.write_text(json.dumps({**rec, "searches": searches}))
+        assert family_tuned_settings(path, family, "vanilla", ENTRY.size, ENTRY.timesteps) == expected

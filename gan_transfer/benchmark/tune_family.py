@@ -135,20 +135,23 @@ def find_family_search(record: str | os.PathLike, family: TaskFamily, size: int,
         of it (another version, other parameters or layouts), naming both: never silently ignored, which would
         leave the learning rows untuned.
     """
-    from gan_transfer.families.identity import check_identity
+    from gan_transfer.families.identity import check_identity, same_family
 
-    searches = [s for s in read_family_record(record)["searches"]
-                if s["family"].get("family") == family.name and s["size"] == int(size) and s["budget"] == int(budget)]
-    for search in searches:
-        try:
-            check_identity(search["family"], family, f"the search of {family.name} {size}x{size} T={budget:,} "
-                           f"in {record}")
-        except ValueError:
-            if search is searches[-1]:
-                raise
-            continue
-        return search
+    searches = _searches_of(read_family_record(record), family.name, size, budget)
+    exact = [s for s in searches if s["family"] == family.describe()]
+    legacy = [s for s in searches if same_family(s["family"], family)]
+    if exact or legacy:
+        return (exact or legacy)[0]
+    if searches:  # of the family's name, size and budget, but another identity of it
+        check_identity(searches[0]["family"], family, f"the search of {family.name} {size}x{size} T={budget:,} in "
+                       f"{record}")
     return None
+
+
+def _searches_of(rec: Mapping[str, Any], name: str, size: int, budget: int) -> list[dict[str, Any]]:
+    """A checked record's searches of a family's name, size and budget (under any identity)."""
+    return [s for s in rec["searches"]
+            if s["family"].get("family") == name and s["size"] == int(size) and s["budget"] == int(budget)]
 
 
 def holds_search(record: str | os.PathLike, family: TaskFamily, size: int, budget: int) -> bool:
@@ -305,7 +308,11 @@ def run_tune_family(family: str | TaskFamily, size: int, budget: int, record: st
     # read, merge and write under the record folder's lock: a search another process wrote meanwhile is kept
     with lock_folder(record.parent, "tuned-baselines record folder", wait=RECORD_LOCK_WAIT):
         rec = read_family_record(record)  # checked again: another process may have written it meanwhile
-        rec["searches"] = [*(s for s in rec["searches"] if search_key(s) != search_key(search)), search]
+        from gan_transfer.families.identity import same_family
+
+        replaced = [s for s in _searches_of(rec, family.name, size, budget) if same_family(s["family"], family)]
+        rec["searches"] = [*(s for s in rec["searches"] if search_key(s) != search_key(search)
+                             and not any(s is r for r in replaced)), search]  # a legacy identity's search too
         write_text_atomic(record, json.dumps(rec, indent=1, sort_keys=True, default=str) + "\n")
     return search
 

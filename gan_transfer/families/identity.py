@@ -117,7 +117,10 @@ def identity(family: TaskFamily) -> dict[str, Any]:
 def legacy_identity(family: TaskFamily) -> dict[str, Any] | None:
     """The identity this family had before versions: its source file's sha256 (as the file is now) and, for a
     family file's class, a module named after that file's digest; ``None`` when its source cannot be found."""
-    source = inspect.getsourcefile(type(family))
+    try:
+        source = inspect.getsourcefile(type(family))
+    except (TypeError, OSError):  # a class with no source file (defined at a prompt)
+        return None
     if not source or not Path(source).is_file():
         return None
     digest = hashlib.sha256(Path(source).read_bytes()).hexdigest()

@@ -86,8 +86,9 @@ def load_family_file(spec: str) -> TaskFamily:
 
 
 def check_contract(family: TaskFamily, where: str) -> None:
-    """The class attributes every stage reads (name, tiles, sizes, n_actions), read once here where a failure is
-    the family's: a property that raises, a wrong type or an unsafe name is a ValueError naming ``where``."""
+    """The class attributes every stage reads (name, tiles, sizes, n_actions, version), read once here where a
+    failure is the family's: a property that raises, a wrong type or an unsafe name is a ValueError naming
+    ``where``."""
     try:
         name, tiles, sizes, n_actions = family.name, family.tiles, family.sizes, family.n_actions
     except Exception as err:
@@ -102,6 +103,12 @@ def check_contract(family: TaskFamily, where: str) -> None:
         raise ValueError(f"{where}: sizes is {sizes!r}; expected a tuple of integer sides in 2..64")
     if not hasattr(tiles, "keys") or not all(isinstance(t, str) and len(t) == 1 for t in tiles.keys()):
         raise ValueError(f"{where}: tiles is {tiles!r}; expected a mapping of one-letter tiles to their meanings")
+    from gan_transfer.families.identity import check_version
+
+    try:
+        check_version(family)
+    except ValueError as err:
+        raise ValueError(f"{where}: {err}") from None
 
 
 def resolve_registered(text: str) -> TaskFamily:
