@@ -10,6 +10,7 @@ import pytest
 import torch
 
 from gan_transfer.cli import main
+from gan_transfer.families.loader import load_family_file
 from gan_transfer.prior.family_prior import load_family_prior
 
 REPO = Path(__file__).resolve().parents[1]
@@ -23,12 +24,14 @@ def _family_with_prior(folder: Path, name: str, value: float | None) -> str:
     folder.mkdir(parents=True, exist_ok=True)
     (folder / f"{name.lower()}.py").write_text(FAMILY_FILE.format(name=name))
     prior = load_family_prior(EXAMPLE_PRIOR)
+    spec = f"{folder / name.lower()}.py:{name}"
     prior.metadata["family"] = name
+    prior.metadata["family_describe"] = load_family_file(spec).describe()  # relabelled: the family's identity
     if value is not None:
         weight = next(t for t in prior.network.state_dict().values() if t.is_floating_point())
         weight.view(-1)[3] = value
     prior.save(folder / f"family_{name}")
-    return f"{folder / name.lower()}.py:{name}"
+    return spec
 
 
 @pytest.mark.parametrize("value", [float("nan"), float("inf"), float("-inf")], ids=["nan", "inf", "-inf"])
