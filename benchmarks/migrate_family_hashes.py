@@ -65,6 +65,8 @@ class Families:
         for spec in extra:
             family = fb.resolve_family(spec)
             self.cache[family.name] = family
+        #: a user's families: their identities are not the repository's to record
+        self.users = set(self.cache)
 
     def __call__(self, name: str) -> TaskFamily:
         if name not in self.cache:
@@ -73,9 +75,9 @@ class Families:
         return self.cache[name]
 
 
-def record_pair(identity_map: dict[str, Any], stored: Any, family: TaskFamily) -> None:
-    """Pair a legacy identity found in a file with the family's identity today (once)."""
-    if not is_legacy(stored, family, identity_map):
+def record_pair(identity_map: dict[str, Any], stored: Any, family: TaskFamily, families: Families) -> None:
+    """Pair a legacy identity found in a file with a shipped family's identity today (once)."""
+    if family.name in families.users or not is_legacy(stored, family, identity_map):
         return
     pair = {"old": stored, "new": family.describe()}
     if pair not in identity_map["identities"]:
@@ -116,7 +118,7 @@ def main(argv: list[str] | None = None) -> int:
     searches = []
     for record in records:
         for search in read_family_record(record)["searches"]:
-            record_pair(identity_map, search["family"], families(search["family"]["family"]))
+            record_pair(identity_map, search["family"], families(search["family"]["family"]), families)
             searches.append(search)
     family_folders, tune_folders = [], []
     for folder in map(Path, args.folders):
@@ -125,13 +127,13 @@ def main(argv: list[str] | None = None) -> int:
             if (sub / "config.json").is_file():
                 config = json.loads((sub / "config.json").read_text())
                 family = families(config["family"]["family"])
-                record_pair(identity_map, config["family"], family)
+                record_pair(identity_map, config["family"], family, families)
                 family_folders.append((sub, family))
             elif (sub / "runs").is_dir() and TUNE_FOLDER.fullmatch(sub.name):
                 tune_folders.append(sub)
     for prior in priors:
         meta = read_json(prior, "prior metadata")
-        record_pair(identity_map, meta.get("family_describe"), families(meta["family"]))
+        record_pair(identity_map, meta.get("family_describe"), families(meta["family"]), families)
 
     # 2. the files, each against the map
     rows: dict[str, dict[str, list[str]]] = identity_map["rows"]

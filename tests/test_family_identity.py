@@ -220,3 +220,24 @@ def test_a_record_search_of_the_legacy_identity_is_the_familys_the_identity_toda
     for searches, expected in (([old, search], chosen), ([old], {**chosen, "learning_rate": 0.5})):
         path.write_text(json.dumps({**rec, "searches": searches}))
         assert family_tuned_settings(path, family, "vanilla", ENTRY.size, ENTRY.timesteps) == expected
+
+
+def test_the_migration_script_migrates_a_results_root_and_reruns_as_a_no_op(tmp_path: Path) -> None:
+    spec = importlib.util.spec_from_file_location("migrate_family_hashes",
+                                                  REPO / "benchmarks" / "migrate_family_hashes.py")
+    script = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(script)
+    family = get_family(ENTRY.family)
+    root = tmp_path / "families"
+    folder = fb.family_folder(root, family, ENTRY.size)
+    shutil.copytree(RESULTS / "SimpleCrossingS9N2_9", folder)
+    _unmigrate(folder, family)
+    shutil.copy(identity.MAP_FILE, tmp_path / "map.json")
+    argv = [str(root), "--record", "none", "--prior", "none", "--map", str(tmp_path / "map.json")]
+    assert script.main(argv) == 0
+    published = json.loads((RESULTS / "SimpleCrossingS9N2_9" / "config.json").read_text())
+    assert json.loads((folder / "config.json").read_text())["rows"] == published["rows"]
+    stamps = {p: p.stat().st_mtime_ns for p in tmp_path.rglob("*")}
+    assert script.main(argv) == 0
+    assert stamps == {p: p.stat().st_mtime_ns for p in tmp_path.rglob("*")}  # nothing left to migrate
+    assert (tmp_path / "map.json").read_text() == identity.MAP_FILE.read_text()  # a folder elsewhere is not recorded
