@@ -117,6 +117,9 @@ def migrate_family_folder(folder: str | os.PathLike, family: TaskFamily,
     out: HashMap = {}
     plan = []
     for name, row in config["rows"].items():
+        if not isinstance(row.get("settings"), dict):
+            raise ValueError(f"families config {str(path)!r}: row {name!r} records no settings; its hash cannot be "
+                             "recomputed")
         olds, new = _row_hashes(family, legacy, row["settings"], config["timesteps"], config["grid"],
                                 config["layout_ids"])
         stored = row["config_hash"]
