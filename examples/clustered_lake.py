@@ -5,11 +5,9 @@ differs. On sizes 4, 6 and 8, lakes are added until the map holds as many holes 
 ``generate_map``'s maps at that size (measured after its connectivity rejection, 50,000 draws): each lake
 starts on a random tile that is not S or G and grows by random 4-neighbour steps to a size drawn uniformly
 from 2 to 5 (2 to 3 on 4x4), the last one stopping where the share is reached; a map whose S and G are not
-connected is redrawn. Run it through the contract, end to end:
+connected is redrawn. Run it through the contract, end to end (or run this file to print a few maps):
 
     python -m gan_transfer.families.check --family examples/clustered_lake.py:ClusteredLake --size 6
-
-or run this file to print a few maps.
 """
 
 from __future__ import annotations
