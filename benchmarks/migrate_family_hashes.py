@@ -10,8 +10,10 @@ files were added under the legacy identity (another branch merged) and it migrat
     python benchmarks/migrate_family_hashes.py            # every published folder, record and prior
     python benchmarks/migrate_family_hashes.py runs/benchmark/families --record none --prior none
 
-FOLDER is a families results root (its ``<family>_<size>/`` folders), one such folder, or a tuning work root (its
-``<family>_<size>_T<budget>/`` folders, migrated against the searches of ``--record``). A family is resolved by the
+FOLDER is a families results root (its ``<family>_<size>/`` folders), one such folder, a tuning work root (its
+``<family>_<size>_T<budget>/`` folders, migrated against the searches of ``--record``) or the output of
+``benchmarks/search_yardstick_ties.py`` (its ``search.json`` and ``<family>_<size>/`` folders, whose hashes
+``search.json`` records too). A family is resolved by the
 name its files record: a registered name, the repository's example (``ClusteredLake``), or one named with
 ``--family FILE.py:NAME``.
 """
@@ -33,6 +35,7 @@ from gan_transfer.benchmark.family_migrate import (  # noqa: E402
     migrate_family_folder,
     migrate_family_record,
     migrate_prior_metadata,
+    migrate_run_folder,
     migrate_tune_folder,
 )
 from gan_transfer.families.base import TaskFamily  # noqa: E402
@@ -41,7 +44,8 @@ from gan_transfer.families.loader import resolve_registered  # noqa: E402
 from gan_transfer.outputs import write_text_atomic  # noqa: E402
 
 #: what the script migrates when given nothing
-DEFAULT_FOLDERS = ("benchmarks/results/families", "benchmarks/results/tune_baselines/families")
+DEFAULT_FOLDERS = ("benchmarks/results/families", "benchmarks/results/tune_baselines/families",
+                   "benchmarks/results/yardstick_ties")
 TUNE_FOLDER = re.compile(r"(?P<name>.+)_(?P<size>\d+)_T(?P<budget>\d+)")
 #: where published results live: their rows' hashes are recorded in the map
 RESULTS = REPO / "benchmarks" / "results"
@@ -120,8 +124,11 @@ def main(argv: list[str] | None = None) -> int:
         for search in read_family_record(record)["searches"]:
             record_pair(identity_map, search["family"], families(search["family"]["family"]), families)
             searches.append(search)
-    family_folders, tune_folders = [], []
+    family_folders, tune_folders, tie_searches = [], [], []
     for folder in map(Path, args.folders):
+        if (folder / "search.json").is_file():  # benchmarks/search_yardstick_ties.py's output
+            tie_searches.append(folder)
+            continue
         subs = [folder] if (folder / "config.json").is_file() else sorted(p for p in folder.iterdir() if p.is_dir())
         for sub in subs:
             if (sub / "config.json").is_file():
@@ -152,6 +159,8 @@ def main(argv: list[str] | None = None) -> int:
         hashes = migrate_tune_folder(folder, family, search, identity_map)
         _remember(rows, folder, hashes)
         print(f"{folder}: {len(hashes)} candidates at task family {family.name!r}'s identity")
+    for folder in tie_searches:
+        migrate_tie_search(folder, families, identity_map, rows)
     for record in records:
         print(f"{record}: {migrate_family_record(record, families, identity_map)} searches migrated")
     for prior in priors:
@@ -164,6 +173,34 @@ def main(argv: list[str] | None = None) -> int:
     print(f"map      {map_path} ({len(identity_map['identities'])} identities, "
           f"{sum(len(v) for v in rows.values())} published rows)")
     return 0
+
+
+def migrate_tie_search(folder: Path, families: Families, identity_map: dict[str, Any],
+                       rows: dict[str, dict[str, list[str]]]) -> None:
+    """The yardstick's tie-order search: each family's run files and the hashes ``search.json`` records."""
+    from dataclasses import replace
+
+    from gan_transfer.jsonio import read_json
+
+    record = read_json(folder / "search.json", "tie-order search record")
+    for search in record["searches"]:
+        family = families(search["family"])
+        size = int(round(len(search["layout_ids"][0]) ** 0.5))
+        base = fb.FAMILY_ROWS[record["base_row"]]
+        settings = {f"ties_{o}": replace(base, name=f"ties_{o}", ties=o).settings() for o in search["orders"]}
+        sub = fb.family_folder(folder, family, size)
+        hashes = migrate_run_folder(sub, family, settings, int(search["budget"]), search["layout_ids"], identity_map)
+        for order, found in search["orders"].items():
+            old, new = hashes[f"ties_{order}"]
+            if found["config_hash"] not in (old, new):
+                raise SystemExit(f"{folder}/search.json: {family.name}'s order {order} records hash "
+                                 f"{found['config_hash']}, neither {old} nor {new}")
+            found["config_hash"] = new
+        _remember(rows, sub, hashes)
+        print(f"{sub}: {len(hashes)} orders at task family {family.name!r}'s identity")
+    text = json.dumps(record, indent=1, sort_keys=True) + "\n"
+    if (folder / "search.json").read_text() != text:
+        write_text_atomic(folder / "search.json", text)
 
 
 def _remember(rows: dict[str, dict[str, list[str]]], folder: Path, hashes: dict[str, tuple[str | None, str]]) -> None:

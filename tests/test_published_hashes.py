@@ -13,7 +13,7 @@ Covered (rows, raw files):
 - ``standard``: 18 rows, 90 files (``runner.config_hash``);
 - ``conditional``: 5 rows (the published command's ``--methods``), 25 files;
 - ``scale/size_{4,6,8,10,12,16}``: 37 rows, 161 files (``scale``'s plan, maps and rows; ``size.json`` too);
-- ``families/<family>_<size>``, the eight entries: 61 rows, 305 files (``families.config_hash`` of
+- ``families/<family>_<size>``, the eight entries: 67 rows, 335 files (``families.config_hash`` of
   ``families.resolved_rows``, i.e. with the tuned record ``effective_record`` finds);
 - ``tune_baselines/size_<n>_T<budget>``, six searches: 144 candidates, 288 files (``tune_q``'s candidates,
   inherited settings from the record's chosen Q-learning);
@@ -488,3 +488,27 @@ def test_tune_family_candidates_old_hashes_map_to_new(search: dict[str, Any]) ->
             expected[cand.name] = [fb.row_hash(legacy, plain(row.settings()), budget, grid, search["layout_ids"]),
                                    fb.config_hash(family, row, budget, grid, search["layout_ids"])]
     assert _mapped(RESULTS / "tune_baselines" / "families" / f"{family.name}_{size}_T{budget}") == expected
+
+
+def test_yardstick_ties_old_hashes_map_to_new() -> None:
+    import importlib.util
+    from dataclasses import replace
+
+    spec = importlib.util.spec_from_file_location("search_yardstick_ties",
+                                                  RESULTS.parent / "search_yardstick_ties.py")
+    script = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(script)
+    record = json.loads((RESULTS / "yardstick_ties" / "search.json").read_text())
+    entries = {e.family: e for e in script.minigrid_entries()}
+    for search in record["searches"]:
+        entry = entries[search["family"]]
+        family = fb.resolve_family(entry.family)
+        legacy = _published_legacy(family)
+        grid = fb.evaluation_grid(entry.timesteps)
+        expected = {}
+        for order in search["orders"]:
+            row = replace(fb.FAMILY_ROWS[script.BASE_ROW], name=f"ties_{order}", ties=order)
+            expected[row.name] = [fb.row_hash(legacy, plain(row.settings()), entry.timesteps, grid,
+                                              search["layout_ids"]),
+                                  search["orders"][order]["config_hash"]]
+        assert _mapped(fb.family_folder(RESULTS / "yardstick_ties", family, entry.size)) == expected

@@ -13,6 +13,8 @@ identity is now explicit; this module rewrites what was made under a legacy iden
   (:func:`~gan_transfer.benchmark.families.run_family`);
 - :func:`migrate_tune_folder`: a tuning search's candidate runs (``<work>/<family>_<size>_T<budget>/runs``), each
   candidate's hash recomputed from its record's grid and inherited settings;
+- :func:`migrate_run_folder`: run files whose rows a script's record names with their settings (the yardstick's
+  tie-order search, ``benchmarks/search_yardstick_ties.py``);
 - :func:`migrate_family_record` and :func:`migrate_prior_metadata`: a families tuned-baselines record's searches and
   a layout prior's ``family_describe`` (its tensors, and so its ``tensors_sha256``, are untouched).
 
@@ -152,31 +154,53 @@ def migrate_tune_folder(folder: str | os.PathLike, family: TaskFamily, search: M
     :return: ``{candidate: (old hash, new hash)}``.
     :raises ValueError: as :func:`migrate_family_folder`.
     """
-    from gan_transfer.benchmark.families import evaluation_grid
     from gan_transfer.benchmark.tune_family import _candidate_row
     from gan_transfer.benchmark.tune_q import candidates, parse_grid
     from gan_transfer.benchmark.tuned import BASELINE_KINDS
 
     folder = Path(folder)
+    legacy_for(search["family"], family, identity_map, f"the tuning search of {folder}")
     default = parse_grid(None, int(search["size"]))
-    legacy = legacy_for(search["family"], family, identity_map, f"the tuning search of {folder}")
-    paired = [o for o in legacy if _canon(o) in {_canon(p) for p in _paired_old(family, identity_map)}]
-    grid = [int(t) for t in evaluation_grid(int(search["budget"]))]
-    out: HashMap = {}
-    plan = []
+    rows = {}
     for kind in BASELINE_KINDS:
         found = search["baseline_kinds"][kind]
         # the record's JSON sorts the grid's keys; a candidate's name follows the grid's own order (the default's)
         order = [k for k in default[kind] if k in found["grid"]] + sorted(set(found["grid"]) - set(default[kind]))
         for cand in candidates(kind, {k: found["grid"][k] for k in order}, found["inherited"]):
-            settings = json.loads(json.dumps(_candidate_row(kind, cand).settings(), default=str))
-            olds, new = _row_hashes(family, legacy, settings, search["budget"], grid, search["layout_ids"])
-            paired_olds, _ = _row_hashes(family, paired, settings, search["budget"], grid, search["layout_ids"])
-            out[cand.name] = (paired_olds[0] if paired_olds else None, new)
-            plan.append((cand.name, olds, new))
+            rows[cand.name] = _candidate_row(kind, cand).settings()
+    return migrate_run_folder(folder, family, rows, int(search["budget"]), search["layout_ids"], identity_map)
+
+
+def migrate_run_folder(folder: str | os.PathLike, family: TaskFamily, rows: Mapping[str, Mapping[str, Any]],
+                       timesteps: int, ids: Sequence[str], identity_map: Mapping[str, Any] | None = None) -> HashMap:
+    """Migrate a folder of run files whose rows a script's record names (``<folder>/runs/<row>__seed<k>.npz``, no
+    ``config.json``), each row's hashes recomputed from its settings.
+
+    :param folder: the folder.
+    :param family: its family.
+    :param rows: ``{row: settings}`` (``FamilyRow.settings()``), every row of the folder's files.
+    :param timesteps: the runs' budget (the grid is the families benchmark's of it).
+    :param ids: the runs' layout ids.
+    :return: ``{row: (old hash under the published legacy identity, new hash)}``.
+    :raises ValueError: a run file of no row or of another configuration, before any file is rewritten.
+    """
+    from gan_transfer.benchmark.families import evaluation_grid
+
+    folder = Path(folder)
+    legacy = legacy_identities(family, identity_map)
+    paired = [o for o in legacy if _canon(o) in {_canon(p) for p in _paired_old(family, identity_map)}]
+    grid = [int(t) for t in evaluation_grid(int(timesteps))]
+    out: HashMap = {}
+    plan = []
+    for name, settings in rows.items():
+        settings = json.loads(json.dumps(settings, default=str))
+        olds, new = _row_hashes(family, legacy, settings, timesteps, grid, ids)
+        paired_olds, _ = _row_hashes(family, paired, settings, timesteps, grid, ids)
+        out[name] = (paired_olds[0] if paired_olds else None, new)
+        plan.append((name, olds, new))
     strays = sorted(p.name for p in (folder / "runs").glob("*.npz") if p.stem.rpartition("__seed")[0] not in out)
     if strays:  # before any file is rewritten
-        raise ValueError(f"{folder}: run files of no candidate of its record's search: {strays[:5]}")
+        raise ValueError(f"{folder}: run files of no row of its record: {strays[:5]}")
     _rehash_files(folder / "runs", plan)
     return out
 
