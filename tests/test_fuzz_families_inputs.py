@@ -55,7 +55,7 @@ FAMILY_FILES = {
 BAD_SPECS = [("nofile.py:Fam", "not a Python file"), ("x.txt:Fam", "not a Python file"), (":Fam", "FILE.py:NAME"),
              ("x.py:", "FILE.py:NAME"), ("x.py:1bad", "FILE.py:NAME"), ("NoSuchFamily", "unknown task family"),
              ("", "unknown task family")]
-#: layouts a user's FrozenLake family draws (dataset at the family's size 4 or 8): (generate's body, message)
+#: layouts a user's FrozenLake family of size 8 draws (its identity draws them too): (generate's body, message)
 DRAWN = {
     "wrongsize": ("return ('SFFF', 'FHFH', 'FFFH', 'HFFG')", "expected 8 x 8"),
     "swapped": ("return ('GFFFFFFF',) + ('FFFFFFFF',) * 6 + ('FFFFFFFS',)", "start is at"),
@@ -76,7 +76,7 @@ def _family_files(folder: Path) -> dict[str, str]:
     for stem, (body, _) in DRAWN.items():
         (folder / f"drawn_{stem}.py").write_text(
             "from gan_transfer.families.frozen_lake import FrozenLakeFamily\n"
-            f"class Fam(FrozenLakeFamily):\n    name = 'Drawn{stem}'\n    sizes = (4, 8)\n"
+            f"class Fam(FrozenLakeFamily):\n    name = 'Drawn{stem}'\n    sizes = (8,)\n"
             f"    def generate(self, size, seed):\n        {body}\n")
         specs[f"drawn_{stem}"] = f"{folder / f'drawn_{stem}'}.py:Fam"
     return specs
@@ -184,6 +184,7 @@ def _marker_file(folder: Path, marker: Path, name: str = "Planted") -> Path:
 def test_the_example_family_is_the_repositorys_whatever_the_current_directory(tmp_path: Path,
                                                                            monkeypatch: pytest.MonkeyPatch) -> None:
     from gan_transfer.benchmark.families import EXAMPLE_FAMILY, resolve_family
+    from gan_transfer.families.identity import legacy_identity
 
     marker = tmp_path / "marker"
     _marker_file(tmp_path / "examples", marker, "ClusteredLake")
@@ -191,7 +192,7 @@ def test_the_example_family_is_the_repositorys_whatever_the_current_directory(tm
     family = resolve_family(EXAMPLE_FAMILY)
     assert not marker.exists()
     repo_file = REPO / "examples" / "clustered_lake.py"
-    assert family.describe()["source_sha256"] == hashlib.sha256(repo_file.read_bytes()).hexdigest()
+    assert legacy_identity(family)["source_sha256"] == hashlib.sha256(repo_file.read_bytes()).hexdigest()
     assert main(["benchmark", "--preset", "families", "--family", "ClusteredLake", "--n-maps", "100000",
                  "--seeds", "1000", "--out", str(tmp_path / "out")]) == 2  # resolved, then refused by its size
     assert not marker.exists()

@@ -4,7 +4,9 @@ One resumable folder per family and size, ``<out>/<family>_<size>/``: ``runs/<ro
 atomically as soon as a row's seeds are computed; a rerun reuses the files of the same configuration and refuses
 those of another one) and ``config.json``. A row's configuration hash covers its settings, the budget and the
 evaluation grid, the layouts, and the family's :meth:`~gan_transfer.families.base.TaskFamily.describe` (its
-name, class, parameters and the sha256 of its source file).
+identity: name, class, parameters, version, a digest of the layouts it draws and its sampler; never its file's
+bytes). A folder written under a family's legacy identity (its source file's sha256, before versions) is migrated
+in place when a run resumes it (:func:`gan_transfer.benchmark.family_migrate.migrate_family_folder`).
 
 The rows (:data:`FAMILY_ROWS`):
 
@@ -436,7 +438,14 @@ def held_out_layouts(family: TaskFamily, size: int, n: int) -> list[tuple[str, .
 
 def config_hash(family: TaskFamily, row: FamilyRow, timesteps: int, grid: np.ndarray, ids: Sequence[str]) -> str:
     """A row's configuration hash: its settings, the budget, the grid, the layouts and the family's describe()."""
-    blob = json.dumps({"family": family.describe(), "row": row.settings(), "timesteps": int(timesteps),
+    return row_hash(family.describe(), row.settings(), timesteps, grid, ids)
+
+
+def row_hash(identity: Mapping[str, Any], settings: Mapping[str, Any], timesteps: int, grid: Sequence[int],
+             ids: Sequence[str]) -> str:
+    """:func:`config_hash` of a family identity and a row's settings as plain data (what ``config.json`` records):
+    the migration recomputes a row's hash under its legacy identity and its identity today with it."""
+    blob = json.dumps({"family": identity, "row": settings, "timesteps": int(timesteps),
                        "grid": [int(t) for t in grid], "layouts": list(ids), "format": FAMILY_RESULT_FORMAT},
                       sort_keys=True, default=str)
     return hashlib.sha256(blob.encode()).hexdigest()[:16]
@@ -540,7 +549,12 @@ def family_folder(out: str | os.PathLike, family: TaskFamily, size: int) -> Path
 def effective_record(family: TaskFamily, size: int, timesteps: int,
                      tuned_record: str | os.PathLike | None) -> str | os.PathLike | None:
     """The tuned-baselines record the learning rows read: the one given, else the shipped one where it holds a search
-    of (family, size, budget), else ``None`` (the tuned-vanilla settings, which the rows' labels say)."""
+    of (family, size, budget), else ``None`` (the tuned-vanilla settings, which the rows' labels say).
+
+    :raises ValueError: the shipped record holds a search of the family's name, size and budget made for another
+        identity of the family (another version, other parameters or layouts), naming both identities: the rows
+        never fall back to untuned settings silently.
+    """
     from gan_transfer.benchmark.tune_family import holds_search
 
     if tuned_record is not None:
@@ -632,6 +646,9 @@ def run_family(family: str | TaskFamily, size: int, timesteps: int, out: str | o
     same = json.loads(json.dumps({"family": family.describe(), "size": int(size), "timesteps": int(timesteps),
                                   "layout_ids": ids, "grid": [int(t) for t in grid]}, sort_keys=True, default=str))
     with lock_folder(folder, "families results folder"):
+        from gan_transfer.benchmark.family_migrate import migrate_if_legacy
+
+        migrate_if_legacy(folder, family, log)  # a folder of the family's legacy identity is reused, migrated
         earlier = check_family_config(folder / "config.json", same)  # a damaged or foreign config.json: before work
         expect = row_expect(family, layouts, ids, grid)
         hashes = result.hashes
