@@ -1,10 +1,16 @@
 """The transfer benchmark: every method a row of one spec type, run by one runner, reported by one report.
 
-``run_benchmark(preset="quick" | "standard" | "thesis" | "8x8" | "conditional", out=..., prior="default",
-methods=[...])`` does what ``gan-transfer benchmark`` does: the rows (:mod:`gan_transfer.benchmark.specs`)
-run on the lockstep engine (:mod:`gan_transfer.benchmark.runner`), one raw file per row and seed
-(:mod:`gan_transfer.benchmark.results`), then the report (:mod:`gan_transfer.benchmark.report`).
-:func:`~gan_transfer.benchmark.crosscheck.cross_check` ties the engine to the SB3 agents row by row.
+The presets of ``gan-transfer benchmark --preset``:
+
+- ``quick``, ``standard``, ``thesis``, ``8x8`` and ``conditional`` (FrozenLake):
+  ``run_benchmark(preset=..., out=..., prior="default", methods=[...])``. The rows
+  (:mod:`gan_transfer.benchmark.specs`) run on the lockstep engine (:mod:`gan_transfer.benchmark.runner`), one
+  raw file per row and seed (:mod:`gan_transfer.benchmark.results`), then the report
+  (:mod:`gan_transfer.benchmark.report`). :func:`~gan_transfer.benchmark.crosscheck.cross_check` ties the engine
+  to the SB3 agents row by row.
+- ``scale`` (FrozenLake at 4x4 to 12x12, :mod:`gan_transfer.benchmark.scale`).
+- ``families`` (the task families: MiniGrid's crossing grids and the example family,
+  :mod:`gan_transfer.benchmark.families`, reported by :mod:`gan_transfer.benchmark.families_report`).
 
 The names below are exported lazily (module ``__getattr__``), so reading the rows' specs (as the command
 line's parser does) does not import torch.
