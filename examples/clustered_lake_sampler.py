@@ -25,6 +25,9 @@ set, then raises a ``ValueError``: it never returns a map that contradicts the k
 
 from __future__ import annotations
 
+import math
+import random
+
 import numpy as np
 
 from gan_transfer.envs.knowledge import FROZEN, GOAL, HOLE, UNKNOWN
@@ -106,8 +109,13 @@ class LakeSampler:
             if np.isfinite(log_w.max()):
                 w = np.exp(log_w - log_w.max())
                 return w / w.sum(), maps
-        raise ValueError(f"family {self.name!r}: no particle of {self.retries} sets of {n_particles} agreed with "
-                         f"the knowledge of run {run}")
+        # the particles' path failed (and left no draw to keep bit for bit): the chain over the generator's choices
+        maps = TraceChain(self, row).run(rng, n_particles)
+        if maps is None:
+            raise ValueError(f"family {self.name!r}: no particle of {self.retries} sets of {n_particles} agreed with "
+                             f"the knowledge of run {run}, nor any of {CHAIN_STARTS} annealed searches of the "
+                             "generator's choices")
+        return np.full(len(maps), 1.0 / len(maps)), maps
 
     def _particles(self, frozen: set, holes: set, rng: np.random.Generator, n_particles: int) -> tuple:
         """One particle set run to the end: ``(log weights, maps)`` (weight 0 where it disagrees)."""
@@ -230,3 +238,207 @@ class LakeSampler:
         n = self.size * self.size
         cells = ["S"] + ["H" if c in holes else "F" for c in range(1, n - 1)] + ["G"]
         return tuple("".join(cells[i * self.size:(i + 1) * self.size]) for i in range(self.size))
+
+
+#: the chain's fallback: annealed searches for a first agreeing state before a draw fails, and moves per search
+CHAIN_STARTS, ANNEAL_MOVES = 20, 5000
+#: the search's inverse temperature, rising linearly over its moves (a mismatched tile costs 1, a cut S-G path 2)
+BETA_FIRST, BETA_LAST = 0.5, 8.0
+#: the chain's move kinds and their chances: the hole target's coin, one lake's start, its size, a stretch of its
+#: steps, all of it, two lakes in turn swapped, and any slot redrawn (the one move whose pick ignores the state)
+MOVES = ("coin", "start", "size", "steps", "lake", "swap", "slot")
+MOVE_P = (0.05, 0.15, 0.15, 0.35, 0.1, 0.1, 0.1)
+
+
+class _State:
+    """The generator's choices (hole-target coin; per lake slot: start, size, steps) and what they replay to."""
+
+    __slots__ = ("coin", "starts", "sizes", "dirs", "hole", "used", "consumed", "energy")
+
+
+class TraceChain:
+    """Metropolis-Hastings over the generator's own choices, restricted to those whose map agrees with knowledge.
+
+    The state is every choice the generator makes, in fixed slots: the coin that rounds the hole target, and per
+    lake slot a start tile, a size and ``50 * max_lake`` step directions (a lake reads as many as its walk takes).
+    Replaying the slots in turn until the target is reached gives the map; under the generator the choices are
+    independent, so the target distribution is that product restricted to the choices whose map agrees with the
+    knowledge and connects S and G (the generator's redraw). Each move redraws some choices from their own
+    distribution and is accepted only if the map still agrees, times ``q(back) / q(forth)`` where the move's pick
+    depends on the state (the lakes used, the steps a lake read): each move is reversible with respect to the
+    target, so the chain's states are draws of the exact conditional once it has mixed. Slots past
+    ``4 (target + 1) + 8`` lakes are cut (a map that needs more has a chance far below 1e-12).
+
+    The first agreeing state is found by annealing: the same moves accepted by Metropolis on the number of
+    mismatched tiles (plus 2 for a cut S-G path) at an inverse temperature rising from 0.5 to 8, restarted from a
+    fresh draw of the generator up to :data:`CHAIN_STARTS` times. Then ``burn_in`` moves before the first kept
+    state and ``thin`` between kept states.
+
+    :param sampler: the :class:`LakeSampler` (size, share, largest lake).
+    :param row: one run's knowledge codes ``[size * size]``.
+    :param burn_in: moves after the first agreeing state before the first kept one.
+    :param thin: moves between kept states.
+    """
+
+    def __init__(self, sampler: LakeSampler, row: np.ndarray, burn_in: int = 2000, thin: int = 10) -> None:
+        size = self.size = sampler.size
+        n = self.n = size * size
+        self.sampler, self.max_lake, self.burn_in, self.thin = sampler, sampler.max_lake, int(burn_in), int(thin)
+        self.base, self.frac = int(sampler.share), sampler.share - int(sampler.share)
+        self.slots, self.steps = 4 * (self.base + 1) + 8, 50 * self.max_lake
+        self.nbr = [sampler._neighbours(c) for c in range(n)]
+        self.adj = [[r2 * size + c2 for r2, c2 in ((c // size + dr, c % size + dc) for dr, dc in STEPS)
+                     if 0 <= r2 < size and 0 <= c2 < size] for c in range(n)]
+        row = np.asarray(row)
+        self.frozen = [int(c) for c in np.flatnonzero(row[1:n - 1] == FROZEN) + 1]
+        self.known_holes = [int(c) for c in np.flatnonzero(row == HOLE)]
+        self.kinds = np.cumsum(MOVE_P) / np.sum(MOVE_P)
+
+    def run(self, rng: np.random.Generator, n_keep: int) -> list[tuple[str, ...]] | None:
+        """``n_keep`` thinned states' maps of one chain, or ``None`` if no search found an agreeing state.
+
+        :param rng: the generator of the draw (one integer read from it seeds the chain).
+        :param n_keep: the states to keep.
+        :return: the kept states' maps.
+        """
+        r = random.Random(int(rng.integers(2**63)))
+        for _ in range(CHAIN_STARTS):
+            state = self._search(r)
+            if state is not None:
+                break
+        else:
+            return None
+        kept = []
+        for i in range(self.burn_in + n_keep * self.thin):
+            state = self._move(state, r, None)
+            if i >= self.burn_in and (i - self.burn_in) % self.thin == self.thin - 1:
+                kept.append(self.sampler._rows({c for c in range(self.n) if state.hole[c]}))
+        return kept
+
+    def _search(self, r: random.Random) -> _State | None:
+        """Anneal from a fresh draw of the generator's choices until the map agrees (``None`` if it never does)."""
+        state = _State()
+        while True:  # the generator's own draw (one that needs more lakes than the slots is redrawn)
+            state.coin = r.random() < self.frac
+            state.starts = [self._start(r) for _ in range(self.slots)]
+            state.sizes = [self._size(r) for _ in range(self.slots)]
+            state.dirs = [self._dirs(r) for _ in range(self.slots)]
+            if self._replay(state):
+                break
+        for i in range(ANNEAL_MOVES):
+            if state.energy == 0:
+                return state
+            state = self._move(state, r, BETA_FIRST + (BETA_LAST - BETA_FIRST) * i / ANNEAL_MOVES)
+        return state if state.energy == 0 else None
+
+    def _start(self, r: random.Random) -> int:
+        return 1 + int(r.random() * (self.n - 2))
+
+    def _size(self, r: random.Random) -> int:
+        return 2 + int(r.random() * (self.max_lake - 1))
+
+    def _dirs(self, r: random.Random) -> list[int]:
+        return [int(r.random() * 4) for _ in range(self.steps)]
+
+    def _move(self, state: _State, r: random.Random, beta: float | None) -> _State:
+        """One move: constrained (``beta`` None: accepted only onto agreeing maps) or annealed at ``beta``."""
+        kind = MOVES[int(np.searchsorted(self.kinds, r.random(), side="right"))]
+        new = _State()
+        new.coin, new.starts, new.sizes, new.dirs = state.coin, state.starts, state.sizes, state.dirs
+        used = state.used
+        if kind == "coin":
+            new.coin = r.random() < self.frac
+        elif kind == "slot":
+            k = int(r.random() * self.slots)
+            new.starts, new.sizes, new.dirs = list(state.starts), list(state.sizes), list(state.dirs)
+            new.starts[k], new.sizes[k], new.dirs[k] = self._start(r), self._size(r), self._dirs(r)
+            if k >= used:  # an unused slot: the map is the same
+                for name in ("hole", "used", "consumed", "energy"):
+                    setattr(new, name, getattr(state, name))
+                return new
+        elif kind == "swap":
+            if used < 2:
+                return state
+            k = int(r.random() * (used - 1))
+            new.starts, new.sizes, new.dirs = list(state.starts), list(state.sizes), list(state.dirs)
+            for part in (new.starts, new.sizes, new.dirs):
+                part[k], part[k + 1] = part[k + 1], part[k]
+        else:
+            k = int(r.random() * used)
+            if kind in ("start", "lake"):
+                new.starts = list(state.starts)
+                new.starts[k] = self._start(r)
+            if kind in ("size", "lake"):
+                new.sizes = list(state.sizes)
+                new.sizes[k] = self._size(r)
+            if kind == "lake":
+                new.dirs = list(state.dirs)
+                new.dirs[k] = self._dirs(r)
+            if kind == "steps":
+                read = state.consumed[k]
+                if read == 0:
+                    return state
+                j = int(r.random() * read)
+                length = (1, 2, 4)[int(r.random() * 3)]
+                new.dirs = list(state.dirs)
+                new.dirs[k] = list(state.dirs[k])
+                for at in range(j, min(j + length, self.steps)):
+                    new.dirs[k][at] = int(r.random() * 4)
+        if not self._replay(new):
+            return state
+        # q(back) / q(forth): the pick of a lake among the used ones, of a step among the ones it read
+        if kind == "swap":
+            ratio = (used - 1) / (new.used - 1) if new.used >= 2 and k + 1 < new.used else 0.0
+        elif kind in ("start", "size", "lake", "steps"):
+            ratio = used / new.used if k < new.used else 0.0
+            if kind == "steps":
+                ratio = ratio * state.consumed[k] / new.consumed[k] if ratio and j < new.consumed[k] else 0.0
+        else:
+            ratio = 1.0
+        if beta is None:
+            accept = new.energy == 0 and r.random() < ratio
+        else:
+            accept = r.random() < ratio * math.exp(-beta * (new.energy - state.energy))
+        return new if accept else state
+
+    def _replay(self, state: _State) -> bool:
+        """Replay the slots into the map (``state.hole``), its lakes used and steps read, its mismatch energy.
+
+        :return: whether the map was reached within the slots.
+        """
+        target = self.base + int(state.coin)
+        hole, count, consumed, nbr = bytearray(self.n), 0, [], self.nbr
+        for k in range(self.slots):
+            if count >= target:
+                break
+            here, lake, d = state.starts[k], state.sizes[k], state.dirs[k]
+            grown, it, limit = 0, 0, 50 * lake
+            while True:
+                if not hole[here]:
+                    hole[here] = 1
+                    count += 1
+                    grown += 1
+                if grown == lake or count == target or it == limit - 1:
+                    break
+                here = nbr[here][d[it]]
+                it += 1
+            consumed.append(it)
+        if count < target:
+            return False
+        state.hole, state.used, state.consumed = hole, len(consumed), consumed
+        mismatch = sum(hole[c] for c in self.frozen) + sum(1 - hole[c] for c in self.known_holes)
+        state.energy = mismatch + (0 if self._connected(hole) else 2)
+        return True
+
+    def _connected(self, hole: bytearray) -> bool:
+        """Whether S reaches G over tiles that are not holes."""
+        seen, todo, goal = bytearray(self.n), [0], self.n - 1
+        seen[0] = 1
+        while todo:
+            for to in self.adj[todo.pop()]:
+                if not seen[to] and not hole[to]:
+                    if to == goal:
+                        return True
+                    seen[to] = 1
+                    todo.append(to)
+        return False
