@@ -63,17 +63,20 @@ class LakeSampler:
     :param hole_share: the generator's hole share at that size.
     :param max_lake: the generator's largest lake at that size.
     :param n_particles: particles per draw.
-    :param retries: particle sets tried before a draw fails.
+    :param retries: particle sets tried before the chain takes over (:class:`TraceChain`; 0: the chain alone).
+    :param chain_burn_in: the chain's moves after its first agreeing state before the first kept one.
+    :param chain_thin: the chain's moves between kept states.
     """
 
     #: :meth:`marginals` is a particle estimate, not exact
     marginals_exact = False
 
     def __init__(self, family, size: int, hole_share: float, max_lake: int, n_particles: int = 128,
-                 retries: int = 5) -> None:
+                 retries: int = 5, chain_burn_in: int = 2000, chain_thin: int = 10) -> None:
         self.name, self.size, self.max_lake = family.name, int(size), int(max_lake)
         self.share = hole_share * size * size
         self.n_particles, self.retries = int(n_particles), int(retries)
+        self.chain_burn_in, self.chain_thin = int(chain_burn_in), int(chain_thin)
 
     def __call__(self, codes: np.ndarray, rng: np.random.Generator) -> list[tuple[str, ...]]:
         out = []
@@ -110,7 +113,7 @@ class LakeSampler:
                 w = np.exp(log_w - log_w.max())
                 return w / w.sum(), maps
         # the particles' path failed (and left no draw to keep bit for bit): the chain over the generator's choices
-        maps = TraceChain(self, row).run(rng, n_particles)
+        maps = TraceChain(self, row, self.chain_burn_in, self.chain_thin).run(rng, n_particles)
         if maps is None:
             raise ValueError(f"family {self.name!r}: no particle of {self.retries} sets of {n_particles} agreed with "
                              f"the knowledge of run {run}, nor any of {CHAIN_STARTS} annealed searches of the "

@@ -3,13 +3,14 @@
 from __future__ import annotations
 
 import runpy
-from functools import lru_cache
+from functools import cache, lru_cache
 from pathlib import Path
 
 import numpy as np
 import pytest
 from scipy import stats
 
+from gan_transfer.envs.maps import is_valid_map
 from gan_transfer.families.base import layout_id
 from gan_transfer.families.frozen_lake import FrozenLakeFamily
 from gan_transfer.families.loader import load_family_file
@@ -291,3 +292,107 @@ def test_clustered_lake_sampler_on_6x6():
 def test_clustered_lake_sampler_with_its_defaults_on_4x4():
     family = load_family_file(LAKE)
     _lake_sampler_check(conditional_sampler(family, 4), 12000, 1000)
+
+
+def _lake_generator_exact(size: int, share: float, max_lake: int, eps: float = 1e-13) -> dict[frozenset, float]:
+    """P(hole set) of the lake generator before its S-G redraw, its states' probabilities propagated exactly.
+
+    Walk states below ``eps`` are dropped (the mass lost is below 1e-11 on 4x4).
+    """
+    n, base, frac = size * size, int(share), share - int(share)
+
+    def step(c: int, dr: int, dc: int) -> int:
+        r, k = c // size + dr, c % size + dc
+        return r * size + k if 0 <= r < size and 0 <= k < size and r * size + k not in (0, n - 1) else c
+
+    moves = [[step(c, dr, dc) for dr, dc in ((1, 0), (-1, 0), (0, 1), (0, -1))] for c in range(n)]
+
+    @cache
+    def lake(board: frozenset, target: int) -> dict[frozenset, float]:
+        out: dict[frozenset, float] = {}
+        for grow in range(2, max_lake + 1):
+            walk = {(s, board, 0): 1 / (n - 2) / (max_lake - 1) for s in range(1, n - 1)}
+            for it in range(50 * grow):
+                nxt: dict = {}
+                for (here, b, grown), q in walk.items():
+                    if here not in b:
+                        b, grown = b | {here}, grown + 1
+                    if grown == grow or len(b) == target or it == 50 * grow - 1:
+                        out[b] = out.get(b, 0.0) + q
+                    elif q >= eps:
+                        for to in moves[here]:
+                            nxt[to, b, grown] = nxt.get((to, b, grown), 0.0) + q / 4
+                walk = nxt
+        return out
+
+    out: dict[frozenset, float] = {}
+    for target, p_target in ((base, 1 - frac), (base + 1, frac)):
+        boards = {frozenset(): p_target}
+        while boards:
+            nxt: dict[frozenset, float] = {}
+            for board, p in boards.items():
+                if len(board) >= target:
+                    out[board] = out.get(board, 0.0) + p
+                else:
+                    for b, q in lake(board, target).items():
+                        nxt[b] = nxt.get(b, 0.0) + p * q
+            boards = nxt
+    return out
+
+
+def _lake_exact_hole_marginals(family, codes: np.ndarray) -> np.ndarray:
+    """The exact P(hole) per cell of ClusteredLake's 4x4 generator given the knowledge ``codes``."""
+    exact = _lake_generator_exact(4, 0.15227 * 16, 3)
+    assert abs(sum(exact.values()) - 1) < 1e-9
+    tile = lambda b, c: "S" if c == 0 else "G" if c == 15 else "H" if c in b else "F"  # noqa: E731
+    maps = [tuple("".join(tile(b, c) for c in range(4 * r, 4 * r + 4)) for r in range(4)) for b in exact]
+    valid = [is_valid_map(m) for m in maps]  # the generator redraws the others
+    maps, weight = [m for m, ok in zip(maps, valid) if ok], np.array(list(exact.values()))[valid]
+    weight = weight * consistent(family, np.repeat(codes[None], len(maps), 0), maps)
+    return weight @ (layout_knowledge(family, maps) == 1) / weight.sum()
+
+
+@pytest.mark.parametrize("known", ["nothing", "lake"])
+def test_clustered_lake_chain_matches_the_exact_conditional_on_4x4(known):
+    # the chain the sampler falls back on, against the generator's conditional computed exactly; one chain of
+    # 2,000 states (thinned by 10), its Monte Carlo error from 20 batch means: every cell within 4.5 standard
+    # errors + 0.01 of the exact marginal
+    family = load_family_file(LAKE)
+    module = runpy.run_path(str(ROOT / "examples" / "clustered_lake_sampler.py"))
+    codes = family.knowledge(4, 1).codes[0].copy()
+    if known == "lake":
+        codes[[1, 4]] = 0  # known frozen next to S
+        codes[6] = 1  # a known hole
+    exact = _lake_exact_hole_marginals(family, codes)
+    sampler = module["LakeSampler"](family, 4, 0.15227, 3)
+    drawn = module["TraceChain"](sampler, codes, burn_in=2000, thin=10).run(np.random.default_rng(4), 2000)
+    assert consistent(family, np.repeat(codes[None], len(drawn), 0), drawn).all()
+    hole = (layout_knowledge(family, drawn) == 1).astype(float)
+    batches = hole.reshape(20, -1, 16).mean(axis=1)
+    se = batches.std(axis=0, ddof=1) / np.sqrt(20)
+    assert np.all(np.abs(hole.mean(axis=0) - exact) <= 4.5 * se + 0.01)
+    assert np.abs(hole.mean(axis=0) - exact).max() > 0  # a chain, not a copy of the answer
+
+
+def test_clustered_lake_sampler_falls_back_on_the_chain_only_where_every_particle_set_fails(monkeypatch):
+    family = load_family_file(LAKE)
+    module = runpy.run_path(str(ROOT / "examples" / "clustered_lake_sampler.py"))
+    codes = family.knowledge(4, 1).codes[0].copy()
+    codes[[1, 4]] = 0
+    codes[6] = 1
+    batch = np.repeat(codes[None], 20, 0)
+    # no particle set at all (retries=0): every draw comes from the chain, and agrees with the knowledge
+    chained = module["LakeSampler"](family, 4, 0.15227, 3, n_particles=4, retries=0, chain_burn_in=200)
+    drawn = chained(batch, np.random.default_rng(1))
+    assert consistent(family, batch, drawn).all() and len(set(drawn)) > 1
+    marginals = chained.marginals(codes[None], np.random.default_rng(2))
+    assert np.allclose(marginals[0, 6, 1], 1) and np.allclose(marginals[0, [1, 4], 0], 1)
+    # where the particles agree, the chain is never built: their draws are the particle filter's, bit for bit
+    sampler = module["LakeSampler"](family, 4, 0.15227, 3, n_particles=24)
+    first = sampler(batch, np.random.default_rng(3))
+
+    def refuse(*args, **kwargs):
+        raise AssertionError("the chain ran where the particles agreed")
+
+    monkeypatch.setitem(sampler.__call__.__globals__, "TraceChain", refuse)
+    assert sampler(batch, np.random.default_rng(3)) == first
