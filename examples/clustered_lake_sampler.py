@@ -20,7 +20,15 @@ sequential importance resampling (a particle filter) over the generator's own ch
 What it approximates: with ``n_particles`` particles this is the standard particle estimate of the posterior
 (generator restricted to the maps consistent with the knowledge), consistent as ``n_particles`` grows, with a
 bias of order ``1 / n_particles`` for a finite count. If no particle survives, it retries with a new particle
-set, then raises a ``ValueError``: it never returns a map that contradicts the knowledge.
+set (5 in all).
+
+Where every particle set fails (knowledge that only a few unlikely lake walks explain), :class:`TraceChain` draws
+instead: Metropolis-Hastings over the generator's own choices (the hole target's coin; per lake a start, a size,
+its steps), restricted to the choices whose map agrees with the knowledge, so its states are draws of the exact
+conditional once it has mixed; its first agreeing state is found by annealing from a fresh generator draw. The
+particle path runs first and reads the same random numbers as before, so every draw it gives is unchanged bit for
+bit; the chain reads the generator only after it failed. If the chain's searches find no agreeing state either, it
+raises a ``ValueError``: it never returns a map that contradicts the knowledge.
 """
 
 from __future__ import annotations
