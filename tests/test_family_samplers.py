@@ -387,6 +387,11 @@ def test_clustered_lake_sampler_falls_back_on_the_chain_only_where_every_particl
     assert consistent(family, batch, drawn).all() and len(set(drawn)) > 1
     marginals = chained.marginals(codes[None], np.random.default_rng(2))
     assert np.allclose(marginals[0, 6, 1], 1) and np.allclose(marginals[0, [1, 4], 0], 1)
+    # at 8x8, knowing every tile: the chain alone finds the one map
+    layout = family.layout_set(8, "validation", 1)[0]
+    full = layout_knowledge(family, [layout])
+    known = module["LakeSampler"](family, 8, 0.18108, 5, n_particles=2, retries=0, chain_burn_in=100)
+    assert known(full, np.random.default_rng(5)) == [layout]
     # where the particles agree, the chain is never built: their draws are the particle filter's, bit for bit
     sampler = module["LakeSampler"](family, 4, 0.15227, 3, n_particles=24)
     first = sampler(batch, np.random.default_rng(3))
