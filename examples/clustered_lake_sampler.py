@@ -44,6 +44,8 @@ from gan_transfer.envs.maps import is_valid_map
 STEPS = ((1, 0), (-1, 0), (0, 1), (0, -1))
 #: lakes a particle may start; one still short of its target then is dropped (the generator needs a handful)
 MAX_ROUNDS = 1000
+#: confined walks whose staying chance a sampler keeps (the same ones recur; computing one is a matrix power)
+STAY_CACHE = 100_000
 
 
 class _Uniforms:
@@ -202,7 +204,12 @@ class LakeSampler:
             p["log_w"] = -np.inf
 
     def _neighbours(self, cell: int) -> list[int]:
-        """Where each of the four steps leads (a step out of the map or onto S or G stays put)."""
+        """Where each of the four steps leads (a step out of the map or onto S or G stays put); a shared list."""
+        if not hasattr(self, "_leads"):  # one table per sampler: the particle sets ask millions of times
+            self._leads = [self._steps_from(c) for c in range(self.size * self.size)]
+        return self._leads[cell]
+
+    def _steps_from(self, cell: int) -> list[int]:
         size, n = self.size, self.size * self.size
         r, c = divmod(cell, size)
         out = []
@@ -223,6 +230,16 @@ class LakeSampler:
                 if to in board and to not in component:
                     component.add(to)
                     todo.append(to)
+        key = (frozenset(component), here, steps)  # the same walk's holes recur across rounds and particles
+        stays = self.__dict__.setdefault("_stays", {})
+        if key not in stays:
+            if len(stays) >= STAY_CACHE:
+                stays.clear()
+            stays[key] = self._stay(component, here, steps)
+        return stays[key]
+
+    def _stay(self, component: set, here: int, steps: int) -> float:
+        """The probability that ``steps`` generator steps from ``here`` all stay on ``component``."""
         cells = sorted(component)
         at = {cell: i for i, cell in enumerate(cells)}
         move = np.zeros((len(cells), len(cells)))
