@@ -200,8 +200,7 @@ _MINIGRID = ("LavaCrossingS9N2", "LavaCrossingS9N3", "LavaCrossingS11N5", "Simpl
 #: why the preset leaves the 32-draw posterior planner out of the example family at 8x8
 EXAMPLE_8X8_SAMPLER = ("not run yet: its sampler no longer fails on it (a chain takes over where the particle filter, "
                        "which stopped the first run after 50 minutes, finds no agreeing particle), but the row costs "
-                       "about 80 CPU seconds per layout and seed, over 2 hours for the entry, far past the preset's "
-                       "time")
+                       "about 36 CPU seconds per layout and seed, an hour for the entry, past the preset's time")
 #: why the preset leaves the exact posterior planner out of the example family (both sizes)
 EXAMPLE_NOT_EXACT = "the example's sampler, a particle filter, only estimates the marginals: it has no exact ones"
 #: the rungs the budget rule picks from
