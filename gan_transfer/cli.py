@@ -22,7 +22,7 @@ from pathlib import Path
 from typing import Any
 
 from gan_transfer import argtypes as at
-from gan_transfer.distributed import EXECUTORS
+from gan_transfer.distributed import EXECUTORS, JobFailed
 from gan_transfer.families.loader import FAMILY_HELP
 from gan_transfer.outputs import check_output_dir, check_output_file
 from gan_transfer.prior import defaults as prior_defaults
@@ -534,7 +534,7 @@ def _cmd_scale(args: argparse.Namespace) -> int:
                        conditional_prior=args.conditional_prior or args.prior_4x4 or PRIOR_4X4,
                        executor=args.executor, address=args.address, device=args.device,
                        torch_threads=args.torch_threads, progress=not args.quiet, tuned_record=args.tuned_record,
-                       publish=args.publish)
+                       publish=args.publish, workers=args.workers)
     print("\n".join(target_lines(result.summary["targets"])).replace("**", ""))
     print("\n".join(psrl_lines(result.summary["psrl_gap"])).replace("**", ""))
     for n, res in result.sizes.items():
@@ -575,6 +575,8 @@ def _cmd_benchmark(args: argparse.Namespace) -> int:
         raise ValueError("--sizes and --prior-4x4 apply to --preset scale only")
     if args.cross_check and (args.compare is not None or args.publish):
         raise ValueError("--compare and --publish do not apply to --cross-check (it writes no results folder)")
+    if args.cross_check and args.workers is not None:
+        raise ValueError("--workers does not apply to --cross-check (it runs in one process)")
     if args.cross_check:
         return _cmd_cross_check(args)
     methods = list(args.methods) if args.methods else None
@@ -585,7 +587,7 @@ def _cmd_benchmark(args: argparse.Namespace) -> int:
                            conditional_prior=args.conditional_prior or CONDITIONAL_4X4,
                            any_size_prior=args.any_size_prior or "conditional",
                            extra_priors=_extra_priors(args.extra_prior), tuned_record=args.tuned_record,
-                           publish=args.publish)
+                           publish=args.publish, workers=args.workers)
     _print_benchmark(result)
     _print_comparison(result.out, args.compare)
     return 0
@@ -612,8 +614,13 @@ def _setup_benchmark(sub: argparse._SubParsersAction) -> None:
                    help="--preset scale: the older name of --conditional-prior there (the 4x4-only prior of the 4x4 "
                         "comparison, whose test maps are the 4x4 maps; default the shipped one)")
     p.add_argument("--executor", type=_executor_arg, choices=EXECUTORS, default="process",
-                   help="process: the jobs run in this process; ray: one Ray task per method x seed "
-                        "(a cluster with --address); 'local' is the deprecated name of 'process'")
+                   help="every preset, families included, cuts its work into jobs of one row on every map for one "
+                        "seed; process: a pool of --workers local processes (one: this process); ray: one Ray task "
+                        "per job (a cluster with --address). The run files are the same with either; 'local' is the "
+                        "deprecated name of 'process'")
+    p.add_argument("--workers", type=at.positive_int(at.MAX_THREADS), default=None,
+                   help="processes of the pool, each with one torch and one numba thread (or the CPUs of a new local "
+                        "Ray; default: every core this process may run on)")
     p.add_argument("--address", default=None,
                    help="Ray cluster address HOST:PORT or ray://HOST:PORT (with --executor ray; default RAY_ADDRESS, "
                         "else a local Ray); one that does not answer fails within a minute")
@@ -1142,6 +1149,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         except BrokenPipeError:  # `gan-transfer info | head -1`: the reader left, nothing to report
             with contextlib.suppress(OSError):
                 os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+            return 1
+        except JobFailed as err:  # a job's own failure: its traceback, then the line naming its row and seed
+            if err.details:
+                print(err.details.rstrip(), file=sys.stderr)
+            print(f"gan-transfer {args.command}: error: {err}", file=sys.stderr)
             return 1
         except USER_ERRORS as err:  # as argparse reports a bad argument: the usage, then one line
             _subparser(parser, args.command).print_usage(sys.stderr)

@@ -5,7 +5,8 @@ when an address is given). ``ray.init`` waits a long time for a cluster that doe
 with an address nothing listens on), so :func:`init_ray` first opens a TCP connection to the address
 the user gave (``RAY_ADDRESS`` included) and gives up after :data:`CONNECT_TIMEOUT_S` seconds, then
 runs ``ray.init`` with a deadline of :data:`INIT_TIMEOUT_S` seconds; either failure is a
-``ConnectionError`` naming the address. No other address is ever contacted.
+``ConnectionError`` naming the address. No other address is ever contacted. A job that fails on any executor
+is a :class:`JobFailed` naming it (the command line prints its traceback and that line).
 """
 
 from __future__ import annotations
@@ -116,6 +117,22 @@ def check_ray_address(address: str | None = None, timeout: float = CONNECT_TIMEO
     if address is not None:
         probe_address(address, timeout)
     return address
+
+
+class JobFailed(RuntimeError):
+    """A job raised (or its worker died): names its row, seed and results folder.
+
+    :param job: the job (its ``row``, ``seed`` and ``where``: :class:`gan_transfer.benchmark.executor.Job`).
+    :param error: what it raised.
+    :param details: the worker's traceback, as text.
+    :param saved: how many results of this call were saved before (they are kept: a rerun resumes).
+    """
+
+    def __init__(self, job: Any, error: BaseException, details: str = "", saved: int = 0) -> None:
+        self.row, self.seed, self.where, self.details, self.saved = job.row, job.seed, job.where, details, saved
+        self.error_type = type(error).__name__
+        super().__init__(f"row {job.row!r} seed {job.seed} ({job.where}) failed: {self.error_type}: {error} "
+                         f"({saved} finished results of this call are saved; a rerun computes only what is missing)")
 
 
 class _DropSigtermNotice(logging.Filter):

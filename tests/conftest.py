@@ -1,4 +1,5 @@
-"""Shared test set-up: headless rendering for pygame, and one torch thread for the prior tests."""
+"""Shared test set-up: headless rendering for pygame, one torch thread for the prior tests, and the benchmark's jobs
+in the test's own process unless a test names its workers."""
 
 import os
 
@@ -20,3 +21,12 @@ def one_torch_thread():
     torch.set_num_threads(1)
     yield
     torch.set_num_threads(previous)
+
+
+@pytest.fixture(autouse=True)
+def benchmark_jobs_in_this_process(monkeypatch):
+    """The benchmark's default pool has a worker per core; a test that does not name ``workers`` runs its jobs in its
+    own process (spawning workers costs seconds a test; the pool's own tests pass ``workers=2``)."""
+    from gan_transfer.benchmark import executor
+
+    monkeypatch.setattr(executor, "default_workers", lambda: 1)

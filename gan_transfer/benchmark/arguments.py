@@ -37,8 +37,9 @@ def check_run_arguments(**arguments: Any) -> None:
     """Check the arguments a benchmark call was given, by name (a name not listed here is the caller's to check).
 
     :param arguments: ``preset``, ``out``, ``methods``, ``seeds``, ``n_maps``, ``timesteps``, ``eval_every``,
-        ``max_steps``, ``torch_threads``, ``progress``, ``report``, ``publish``, ``executor``, ``device``,
-        ``address``, ``sizes``, ``tuned_record``.
+        ``max_steps``, ``torch_threads``, ``progress``, ``report``, ``publish``, ``executor`` (a name or an
+        open :class:`~gan_transfer.benchmark.executor.JobRunner`), ``workers``, ``device``, ``address``, ``sizes``,
+        ``tuned_record``.
     """
     for name, value in arguments.items():
         if name == "preset":
@@ -63,8 +64,14 @@ def check_run_arguments(**arguments: Any) -> None:
         elif name in ("progress", "report", "publish"):
             check_bool(value, name)
         elif name in ("executor", "device", "address"):
-            if value is not None and not isinstance(value, str):
+            from gan_transfer.benchmark.executor import JobRunner
+
+            if value is not None and not isinstance(value, str) and not (name == "executor"
+                                                                          and isinstance(value, JobRunner)):
                 raise ValueError(f"{name} is {_short(value)}; expected a string")
+        elif name == "workers":
+            if value is not None:
+                check_int(value, name, 1, MAX_THREADS)
         elif name == "sizes":
             if value is not None:
                 if isinstance(value, (str, bytes)) or not isinstance(value, Sequence):

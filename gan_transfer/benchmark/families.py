@@ -50,6 +50,7 @@ from typing import Any
 import numpy as np
 
 from gan_transfer import presets
+from gan_transfer.benchmark.executor import Job, JobRunner, job_runner
 from gan_transfer.benchmark.family_results import (  # noqa: F401 - the run files' API, also reached from here
     MAX_RESULT_BYTES,
     RowExpect,
@@ -292,18 +293,18 @@ def resolve_family(text: str | TaskFamily, allow_file: bool = True) -> TaskFamil
     return resolve(text, allow_file=allow_file)
 
 
-def check_entry_size(family: TaskFamily, size: int, n_layouts: int, seeds: int) -> None:
+def check_entry_size(family: TaskFamily, size: int, n_layouts: int, workers: int = 1) -> None:
     """An entry's held-out layouts counted against the family's (:func:`~gan_transfer.families.layout_bounds.
-    max_layouts`) and its runs bounded by their memory (:func:`~gan_transfer.families.limits.check_benchmark_runs`),
-    before any layout is drawn."""
+    max_layouts`) and its runs bounded by their memory (:func:`~gan_transfer.families.limits.check_benchmark_runs`:
+    one row x seed job per process, ``workers`` processes at once), before any layout is drawn."""
     from gan_transfer.families.layout_bounds import check_wanted
     from gan_transfer.families.limits import check_benchmark_runs
 
     if family.is_split(size):
         check_wanted(family, size, "test", n_layouts)
-        check_benchmark_runs(family, size, n_layouts, seeds)
+        check_benchmark_runs(family, size, n_layouts, workers)
     else:  # an unsplit family runs all of its layouts, whatever --n-maps says
-        check_benchmark_runs(family, size, family.n_layouts(size), seeds, "--seeds (all layouts of an unsplit family)")
+        check_benchmark_runs(family, size, family.n_layouts(size), workers, "all layouts of an unsplit family")
 
 
 def check_rows(family: TaskFamily, size: int, rows: Sequence[str]) -> None:
@@ -438,6 +439,33 @@ def run_row(family: TaskFamily, row: FamilyRow, layouts: Sequence[Sequence[str]]
             for i, s in enumerate(seeds)}
 
 
+def _row_job(family: TaskFamily, row: FamilyRow, layouts: Sequence[Sequence[str]], seed: int,
+             grid: np.ndarray, describe: str) -> dict[str, np.ndarray]:
+    """One job of the families benchmark: one row on every layout for one seed (in whichever process runs it)."""
+    got = json.dumps(family.describe(), sort_keys=True, default=str)
+    if got != describe:  # the worker's family is not the one hashed (its file changed during the run)
+        raise ValueError(f"task family {family.name!r} in this worker is not the one the run started with "
+                         f"(describe() {got} != {describe}); did its file change?")
+    return run_row(family, row, layouts, [seed], grid)[int(seed)]
+
+
+def row_jobs(family: TaskFamily, specs: Mapping[str, FamilyRow], todo: Mapping[str, Sequence[int]],
+             layouts: Sequence[Sequence[str]], grid: np.ndarray, where: str) -> list[Job]:
+    """One job per missing (row, seed), in the rows' order; the family sent once
+    (:class:`~gan_transfer.benchmark.executor.Payload`; a family written in a file is run again by each worker).
+
+    :param todo: ``{row: missing seeds}``.
+    :param where: the family, size and folder, for messages.
+    """
+    from gan_transfer.benchmark.executor import Payload
+
+    sent = Payload(family)
+    describe = json.dumps(family.describe(), sort_keys=True, default=str)
+    layouts = [tuple(x) for x in layouts]
+    return [Job(name, int(s), where, _row_job, (sent, specs[name], layouts, int(s), grid, describe))
+            for name, missing in todo.items() for s in missing]
+
+
 @dataclass
 class FamilyRun:
     """What :func:`run_family` returns.
@@ -521,7 +549,8 @@ def resolved_rows(family: TaskFamily, size: int, timesteps: int, rows: Sequence[
 
 def run_family(family: str | TaskFamily, size: int, timesteps: int, out: str | os.PathLike, n_layouts: int = 20,
                seeds: int = 5, rows: Sequence[str] = tuple(FAMILY_ROWS), progress: bool = False,
-               log: Any = None, tuned_record: str | os.PathLike | None = None) -> FamilyRun:
+               log: Any = None, tuned_record: str | os.PathLike | None = None, executor: str | JobRunner = "process",
+               workers: int | None = None, address: str | None = None) -> FamilyRun:
     """Run (or resume) every row on one family at one size; one result file per row and seed.
 
     :param family: a family, a registered name or ``FILE.py:NAME``.
@@ -537,10 +566,18 @@ def run_family(family: str | TaskFamily, size: int, timesteps: int, out: str | o
         the settings chosen there for this family, size and budget (a search missing from it is an error). ``None``:
         the shipped record (:data:`SHIPPED_FAMILY_RECORD`) where it holds this family, size and budget, else the
         tuned-vanilla settings (the rows' labels say which).
+    :param executor: ``"process"`` (a pool of ``workers`` processes; one worker: this process), ``"ray"`` (one Ray
+        task per row x seed, a cluster at ``address``), or an open
+        :class:`~gan_transfer.benchmark.executor.JobRunner` (:func:`run_families` passes its own). A job is one row on
+        every layout for one seed whatever the executor, so the result files are the same with any of them.
+    :param workers: processes of the pool (``None``: one per available core), or the CPUs of a new local Ray.
+    :param address: a Ray cluster address (``executor="ray"`` only).
     :return: a :class:`FamilyRun`.
     """
     from gan_transfer.locking import lock_folder
 
+    runner = executor if isinstance(executor, JobRunner) else JobRunner(executor, workers, address)
+    runner.check()  # a dead Ray address before any work
     family = resolve_family(family)
     rows = tuple(rows)
     check_rows(family, size, rows)
@@ -549,7 +586,7 @@ def run_family(family: str | TaskFamily, size: int, timesteps: int, out: str | o
     if isinstance(n_layouts, bool) or not isinstance(n_layouts, int) or n_layouts < 1:
         raise ValueError(f"n_layouts is {n_layouts!r}; expected at least 1")
     grid = evaluation_grid(timesteps)
-    check_entry_size(family, size, n_layouts, seeds)
+    check_entry_size(family, size, n_layouts, runner.at_once(len(rows) * seeds))
     tuned_record = effective_record(family, size, timesteps, tuned_record)  # the record read, once
     specs = resolved_rows(family, size, timesteps, rows, tuned_record)  # a missing search fails before any work
     folder = check_output_dir(family_folder(out, family, size), "families results folder")
@@ -570,20 +607,24 @@ def run_family(family: str | TaskFamily, size: int, timesteps: int, out: str | o
             todo[name] = [s for s in range(seeds)
                           if reusable_row_result(result_path(folder, name, s), chash, expect) is None]
             result.reused += [(name, s) for s in range(seeds) if s not in todo[name]]
-        for name in rows:
-            missing = todo[name]
-            if not missing:
-                continue
-            t1 = time.perf_counter()
-            if log is not None:  # a row can take minutes: say what runs before it does
-                log(f"{family.name} {size}x{size} {name}: running {len(missing)} seeds x {len(ids)} layouts x "
-                    f"{int(timesteps):,} steps")
-            for s, arrays in run_row(family, specs[name], layouts, missing, grid, progress).items():
-                write_row_result(result_path(folder, name, s), hashes[name], ids, grid, arrays)
-                result.computed.append((name, s))
+        jobs = row_jobs(family, specs, todo, layouts, grid, f"{family.name} {size}x{size}, {folder}")
+        if log is not None and jobs:  # a job can take minutes: say what runs before it does
+            log(f"{family.name} {size}x{size}: running {len(jobs)} row x seed jobs ({len(ids)} layouts x "
+                f"{int(timesteps):,} steps each) on {runner.at_once(len(jobs))} process(es)")
+        t1 = time.perf_counter()
+
+        def save(job: Job, arrays: dict[str, np.ndarray]) -> None:  # each result written as soon as it arrives
+            write_row_result(result_path(folder, job.row, job.seed), hashes[job.row], ids, grid, arrays)
+            result.computed.append((job.row, job.seed))
             if log is not None:
-                log(f"{family.name} {size}x{size} {name}: {len(missing)} seeds x {len(ids)} layouts, "
-                    f"{time.perf_counter() - t1:.1f} s")
+                log(f"{family.name} {size}x{size} {job.row} seed {job.seed}: {float(arrays['seconds']):.1f} s "
+                    f"({len(result.computed)}/{len(jobs)} jobs, {time.perf_counter() - t1:.0f} s)")
+
+        try:
+            runner.run(jobs, save)
+        finally:
+            if runner is not executor:
+                runner.close()
         config = {**same, "n_layouts": len(ids), "split": bool(family.is_split(size)),
                   "rows": {n: {"label": specs[n].label, "config_hash": hashes[n], "settings": specs[n].settings(),
                                "seeds": int(seeds), "tuned_record": _record_name(tuned_record),
@@ -601,7 +642,8 @@ def run_families(preset: FamiliesPreset = FAMILIES_PRESET, out: str | os.PathLik
                  timesteps: int | None = None, rows: Sequence[str] | None = None, publish: bool = False,
                  report: bool = True, progress: bool = False, log: Any = None,
                  tuned_record: str | os.PathLike | None = None,
-                 sizes: Sequence[int] | None = None) -> list[FamilyRun]:
+                 sizes: Sequence[int] | None = None, executor: str | JobRunner = "process",
+                 workers: int | None = None, address: str | None = None) -> list[FamilyRun]:
     """Run (or resume) the preset: every family and size, then the cross-family report.
 
     :param preset: the preset.
@@ -617,6 +659,10 @@ def run_families(preset: FamiliesPreset = FAMILIES_PRESET, out: str | os.PathLik
     :param log: ``print``-like callable for a line per row, or ``None``.
     :param tuned_record: a families tuned-baselines record for the learning rows (:func:`run_family`).
     :param sizes: only these sizes (a family outside the preset runs at these; required when it has several).
+    :param executor: ``"process"``, ``"ray"`` or an open :class:`~gan_transfer.benchmark.executor.JobRunner`
+        (:func:`run_family`); one pool (or Ray session) serves every entry.
+    :param workers: processes of the pool (``None``: one per available core; 1: this process).
+    :param address: a Ray cluster address (``executor="ray"`` only).
     :return: one :class:`FamilyRun` per entry.
     """
     from gan_transfer.publishing import check_publish
@@ -648,20 +694,23 @@ def run_families(preset: FamiliesPreset = FAMILIES_PRESET, out: str | os.PathLik
         skipped = {name for name, _ in e.skip}
         return rows if named else tuple(r for r in rows if r not in skipped)
 
-    for fam, e in resolved:  # every entry checked before any work (sizes first: they need no prior loaded)
-        family_folder(out, fam, e.size)
-        check_entry_size(fam, e.size, n_layouts or preset.n_layouts, seeds or preset.seeds)
-        check_rows(fam, e.size, entry_rows(e))
-    for fam, e in resolved:  # a tuned record missing a search fails before any work
-        resolved_rows(fam, e.size, int(timesteps or e.timesteps), entry_rows(e), tuned_record)
-    runs = []
-    for fam, e in resolved:
-        if log is not None:
-            for name, why in e.skip if not named else ():
-                log(f"{fam.name} {e.size}x{e.size} {name}: left out by the preset ({why}; name it with rows / "
-                    "--methods to run it)")
-        runs.append(run_family(fam, e.size, int(timesteps or e.timesteps), out, n_layouts or preset.n_layouts,
-                               seeds or preset.seeds, entry_rows(e), progress, log, tuned_record))
+    with job_runner(executor, workers, address) as runner:  # one pool for every entry, started when first needed
+        runner.check()  # a dead Ray address before any work
+        for fam, e in resolved:  # every entry checked before any work (sizes first: they need no prior loaded)
+            family_folder(out, fam, e.size)
+            n_seeds = seeds or preset.seeds
+            check_entry_size(fam, e.size, n_layouts or preset.n_layouts, runner.at_once(len(entry_rows(e)) * n_seeds))
+            check_rows(fam, e.size, entry_rows(e))
+        for fam, e in resolved:  # a tuned record missing a search fails before any work
+            resolved_rows(fam, e.size, int(timesteps or e.timesteps), entry_rows(e), tuned_record)
+        runs = []
+        for fam, e in resolved:
+            if log is not None:
+                for name, why in e.skip if not named else ():
+                    log(f"{fam.name} {e.size}x{e.size} {name}: left out by the preset ({why}; name it with rows / "
+                        "--methods to run it)")
+            runs.append(run_family(fam, e.size, int(timesteps or e.timesteps), out, n_layouts or preset.n_layouts,
+                                   seeds or preset.seeds, entry_rows(e), progress, log, tuned_record, runner))
     if report:
         from gan_transfer.benchmark.families_report import write_families_report
 
@@ -679,13 +728,11 @@ def run_from_args(args: Any) -> int:
 
     Reads ``--out`` (default ``runs/benchmark/families``), ``--family``, ``--sizes``, ``--seeds``, ``--n-maps``
     (layouts per family), ``--timesteps``, ``--methods`` (rows of :data:`FAMILY_ROWS`), ``--tuned-record``,
-    ``--publish`` and ``--quiet``; the flags of other presets are refused. With ``--cross-check N``: the families
+    ``--executor``, ``--workers``, ``--address``, ``--publish`` and ``--quiet``; the flags of other presets are
+    refused. With ``--cross-check N``: the families
     cross-check instead, on N layouts per family
     (:func:`gan_transfer.benchmark.families_crosscheck.run_from_args`).
     """
-    if args.executor == "ray" or args.address is not None:
-        raise ValueError("--executor ray and --address do not apply to --preset families: it runs in one process "
-                         "(every row's runs at once in the lockstep engine)")
     for flag, value in (("--mixture-prior", args.mixture_prior), ("--extra-prior", args.extra_prior),
                         ("--eval-every", args.eval_every), ("--compare", args.compare),
                         ("--prior-4x4", args.prior_4x4), ("--conditional-prior", args.conditional_prior),
@@ -696,6 +743,9 @@ def run_from_args(args: Any) -> int:
         if value is not None:  # refused, never silently ignored
             raise ValueError(f"{flag} does not apply to --preset families{' --cross-check' * bool(args.cross_check)} "
                              "(its grid, rows and priors are its own; the prior row uses the family's layout prior)")
+    if args.cross_check and (args.executor != "process" or args.address is not None or args.workers is not None):
+        raise ValueError("--executor, --address and --workers do not apply to --preset families --cross-check (it "
+                         "runs in one process)")
     if args.cross_check:
         from gan_transfer.benchmark.families_crosscheck import run_from_args as run_crosscheck
 
@@ -708,7 +758,7 @@ def run_from_args(args: Any) -> int:
                         seeds=args.seeds, timesteps=args.timesteps, rows=list(args.methods) if args.methods else None,
                         publish=args.publish, progress=not args.quiet,
                         log=ProgressLog("benchmark", enabled=not args.quiet), tuned_record=args.tuned_record,
-                        sizes=args.sizes)
+                        sizes=args.sizes, executor=args.executor, workers=args.workers, address=args.address)
     for run in runs:
         print(f"{run.family.name} {run.size}x{run.size}  {run.folder} ({len(run.computed)} row x seed results "
               f"computed, {len(run.reused)} reused, {run.seconds:.0f} s)")

@@ -25,6 +25,7 @@ from typing import Any
 import numpy as np
 
 from gan_transfer.benchmark.arguments import check_run_arguments
+from gan_transfer.benchmark.executor import Job, JobRunner, Payload, check_workers, job_runner
 from gan_transfer.benchmark.methods import JobConfig, run_method
 from gan_transfer.benchmark.priors import SLOT_KINDS, check_held_out, held_out_maps, load_slot, prior_id, prior_kind
 from gan_transfer.benchmark.results import (
@@ -50,7 +51,7 @@ from gan_transfer.benchmark.specs import (
     with_prior,
 )
 from gan_transfer.distributed import EXECUTORS as EXECUTORS  # the dataset's executors: process, ray
-from gan_transfer.distributed import check_ray_address, init_ray, resolve_executor
+from gan_transfer.distributed import check_ray_address, resolve_executor
 from gan_transfer.envs.maps import map_id
 from gan_transfer.envs.model import default_max_steps, optimal_value
 from gan_transfer.locking import lock_folder
@@ -280,40 +281,41 @@ def _plan(rows: Sequence[MethodSpec], out: Path, seeds: Sequence[int], cfg: JobC
     return todo, reused
 
 
-def _ray_run_method(*args: Any, **kwargs: Any) -> dict[int, dict[str, Any]]:
-    return run_method(*args, **kwargs)
+def _method_job(spec: MethodSpec, maps: Sequence[Sequence[str]], seed: int, cfg: JobConfig, prior: Any,
+                torch_threads: int) -> dict[str, Any]:
+    """One job of the benchmark: one row on every map for one seed (in whichever process runs it)."""
+    return run_method(spec, maps, [seed], cfg, prior, progress=False, torch_threads=torch_threads)[seed]
 
 
-def _execute(todo, maps, cfg: JobConfig, priors: Mapping[str, Any], save, executor: str, address: str | None,
-             progress: bool, torch_threads: int) -> None:
-    """Compute every missing (row, seed): here, or one Ray task per (row, seed)."""
-    if executor != "ray" or not todo:
-        for spec, missing, chash in todo:
-            save(spec, chash, run_method(spec, maps, missing, cfg, priors.get(spec.prior), progress=progress,
-                                         torch_threads=torch_threads))
-        return
-    started_here = init_ray(address)  # a dead address fails within a minute, before any work
-    import ray
+def method_jobs(todo: Sequence[tuple[MethodSpec, list[int], str]], maps: Sequence[Sequence[str]], cfg: JobConfig,
+                priors: Mapping[str, Any], torch_threads: int, where: str) -> list[Job]:
+    """One job per missing (row, seed), the priors each sent once (:class:`~gan_transfer.benchmark.executor.Payload`).
 
-    try:
-        remote = ray.remote(_ray_run_method)
-        refs = {slot: ray.put(p) for slot, p in priors.items()}
-        # one task per (row, seed): a cluster spreads them; results do not depend on the split
-        futures = {remote.remote(spec, maps, [s], cfg, refs.get(spec.prior), False, torch_threads): (spec, chash)
-                   for spec, missing, chash in todo for s in missing}
-        pending = list(futures)
-        while pending:
-            ready, pending = ray.wait(pending, num_returns=1)
-            spec, chash = futures[ready[0]]
-            save(spec, chash, ray.get(ready[0]))
-    finally:
-        if started_here:
-            ray.shutdown()
+    :param todo: :func:`_plan`'s rows to compute, with their missing seeds.
+    :param where: the results folder, for messages.
+    """
+    payloads = {slot: Payload(p) for slot, p in priors.items()}
+    return [Job(spec.name, s, where, _method_job,
+                (spec, [tuple(m) for m in maps], s, cfg, payloads.get(spec.prior), torch_threads))
+            for spec, missing, _ in todo for s in missing]
 
 
-def _check_call(executor: str, address: str | None, torch_threads: int, device: str | None,
-                out: str | os.PathLike | None, preset: Preset, publish: bool = False) -> tuple[str, str | None, Path]:
-    executor = resolve_executor(executor, address, legacy_local=True)
+def _progress_bar(total: int, what: str, enabled: bool) -> Any:
+    """A bar of the jobs finished (``None`` when disabled or nothing runs): the jobs run in other processes, so the
+    bar counts whole jobs, not timesteps."""
+    if not enabled or not total:
+        return None
+    from tqdm.auto import tqdm
+
+    return tqdm(total=total, desc=f"{what}: row x seed jobs", unit="job")
+
+
+def _check_call(executor: str | JobRunner, address: str | None, torch_threads: int, device: str | None,
+                out: str | os.PathLike | None, preset: Preset, publish: bool = False,
+                workers: int | None = None) -> tuple[str | JobRunner, str | None, Path]:
+    if not isinstance(executor, JobRunner):
+        executor = resolve_executor(executor, address, legacy_local=True)
+        check_workers(workers)
     if isinstance(torch_threads, bool) or not isinstance(torch_threads, int) or torch_threads < 1:
         raise ValueError(f"torch_threads is {torch_threads}; expected at least 1")
     if device is not None:
@@ -377,6 +379,7 @@ def run_benchmark(
     any_size_prior: Any = "conditional",
     tuned_record: str | os.PathLike | None = None,
     publish: bool = False,
+    workers: int | None = None,
 ) -> BenchmarkResult:
     """Run (or resume) a benchmark and write its results folder.
 
@@ -387,8 +390,13 @@ def run_benchmark(
         another configuration are refused. The folder is checked before any work.
     :param prior: the unconditional Policy GAN of the ``gan`` rows: ``"default"`` (shipped), a checkpoint
         path, or a PolicyGAN.
-    :param executor: ``"process"`` (the jobs run in this process) or ``"ray"`` (one Ray task per method x
-        seed). ``"local"``, the old name of ``"process"``, is accepted with a ``DeprecationWarning``.
+    :param executor: ``"process"`` (a pool of ``workers`` local processes; one worker: this process) or ``"ray"``
+        (one Ray task per method x seed), or an open :class:`~gan_transfer.benchmark.executor.JobRunner` (one pool
+        for several calls, as :func:`~gan_transfer.benchmark.scale.run_scale` passes). The job is one row on every
+        map for one seed whatever the executor, so the result files are the same with any of them.
+        ``"local"``, the old name of ``"process"``, is accepted with a ``DeprecationWarning``. The pool starts its
+        workers with ``spawn``: a script that calls this with several workers needs ``if __name__ ==
+        "__main__":``.
     :param methods: the rows to run instead of the preset's (any mix of
         :data:`~gan_transfer.benchmark.specs.METHOD_SPECS`; one of ``vanilla`` / ``vanilla_tuned`` among them).
     :param seeds: override the number of seeds.
@@ -421,18 +429,20 @@ def run_benchmark(
         ``runs/``; checked before any work.
     :param publish: allow ``out`` inside the published results or the package (:mod:`gan_transfer.publishing`);
         refused otherwise.
+    :param workers: processes of the pool (``None``: one per core this process may run on, ``os.sched_getaffinity``;
+        1: every job in this process), or the CPUs of a new local Ray.
     :return: a :class:`BenchmarkResult`.
     """
     check_run_arguments(preset=preset, out=out, methods=methods, seeds=seeds, n_maps=n_maps, timesteps=timesteps,
                         eval_every=eval_every, max_steps=max_steps, torch_threads=torch_threads, progress=progress,
                         report=report, publish=publish, executor=executor, device=device, address=address,
-                        tuned_record=tuned_record)  # every argument's type before any work
+                        tuned_record=tuned_record, workers=workers)  # every argument's type before any work
     preset = resolve_preset(preset, methods, seeds=seeds, n_maps=n_maps, timesteps=timesteps, eval_every=eval_every)
     if methods is None and mixture_prior is not None:
         preset = replace(preset, methods=tuple(dict.fromkeys((*preset.methods, *MIXTURE_METHODS))))
     rows = with_tuned_record(resolve_rows(preset.methods, extra_priors), tuned_record)
     preset = replace(preset, methods=tuple(r.name for r in rows))
-    executor, device, out = _check_call(executor, address, torch_threads, device, out, preset, publish)
+    executor, device, out = _check_call(executor, address, torch_threads, device, out, preset, publish, workers)
     with lock_folder(out, "benchmark results folder"):  # one writer per folder: a second process fails here
         t0 = time.perf_counter()
         given = {"gan": prior, "mixture": mixture_prior, "conditional": conditional_prior, "any_size": any_size_prior,
@@ -452,13 +462,27 @@ def run_benchmark(
         (out / "runs").mkdir(parents=True, exist_ok=True)
         computed: list[tuple[str, int]] = []
 
-        def save(spec: MethodSpec, chash: str, per_seed: dict[int, dict[str, Any]]) -> None:
-            for s, arrays in per_seed.items():
-                write_result(result_path(out, spec.name, s), chash, prior_ids.get(spec.prior, ""), ids, cfg.grid,
-                             arrays)
-                computed.append((spec.name, s))
+        planned = {spec.name: (spec, chash) for spec, _, chash in todo}
 
-        _execute(todo, maps, cfg, priors, save, executor, address, progress, torch_threads)
+        jobs = method_jobs(todo, maps, cfg, priors, torch_threads, str(out))
+        bar = _progress_bar(len(jobs), preset.name, progress)
+
+        def save(job: Job, arrays: dict[str, Any]) -> None:  # each result written as soon as it arrives
+            spec, chash = planned[job.row]
+            write_result(result_path(out, spec.name, job.seed), chash, prior_ids.get(spec.prior, ""), ids, cfg.grid,
+                         arrays)
+            computed.append((spec.name, job.seed))
+            if bar is not None:
+                bar.update(1)
+
+        try:
+            with job_runner(executor, workers, address, torch_threads) as runner:
+                runner.run(jobs, save)
+        finally:
+            if bar is not None:
+                bar.close()
+        executor, address = (executor.executor, executor.address) if isinstance(executor, JobRunner) else \
+            (executor, address)
         result = BenchmarkResult(out=out, report=out / "report.md", csv=out / "curves.csv", plots=[],
                                  summary=out / "summary.csv", seconds=0.0, computed=computed, reused=reused,
                                  specs=list(rows), prior_ids=prior_ids)

@@ -34,6 +34,7 @@ from types import MappingProxyType
 from typing import Any
 
 from gan_transfer.benchmark.arguments import check_run_arguments
+from gan_transfer.benchmark.executor import JobRunner, job_runner
 from gan_transfer.benchmark.priors import held_out_maps, load_slot, prior_id
 from gan_transfer.benchmark.runner import BenchmarkResult, run_benchmark
 from gan_transfer.benchmark.specs import EXTRA_PRIOR_ROW, SCALE_METHODS, Preset
@@ -265,6 +266,7 @@ def run_scale(
     report: bool = True,
     tuned_record: str | os.PathLike | None = None,
     publish: bool = False,
+    workers: int | None = None,
 ) -> ScaleResult:
     """Run (or resume) the ``scale`` benchmark: one benchmark per map size, then the cross-size report.
 
@@ -278,7 +280,8 @@ def run_scale(
     :param any_size_prior: the any-size conditional prior of ``cond_any`` (``"conditional"``: the shipped one).
     :param conditional_prior: the 4x4-only conditional prior of the 4x4 comparison (its test maps are the 4x4
         maps; ``"conditional_4x4"``: the shipped one), as the benchmark's ``conditional`` slot.
-    :param executor: ``"process"`` or ``"ray"`` (see :func:`~gan_transfer.benchmark.runner.run_benchmark`).
+    :param executor: ``"process"`` or ``"ray"`` (see :func:`~gan_transfer.benchmark.runner.run_benchmark`); one pool
+        (or Ray session) serves every size.
     :param address: Ray cluster address.
     :param device: torch device of the priors' batched calls.
     :param torch_threads: torch threads per job.
@@ -286,12 +289,13 @@ def run_scale(
     :param report: write each size's report and the cross-size report and plots.
     :param tuned_record: the tuned-baselines record the ``*_sized`` rows read (``None``: the shipped one).
     :param publish: allow ``out`` inside the published results (:mod:`gan_transfer.publishing`).
+    :param workers: processes of the pool (``None``: one per available core; 1: this process).
     :return: a :class:`ScaleResult`.
     """
     check_run_arguments(out=out, sizes=sizes, seeds=seeds, n_maps=n_maps, timesteps=timesteps, eval_every=eval_every,
                         methods=methods, executor=executor, address=address, device=device,
                         torch_threads=torch_threads, progress=progress, report=report, tuned_record=tuned_record,
-                        publish=publish)  # every argument's type before any work
+                        publish=publish, workers=workers)  # every argument's type before any work
     t0 = time.perf_counter()
     check_publish(out, publish, "scale results folder")
     out = check_output_dir(out, "scale results folder")
@@ -303,12 +307,14 @@ def run_scale(
         from gan_transfer.benchmark.tuned import read_tuned_record
 
         read_tuned_record(tuned_record)  # a bad record before any work
-    any_size = load_slot(any_size_prior, "any_size", "conditional", device)
-    only_4x4 = load_slot(conditional_prior, PRIOR_4X4_SLOT, "conditional", device) if 4 in sizes else None
-    result = ScaleResult(out=out)
-    for plan in plans:
-        result.sizes[plan.size] = _run_size(plan, out, methods, any_size, only_4x4, executor, address, device,
-                                            torch_threads, progress, report, tuned_record, publish)
+    with job_runner(executor, workers, address, torch_threads) as runner:  # one pool for every size
+        runner.check()  # a dead Ray address before a prior is loaded
+        any_size = load_slot(any_size_prior, "any_size", "conditional", device)
+        only_4x4 = load_slot(conditional_prior, PRIOR_4X4_SLOT, "conditional", device) if 4 in sizes else None
+        result = ScaleResult(out=out)
+        for plan in plans:
+            result.sizes[plan.size] = _run_size(plan, out, methods, any_size, only_4x4, runner, address, device,
+                                                torch_threads, progress, report, tuned_record, publish)
     if report:
         from gan_transfer.benchmark.scale_report import write_scale_report
 
@@ -318,7 +324,8 @@ def run_scale(
     return result
 
 
-def _run_size(plan: SizePlan, out: Path, methods: Sequence[str] | None, any_size: Any, only_4x4: Any, executor: str,
+def _run_size(plan: SizePlan, out: Path, methods: Sequence[str] | None, any_size: Any, only_4x4: Any,
+              executor: str | JobRunner,
               address: str | None, device: str | None, torch_threads: int, progress: bool,
               report: bool, tuned_record: str | os.PathLike | None = None, publish: bool = False) -> BenchmarkResult:
     """One size: its maps drawn and checked, the benchmark run into its folder, then its record written."""
@@ -335,7 +342,8 @@ def _run_size(plan: SizePlan, out: Path, methods: Sequence[str] | None, any_size
     with lock_folder(folder, f"scale results folder size_{plan.size}/"):  # this size only, while written
         t0 = time.perf_counter()
         res = run_benchmark(preset, out=folder, executor=executor, methods=base_rows, progress=progress, report=report,
-                            torch_threads=torch_threads, device=device, address=address, any_size_prior=any_size,
+                            torch_threads=torch_threads, device=device,
+                            address=None if isinstance(executor, JobRunner) else address, any_size_prior=any_size,
                             conditional_prior=only_4x4 if only_4x4 is not None else PRIOR_4X4, extra_priors=extra,
                             maps=maps, max_steps=plan.max_steps, tuned_record=tuned_record, publish=publish)
         record = {

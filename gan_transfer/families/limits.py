@@ -6,10 +6,13 @@ work, ``/proc/self/status`` VmHWM) and rounded up; the estimate must stay under 
 room for the interpreter, numpy, numba and torch (about 0.5 GB) within the 2 GiB every accepted input must stay
 under:
 
-- ``benchmark --preset families``: one row runs ``layouts x seeds`` runs at once in the lockstep engine; a run holds
-  its Q table, its layout's sparse model, its knowledge and planner state and its evaluation curve: measured 48 B
-  per (state, action, outcome) for the learning rows, up to 146 B for the 32-draw posterior planner (its draws'
-  marginals), so :data:`RUN_BYTES_PER_ENTRY` 160 B plus :data:`RUN_BYTES_FIXED` 16 kB per run;
+- ``benchmark --preset families``: a job (one row, one seed) runs its ``layouts`` runs at once in the lockstep
+  engine; a run holds its Q table, its layout's sparse model, its knowledge and planner state and its evaluation
+  curve: measured 48 B per (state, action, outcome) for the learning rows, up to 146 B for the 32-draw posterior
+  planner (its draws' marginals), so :data:`RUN_BYTES_PER_ENTRY` 160 B plus :data:`RUN_BYTES_FIXED` 16 kB per run.
+  The bound is per process: each worker of the process pool runs one job at a time and holds its own interpreter,
+  libraries and priors (:data:`PROCESS_BYTES`), so the workers that run at once must fit the machine's memory
+  together (:func:`machine_memory`), the parent process included;
 - ``dataset --family``: a simulated knowledge mask costs about 36 B per cell while it is simulated (its codes, its
   tracker, the step's temporaries; :data:`MASK_BYTES_PER_CELL` 40 B), a layout its Q* and model, 57 B per
   (state, action, outcome) (:data:`LAYOUT_BYTES_PER_ENTRY` 96 B);
@@ -29,6 +32,9 @@ from gan_transfer.families.base import TaskFamily
 MEMORY_BUDGET = 1_342_177_280  # 1.25 GiB
 #: a lockstep run's bytes per (state, action, outcome) of its layout's model, and per run
 RUN_BYTES_PER_ENTRY, RUN_BYTES_FIXED = 160, 16_384
+#: what every process takes besides its sized arrays (the interpreter, numpy, numba, torch, its priors): the 2 GiB
+#: bound less :data:`MEMORY_BUDGET`
+PROCESS_BYTES = 2**31 - MEMORY_BUDGET
 #: a simulated knowledge mask's bytes per cell, and a dataset layout's per (state, action, outcome)
 MASK_BYTES_PER_CELL, LAYOUT_BYTES_PER_ENTRY = 40, 96
 #: a training mask's bytes per cell; a validation mask's extra bytes per cell and unit of network width
@@ -46,22 +52,45 @@ def model_entries(family: TaskFamily, size: int) -> int:
     return family.n_states(size) * family.n_actions * outcomes
 
 
-def check_benchmark_runs(family: TaskFamily, size: int, n_layouts: int, seeds: int, flags: str = "--n-maps x --seeds"
-                         ) -> int:
-    """The families benchmark's runs of one row (``n_layouts x seeds``, run at once), bounded by their memory.
+def machine_memory() -> int | None:
+    """This machine's physical memory in bytes (``None`` where the system does not say)."""
+    import os
 
-    :return: the estimate in bytes.
-    :raises ValueError: an estimate over :data:`MEMORY_BUDGET`, naming the flags.
+    try:
+        return int(os.sysconf("SC_PAGE_SIZE")) * int(os.sysconf("SC_PHYS_PAGES"))
+    except (AttributeError, OSError, ValueError):
+        return None
+
+
+def check_benchmark_runs(family: TaskFamily, size: int, n_layouts: int, workers: int = 1, flags: str = "--n-maps"
+                         ) -> int:
+    """The families benchmark's runs of one job (one row, one seed: ``n_layouts`` runs at once) bounded by their
+    memory in each process, and ``workers`` such processes at once bounded by the machine's memory.
+
+    :param workers: the processes that run jobs at once (1: this process only).
+    :param flags: the flags that set ``n_layouts``, for the error.
+    :return: the estimate in bytes, every process together.
+    :raises ValueError: a job over :data:`MEMORY_BUDGET` (naming ``flags``), or workers over the machine's memory
+        (naming ``--workers`` and how many fit).
     """
-    runs = int(n_layouts) * int(seeds)
     per_run = RUN_BYTES_PER_ENTRY * model_entries(family, size) + RUN_BYTES_FIXED
-    estimate = runs * per_run
-    if estimate > MEMORY_BUDGET:
-        raise ValueError(f"{flags}: {n_layouts:,} layouts x {seeds:,} seeds of task family {family.name!r} at "
-                         f"{size}x{size} make {runs:,} runs of one row at once, about {_gib(estimate)} "
+    job = int(n_layouts) * per_run
+    if job > MEMORY_BUDGET:
+        raise ValueError(f"{flags}: {n_layouts:,} layouts of task family {family.name!r} at {size}x{size} make "
+                         f"{n_layouts:,} runs of one row and seed at once, about {_gib(job)} "
                          f"({per_run / 1024:.0f} KiB a run); at most {MEMORY_BUDGET // per_run:,} runs fit the "
-                         f"{_gib(MEMORY_BUDGET)} bound")
-    return estimate
+                         f"{_gib(MEMORY_BUDGET)} bound of a process")
+    workers = max(1, int(workers))
+    # the parent holds no runs while a pool works, but its interpreter and priors all the same
+    total = workers * (job + PROCESS_BYTES) + (PROCESS_BYTES if workers > 1 else 0)
+    memory = machine_memory()
+    if memory is not None and total > memory:
+        fit = max(1, (memory - PROCESS_BYTES) // (job + PROCESS_BYTES))
+        raise ValueError(f"--workers: {workers:,} processes running {n_layouts:,} runs of task family "
+                         f"{family.name!r} at {size}x{size} each take about {_gib(total)} together (each "
+                         f"{_gib(job + PROCESS_BYTES)} with its interpreter and priors); this machine has "
+                         f"{_gib(memory)}: at most {fit:,} workers fit")
+    return total
 
 
 def check_dataset_size(family: TaskFamily, size: int, n_layouts: int, masks_per_layout: int) -> int:

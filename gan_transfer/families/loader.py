@@ -16,6 +16,7 @@ import importlib.util
 import re
 import sys
 from pathlib import Path
+from types import ModuleType
 
 from gan_transfer.families.base import TaskFamily
 from gan_transfer.families.registry import get_family
@@ -54,22 +55,8 @@ def load_family_file(spec: str) -> TaskFamily:
     path_text, sep, name = spec.rpartition(":")
     if not sep or not path_text or not name.isidentifier():
         raise ValueError(f"family {spec!r}: expected FILE.py:NAME (NAME a Python identifier)")
+    module = load_family_module(path_text, f"family {spec!r}")
     path = Path(path_text)
-    if path.suffix != ".py" or not path.is_file():
-        raise ValueError(f"family {spec!r}: {path} is not a Python file")
-    if path.stat().st_size > MAX_FAMILY_FILE_BYTES:
-        raise ValueError(f"family {spec!r}: {path} holds {path.stat().st_size:,} bytes; a family file holds at most "
-                         f"{MAX_FAMILY_FILE_BYTES:,}")
-    digest = hashlib.sha256(path.read_bytes()).hexdigest()[:16]
-    module_name = f"gan_transfer_user_family_{digest}"
-    module_spec = importlib.util.spec_from_file_location(module_name, path)
-    module = importlib.util.module_from_spec(module_spec)
-    sys.modules[module_name] = module  # dataclasses and pickling look the module up by name
-    try:
-        module_spec.loader.exec_module(module)
-    except (Exception, SystemExit) as err:  # a file that calls sys.exit() is a failed file too
-        del sys.modules[module_name]
-        raise ValueError(f"family {spec!r}: running {path} failed: {type(err).__name__}: {err}") from err
     if not hasattr(module, name):
         raise ValueError(f"family {spec!r}: {path} defines no {name!r}")
     obj = getattr(module, name)
@@ -83,6 +70,37 @@ def load_family_file(spec: str) -> TaskFamily:
         raise ValueError(f"family {spec!r}: {name} is a {type(obj).__name__}, not a TaskFamily subclass or instance")
     check_contract(obj, f"family {spec!r}")
     return obj
+
+
+def load_family_module(path_text: str, where: str = "family file") -> ModuleType:
+    """Run a family file as the module ``gan_transfer_user_family_<its sha256>`` (kept: pickling finds its classes
+    by that name, as the benchmark's worker processes do, which run the same file again). The same file with the same
+    bytes, run already, is not run again: its module is returned, so every instance made from it has one class.
+
+    :param path_text: the file.
+    :param where: what is named in an error.
+    :raises ValueError: a missing, non-``.py`` or too large file, or one that fails to run.
+    """
+    path = Path(path_text)
+    if path.suffix != ".py" or not path.is_file():
+        raise ValueError(f"{where}: {path} is not a Python file")
+    if path.stat().st_size > MAX_FAMILY_FILE_BYTES:
+        raise ValueError(f"{where}: {path} holds {path.stat().st_size:,} bytes; a family file holds at most "
+                         f"{MAX_FAMILY_FILE_BYTES:,}")
+    digest = hashlib.sha256(path.read_bytes()).hexdigest()[:16]
+    module_name = f"gan_transfer_user_family_{digest}"
+    loaded = sys.modules.get(module_name)
+    if loaded is not None and Path(getattr(loaded, "__file__", "")).resolve() == path.resolve():
+        return loaded  # the same bytes at the same path, run already: its classes stay the ones instances have
+    module_spec = importlib.util.spec_from_file_location(module_name, path)
+    module = importlib.util.module_from_spec(module_spec)
+    sys.modules[module_name] = module  # dataclasses and pickling look the module up by name
+    try:
+        module_spec.loader.exec_module(module)
+    except (Exception, SystemExit) as err:  # a file that calls sys.exit() is a failed file too
+        del sys.modules[module_name]
+        raise ValueError(f"{where}: running {path} failed: {type(err).__name__}: {err}") from err
+    return module
 
 
 def check_contract(family: TaskFamily, where: str) -> None:
