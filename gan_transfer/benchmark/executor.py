@@ -208,7 +208,7 @@ class JobRunner:
 
         :return: how many jobs ran.
         :raises JobFailed: the first job that failed, once the jobs already running have finished and been saved
-            (the jobs not started are dropped).
+            (on the pool, the jobs not started are dropped; on Ray, every other job runs and is saved).
         """
         jobs = list(jobs)
         if not jobs:
@@ -273,22 +273,22 @@ class JobRunner:
         # object refs given as arguments arrive resolved: the payload itself
         pending = {remote.remote(job.fn, self.torch_threads, *(put(a) for a in job.args)): job for job in jobs}
         saved = 0
-        first: JobFailed | None = None
+        first: tuple[Job, BaseException, str] | None = None
         while pending:
             ready, _ = ray.wait(list(pending), num_returns=1)
             job = pending.pop(ready[0])
             try:
                 result = ray.get(ready[0])
             except Exception as err:  # noqa: BLE001 - a task's error, named with its job
+                # Ray cannot tell a queued task from a running one (cancelling interrupts both): every other task
+                # finishes and is saved, then the first failure is raised
                 if first is None:
-                    first = JobFailed(job, getattr(err, "cause", None) or err, str(err), saved)
-                    for ref in pending:  # not started yet: dropped; running ones finish and are saved
-                        ray.cancel(ref)
+                    first = (job, getattr(err, "cause", None) or err, str(err))
                 continue
             save(job, result)
             saved += 1
         if first is not None:
-            raise first
+            raise JobFailed(*first, saved)
         return len(jobs)
 
     def close(self) -> None:
@@ -318,19 +318,20 @@ def _collect(pending: dict[Future, Job], save: Callable[[Job, Any], None]) -> in
             except Exception as err:  # noqa: BLE001 - a job's error, named with its job
                 if first is None:
                     cause = err.__cause__  # the worker's traceback, as text
-                    details = str(cause) if cause is not None else traceback.format_exc()
-                    first = JobFailed(job, err, details, saved)
-                    if isinstance(err, BrokenProcessPool):
-                        first.args = (f"a worker process died while running row {job.row!r} seed {job.seed} or "
-                                      f"another job ({job.where}; killed for memory?); {saved} finished results of "
-                                      "this call are saved, a rerun computes only what is missing",)
+                    first = (job, err, str(cause) if cause is not None else traceback.format_exc())
                     for other in pending:  # not started yet: dropped; running ones finish and are saved
                         other.cancel()
                 continue
             save(job, result)
             saved += 1
     if first is not None:
-        raise first
+        job, err, details = first
+        failed = JobFailed(job, err, details, saved)
+        if isinstance(err, BrokenProcessPool):
+            failed.args = (f"a worker process died while running row {job.row!r} seed {job.seed} or another job "
+                           f"({job.where}; killed for memory?); {saved} finished results of this call are saved, a "
+                           "rerun computes only what is missing",)
+        raise failed
     return total
 
 

@@ -1,10 +1,12 @@
 """The ``families`` benchmark: prior-free rows, the model-based yardstick and posterior planning on task families.
 
 One resumable folder per family and size, ``<out>/<family>_<size>/``: ``runs/<row>__seed<k>.npz`` (written
-atomically as soon as a row's seeds are computed; a rerun reuses the files of the same configuration and refuses
-those of another one) and ``config.json``. A row's configuration hash covers its settings, the budget and the
-evaluation grid, the layouts, and the family's :meth:`~gan_transfer.families.base.TaskFamily.describe` (its
-name, class, parameters and the sha256 of its source file).
+atomically as soon as its job, the row on every layout for that seed, finishes; a rerun reuses the files of the
+same configuration and refuses those of another one) and ``config.json``. The jobs run in one process, on a process
+pool or on Ray (:mod:`gan_transfer.benchmark.executor`), with the same files from each. A row's configuration hash
+covers its settings, the budget and the evaluation grid, the layouts, and the family's
+:meth:`~gan_transfer.families.base.TaskFamily.describe` (its name, class, parameters and the sha256 of its source
+file).
 
 The rows (:data:`FAMILY_ROWS`):
 

@@ -1,12 +1,13 @@
 """Run (or resume) the benchmark: every row of any mix, on held-out maps, several seeds, locally or on Ray.
 
-Each method x seed is one result file ``<out>/runs/<method>__seed<k>.npz``
+Each method x seed is one job (:mod:`gan_transfer.benchmark.executor`: in this process, on a process pool or on
+Ray, the same files from each) and one result file ``<out>/runs/<method>__seed<k>.npz``
 (:mod:`gan_transfer.benchmark.results`) written atomically as soon as it is computed; a rerun with the
 same configuration skips the files that exist (a file made with another configuration is refused, never
 silently mixed; a damaged one is named in a warning and recomputed). A row's configuration hash covers
 its settings, the job's budget and grid, the maps and the content hash of the prior it used, so one
 folder can hold rows of several priors. Learning rows and the yardstick run on the lockstep engine
-(:mod:`gan_transfer.engine`), all missing seeds of a row in one batch; global search rolls out greedy
+(:mod:`gan_transfer.engine`), one seed a job; global search rolls out greedy
 policies on the same counter streams. Every figure is exact (the known model) unless labelled *online*
 (the thesis's rolling mean of training-episode returns).
 """
