@@ -329,8 +329,9 @@ def _collect(pending: dict[Future, Job], save: Callable[[Job, Any], None]) -> in
         failed = JobFailed(job, err, details, saved)
         if isinstance(err, BrokenProcessPool):
             failed.args = (f"a worker process died while running row {job.row!r} seed {job.seed} or another job "
-                           f"({job.where}; killed for memory?); {saved} finished results of this call are saved, a "
-                           "rerun computes only what is missing",)
+                           f"({job.where}): killed for memory, or a script that starts the benchmark without `if "
+                           "__name__ == '__main__':` (the pool's spawned workers import the script again); "
+                           f"{saved} finished results of this call are saved, a rerun computes only what is missing",)
         raise failed
     return total
 

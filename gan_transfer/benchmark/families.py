@@ -442,29 +442,30 @@ def run_row(family: TaskFamily, row: FamilyRow, layouts: Sequence[Sequence[str]]
 
 
 def _row_job(family: TaskFamily, row: FamilyRow, layouts: Sequence[Sequence[str]], seed: int,
-             grid: np.ndarray, describe: str) -> dict[str, np.ndarray]:
+             grid: np.ndarray, describe: str, progress: bool = False) -> dict[str, np.ndarray]:
     """One job of the families benchmark: one row on every layout for one seed (in whichever process runs it)."""
     got = json.dumps(family.describe(), sort_keys=True, default=str)
     if got != describe:  # the worker's family is not the one hashed (its file changed during the run)
         raise ValueError(f"task family {family.name!r} in this worker is not the one the run started with "
                          f"(describe() {got} != {describe}); did its file change?")
-    return run_row(family, row, layouts, [seed], grid)[int(seed)]
+    return run_row(family, row, layouts, [seed], grid, progress)[int(seed)]
 
 
 def row_jobs(family: TaskFamily, specs: Mapping[str, FamilyRow], todo: Mapping[str, Sequence[int]],
-             layouts: Sequence[Sequence[str]], grid: np.ndarray, where: str) -> list[Job]:
+             layouts: Sequence[Sequence[str]], grid: np.ndarray, where: str, progress: bool = False) -> list[Job]:
     """One job per missing (row, seed), in the rows' order; the family sent once
     (:class:`~gan_transfer.benchmark.executor.Payload`; a family written in a file is run again by each worker).
 
     :param todo: ``{row: missing seeds}``.
     :param where: the family, size and folder, for messages.
+    :param progress: each job's progress bar (for jobs run in this process).
     """
     from gan_transfer.benchmark.executor import Payload
 
     sent = Payload(family)
     describe = json.dumps(family.describe(), sort_keys=True, default=str)
     layouts = [tuple(x) for x in layouts]
-    return [Job(name, int(s), where, _row_job, (sent, specs[name], layouts, int(s), grid, describe))
+    return [Job(name, int(s), where, _row_job, (sent, specs[name], layouts, int(s), grid, describe, progress))
             for name, missing in todo.items() for s in missing]
 
 
@@ -562,8 +563,8 @@ def run_family(family: str | TaskFamily, size: int, timesteps: int, out: str | o
     :param n_layouts: held-out test layouts (an unsplit family: all of them).
     :param seeds: seeds ``0 .. seeds - 1``.
     :param rows: rows of :data:`FAMILY_ROWS`.
-    :param progress: progress bars.
-    :param log: ``print``-like callable for a line per row, or ``None``.
+    :param progress: progress bars (each job's, where the jobs run in this process).
+    :param log: ``print``-like callable for a line per entry and per finished job, or ``None``.
     :param tuned_record: a families tuned-baselines record (``tune-baselines --family``): the learning rows take
         the settings chosen there for this family, size and budget (a search missing from it is an error). ``None``:
         the shipped record (:data:`SHIPPED_FAMILY_RECORD`) where it holds this family, size and budget, else the
@@ -609,7 +610,9 @@ def run_family(family: str | TaskFamily, size: int, timesteps: int, out: str | o
             todo[name] = [s for s in range(seeds)
                           if reusable_row_result(result_path(folder, name, s), chash, expect) is None]
             result.reused += [(name, s) for s in range(seeds) if s not in todo[name]]
-        jobs = row_jobs(family, specs, todo, layouts, grid, f"{family.name} {size}x{size}, {folder}")
+        n_jobs = sum(len(m) for m in todo.values())
+        jobs = row_jobs(family, specs, todo, layouts, grid, f"{family.name} {size}x{size}, {folder}",
+                        progress and runner.at_once(n_jobs) == 1)  # bars only where the jobs run here
         if log is not None and jobs:  # a job can take minutes: say what runs before it does
             log(f"{family.name} {size}x{size}: running {len(jobs)} row x seed jobs ({len(ids)} layouts x "
                 f"{int(timesteps):,} steps each) on {runner.at_once(len(jobs))} process(es)")
