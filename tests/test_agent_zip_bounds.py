@@ -111,3 +111,74 @@ def test_a_tensor_member_larger_than_declared_is_refused_before_reading(zips: di
 def test_the_agents_own_zips_still_load(zips: dict[str, Path]) -> None:
     assert GANQLearning.load(zips["family"]).q_table.shape == (324, 3)
     assert QLearning.load(zips["q"]).q_table.shape == (16, 4)
+
+
+@pytest.fixture(scope="module")
+def lake_zips(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+    """A FrozenLake GANQLearning agent saved with each shipped prior (the conditional ones with their query)."""
+    folder = tmp_path_factory.mktemp("lake_zips")
+    out = {}
+    for prior in ("default", "conditional", "conditional_4x4"):
+        env = gym.make("RandomisedFrozenLake-v0", size=4, map_seed=0)
+        GANQLearning(env, prior=prior, seed=0).save(folder / f"{prior}.zip")
+        out[prior] = folder / f"{prior}.zip"
+    return out
+
+
+def _prior_tensors(path: Path) -> dict[str, list[int]]:
+    with zipfile.ZipFile(path) as z:
+        document = json.loads(z.read(ser.JSON_MEMBER))
+    return {t["name"]: t["shape"] for t in document["tensors"] if t["name"].startswith("extra.prior.")}
+
+
+@pytest.mark.parametrize("prior", ["default", "conditional", "conditional_4x4"])
+def test_a_lake_agents_prior_tensor_beyond_its_architecture_is_refused_before_reading(
+        prior: str, lake_zips: dict[str, Path], tmp_path: Path) -> None:
+    weights = {n: s for n, s in _prior_tensors(lake_zips[prior]).items() if n.endswith(".weight")}
+    name, shape = next(iter(weights.items()))
+    path = craft(lake_zips[prior], tmp_path / "big.zip", {name: [BIG]})
+    with pytest.raises(ValueError, match=rf"tensor '{re.escape(name)}' is float32 \[{BIG}\]; a GANQLearning agent "
+                                         rf"with this prior stores it as float32 {re.escape(str(shape))}"):
+        GANQLearning.load(path)
+
+
+@pytest.mark.parametrize(("extra", "message"), [
+    ({"extra.prior.junk": [BIG]}, "'extra.prior.junk' is not one a GANQLearning agent with this prior stores"),
+    ({"extra.prior.train_map_ids": [2_000_000, 16]}, "stores at most 16,777,216 under 'extra.prior'"),
+    ({"extra.conditional.proposal": [1_000_000, 4]},
+     r"'extra.conditional.proposal' is float32 \[1000000, 4\]; a GANQLearning agent with this prior stores it as "
+     r"float64 \[16, 4\]"),
+])
+def test_a_lake_agents_other_tensors_are_bounded_by_its_prior_and_table(extra: dict, message: str,
+                                                                        lake_zips: dict[str, Path],
+                                                                        tmp_path: Path) -> None:
+    with pytest.raises(ValueError, match=message):
+        GANQLearning.load(craft(lake_zips["conditional_4x4"], tmp_path / "extra.zip", extra))
+
+
+def _with_architecture(source: Path, out: Path, generator_hidden: list[int]) -> Path:
+    with zipfile.ZipFile(source) as z:
+        document = json.loads(z.read(ser.JSON_MEMBER))
+        blob = z.read(ser.TENSORS_MEMBER)
+    document["attributes"]["_prior_metadata"]["architecture"]["generator_hidden"] = generator_hidden
+    with zipfile.ZipFile(out, "w") as z:
+        z.writestr(ser.JSON_MEMBER, json.dumps(document), zipfile.ZIP_DEFLATED)
+        z.writestr(ser.TENSORS_MEMBER, blob, zipfile.ZIP_STORED)
+    return out
+
+
+def test_a_lake_agents_edited_architecture_is_its_tensors_bound(lake_zips: dict[str, Path], tmp_path: Path) -> None:
+    """The architecture the metadata declares decides each tensor's shape (its own caps bound it): a wider one no
+    longer fits the stored tensors, and one over the caps is refused as metadata, both before the tensors are read."""
+    wider = _with_architecture(lake_zips["default"], tmp_path / "wider.zip", [2048, 512, 1024])
+    with pytest.raises(ValueError, match=r"'extra.prior.generator.net.0.weight' is float32 \[256, 100\]; a "
+                                         r"GANQLearning agent with this prior stores it as float32 \[2048, 100\]"):
+        GANQLearning.load(wider)
+    huge = _with_architecture(lake_zips["default"], tmp_path / "huge.zip", [10**6] * 3)
+    with pytest.raises(ValueError, match="the prior's metadata"):
+        GANQLearning.load(huge)
+
+
+def test_the_lake_agents_own_zips_still_load(lake_zips: dict[str, Path]) -> None:
+    for path in lake_zips.values():
+        assert GANQLearning.load(path).q_table.shape == (16, 4)

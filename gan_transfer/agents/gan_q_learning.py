@@ -593,8 +593,7 @@ class GANQLearning(QLearning):
     def _check_extra_specs(cls, document: dict[str, Any], extras: list[ser.TensorSpec], where: str) -> None:
         """The extra tensors a zip declares, before any is read: the tables of :class:`QLearning`, and a family
         agent's prior exactly as its metadata's architecture implies (``tensor_layout``) with its knowledge at most a
-        byte per state; a FrozenLake prior's tensors stay within the format's :data:`~gan_transfer.agents.
-        serialization.MAX_TENSOR_BYTES`."""
+        byte per state; a FrozenLake prior's the same way (:meth:`_frozen_lake_prior_specs`)."""
         from gan_transfer.prior.family_prior import FORMAT as FAMILY_FORMAT
 
         q = document["tensors"][0]
@@ -611,10 +610,44 @@ class GANQLearning(QLearning):
             bounded = {ser.EXTRA_PREFIX + fc.PREFIX + name: n_states for name in fc.TENSORS}
             reason = "a family GANQLearning agent"
         else:
-            bounded = {ser.EXTRA_PREFIX + _PRIOR_PREFIX: ser.MAX_TENSOR_BYTES,
-                       ser.EXTRA_PREFIX + _QUERY_PREFIX: ser.MAX_TENSOR_BYTES}
-            reason = f"a {cls.__name__} agent"
+            bounded = cls._frozen_lake_prior_specs(meta, q, exact, where)
+            reason = f"a {cls.__name__} agent with this prior"
         ser.check_declared_extras(extras, exact, bounded, reason, where)
+
+    @staticmethod
+    def _frozen_lake_prior_specs(meta: Any, q: ser.TensorSpec, exact: dict[str, ser.TensorSpec],
+                                 where: str) -> dict[str, int]:
+        """A FrozenLake prior's tensors exactly as the architecture its metadata declares implies (the prior class's
+        ``tensor_layout``: every network tensor's dtype and shape), added to ``exact``; its conditional query's
+        knowledge and proposal at the Q-table's shape; so a load reads what the architecture needs, not up to the
+        format's 512 MiB. Map-id tensors (their count is not in the metadata) are bounded by
+        :data:`~gan_transfer.prior.limits.MAX_AGENT_MAP_ID_BYTES`.
+
+        :return: name prefix -> the most bytes a tensor under it may hold (the map ids').
+        :raises ValueError: metadata that is not a prior's, or an unknown format, naming the file.
+        """
+        from gan_transfer.prior import PolicyGAN
+        from gan_transfer.prior.limits import MAX_AGENT_MAP_ID_BYTES
+        from gan_transfer.prior.registry import prior_classes
+
+        if not isinstance(meta, dict):
+            raise ValueError(f"{where}: attribute '_prior_metadata' is {type(meta).__name__}; expected the prior's "
+                             "metadata (a JSON object)")
+        fmt, classes = meta.get("format"), prior_classes()
+        if fmt is not None and fmt not in classes:
+            raise ValueError(f"{where}: the agent's prior has format {fmt!r}; known prior formats are "
+                             f"{sorted(classes)}")
+        layout = classes.get(fmt, PolicyGAN).tensor_layout(meta, f"{where}: the prior's metadata")
+        dtypes = {code: name for name, (code, _) in ser.DTYPES.items()}
+        for name, (code, shape) in layout.tensors.items():
+            full = ser.EXTRA_PREFIX + _PRIOR_PREFIX + name
+            exact[full] = ser.TensorSpec(full, dtypes.get(code, code), tuple(shape))
+        n_states, n_actions = (int(d) for d in q.shape)
+        for name, t in cond.initial_tensors(4, 4, False).items():  # the dtypes; the shapes are the table's
+            full = ser.EXTRA_PREFIX + _QUERY_PREFIX + name
+            exact[full] = ser.TensorSpec(full, ser.TensorSpec.of(name, t).dtype,
+                                         (n_states,) if t.dim() == 1 else (n_states, n_actions))
+        return {ser.EXTRA_PREFIX + _PRIOR_PREFIX + name: MAX_AGENT_MAP_ID_BYTES for name in layout.id_tensors}
 
     @classmethod
     def _saved_attributes(cls) -> dict[str, ser.Codec]:

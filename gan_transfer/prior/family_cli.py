@@ -90,9 +90,10 @@ def run(args: argparse.Namespace, command: str) -> int:
     if (args.refine_runs > 0) != (args.refine_epochs > 0):
         raise ValueError(f"--refine-runs {args.refine_runs} and --refine-epochs {args.refine_epochs}: give both or "
                          "neither")
-    # the explorers' masks by their memory (validation ones through the widest network), before torch is imported
+    # the masks (the planners' at their most states) and planner runs by their memory, before torch is imported
     check_training_size(family, tuple(sizes), args.n_train, args.n_validation, args.masks_per_layout,
-                        tuple(args.widths), args.augment_transpose)
+                        tuple(args.widths), args.augment_transpose, args.planner_runs, args.refine_runs,
+                        args.validation_runs if args.select_by == "planning_regret" else 0)
     # a planner run keeps at most one state per cell it learns, and its start: side * side + 1
     n_masks = sum(args.n_train * (args.masks_per_layout + (s * s + 1) * (args.planner_runs + args.refine_runs))
                   for s in sizes) * (2 if args.augment_transpose else 1)
@@ -118,7 +119,7 @@ def run(args: argparse.Namespace, command: str) -> int:
     check_training_arguments(family, args.sizes, args.n_train, args.n_validation, args.masks_per_layout, 2000,
                              args.widths, args.depth, args.epochs, 128, 3e-3, args.seed, args.planner_runs,
                              args.refine_runs, args.refine_epochs, args.select_by,
-                             args.validation_runs)  # before any work
+                             args.validation_runs, args.augment_transpose)  # before any work
     with lock_folder(args.out, "family prior folder"):  # one writer: a second run into --out fails at once
         _check_replace(stem, args.overwrite)  # under the lock: no other run wrote it since the check above
         prior = train_family_prior(family, **kwargs)

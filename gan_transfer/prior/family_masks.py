@@ -70,7 +70,7 @@ def planner_examples(family: TaskFamily, layouts: Sequence[Layout], runs_per_lay
     :param timesteps: steps per run.
     :param belief: the belief the planner plans on (default ``None``: the yardstick, unknown cells free).
     :param classes: the belief's classes (with ``belief``).
-    :return: ``(codes [n, n_cells] int64, truth [n, n_cells] int64)``, ``n`` the snapshots (duplicates kept: a
+    :return: ``(codes [n, n_cells] uint8, truth [n, n_cells] uint8)``, ``n`` the snapshots (duplicates kept: a
         state a planner visits often weighs more).
     """
     layouts = list(layouts)
@@ -82,8 +82,9 @@ def planner_examples(family: TaskFamily, layouts: Sequence[Layout], runs_per_lay
     timesteps = max(EVAL_EVERY, timesteps - timesteps % EVAL_EVERY)
     res = run_lockstep(layouts, run_layouts, seeds, timesteps, EVAL_EVERY, gamma=GAMMA, epsilon=EPSILON, td=False,
                        family=family, components=[KnowledgeTracking(), snapshots, planner])
-    codes, runs = res.extra["snapshot_codes"].astype(np.int64), res.extra["snapshot_runs"]
-    truth = layout_knowledge(family, layouts).astype(np.int64)[run_layouts[runs]]
+    # a byte per cell (the codes are below MAX_CODES): the training set's memory is bounded at this size
+    codes, runs = res.extra["snapshot_codes"].astype(np.uint8), res.extra["snapshot_runs"]
+    truth = layout_knowledge(family, layouts).astype(np.uint8)[run_layouts[runs]]
     return codes, truth
 
 

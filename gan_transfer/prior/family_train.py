@@ -86,13 +86,15 @@ def _up_to(family: TaskFamily, size: int, name: str, n: int, exclude: Sequence[L
     return family.layout_set(size, name, n, exclude=exclude)
 
 
-def _check_mask_memory(raw: dict[str, list[tuple[int, np.ndarray, np.ndarray]]], widths: Sequence[int]) -> None:
+def _check_mask_memory(raw: dict[str, list[tuple[int, np.ndarray, np.ndarray]]], widths: Sequence[int],
+                       n_classes: int) -> None:
     """The masks drawn, planners' states included, bounded by their memory
-    (:func:`gan_transfer.families.limits.training_bytes`) before the network's planes are built."""
+    (:func:`gan_transfer.families.limits.training_bytes`; already bounded at their worst case before any work,
+    :func:`gan_transfer.families.limits.check_training_size`: this is the check of what was drawn)."""
     from gan_transfer.families.limits import MEMORY_BUDGET, training_bytes
 
     val = {s: len(c) for s, c, _ in raw["validation"]}
-    total = sum(training_bytes(s * s, len(c), val.get(s, 0), max(widths)) for s, c, _ in raw["train"])
+    total = sum(training_bytes(s * s, len(c), val.get(s, 0), max(widths), n_classes) for s, c, _ in raw["train"])
     if total > MEMORY_BUDGET:
         counts = {s: (len(c), val.get(s, 0)) for s, c, _ in raw["train"]}
         raise ValueError(f"the training and validation masks (per size {counts}, the planner runs' states included) "
@@ -104,44 +106,92 @@ def knowledge_examples(family: TaskFamily, layouts: Sequence[Layout], per_layout
                        max_timesteps: int) -> tuple[np.ndarray, np.ndarray]:
     """Simulated knowledge masks of the layouts and each mask's full layout codes.
 
-    :return: ``(codes [n, n_cells] int64, truth [n, n_cells] int64)``, ``n = len(layouts) * per_layout``.
+    :return: ``(codes [n, n_cells] uint8, truth [n, n_cells] uint8)``, ``n = len(layouts) * per_layout`` (a byte per
+        cell: codes are below :data:`~gan_transfer.prior.family_limits.MAX_CODES`).
     """
     model = family.exact_model(list(layouts))
     stationary = not np.all(model.step_scale == model.step_scale[0])
     q = exact.optimal_q_tables(model, 0.95, stationary_reward=stationary)
     codes, lay = simulate_family_knowledge(family, model, q, per_layout, seed, max_timesteps)
-    truth = layout_knowledge(family, list(layouts)).astype(np.int64)[lay]
-    return codes.astype(np.int64), truth
+    truth = layout_knowledge(family, list(layouts)).astype(np.uint8)[lay]
+    return codes.astype(np.uint8), truth
 
 
-def _planes(codes: np.ndarray, n_codes: int, size: int) -> torch.Tensor:
-    one_hot = torch.nn.functional.one_hot(torch.from_numpy(codes), n_codes).to(torch.float32)
-    return one_hot.reshape(len(codes), size, size, n_codes).permute(0, 3, 1, 2).contiguous()
+class Masks:
+    """One size's knowledge masks as the network trains on them, a byte per cell: ``codes`` ``uint8 [n, side,
+    side]`` and ``targets`` ``int8 [n, side, side]`` (a cell's class, -100 where it is known: ignored). The
+    network's input, one-hot planes (20 B per cell), is made per batch by :meth:`planes`, bit for bit what a whole
+    set's planes would hold, so a batch trains as it did when every plane was kept.
+
+    :param codes: the knowledge codes.
+    :param targets: the targets.
+    :param n_codes: the family's number of knowledge codes.
+    """
+
+    def __init__(self, codes: torch.Tensor, targets: torch.Tensor, n_codes: int) -> None:
+        self.codes, self.targets, self.n_codes = codes, targets, int(n_codes)
+
+    def __len__(self) -> int:
+        return len(self.codes)
+
+    def planes(self, idx: torch.Tensor | slice) -> torch.Tensor:
+        """``float32 [b, n_codes, side, side]`` one-hot planes of the masks ``idx``."""
+        codes = self.codes[idx]
+        one_hot = torch.nn.functional.one_hot(codes.to(torch.int64), self.n_codes).to(torch.float32)
+        return one_hot.permute(0, 3, 1, 2).contiguous()
+
+    def target(self, idx: torch.Tensor | slice) -> torch.Tensor:
+        """``int64 [b, side, side]`` targets of the masks ``idx``."""
+        return self.targets[idx].to(torch.int64)
+
+    def joined(self, other: Masks) -> Masks:
+        """These masks, then ``other``'s."""
+        return Masks(torch.cat([self.codes, other.codes]), torch.cat([self.targets, other.targets]), self.n_codes)
 
 
-def _targets(codes: np.ndarray, truth: np.ndarray, class_of_code: np.ndarray, unknown: int, size: int) -> torch.Tensor:
-    target = np.where(codes == unknown, class_of_code[truth], -100)  # -100: ignored (known cells)
-    return torch.from_numpy(target.reshape(len(codes), size, size))
+def _masks(codes: np.ndarray, truth: np.ndarray, class_of_code: np.ndarray, unknown: int, size: int,
+           n_codes: int) -> Masks:
+    """The masks of one size (:class:`Masks`), their targets from the true layouts (a byte per cell throughout)."""
+    target = np.where(codes == unknown, class_of_code.astype(np.int8)[truth], np.int8(-100))  # -100: ignored
+    shape = (len(codes), size, size)
+    return Masks(torch.from_numpy(np.ascontiguousarray(codes, dtype=np.uint8).reshape(shape)),
+                 torch.from_numpy(target.astype(np.int8, copy=False).reshape(shape)), n_codes)
 
 
-def _log_loss(net: BeliefNetwork, data: list[tuple[torch.Tensor, torch.Tensor]]) -> float:
+def _log_loss(net: BeliefNetwork, data: list[Masks]) -> float:
+    """The mean cross-entropy per unknown cell; each size's masks go through the network in chunks of
+    :func:`gan_transfer.families.limits.validation_chunk` (one chunk for the shipped priors' validation sets: the
+    same figure as one batch) and the loss is taken on their logits together."""
+    from gan_transfer.families.limits import validation_chunk
+
     total, count = 0.0, 0
     with torch.no_grad():
-        for planes, target in data:
-            loss = torch.nn.functional.cross_entropy(net(planes), target, ignore_index=-100, reduction="sum")
+        for masks in data:
+            if not len(masks):
+                continue
+            side = masks.codes.shape[-1]
+            step = validation_chunk(side * side, _width(net))
+            logits = torch.cat([net(masks.planes(slice(i, i + step))) for i in range(0, len(masks), step)])
+            target = masks.target(slice(None))
+            loss = torch.nn.functional.cross_entropy(logits, target, ignore_index=-100, reduction="sum")
             total += float(loss)
             count += int((target != -100).sum())
     return total / max(count, 1)
 
 
-def fit_network(train: list[tuple[torch.Tensor, torch.Tensor]], validation: list[tuple[torch.Tensor, torch.Tensor]],
+def _width(net: BeliefNetwork) -> int:
+    """The widest layer of a belief network (its convolutions' output channels)."""
+    return max((m.out_channels for m in net.modules() if isinstance(m, torch.nn.Conv2d)), default=1)
+
+
+def fit_network(train: list[Masks], validation: list[Masks],
                 n_codes: int, n_classes: int, width: int, depth: int, epochs: int, batch_size: int, lr: float,
                 seed: int, init: BeliefNetwork | None = None,
                 log: Any = None) -> tuple[BeliefNetwork, list[float], list[float], int]:
     """Train a belief network by cross-entropy on the unknown cells (a small loop of its own), keeping the epoch of
     lowest validation log-loss.
 
-    :param train: per size, ``(planes, targets)``.
+    :param train: per size, the masks (:class:`Masks`).
     :param validation: the same of the validation layouts.
     :param init: a network to go on training (default: a new one, drawn from ``seed``).
     :param log: ``print``-like callable for a line per epoch, or ``None``.
@@ -158,14 +208,14 @@ def fit_network(train: list[tuple[torch.Tensor, torch.Tensor]], validation: list
     best_state, best_epoch = None, 0
     for epoch_index in range(epochs):
         net.train()
-        batches = [(i, idx) for i, (planes, _) in enumerate(train)
-                   for idx in torch.randperm(len(planes), generator=gen).split(batch_size)]
+        batches = [(i, idx) for i, masks in enumerate(train)
+                   for idx in torch.randperm(len(masks), generator=gen).split(batch_size)]
         order = torch.randperm(len(batches), generator=gen).tolist()
         epoch = []
         for b in order:
             i, idx = batches[b]
-            planes, target = train[i]
-            loss = torch.nn.functional.cross_entropy(net(planes[idx]), target[idx], ignore_index=-100)
+            loss = torch.nn.functional.cross_entropy(net(train[i].planes(idx)), train[i].target(idx),
+                                                     ignore_index=-100)
             opt.zero_grad()
             loss.backward()
             opt.step()
@@ -192,8 +242,12 @@ def check_training_arguments(family: TaskFamily, sizes: Sequence[int] | None, n_
                              masks_per_layout: int, mask_max_timesteps: int, widths: Sequence[int], depth: int,
                              epochs: int, batch_size: int, lr: float, seed: int, planner_runs: int = 0,
                              refine_runs: int = 0, refine_epochs: int = 0, select_by: str = "log_loss",
-                             validation_runs: int = 4) -> dict[str, Any]:
-    """The checked arguments of :func:`train_family_prior` (a ``ValueError`` naming the first bad one)."""
+                             validation_runs: int = 4, augment_transpose: bool = False) -> dict[str, Any]:
+    """The checked arguments of :func:`train_family_prior` (a ``ValueError`` naming the first bad one), the masks
+    and planner runs they ask for bounded by their memory at the worst case
+    (:func:`gan_transfer.families.limits.check_training_size`)."""
+    from gan_transfer.families.limits import check_training_size
+
     if not isinstance(family, TaskFamily):
         raise ValueError(f"family must be a TaskFamily, got {type(family).__name__}")
     sizes = tuple(family.sizes if sizes is None else sizes)
@@ -219,6 +273,8 @@ def check_training_arguments(family: TaskFamily, sizes: Sequence[int] | None, n_
     validation_runs = _int(validation_runs, "validation_runs", 1, 100)
     if len(family.knowledge_codes) < 2:
         raise ValueError(f"task family {family.name!r} names no knowledge codes")
+    check_training_size(family, sizes, n_train, n_validation, masks_per_layout, widths, bool(augment_transpose),
+                        planner_runs, refine_runs, validation_runs if select_by == "planning_regret" else 0)
     return {"sizes": sizes, "n_train": n_train, "n_validation": n_validation, "masks_per_layout": masks_per_layout,
             "mask_max_timesteps": mask_max_timesteps, "widths": widths, "depth": depth, "epochs": epochs,
             "batch_size": batch_size, "seed": seed, "planner_runs": planner_runs, "refine_runs": refine_runs,
@@ -287,7 +343,7 @@ def train_family_prior(family: TaskFamily, sizes: Sequence[int] | None = None, n
     """
     checked = check_training_arguments(family, sizes, n_train, n_validation, masks_per_layout, mask_max_timesteps,
                                        widths, depth, epochs, batch_size, lr, seed, planner_runs, refine_runs,
-                                       refine_epochs, select_by, validation_runs)
+                                       refine_epochs, select_by, validation_runs, augment_transpose)
     sizes, n_train, n_validation, masks_per_layout, mask_max_timesteps, widths, depth, epochs, batch_size, seed = (
         checked["sizes"], checked["n_train"], checked["n_validation"], checked["masks_per_layout"],
         checked["mask_max_timesteps"], checked["widths"], checked["depth"], checked["epochs"], checked["batch_size"],
@@ -311,7 +367,7 @@ def train_family_prior(family: TaskFamily, sizes: Sequence[int] | None = None, n
             codes, truth = _examples(family, layouts, s, seed * 1000 + s * 10 + salt, masks_per_layout,
                                      mask_max_timesteps, planner_runs, augment_transpose and name == "train")
             raw[name].append((s, codes, truth))
-    _check_mask_memory(raw, widths)  # the planners' states are counted only now they ran: before the planes
+    _check_mask_memory(raw, widths, len(family.knowledge_codes) - 1)  # the planners' states, as they ran
     seen = set()
     for _, codes, truth in raw["train"]:
         seen.update(np.unique(truth[codes == unknown]).tolist())
@@ -320,8 +376,8 @@ def train_family_prior(family: TaskFamily, sizes: Sequence[int] | None = None, n
     class_of_code = np.zeros(n_codes, dtype=np.int64)
     for k, c in enumerate(classes):
         class_of_code[family.knowledge_codes.index(c)] = k
-    data = {name: [(_planes(c, n_codes, s), _targets(c, t, class_of_code, unknown, s)) for s, c, t in raw[name]]
-            for name in raw}
+    data = {name: [_masks(c, t, class_of_code, unknown, s, n_codes) for s, c, t in raw[name]] for name in raw}
+    del raw
     build_s = time.perf_counter() - start
     meta: dict[str, Any] = {
         "format": FORMAT, "format_version": FORMAT_VERSION, "family": family.name,
@@ -355,13 +411,13 @@ def train_family_prior(family: TaskFamily, sizes: Sequence[int] | None = None, n
                                                 mask_max_timesteps, as_prior(net, width).belief, classes)
                 if augment_transpose:
                     codes, truth = (np.concatenate([x, _transposed(x, s)]) for x in (codes, truth))
-                extra.append((_planes(codes, n_codes, s), _targets(codes, truth, class_of_code, unknown, s)))
-            more = [(torch.cat([p, q]), torch.cat([t, u])) for (p, t), (q, u) in zip(data["train"], extra)]
+                extra.append(_masks(codes, truth, class_of_code, unknown, s, n_codes))
+            more = [m.joined(e) for m, e in zip(data["train"], extra)]
             net2, losses2, val_losses2, best2 = fit_network(more, data["validation"], n_codes, len(classes), width,
                                                             depth, refine_epochs, batch_size, lr, seed + 1, init=net,
                                                             log=log)
             rounds.append((net2, {"width": width, "round": 2, "best_epoch": best2, "losses": losses2,
-                                  "val_losses": val_losses2, "refine_masks": int(sum(len(p) for p, _ in extra))}))
+                                  "val_losses": val_losses2, "refine_masks": int(sum(len(e) for e in extra))}))
         for candidate, info in rounds:
             entry = {"width": info["width"], "validation_log_loss": round(min(info["val_losses"]), 6),
                      "best_epoch": info["best_epoch"],

@@ -29,6 +29,10 @@ MAX_HIDDEN_LAYERS = 32
 MAX_MIXTURE_PARAMS = 50_000_000
 #: most bytes one stored tensor of map ids may hold (65,536 ids of 64 x 64 maps; 16 M of 4 x 4 maps)
 MAX_MAP_ID_BYTES = 1 << 28
+#: most bytes one map-id tensor of a prior stored in an agent's zip may hold: a prior's ids are those of the dataset
+#: it was trained on, at most ``gan-transfer dataset``'s 16,777,216 states (a byte each: the CLI's
+#: ``MAX_DATASET_STATES``); the shipped 4x4 prior's hold 61 kB
+MAX_AGENT_MAP_ID_BYTES = 1 << 24
 #: longest free-text field (a description, the package version) a checkpoint may hold
 MAX_TEXT_CHARS = 4096
 
