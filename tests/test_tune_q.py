@@ -95,7 +95,8 @@ def test_validation_maps_are_never_test_maps() -> None:
 def _record(path: Path, size: int, budget: int) -> None:
     settings = {"learning_rate": 0.3, "gamma": 0.99, "exploration_initial_eps": 1.0, "exploration_final_eps": 0.05,
                 "exploration_fraction": 0.2, "failure_penalty": 0.0}
-    fams = {f: {"chosen": {"name": f, "settings": {**settings, "family": f}}, "candidates": []} for f in FAMILIES}
+    own = {"vanilla": {}, "optimistic": {"q_init_value": 0.5}, "ucb": {"ucb_bonus": 0.01}}
+    fams = {f: {"chosen": {"name": f, "settings": {**settings, **own[f]}}, "candidates": []} for f in FAMILIES}
     path.write_text(json.dumps({"format": TUNED_FORMAT, "format_version": 1,
                                 "searches": [{"size": size, "budget": budget, "families": fams}]}))
 
@@ -104,7 +105,7 @@ def test_tuned_settings_are_read_for_their_size_and_budget_only(tmp_path: Path) 
     path = tmp_path / "tuned.json"
     _record(path, 8, 100_000)
     got = tuned_settings("ucb", 8, 100_000, record=path)
-    assert got["family"] == "ucb" and got["learning_rate"] == 0.3
+    assert got["ucb_bonus"] == 0.01 and "q_init_value" not in got and got["learning_rate"] == 0.3
     got["learning_rate"] = 9.0  # a fresh dict each call
     assert tuned_settings("ucb", 8, 100_000, record=path)["learning_rate"] == 0.3
     with pytest.raises(ValueError, match=r"not tuned for 8x8 maps at 50,000 timesteps.*tune-baselines --sizes 8"):

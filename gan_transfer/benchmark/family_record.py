@@ -53,7 +53,9 @@ def _count(value: Any, where: str, field: str, maximum: int) -> int:
     return value
 
 
-def _settings(value: Any, where: str, kind: str) -> None:
+def check_settings(value: Any, where: str, kind: str) -> None:
+    """A baseline kind's chosen settings: known Q-learning settings, each in the range the agents accept, the kind's
+    own present (:data:`REQUIRED_SETTINGS`); a ``ValueError`` naming ``where`` and the setting."""
     if not isinstance(value, dict):
         raise ValueError(f"{where}: the {kind} kind's chosen 'settings' is {type(value).__name__}; expected an "
                          "object of Q-learning settings")
@@ -107,7 +109,7 @@ def check_search(search: Any, where: str) -> dict[str, Any]:
             raise ValueError(f"{where}: the {kind} kind has no 'chosen' object")
         if not isinstance(chosen.get("name"), str):
             raise ValueError(f"{where}: the {kind} kind's chosen 'name' is {chosen.get('name')!r}; expected a string")
-        _settings(chosen.get("settings"), where, kind)
+        check_settings(chosen.get("settings"), where, kind)
     return search
 
 

@@ -36,11 +36,12 @@ _CACHE: dict[tuple[str, int], dict[str, Any]] = {}
 
 
 def read_tuned_record(path: str | os.PathLike | None = None) -> dict[str, Any]:
-    """The search's record, its format checked (read once per file version).
+    """The search's record, every field checked (:func:`gan_transfer.benchmark.tuned_record.check_tuned_record`;
+    read once per file version).
 
     :param path: the record (default :data:`RECORD`).
     :return: the record.
-    :raises ValueError: missing, unreadable, or not a record of this format.
+    :raises ValueError: missing, unreadable, or not a record of this format (the file and field named).
     """
     from gan_transfer.jsonio import read_json
 
@@ -50,12 +51,9 @@ def read_tuned_record(path: str | os.PathLike | None = None) -> dict[str, Any]:
                          "settings on validation maps")
     key = (str(path.resolve()), path.stat().st_mtime_ns)
     if key not in _CACHE:
-        rec = read_json(path, "tuned-baselines record", max_bytes=16 << 20)
-        if rec.get("format") != TUNED_FORMAT or rec.get("format_version") != TUNED_FORMAT_VERSION:
-            raise ValueError(f"{path}: format {rec.get('format')!r} version {rec.get('format_version')!r}; expected "
-                             f"{TUNED_FORMAT!r} version {TUNED_FORMAT_VERSION}")
-        if not isinstance(rec.get("searches"), list):
-            raise ValueError(f"{path}: field 'searches' is missing or not a list")
+        from gan_transfer.benchmark.tuned_record import check_tuned_record
+
+        rec = check_tuned_record(read_json(path, "tuned-baselines record", max_bytes=16 << 20), str(path))
         _CACHE.clear()
         _CACHE[key] = rec
     return _CACHE[key]
