@@ -935,14 +935,14 @@ def _setup_tune(sub: argparse._SubParsersAction) -> None:
 
 
 def _cmd_tune_baselines(args: argparse.Namespace) -> int:
+    if args.family is not None:  # first: the FrozenLake search's modules import torch, a family's checks do not
+        from gan_transfer.benchmark.tune_family import run_from_args
+
+        return run_from_args(args)
     from gan_transfer.benchmark.scale import DEFAULT_SIZES
     from gan_transfer.benchmark.tune_q import format_search, run_tune_q, tune_command
     from gan_transfer.progress import ProgressLog
 
-    if args.family is not None:
-        from gan_transfer.benchmark.tune_family import run_from_args
-
-        return run_from_args(args)
     sizes = args.sizes
     command = tune_command(sizes or DEFAULT_SIZES, args.budget, args.n_maps, args.seeds, args.grid, args.work,
                            args.record)

@@ -32,14 +32,12 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from types import MappingProxyType
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from gan_transfer import presets
-from gan_transfer.benchmark.methods import JobConfig
 from gan_transfer.benchmark.metrics import bootstrap_difference, bootstrap_mean, cumulative_regret
-from gan_transfer.benchmark.runner import cached_runs
 from gan_transfer.benchmark.specs import METHOD_SPECS, MethodSpec
 from gan_transfer.benchmark.tuned import FAMILIES, RECORD, TUNED_FORMAT, TUNED_FORMAT_VERSION, read_tuned_record
 from gan_transfer.envs.map_sets import map_set
@@ -48,6 +46,9 @@ from gan_transfer.envs.model import optimal_value
 from gan_transfer.hyperparameters import DivergedError, check_setting
 from gan_transfer.outputs import check_output_dir, check_output_file, write_text_atomic
 from gan_transfer.version import __version__
+
+if TYPE_CHECKING:  # the runner and its job config import torch: only a search needs them (a record's checks do not)
+    from gan_transfer.benchmark.methods import JobConfig
 
 #: the benchmark row of each family (its candidates are this row with the candidate's settings)
 FAMILY_ROWS: Mapping[str, str] = MappingProxyType({f: f"{f}_sized" for f in FAMILIES})
@@ -246,6 +247,8 @@ def _interval(iv: Any) -> dict[str, float]:
 def _runs(cand: Candidate, maps: list[Map], ids: list[str], seeds: list[int], cfg: JobConfig, work: Path,
           progress: bool) -> tuple[dict[int, dict[str, np.ndarray]], list[int]]:
     """One candidate's result per seed: read from the work folder when finished there, else computed and saved."""
+    from gan_transfer.benchmark.runner import cached_runs
+
     return cached_runs(cand.spec(), maps, ids, seeds, cfg, None, None, work, "candidate settings", progress)
 
 
@@ -385,6 +388,8 @@ def run_tune_q(
         t_plan = time.perf_counter()
         maps, source = validation_maps(plan.size, n_maps, prior_4x4)
         ids = [map_id(m) for m in maps]
+        from gan_transfer.benchmark.methods import JobConfig
+
         cfg = JobConfig(plan.timesteps, plan.eval_every, (1,), 1, 1, 1, 1, max_steps=plan.max_steps)
         opt = optimal_value(maps, "sparse", plan.max_steps)
         folder = work / f"size_{plan.size}_T{plan.timesteps}"
