@@ -353,10 +353,10 @@ def cases() -> list[Case]:
         Case("memory", "load a 500 MB FrozenLake GANQLearning zip (a prior tensor beyond its architecture)",
              agent("GANQLearning.load('{tmp}/big_lake.zip')"), "refused", "with this prior stores it as",
              "read up to the format's 512 MiB"),
-        Case("memory", "train-family-prior S9N3 near the bound (--n-train 1576 --n-validation 400 "
-                       "--masks-per-layout 110, 1 epoch: estimate 1.17 of 1.25 GiB)",
-             lambda t: cli("train-family-prior", *s9n3, "--n-train", "1576", "--n-validation", "400",
-                           "--masks-per-layout", "110", "--widths", "4", "--depth", "1", "--epochs", "1",
+        Case("memory", "train-family-prior S9N3 near the bound (--n-train 300 --n-validation 200 "
+                       "--masks-per-layout 500, 1 epoch: estimate 1.22 of 1.25 GiB)",
+             lambda t: cli("train-family-prior", *s9n3, "--n-train", "300", "--n-validation", "200",
+                           "--masks-per-layout", "500", "--widths", "4", "--depth", "1", "--epochs", "1",
                            "--out", str(t / "near"), "--quiet"), "ran", was="(new: an accepted worst case)"),
         Case("writes", "two tune-baselines --family --record R at once, two families", None, "ran",
              was="R kept one search", custom=custom_two_tunes),
