@@ -256,27 +256,27 @@ def custom_two_benchmarks(tmp: Path) -> tuple[Outcome, str]:
 
 def custom_tampered_runs(tmp: Path) -> tuple[Outcome, str]:
     """A tiny families run, then each tampering of a run file: the rerun recomputes it with a warning naming it,
-    and summary.csv is the same as the untampered run's."""
+    and the recomputed file holds the untampered run's figures (a forgery within every check, e.g. a success that no
+    layout's optimum rules out, cannot be told from a result without recomputing it: these edits are outside)."""
     import numpy as np
 
     out = tmp / "tamper"
-    bench = cli("benchmark", "--preset", "families", "--family", "LavaGapS5", "--methods", "vanilla", "--n-maps",
-                "2", "--seeds", "1", "--timesteps", "100", "--out", str(out))
+    bench = cli("benchmark", "--preset", "families", "--family", "LavaCrossingS9N2", "--methods", "vanilla",
+                "--n-maps", "2", "--seeds", "1", "--timesteps", "100", "--out", str(out))
     first = run(bench, tmp)
     if first.rc != 0:
         return first, f"the first run failed: {first.err.strip().splitlines()[-1:]}"
     folder = next(p for p in out.iterdir() if p.is_dir() and (p / "runs").is_dir())
-    summary = (folder / "summary.csv").read_bytes() if (folder / "summary.csv").is_file() else None
     run_file = folder / "runs" / "vanilla__seed0.npz"
     good = dict(np.load(run_file))
-    edits = {"success all 1": lambda a: {**a, "success": np.ones_like(a["success"])},
+    edits = {"success above the optimum": lambda a: {**a, "success": np.full_like(a["success"], 1.001)},
              "success as int": lambda a: {**a, "success": a["success"].astype(np.int64)},
              "returns 1e300": lambda a: {**a, "returns": np.full_like(a["returns"], 1e300)},
              "returns -5": lambda a: {**a, "returns": np.full_like(a["returns"], -5.0)},
-             "layout ids replaced": lambda a: {**a, "layout_ids": a["layout_ids"][::-1]},
-             "fewer layout ids": lambda a: {**a, "layout_ids": a["layout_ids"][:1]}}
-    if "episodes" in good:
-        edits["negative episodes"] = lambda a: {**a, "episodes": -np.abs(a["episodes"]) - 1}
+             "grid value altered": lambda a: {**a, "grid": np.concatenate([a["grid"][:-1], a["grid"][-1:] + 7])},
+             "layout ids replaced": lambda a: {**a, "layout_ids": np.array(["x" * 9] * len(a["layout_ids"]))},
+             "fewer layout ids": lambda a: {**a, "layout_ids": a["layout_ids"][:1]},
+             "negative episodes": lambda a: {**a, "episodes": -np.abs(a["episodes"]) - 1}}
     worst, problems = first, []
     for name, edit in edits.items():
         np.savez_compressed(run_file, **edit(good))
@@ -284,8 +284,10 @@ def custom_tampered_runs(tmp: Path) -> tuple[Outcome, str]:
         worst = max(worst, again, key=lambda o: o.peak_kib)
         if again.rc != 0 or "Traceback" in again.err or run_file.name not in again.err:
             problems.append(f"{name}: rc {again.rc}, {again.err.strip().splitlines()[-1:]}")
-        elif summary is not None and (folder / "summary.csv").read_bytes() != summary:
-            problems.append(f"{name}: summary.csv changed")
+            continue
+        after = dict(np.load(run_file))
+        if any(not np.array_equal(after[k], good[k]) for k in ("success", "returns", "episodes", "layout_ids")):
+            problems.append(f"{name}: the recomputed file differs from the untampered one")
     worst.err = first.err + worst.err
     return worst, "; ".join(problems)
 
@@ -298,7 +300,8 @@ def custom_damaged_config(tmp: Path) -> tuple[Outcome, str]:
         return Outcome(1, 0, 0, 0, "", ""), "needs the tampered-runs case first"
     (folder / "config.json").write_text('{"family": 3')
     before = sorted(p.name for p in (folder / "runs").iterdir())
-    again = run(cli("benchmark", "--preset", "families", "--family", "LavaGapS5", "--methods", "vanilla,model_based",
+    again = run(cli("benchmark", "--preset", "families", "--family", "LavaCrossingS9N2", "--methods",
+                    "vanilla,model_based",
                     "--n-maps", "2", "--seeds", "1", "--timesteps", "100", "--out", str(out)), tmp)
     after = sorted(p.name for p in (folder / "runs").iterdir())
     if again.rc != 2 or "config.json" not in again.err:
@@ -382,7 +385,7 @@ def cases() -> list[Case]:
              agent("import minigrid\nm = GANQLearning.load('{tmp}/family.zip')\n"
                    "m.set_env(gym.make('MiniGrid-SimpleCrossingS9N3-v0'))"), "refused", "MiniGridTask",
              "SB3's TypeError"),
-        Case("runs", "tampered families run files (7 edits), each rerun", None, "ran",
+        Case("runs", "tampered families run files (8 edits), each rerun", None, "ran",
              was="reused silently, summary.csv changed", custom=custom_tampered_runs),
         Case("runs", "a damaged config.json", None, "refused", "config.json", "reported after the missing rows ran",
              custom=custom_damaged_config),
