@@ -108,7 +108,7 @@ def _cases(folder: Path, out: Path) -> list[tuple[list[str], str]]:
         ([*ds, *s9n3, "--n-layouts", "3", "--mask-max-timesteps", "0"], "--mask-max-timesteps"),
         ([*tfp, *s9n3, "--n-train", "10", "--n-validation", "400", "--masks-per-layout", "1000"], "(memory"),
         ([*tfp, *s9n3, "--n-train", "3000", "--masks-per-layout", "1000"], "(memory"),
-        ([*tfp, *s9n3, "--n-validation", "100", "--masks-per-layout", "200", "--widths", "512"], "(memory"),
+        ([*tfp, *s9n3, "--n-validation", "1000", "--masks-per-layout", "1000", "--widths", "512"], "(memory"),
         ([*tfp, *s9n3, "--n-train", "0"], "--n-train"), ([*tfp, *s9n3, "--n-validation", "0"], "--n-validation"),
         ([*tfp, *s9n3, "--n-validation", "1e9"], "--n-validation"), ([*tfp, *s9n3, "--widths", "0"], "--widths"),
         ([*tfp, *s9n3, "--widths", "100000"], "--widths"), ([*tfp, *s9n3, "--depth", "-1"], "--depth"),
