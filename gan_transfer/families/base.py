@@ -227,7 +227,7 @@ class TaskFamily(ABC):
         :return: ``n`` layouts with distinct canonical ids.
         :raises ValueError: if the set's seed range cannot give ``n`` distinct layouts.
         """
-        from gan_transfer.families.layout_bounds import check_drawn, check_wanted
+        from gan_transfer.families.layout_bounds import check_drawn, check_wanted, max_layouts
 
         self._check_set(size, name, n)
         if name == ALL:
@@ -235,7 +235,11 @@ class TaskFamily(ABC):
         check_wanted(self, size, name, n)  # counted before any draw
         dedupe = self.set_key(name)
         banned = {dedupe(self.check_layout(x)) for x in exclude}
+        # once as many distinct layouts were met (kept or excluded) as the family has, no draw can add one: the hunt
+        # stops there instead of drawing the whole seed range (minutes) before its error; results are unchanged
+        bound = max_layouts(self, size) if dedupe == self.canonical_id else None
         seen: set[str] = set()
+        met: set[str] = set()
         out: list[Layout] = []
         for i in range(SET_RANGE):
             if len(out) == n:
@@ -243,10 +247,13 @@ class TaskFamily(ABC):
             seed = self.set_seed(size, name, i)
             layout = check_drawn(self, self.generate(size, seed), size, seed)
             key = dedupe(layout)
+            met.add(key)
             if key not in seen and key not in banned:
                 seen.add(key)
                 out.append(layout)
             if i > _DRAWS_PER_LAYOUT * max(n, 1) and len(out) < n // 2:
+                break
+            if bound is not None and len(met) >= bound:
                 break
         if len(out) < n:
             raise ValueError(f"task family {self.name!r}: set {name!r} at size {size} holds only {len(out)} "
