@@ -94,6 +94,8 @@ CASES: list[tuple[str, Callable[[dict], Any] | str | bytes, str]] = [
     ("chosen_name_int", lambda r: _chosen("ucb")(r).__setitem__("name", 5), "'chosen.name' is 5"),
     ("candidates_string", _kind("vanilla", "candidates", "all"), "'candidates' is 'all'"),
     ("candidate_nameless", _kind("vanilla", "candidates", [{"settings": {}}]), "candidate 0 is"),
+    ("failed_string", _kind("vanilla", "failed", "lr 0.5"), "'failed' is"),
+    ("failed_errorless", _kind("vanilla", "failed", [{"name": "vanilla_lr0p5"}]), "failed candidate 0 is"),
     ("grid_list", _kind("ucb", "grid", [1, 2]), "'grid' is list"),
     ("kind_missing", lambda r: _search(r)["families"].pop("ucb"), "expected ['optimistic', 'ucb', 'vanilla']"),
     ("kind_extra", lambda r: _search(r)["families"].__setitem__("greedy", {}), "holds the kinds ['greedy'"),

@@ -10,7 +10,7 @@ import pytest
 
 import gan_transfer  # noqa: F401  (registers the env)
 from gan_transfer import QLearning
-from gan_transfer.benchmark import tune_q
+from gan_transfer.benchmark import runner, tune_q
 from gan_transfer.benchmark.tuned import read_tuned_record
 from gan_transfer.engine import run_lockstep
 from gan_transfer.engine.components import Component
@@ -74,14 +74,14 @@ def test_the_lockstep_engine_stops_on_a_nan_table_naming_runs_and_settings() -> 
 
 def test_a_search_marks_a_diverged_candidate_failed_and_never_chooses_it(tmp_path: Path,
                                                                          monkeypatch: pytest.MonkeyPatch) -> None:
-    real = tune_q.cached_runs
+    real = runner.cached_runs  # tune_q imports it where a search runs (the runner imports torch)
 
     def diverge_at_lr_05(spec, *args, **kwargs):  # noqa: ANN001, ANN002, ANN003
         if spec.name == "vanilla_lr0p5":
             raise DivergedError("the Q-table holds NaN or infinite values (settings in play: learning_rate=0.5)")
         return real(spec, *args, **kwargs)
 
-    monkeypatch.setattr(tune_q, "cached_runs", diverge_at_lr_05)
+    monkeypatch.setattr(runner, "cached_runs", diverge_at_lr_05)
     grid = {"vanilla": {"learning_rate": [0.5, 0.1]}, "optimistic": {"q_init_value": [1.0]},
             "ucb": {"ucb_bonus": [0.1]}}
     record = tmp_path / "tuned.json"
@@ -97,7 +97,7 @@ def test_a_search_whose_every_candidate_diverges_has_no_winner(tmp_path: Path, m
     def diverge(*args, **kwargs):  # noqa: ANN002, ANN003
         raise DivergedError("the Q-table holds NaN or infinite values")
 
-    monkeypatch.setattr(tune_q, "cached_runs", diverge)
+    monkeypatch.setattr(runner, "cached_runs", diverge)
     record = tmp_path / "tuned.json"
     with pytest.raises(DivergedError, match="every vanilla candidate diverged"):
         tune_q.run_tune_q(sizes=(4,), budget=1000, eval_every=500, n_maps=2, seeds=1,

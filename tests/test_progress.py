@@ -38,7 +38,8 @@ def test_the_families_benchmark_reports_progress_and_ends_with_the_table(tmp_pat
     assert main([*args, "--out", str(tmp_path / "a")]) == 0
     cap = capsys.readouterr()
     progress = _lines(cap.err, "benchmark")
-    assert any("vanilla: running 1 seeds x 1 layouts x 100 steps" in line for line in progress)
+    assert any("running 2 row x seed jobs (1 layouts x 100 steps each)" in line for line in progress)
+    assert any(" vanilla seed 0: " in line for line in progress)  # a line per job as it finishes
     assert not _lines(cap.out, "benchmark")  # progress never on stdout
     name = family.split(":")[-1]
     assert "results (greedy-success regret" in cap.out and f"{name} {size}x{size}\n" in cap.out

@@ -35,7 +35,7 @@ TOP_REQUIRED, TOP_OPTIONAL = ("format", "format_version", "searches"), ("package
 SEARCH_REQUIRED = ("size", "budget", RECORD_KINDS_KEY)
 SEARCH_OPTIONAL = ("eval_every", "max_steps", "seeds", "maps", "optimum_mean", "command", "seconds")
 #: a baseline kind's entry: required, and the search's own account of it
-KIND_REQUIRED, KIND_OPTIONAL = ("chosen",), ("candidates", "grid", "inherited")
+KIND_REQUIRED, KIND_OPTIONAL = ("chosen",), ("candidates", "grid", "inherited", "failed")
 _MAP_LETTERS = frozenset("SFHG")
 
 
@@ -99,6 +99,10 @@ def _kind(entry: Any, where: str, kind: str) -> None:
                 or not isinstance(cand.get("settings"), dict):
             raise ValueError(f"{here}: candidate {i} is {_short(cand)}; expected an object with a 'name' and its "
                              "'settings'")
+    for i, bad in enumerate(_list(entry.get("failed", []), here, "failed", MAX_SEARCHES)):
+        if not isinstance(bad, dict) or not isinstance(bad.get("name"), str) or not isinstance(bad.get("error"), str):
+            raise ValueError(f"{here}: failed candidate {i} is {_short(bad)}; expected an object with a 'name' and "
+                             "its 'error' (a candidate that diverged)")
     for field in ("grid", "inherited"):
         if field in entry:
             _object(entry[field], here, field)
