@@ -346,7 +346,7 @@ def cases() -> list[Case]:
              "refused", "(memory", "bounded by count only, by memory once drawn"),
         Case("memory", "benchmark families S9N3 --n-maps 200 --seeds 200 --timesteps 20 --methods vanilla",
              lambda t: cli(*fb, *s9n3, "--n-maps", "200", "--seeds", "200", "--timesteps", "20", "--methods",
-                           "vanilla", "--out", str(t / "b")), "refused", "runs of one row", "2.26 GB peak"),
+                           "vanilla", "--out", str(t / "b")), "ran", was="2.26 GB peak"),  # a job: one seed
         Case("memory", "dataset S9N2 --size 9 --n-layouts 400 --masks-per-layout 1000",
              lambda t: cli("dataset", *s9n2, "--size", "9", "--n-layouts", "400", "--masks-per-layout", "1000",
                            "--out", str(t / "ds")), "ran", was="1.35 GB peak (accepted: under 2 GiB)"),

@@ -250,3 +250,10 @@ def test_families_curves_are_a_grid_of_readable_panels(tmp_path):
     width, height = struct.unpack(">II", (tmp_path / "families_curves.png").read_bytes()[16:24])
     assert CURVE_COLUMNS == 4 and width / height < 3  # two rows of four, not one strip of eight (2,816 x 308)
     assert width / CURVE_COLUMNS >= 400  # each panel at least 400 pixels wide
+
+
+def test_the_example_is_named_by_its_short_name_at_a_size_of_the_preset(tmp_path):
+    # "--family ClusteredLake --sizes 6" is the preset's example entry: its file from the repository, not the cwd
+    runs = fb.run_families(out=tmp_path, families=["ClusteredLake"], sizes=(6,), n_layouts=1, seeds=1, timesteps=100,
+                           rows=("vanilla",), report=False)
+    assert [(r.family.name, r.size) for r in runs] == [("ClusteredLake", 6)]

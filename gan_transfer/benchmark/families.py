@@ -801,10 +801,14 @@ def run_families(preset: FamiliesPreset = FAMILIES_PRESET, out: str | os.PathLik
     if sizes is not None:
         entries = [e for e in entries if e.size in set(sizes)]
         for f in families or ():  # a preset family at a size of its own the preset lacks: at the largest budget
-            fam = resolve_family(f)
+            if f in extra:
+                continue
+            # a short name ("ClusteredLake") stands for its entry's family (the example's file, from the repository)
+            full = next(e.family for e in preset.entries if f in (e.family, e.family.split(":")[-1]))
+            fam = resolve_family(full)
             have = {e.size for e in entries if f in (e.family, e.family.split(":")[-1])}
-            entries += [FamilyEntry(f, int(s), max(e.timesteps for e in preset.entries)) for s in sizes
-                        if int(s) in fam.sizes and int(s) not in have and f not in extra]
+            entries += [FamilyEntry(full, int(s), max(e.timesteps for e in preset.entries)) for s in sizes
+                        if int(s) in fam.sizes and int(s) not in have]
     if not entries:
         raise ValueError(f"no family of the preset {preset.name!r} matches {list(families or [])}")
     named = rows is not None
