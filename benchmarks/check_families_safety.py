@@ -235,11 +235,11 @@ def custom_two_priors(tmp: Path) -> tuple[Outcome, str]:
             "--quiet"]
     a, b = two_at_once(cli(*args), cli(*args), tmp)
     rcs = sorted([a.rc, b.rc])
-    loser = b if b.rc != 0 else a
-    if rcs != [0, 2] or "another" not in loser.err and "lock" not in loser.err:
-        return a, f"rc {a.rc} and {b.rc}: {loser.err.strip().splitlines()[-1:]}"
+    winner, loser = (a, b) if a.rc == 0 else (b, a)  # either may take the folder's lock first
+    if rcs != [0, 2] or not any(w in loser.err for w in ("another", "lock", "being written")):
+        return winner, f"rc {a.rc} and {b.rc}: {loser.err.strip().splitlines()[-1:]}"
     pair = [tmp / "prior" / f"family_LavaGapS5.{x}" for x in ("safetensors", "json")]
-    return a, "" if all(p.is_file() for p in pair) else "the checkpoint pair is not whole"
+    return winner, "" if all(p.is_file() for p in pair) else "the checkpoint pair is not whole"
 
 
 def custom_two_benchmarks(tmp: Path) -> tuple[Outcome, str]:
