@@ -125,7 +125,8 @@ FAMILY_FILES = {
     "wrongsize": FROZEN + "    name = 'WrongSize'\n    sizes = (4, 8)\n    def generate(self, size, seed):\n"
                           "        return ('SFFF', 'FHFH', 'FFFH', 'HFFG')\n",
     "swapped": FROZEN + "    name = 'Swapped'\n    sizes = (4, 8)\n    def generate(self, size, seed):\n"
-                        "        return ('GFFFFFFF',) + ('FFFFFFFF',) * 6 + ('FFFFFFFS',)\n",
+                        "        inner = ('F' * size,) * (size - 2)\n"
+                        "        return ('G' + 'F' * (size - 1),) + inner + ('F' * (size - 1) + 'S',)\n",
 }
 
 
