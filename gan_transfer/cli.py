@@ -581,6 +581,7 @@ def _cmd_cross_check(args: argparse.Namespace) -> int:
 
 
 def _cmd_scale(args: argparse.Namespace) -> int:
+    from gan_transfer.benchmark.executor import command_workers
     from gan_transfer.benchmark.scale import PRIOR_4X4, run_scale
     from gan_transfer.benchmark.scale_report import psrl_lines, target_lines
 
@@ -595,7 +596,7 @@ def _cmd_scale(args: argparse.Namespace) -> int:
                        conditional_prior=args.conditional_prior or args.prior_4x4 or PRIOR_4X4,
                        executor=args.executor, address=args.address, device=args.device,
                        torch_threads=args.torch_threads, progress=not args.quiet, tuned_record=args.tuned_record,
-                       publish=args.publish, workers=args.workers)
+                       publish=args.publish, workers=command_workers(args.workers))
     print("\n".join(target_lines(result.summary["targets"])).replace("**", ""))
     print("\n".join(psrl_lines(result.summary["psrl_gap"])).replace("**", ""))
     for n, res in result.sizes.items():
@@ -623,6 +624,7 @@ def _cmd_benchmark(args: argparse.Namespace) -> int:
 
         return run_from_args(args)
     from gan_transfer.benchmark import run_benchmark
+    from gan_transfer.benchmark.executor import command_workers
 
     if args.timesteps is not None and args.eval_every is not None \
             and args.timesteps // args.eval_every > MAX_EVALUATIONS:
@@ -648,7 +650,7 @@ def _cmd_benchmark(args: argparse.Namespace) -> int:
                            conditional_prior=args.conditional_prior or CONDITIONAL_4X4,
                            any_size_prior=args.any_size_prior or "conditional",
                            extra_priors=_extra_priors(args.extra_prior), tuned_record=args.tuned_record,
-                           publish=args.publish, workers=args.workers)
+                           publish=args.publish, workers=command_workers(args.workers))
     _print_benchmark(result)
     _print_comparison(result.out, args.compare)
     return 0
@@ -748,10 +750,12 @@ def _setup_benchmark(sub: argparse._SubParsersAction) -> None:
 
 def _cmd_demo(args: argparse.Namespace) -> int:
     from gan_transfer.benchmark.demo import DEMO_METHODS, demo_text, run_demo
+    from gan_transfer.benchmark.executor import command_workers
 
     print(f"gan-transfer demo: the quick benchmark ({', '.join(DEMO_METHODS)}) with the shipped priors, then one "
           f"GANQLearning(env, prior='conditional') run with TensorBoard; results in {args.out}")
-    print(demo_text(run_demo(args.out, args.tb_timesteps, progress=not args.quiet, publish=args.publish)))
+    print(demo_text(run_demo(args.out, args.tb_timesteps, progress=not args.quiet, publish=args.publish,
+                                    workers=command_workers(None))))
     return 0
 
 

@@ -83,7 +83,10 @@ def test_default_workers_are_the_cores_this_process_may_use(monkeypatch) -> None
 
     monkeypatch.undo()  # the suite's own default (one worker) off: the package's
     assert executor.default_workers() == len(os.sched_getaffinity(0))
-    assert JobRunner("process").size == executor.default_workers()
+    # the command line's default is a worker per core; the API's runs in the caller's process (a script without a
+    # main guard would start the benchmark again in every spawned worker)
+    assert executor.command_workers(None) == executor.default_workers() and executor.command_workers(3) == 3
+    assert JobRunner("process").size == 1 and JobRunner("ray").size == executor.default_workers()
     assert JobRunner("process", workers=3).at_once(2) == 2 and JobRunner("process", workers=3).at_once(9) == 3
     assert default_workers() >= 1
     for bad in (0, -1, 1.5, True, "2"):

@@ -74,13 +74,14 @@ def tensorboard_example(rows: Sequence[str], log_dir: str | os.PathLike, timeste
 
 
 def run_demo(out: str | os.PathLike = "runs/demo", tb_timesteps: int = 20_000, progress: bool = True,
-             publish: bool = False) -> DemoResult:
+             publish: bool = False, workers: int | None = None) -> DemoResult:
     """Run the demo: the quick benchmark with :data:`DEMO_METHODS` into ``out``, then the TensorBoard run.
 
     :param out: results folder (its ``tensorboard/`` holds the TensorBoard run); a rerun resumes.
     :param tb_timesteps: the TensorBoard run's budget.
     :param progress: progress bars.
     :param publish: allow ``out`` inside the published results (:mod:`gan_transfer.publishing`).
+    :param workers: the benchmark's pool (``None``: this process; ``gan-transfer demo``: one per core).
     :return: a :class:`DemoResult`.
     :raises ValueError: a bad budget or output folder, before any work.
     """
@@ -98,7 +99,7 @@ def run_demo(out: str | os.PathLike = "runs/demo", tb_timesteps: int = 20_000, p
         check_output_dir(folder, what)
     t0 = time.perf_counter()
     result = benchmark.run_benchmark("quick", out=out, prior="default", methods=DEMO_METHODS, progress=progress,
-                                     publish=publish)
+                                     publish=publish, workers=workers)
     rows = held_out_maps(fit_size(load_slot("conditional", "any_size", "conditional"), 16), 1)[0]  # a 4x4 test map
     tb = tensorboard_example(rows, Path(out) / "tensorboard", timesteps=tb_timesteps)
     return DemoResult(result, tb, map_id(rows), tb_timesteps, time.perf_counter() - t0)

@@ -43,13 +43,19 @@ def default_workers() -> int:
         return max(1, os.cpu_count() or 1)
 
 
+def command_workers(workers: int | None) -> int:
+    """The command line's ``--workers``: as given, else one per available core (the API's default is this process:
+    :class:`JobRunner`)."""
+    return default_workers() if workers is None else workers
+
+
 def check_workers(workers: int | None) -> int | None:
-    """``workers`` checked: ``None`` (one per available core) or an integer of at least 1.
+    """``workers`` checked: ``None`` (the default: see :class:`JobRunner`) or an integer of at least 1.
 
     :raises ValueError: anything else.
     """
     if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
-        raise ValueError(f"workers is {workers!r}; expected an integer of at least 1 (or None: one per core)")
+        raise ValueError(f"workers is {workers!r}; expected an integer of at least 1 (or None: the default)")
     return workers
 
 
@@ -173,8 +179,11 @@ class JobRunner:
     """Runs jobs on one executor; open it with :func:`job_runner` (one pool or Ray session serves many calls).
 
     :param executor: ``"process"`` or ``"ray"``.
-    :param workers: processes of the pool, or CPUs of a new local Ray (``None``: one per available core); 1 with
-        ``"process"``: every job in this process.
+    :param workers: processes of the pool, or CPUs of a new local Ray. ``None``: with ``"process"``, every job in
+        this process, since a pool's spawned workers import the calling script again and a script without
+        ``if __name__ == "__main__":`` would start the benchmark in each of them (the command line passes
+        :func:`default_workers`, one per core); with ``"ray"``, one CPU per available core. 1 with ``"process"``:
+        every job in this process.
     :param address: a Ray cluster address (``"ray"`` only).
     :param torch_threads: torch threads of each job.
     """
@@ -192,7 +201,9 @@ class JobRunner:
     @property
     def size(self) -> int:
         """The most jobs run at once: the pool's workers, or the CPUs of a new local Ray."""
-        return self.workers or default_workers()
+        if self.workers is not None:
+            return self.workers
+        return default_workers() if self.executor == "ray" else 1
 
     def at_once(self, n_jobs: int) -> int:
         """The processes ``n_jobs`` jobs run on at once (1: this process)."""

@@ -659,7 +659,7 @@ def run_family(family: str | TaskFamily, size: int, timesteps: int, out: str | o
         task per row x seed, a cluster at ``address``), or an open
         :class:`~gan_transfer.benchmark.executor.JobRunner` (:func:`run_families` passes its own). A job is one row on
         every layout for one seed whatever the executor, so the result files are the same with any of them.
-    :param workers: processes of the pool (``None``: one per available core), or the CPUs of a new local Ray.
+    :param workers: processes of the pool (``None``: this process), or the CPUs of a new local Ray.
     :param address: a Ray cluster address (``executor="ray"`` only).
     :return: a :class:`FamilyRun`.
     """
@@ -777,7 +777,7 @@ def run_families(preset: FamiliesPreset = FAMILIES_PRESET, out: str | os.PathLik
     :param priors: the thesis rows' priors by slot (:func:`run_family`).
     :param executor: ``"process"``, ``"ray"`` or an open :class:`~gan_transfer.benchmark.executor.JobRunner`
         (:func:`run_family`); one pool (or Ray session) serves every entry.
-    :param workers: processes of the pool (``None``: one per available core; 1: this process).
+    :param workers: processes of the pool (``None`` or 1: this process; the command line: one per core).
     :param address: a Ray cluster address (``executor="ray"`` only).
     :return: one :class:`FamilyRun` per entry.
     """
@@ -860,6 +860,7 @@ def run_from_args(args: Any) -> int:
     (:func:`gan_transfer.benchmark.families_crosscheck.run_from_args`).
     """
     from gan_transfer.benchmark import family_thesis_rows as thesis
+    from gan_transfer.benchmark.executor import command_workers
 
     # the slots the named thesis rows fill take their flags; every other prior flag is refused
     slots = {thesis.THESIS_ROWS[m].prior for m in (args.methods or ()) if thesis.is_thesis_row(m)}
@@ -898,7 +899,7 @@ def run_from_args(args: Any) -> int:
                         seeds=args.seeds, timesteps=args.timesteps, rows=list(args.methods) if args.methods else None,
                         publish=args.publish, progress=not args.quiet,
                         log=ProgressLog("benchmark", enabled=not args.quiet), tuned_record=args.tuned_record,
-                        sizes=args.sizes, priors=priors, executor=args.executor, workers=args.workers,
+                        sizes=args.sizes, priors=priors, executor=args.executor, workers=command_workers(args.workers),
                         address=args.address)
     for run in runs:
         print(f"{run.family.name} {run.size}x{run.size}  {run.folder} ({len(run.computed)} row x seed results "

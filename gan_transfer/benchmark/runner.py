@@ -430,8 +430,8 @@ def run_benchmark(
         ``runs/``; checked before any work.
     :param publish: allow ``out`` inside the published results or the package (:mod:`gan_transfer.publishing`);
         refused otherwise.
-    :param workers: processes of the pool (``None``: one per core this process may run on, ``os.sched_getaffinity``;
-        1: every job in this process), or the CPUs of a new local Ray.
+    :param workers: processes of the pool (``None`` or 1: every job in this process; the command line passes one
+        per core this process may run on, ``os.sched_getaffinity``), or the CPUs of a new local Ray.
     :return: a :class:`BenchmarkResult`.
     """
     check_run_arguments(preset=preset, out=out, methods=methods, seeds=seeds, n_maps=n_maps, timesteps=timesteps,

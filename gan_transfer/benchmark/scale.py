@@ -289,7 +289,7 @@ def run_scale(
     :param report: write each size's report and the cross-size report and plots.
     :param tuned_record: the tuned-baselines record the ``*_sized`` rows read (``None``: the shipped one).
     :param publish: allow ``out`` inside the published results (:mod:`gan_transfer.publishing`).
-    :param workers: processes of the pool (``None``: one per available core; 1: this process).
+    :param workers: processes of the pool (``None`` or 1: this process; the command line: one per core).
     :return: a :class:`ScaleResult`.
     """
     check_run_arguments(out=out, sizes=sizes, seeds=seeds, n_maps=n_maps, timesteps=timesteps, eval_every=eval_every,
