@@ -751,6 +751,11 @@ def _check_thesis_held_out(family: TaskFamily, size: int, specs: Mapping[str, Fa
             thesis.check_held_out(thesis.load_row_prior(family, size, row.spec, row.prior), name, ids)
 
 
+def _names_entry(name: str, entry: FamilyEntry) -> bool:
+    """Whether ``--family name`` names a preset entry: its family as written, or the class after ``FILE.py:``."""
+    return name in (entry.family, entry.family.split(":")[-1])
+
+
 def run_families(preset: FamiliesPreset = FAMILIES_PRESET, out: str | os.PathLike = "runs/benchmark/families",
                  families: Sequence[str] | None = None, n_layouts: int | None = None, seeds: int | None = None,
                  timesteps: int | None = None, rows: Sequence[str] | None = None, publish: bool = False,
@@ -789,8 +794,8 @@ def run_families(preset: FamiliesPreset = FAMILIES_PRESET, out: str | os.PathLik
     entries = list(preset.entries)
     if families is not None:
         wanted = set(families)
-        entries = [e for e in entries if e.family in wanted or e.family.split(":")[-1] in wanted]
-        extra = [f for f in families if not any(f in (e.family, e.family.split(":")[-1]) for e in preset.entries)]
+        entries = [e for e in entries if any(_names_entry(f, e) for f in wanted)]
+        extra = [f for f in families if not any(_names_entry(f, e) for e in preset.entries)]
         for f in extra:  # a family not in the preset: at the sizes given (or its only one), the largest budget
             fam = resolve_family(f)
             if sizes is None and len(fam.sizes) != 1:
@@ -804,9 +809,9 @@ def run_families(preset: FamiliesPreset = FAMILIES_PRESET, out: str | os.PathLik
             if f in extra:
                 continue
             # a short name ("ClusteredLake") stands for its entry's family (the example's file, from the repository)
-            full = next(e.family for e in preset.entries if f in (e.family, e.family.split(":")[-1]))
+            full = next(e.family for e in preset.entries if _names_entry(f, e))
             fam = resolve_family(full)
-            have = {e.size for e in entries if f in (e.family, e.family.split(":")[-1])}
+            have = {e.size for e in entries if _names_entry(f, e)}
             entries += [FamilyEntry(full, int(s), max(e.timesteps for e in preset.entries)) for s in sizes
                         if int(s) in fam.sizes and int(s) not in have]
     if not entries:
